@@ -1,0 +1,39 @@
+"""Baird's advantage updating (1994) and Q-learning on the paper's exact LQR benchmark.
+
+The numerics live in the Rust extension :mod:`advantage_updating._core`; this package adds
+the gymnasium environment, experiments, plotting and the command line.
+"""
+
+from advantage_updating._core import (
+    DT_MAX,
+    LQRSolution,
+    __version__,
+    discount_integrals,
+    lqr_step,
+)
+from advantage_updating.env import LQREnv
+
+__all__ = [
+    "DT_MAX",
+    "LQREnv",
+    "LQRSolution",
+    "__version__",
+    "discount_integrals",
+    "lqr_step",
+]
+
+
+def _register() -> None:
+    import gymnasium
+
+    if "advantage_updating/LQR-v0" not in gymnasium.registry:
+        gymnasium.register(
+            id="advantage_updating/LQR-v0",
+            entry_point="advantage_updating.env:LQREnv",
+            # The env truncates its own episodes after a fixed physical time, whose number
+            # of steps depends on dt; a step-count TimeLimit would not.
+            max_episode_steps=None,
+        )
+
+
+_register()

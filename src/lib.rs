@@ -1,0 +1,9 @@
+//! advantage-updating: Baird's advantage updating (1994) and Q-learning on the paper's
+//! linear quadratic regulator, as plain Rust. The Python bindings live in `python` alone.
+
+pub mod env;
+pub mod lqr;
+pub mod rng;
+
+#[cfg(feature = "python")]
+mod python;
