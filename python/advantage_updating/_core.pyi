@@ -1,9 +1,12 @@
 """Type stubs for the Rust extension (checked with ``python -m mypy.stubtest``)."""
 
-from typing import Final, overload
+from typing import Final, final, overload
 
 import numpy as np
 import numpy.typing as npt
+from typing_extensions import Self
+
+__all__ = ["DT_MAX", "LQREnvCore", "LQRSolution", "__version__", "discount_integrals", "lqr_step"]
 
 __version__: Final[str]
 DT_MAX: Final[float]
@@ -26,6 +29,7 @@ def lqr_step(
     x: _ArrayLike, u: _ArrayLike, dt: float, gamma: float
 ) -> tuple[_F64Array, _F64Array]: ...
 
+@final
 class LQRSolution:
     """The exact optimal solution of the benchmark for one (dt, gamma) (eq. 20-23).
 
@@ -34,7 +38,7 @@ class LQRSolution:
     bind. dt = 0 gives the continuous-time solution.
     """
 
-    def __init__(self, dt: float, gamma: float) -> None: ...
+    def __new__(cls, dt: float, gamma: float) -> Self: ...
     @property
     def dt(self) -> float: ...
     @property
@@ -63,11 +67,12 @@ class LQRSolution:
     def q_value(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array: ...
     def __getnewargs__(self) -> tuple[float, float]: ...
 
+@final
 class LQREnvCore:
     """The state machine of one environment (used by ``LQREnv``)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         dt: float,
         gamma: float,
         reward_noise_std: float,
@@ -76,7 +81,7 @@ class LQREnvCore:
         episode_time: float | None,
         x_bound: float | None,
         seed: int,
-    ) -> None: ...
+    ) -> Self: ...
     def seed(self, seed: int) -> None: ...
     def reset(self, x0: float | None = None) -> float: ...
     def step(self, u: float) -> tuple[float, float, bool, bool]: ...

@@ -100,9 +100,7 @@ class LQREnv(gymnasium.Env[np.ndarray, np.ndarray]):
         try:
             low, high = init_range
         except (TypeError, ValueError):
-            raise TypeError(
-                f"init_range must be a pair (low, high), got {init_range!r}"
-            ) from None
+            raise TypeError(f"init_range must be a pair (low, high), got {init_range!r}") from None
         self._core = LQREnvCore(
             _real("dt", dt),
             _real("gamma", gamma),
@@ -203,8 +201,10 @@ class LQREnv(gymnasium.Env[np.ndarray, np.ndarray]):
         h, w = _RENDER_SIZE
         frame = np.full((h, w, 3), 255, dtype=np.uint8)
         frame[h // 2 - 1 : h // 2 + 1, :] = 160  # the track
+
         def column(x: float) -> int:
-            return int(round((np.clip(x / self._core.x_bound, -1.0, 1.0) + 1.0) / 2.0 * (w - 1)))
+            return round((float(np.clip(x / self._core.x_bound, -1.0, 1.0)) + 1.0) / 2.0 * (w - 1))
+
         frame[h // 4 : 3 * h // 4, column(0.0)] = (0, 150, 0)  # the goal, x = 0
         c = column(self._core.x)
         frame[h // 2 - 6 : h // 2 + 6, max(0, c - 3) : c + 4] = (200, 30, 30)  # the state

@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Builds the abi3 release wheel with maturin, installs it with the test extras into a fresh
+# virtual environment (no editable install, no source tree on the path) and runs pytest.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+.venv/bin/python -m pip install --quiet "maturin>=1.9.4,<2"
+rm -rf target/wheels
+.venv/bin/maturin build --release --quiet --interpreter .venv/bin/python
+wheel=$(ls target/wheels/advantage_updating-*-abi3-*.whl)
+echo "built $wheel"
+venv=$(mktemp -d)/venv
+python3 -m venv "$venv"
+"$venv/bin/python" -m pip install --quiet --upgrade pip
+"$venv/bin/python" -m pip install --quiet "$wheel[test]"
+# Run the tests from a copy, so that nothing but the installed wheel can be imported.
+work=$(mktemp -d)
+cp -r tests notebooks pyproject.toml "$work/"
+cd "$work"
+"$venv/bin/python" -c "import advantage_updating, sys; print('testing', advantage_updating.__file__)"
+"$venv/bin/python" -m pytest tests notebooks --nbmake -p no:cacheprovider -q "$@"
