@@ -12,11 +12,13 @@ export PYO3_PYTHON="$PWD/.venv/bin/python"
 echo "== lint"
 cargo fmt --check
 cargo clippy --quiet --all-targets --features python -- -D warnings
-ruff check python tests benches
-ruff format --check python tests benches
+ruff check .
+ruff format --check .
 
 echo "== cargo test"
 cargo test --quiet
 
 echo "== pytest (tests and notebooks)"
-pytest tests notebooks --nbmake -p no:cacheprovider "$@"
+paths=(tests)
+compgen -G "notebooks/*.ipynb" >/dev/null && paths+=(notebooks)
+pytest "${paths[@]}" --nbmake -p no:cacheprovider "$@"

@@ -15,7 +15,9 @@ python3 -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet "$wheel[test]"
 # Run the tests from a copy, so that nothing but the installed wheel can be imported.
 work=$(mktemp -d)
-cp -r tests notebooks pyproject.toml "$work/"
+cp -r tests pyproject.toml "$work/"
+paths=(tests)
+if compgen -G "notebooks/*.ipynb" >/dev/null; then cp -r notebooks "$work/"; paths+=(notebooks); fi
 cd "$work"
 "$venv/bin/python" -c "import advantage_updating, sys; print('testing', advantage_updating.__file__)"
-"$venv/bin/python" -m pytest tests notebooks --nbmake -p no:cacheprovider -q "$@"
+"$venv/bin/python" -m pytest "${paths[@]}" --nbmake -p no:cacheprovider -q "$@"
