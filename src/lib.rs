@@ -2,6 +2,7 @@
 //! linear quadratic regulator, as plain Rust. The Python bindings live in `python` alone.
 
 pub mod env;
+pub mod learners;
 pub mod lqr;
 pub mod rng;
 

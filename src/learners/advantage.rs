@@ -1,0 +1,459 @@
+//! Advantage updating (notes section 4): the learning updates 11 and 12 (or 14 and 12 in
+//! continuous time) and the normalizing update 13, for a batch of independent learners.
+
+use std::ops::Range;
+
+use super::{
+    Kernel, N_STREAMS, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, Stop, Watch,
+    check_explore_prob, check_n_systems, check_noise, check_rate, draw_protocol, greedy,
+    initial_weights, quadratic, system_streams, watch_add, watch_diverged, within,
+};
+use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
+use crate::rng::{self, Generator};
+
+/// What a batch of advantage-updating learners is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdvantageConfig {
+    pub n_systems: usize,
+    /// The time step; 0 means continuous time (update 14).
+    pub dt: f64,
+    pub gamma: f64,
+    /// The rate of the learning update 11 (or 14).
+    pub alpha: f64,
+    /// The rate of the value update 12.
+    pub beta: f64,
+    /// The rate of the normalizing update 13.
+    pub omega: f64,
+    /// The std of Gaussian noise added to each reinforcement of the protocol (to R_dt, or to
+    /// the rate r at dt = 0).
+    pub reward_noise_std: f64,
+    pub explore_prob: f64,
+    /// Normalizing updates per learning update (0: learning only).
+    pub normalizations_per_step: u32,
+    pub seed: u64,
+}
+
+impl AdvantageConfig {
+    pub fn validate(self) -> Result<Self, ParamError> {
+        check_n_systems(self.n_systems)?;
+        lqr::check_dt(self.dt)?;
+        lqr::check_gamma(self.gamma)?;
+        check_rate("alpha", self.alpha)?;
+        check_rate("beta", self.beta)?;
+        check_rate("omega", self.omega)?;
+        check_noise(self.reward_noise_std)?;
+        check_explore_prob(self.explore_prob)?;
+        Ok(self)
+    }
+}
+
+/// The per-batch constants of the updates, copied into the kernels.
+#[derive(Debug, Clone, Copy)]
+struct Consts {
+    model: Lqr,
+    continuous: bool,
+    step_discount: f64,
+    inv_dt: f64,
+    ln_gamma: f64,
+    alpha: f64,
+    inv_alpha: f64,
+    beta: f64,
+    omega: f64,
+    bound: f64,
+}
+
+impl Consts {
+    /// Update 11 (or 14 at dt = 0), then update 12, on one transition; `w` = [w1, w2, w3, w4].
+    ///
+    /// (11) A(x,u) <-alpha- A_ref_old(x) + [R + gamma^dt V(x') - V(x)] / dt
+    /// (14) A(x,u) <-alpha- A_ref_old(x) + r(x,u) + ln(gamma) V(x) + V'(x) u
+    /// (12) V(x)   <-beta-  V(x) + [A_ref_new(x) - A_ref_old(x)] / alpha
+    /// Each `<-` is one gradient step on the squared error with the target held fixed.
+    #[inline(always)]
+    fn learn(&self, w: [f64; 4], x: f64, u: f64, r: f64, x_next: f64) -> [f64; 4] {
+        let [w1, w2, w3, w4] = w;
+        let (_, aref_old) = greedy(w2, w3, w4, x);
+        let v = w1 * x * x;
+        let target = if self.continuous {
+            aref_old + r + self.ln_gamma * v + 2.0 * w1 * x * u
+        } else {
+            aref_old + (r + self.step_discount * w1 * x_next * x_next - v) * self.inv_dt
+        };
+        let a = self.alpha * (target - quadratic(w2, w3, w4, x, u));
+        let (w2, w3, w4) = (w2 + a * x * x, w3 + a * x * u, w4 + a * u * u);
+        let (_, aref_new) = greedy(w2, w3, w4, x);
+        let w1 = w1 + self.beta * ((aref_new - aref_old) * self.inv_alpha) * x * x;
+        [w1, w2, w3, w4]
+    }
+
+    /// Update 13 in state `x` with action `u`: A(x,u) <-omega- A(x,u) - A_ref(x), whose
+    /// error is -A_ref(x).
+    #[inline(always)]
+    fn normalize(&self, w: [f64; 4], x: f64, u: f64) -> [f64; 4] {
+        let [w1, w2, w3, w4] = w;
+        let (_, aref) = greedy(w2, w3, w4, x);
+        let a = -self.omega * aref;
+        [w1, w2 + a * x * x, w3 + a * x * u, w4 + a * u * u]
+    }
+}
+
+/// `n_systems` independent advantage-updating learners with V(x) = w1 x^2 and
+/// A(x, u) = w2 x^2 + w3 x u + w4 u^2, run with the paper's protocol.
+#[derive(Debug, Clone)]
+pub struct AdvantageUpdating {
+    config: AdvantageConfig,
+    consts: Consts,
+    solution: OptimalSolution,
+    pub w1: Vec<f64>,
+    pub w2: Vec<f64>,
+    pub w3: Vec<f64>,
+    pub w4: Vec<f64>,
+    pub diverged: Vec<bool>,
+    streams: Vec<[Generator; N_STREAMS]>,
+    steps_taken: u64,
+}
+
+impl AdvantageUpdating {
+    pub fn new(config: AdvantageConfig) -> Result<Self, ParamError> {
+        let c = config.validate()?;
+        let model = Lqr::new(c.dt, c.gamma)?;
+        let solution = OptimalSolution::new(c.dt, c.gamma)?;
+        let (k1, k2, k3) = (solution.k1, solution.k2, solution.k3);
+        // The optimal weights: w1 = -k2, (w2, w3, w4) = -k3 (k1^2, 2 k1, 1).
+        let largest = k2.max(k3 * k1 * k1).max(2.0 * k3 * k1).max(k3);
+        let consts = Consts {
+            model,
+            continuous: c.dt == 0.0,
+            step_discount: model.step_discount(),
+            inv_dt: if c.dt > 0.0 { 1.0 / c.dt } else { 0.0 },
+            ln_gamma: c.gamma.ln(),
+            alpha: c.alpha,
+            inv_alpha: 1.0 / c.alpha,
+            beta: c.beta,
+            omega: c.omega,
+            bound: super::DIVERGENCE_FACTOR * (1.0 + largest),
+        };
+        let mut streams = system_streams(c.seed, c.n_systems);
+        // A first, in the order Q-learning draws its Q weights, then V.
+        let mut w = initial_weights(&mut streams, 4).into_iter();
+        let (w2, w3, w4, w1) = (
+            w.next().unwrap_or_default(),
+            w.next().unwrap_or_default(),
+            w.next().unwrap_or_default(),
+            w.next().unwrap_or_default(),
+        );
+        Ok(Self {
+            config: c,
+            consts,
+            solution,
+            w1,
+            w2,
+            w3,
+            w4,
+            diverged: vec![false; c.n_systems],
+            streams,
+            steps_taken: 0,
+        })
+    }
+
+    pub fn config(&self) -> &AdvantageConfig {
+        &self.config
+    }
+
+    pub fn solution(&self) -> &OptimalSolution {
+        &self.solution
+    }
+
+    pub fn n_systems(&self) -> usize {
+        self.config.n_systems
+    }
+
+    /// The divergence bound on |w| (see the module documentation of `learners`).
+    pub fn divergence_bound(&self) -> f64 {
+        self.consts.bound
+    }
+
+    pub fn steps_taken(&self) -> u64 {
+        self.steps_taken
+    }
+
+    pub fn set_steps_taken(&mut self, steps: u64) {
+        self.steps_taken = steps;
+    }
+
+    /// k_hat = w3 / (2 w4) for every system.
+    pub fn policy_gains(&self) -> Vec<f64> {
+        self.w3
+            .iter()
+            .zip(&self.w4)
+            .map(|(&a, &b)| super::gain(a, b))
+            .collect()
+    }
+
+    /// Mean |k_hat - k1| over the systems that have not diverged ([`super::policy_error`]).
+    pub fn policy_error(&self) -> f64 {
+        super::policy_error(&self.w3, &self.w4, &self.diverged, self.solution.k1)
+    }
+
+    /// Runs up to `max_steps` protocol time steps (see [`super::run`]).
+    pub fn learn(&mut self, max_steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
+        super::run(self, max_steps, tol)
+    }
+
+    /// One learning update (11 and 12, or 14 and 12 at dt = 0) for every system from the
+    /// given transitions, each followed by `normalizations_per_step` normalizing updates at
+    /// states and actions drawn uniformly in [-1, 1] from the system's own stream. `r` is
+    /// R_dt for dt > 0 and the rate r(x, u) at dt = 0, where `x_next` is not used.
+    /// Slices have length n_systems; diverged systems are left alone.
+    pub fn update(&mut self, x: &[f64], u: &[f64], r: &[f64], x_next: &[f64]) {
+        let c = self.consts;
+        let norms = self.config.normalizations_per_step;
+        for i in 0..self.config.n_systems {
+            if self.diverged[i] {
+                continue;
+            }
+            let w = [self.w1[i], self.w2[i], self.w3[i], self.w4[i]];
+            let xn = if c.continuous { x[i] } else { x_next[i] };
+            let mut w = c.learn(w, x[i], u[i], r[i], xn);
+            let g = &mut self.streams[i][STREAM_NORMALIZE];
+            for _ in 0..norms {
+                let xs = rng::uniform(g, -1.0, 1.0);
+                let us = rng::uniform(g, -1.0, 1.0);
+                w = c.normalize(w, xs, us);
+            }
+            self.store(i, w);
+        }
+        self.steps_taken += 1;
+    }
+
+    /// One normalizing update (13) for every system at the given states and actions.
+    pub fn normalize(&mut self, x: &[f64], u: &[f64]) {
+        let c = self.consts;
+        for i in 0..self.config.n_systems {
+            if !self.diverged[i] {
+                let w = [self.w1[i], self.w2[i], self.w3[i], self.w4[i]];
+                self.store(i, c.normalize(w, x[i], u[i]));
+            }
+        }
+    }
+
+    fn store(&mut self, i: usize, w: [f64; 4]) {
+        if within(self.consts.bound, &w) {
+            [self.w1[i], self.w2[i], self.w3[i], self.w4[i]] = w;
+        } else {
+            self.diverged[i] = true;
+        }
+    }
+
+    /// Each system's greedy action at its `x` (argmax of A over [-1, 1]), or, with
+    /// `explore`, a uniform action with probability `explore_prob` instead.
+    pub fn act(&mut self, x: &[f64], explore: bool) -> Vec<f64> {
+        let p = self.config.explore_prob;
+        super::act(
+            (&self.w2, &self.w3, &self.w4),
+            x,
+            explore.then_some((p, self.streams.as_mut_slice())),
+        )
+    }
+
+    /// V(x) = w1 x^2 for every system.
+    pub fn value(&self, x: &[f64]) -> Vec<f64> {
+        x.iter().zip(&self.w1).map(|(&x, &w)| w * x * x).collect()
+    }
+
+    /// A(x, u) for every system.
+    pub fn advantage(&self, x: &[f64], u: &[f64]) -> Vec<f64> {
+        (0..x.len())
+            .map(|i| quadratic(self.w2[i], self.w3[i], self.w4[i], x[i], u[i]))
+            .collect()
+    }
+
+    /// A_ref(x) = max over u in [-1, 1] of A(x, u) (eq. 10) for every system.
+    pub fn advantage_ref(&self, x: &[f64]) -> Vec<f64> {
+        (0..x.len())
+            .map(|i| greedy(self.w2[i], self.w3[i], self.w4[i], x[i]).1)
+            .collect()
+    }
+
+    pub fn streams_bytes(&self) -> Vec<u8> {
+        super::streams_to_bytes(&self.streams)
+    }
+
+    /// Restores the generators saved by [`Self::streams_bytes`]; false if the length is wrong.
+    pub fn set_streams_bytes(&mut self, bytes: &[u8]) -> bool {
+        match super::streams_from_bytes(bytes, self.config.n_systems) {
+            Some(s) => {
+                self.streams = s;
+                true
+            }
+            None => false,
+        }
+    }
+}
+
+impl Kernel for AdvantageUpdating {
+    fn n_systems(&self) -> usize {
+        self.config.n_systems
+    }
+
+    fn any_diverged(&self) -> bool {
+        self.diverged.iter().any(|&d| d)
+    }
+
+    fn add_steps(&mut self, steps: u64) {
+        self.steps_taken += steps;
+    }
+
+    fn run_block(&mut self, range: Range<usize>, steps: usize, mut watch: Option<&mut Watch>) {
+        let c = self.consts;
+        let k1 = self.solution.k1;
+        let p = self.config.explore_prob;
+        let noise_std = self.config.reward_noise_std;
+        let norms = self.config.normalizations_per_step;
+        let w1 = &mut self.w1[range.clone()];
+        let w2 = &mut self.w2[range.clone()];
+        let w3 = &mut self.w3[range.clone()];
+        let w4 = &mut self.w4[range.clone()];
+        let diverged = &mut self.diverged[range.clone()];
+        let streams = &mut self.streams[range];
+        for s in 0..steps {
+            for j in 0..streams.len() {
+                if diverged[j] {
+                    continue;
+                }
+                let st = &mut streams[j];
+                let (x, explore, u_explore) = draw_protocol(&mut st[STREAM_PROTOCOL], p);
+                let noise = if noise_std > 0.0 {
+                    noise_std * rng::normal(&mut st[STREAM_NOISE])
+                } else {
+                    0.0
+                };
+                let w = [w1[j], w2[j], w3[j], w4[j]];
+                let u = if explore {
+                    u_explore
+                } else {
+                    greedy(w[1], w[2], w[3], x).0
+                };
+                let (x_next, r) = if c.continuous {
+                    (x, Lqr::reward_rate(x, u))
+                } else {
+                    c.model.step(x, u)
+                };
+                let mut w = c.learn(w, x, u, r + noise, x_next);
+                let g = &mut st[STREAM_NORMALIZE];
+                for _ in 0..norms {
+                    let xs = rng::uniform(g, -1.0, 1.0);
+                    let us = rng::uniform(g, -1.0, 1.0);
+                    w = c.normalize(w, xs, us);
+                }
+                if within(c.bound, &w) {
+                    [w1[j], w2[j], w3[j], w4[j]] = w;
+                    watch_add(&mut watch, s, w[2], w[3], k1);
+                } else {
+                    diverged[j] = true;
+                    watch_diverged(&mut watch, s);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn config(dt: f64) -> AdvantageConfig {
+        AdvantageConfig {
+            n_systems: 20,
+            dt,
+            gamma: 0.9,
+            alpha: 0.5,
+            beta: 0.5,
+            omega: 0.5,
+            reward_noise_std: 0.0,
+            explore_prob: 0.5,
+            normalizations_per_step: 1,
+            seed: 1,
+        }
+    }
+
+    fn set_optimal(l: &mut AdvantageUpdating) {
+        let s = *l.solution();
+        l.w1.fill(-s.k2);
+        l.w2.fill(-s.k3 * s.k1 * s.k1);
+        l.w3.fill(-2.0 * s.k3 * s.k1);
+        l.w4.fill(-s.k3);
+    }
+
+    #[test]
+    fn the_optimum_is_a_fixed_point_of_the_protocol() {
+        for dt in [0.0, 0.03, 0.3] {
+            let mut l = AdvantageUpdating::new(config(dt)).unwrap();
+            set_optimal(&mut l);
+            let before = (l.w1.clone(), l.w2.clone(), l.w3.clone(), l.w4.clone());
+            l.learn(200, None);
+            for (a, b) in [
+                (&l.w1, &before.0),
+                (&l.w2, &before.1),
+                (&l.w3, &before.2),
+                (&l.w4, &before.3),
+            ] {
+                for (x, y) in a.iter().zip(b) {
+                    assert!((x - y).abs() < 1e-12, "dt={dt}: {x} vs {y}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn learns_the_optimal_gain() {
+        for dt in [0.0, 0.1] {
+            let mut l = AdvantageUpdating::new(config(dt)).unwrap();
+            let (steps, stop) = l.learn(100_000, Some(0.01));
+            assert_eq!(stop, Some(Stop::Learned), "dt={dt}: {}", l.policy_error());
+            assert_eq!(l.steps_taken(), steps);
+            assert!(l.policy_error() < 0.01);
+        }
+    }
+
+    #[test]
+    fn chunking_does_not_change_the_numbers() {
+        let mut a = AdvantageUpdating::new(config(0.03)).unwrap();
+        let mut b = a.clone();
+        a.learn(300, None);
+        for _ in 0..3 {
+            b.learn(100, Some(1e-300));
+        }
+        assert_eq!(a.w3, b.w3);
+        assert_eq!(a.w1, b.w1);
+        assert_eq!(a.steps_taken(), b.steps_taken());
+    }
+
+    #[test]
+    fn a_huge_rate_diverges_without_nan() {
+        let mut c = config(0.03);
+        c.alpha = 1e4;
+        let mut l = AdvantageUpdating::new(c).unwrap();
+        let (_, stop) = l.learn(1000, Some(0.01));
+        assert_eq!(stop, Some(Stop::Diverged));
+        l.learn(1000, None);
+        assert!(l.diverged.iter().all(|&d| d));
+        for w in [&l.w1, &l.w2, &l.w3, &l.w4] {
+            assert!(w.iter().all(|v| v.abs() <= l.divergence_bound()));
+        }
+        assert!(!l.policy_error().is_nan());
+    }
+
+    #[test]
+    fn bad_config_names_the_argument() {
+        let mut c = config(0.03);
+        c.omega = -1.0;
+        assert_eq!(AdvantageUpdating::new(c).unwrap_err().name, "omega");
+        let mut c = config(0.03);
+        c.explore_prob = 1.5;
+        assert_eq!(AdvantageUpdating::new(c).unwrap_err().name, "explore_prob");
+        let mut c = config(0.03);
+        c.n_systems = 0;
+        assert_eq!(AdvantageUpdating::new(c).unwrap_err().name, "n_systems");
+    }
+}

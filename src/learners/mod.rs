@@ -1,0 +1,421 @@
+//! The learners of the paper's experiment (notes section 4 and 5), batched: `n_systems`
+//! independent learners side by side, their weights stored as one `Vec<f64>` per weight.
+//!
+//! Both learners use the paper's quadratic approximators: V(x) = w1 x^2 for advantage
+//! updating's value and A(x, u) (or Q(x, u)) = w2 x^2 + w3 x u + w4 u^2. Every maximum over
+//! actions considers only u in [-1, 1] ([`greedy`]).
+//!
+//! # Random streams
+//! System `i` owns streams that are non-overlapping pieces of one Xoshiro256++ sequence:
+//! stream `k` of system `i` starts `i` long jumps (2^192 draws) and then `k` jumps (2^128
+//! draws) after `rng::generator(seed)`. Stream 0 draws the initial weights, stream 1 the
+//! protocol's states, exploration coins and exploratory actions, stream 2 the states and
+//! actions of the normalizing updates, stream 3 the reinforcement noise, stream 4 `act`'s
+//! exploration. Each system's numbers therefore depend on the seed and its index only, never
+//! on the number of systems, the chunking or the thread count; and a Q-learner and an
+//! advantage learner with the same seed start from the same A/Q weights (drawn first, in the
+//! order w2, w3, w4) and see the same states, coins, exploratory actions and noise.
+//!
+//! # Divergence
+//! A system diverges when, after one of its updates, a weight is non-finite or larger in
+//! magnitude than [`DIVERGENCE_FACTOR`] times (1 + the largest magnitude of the exact optimal
+//! weights). That update is undone, the system is marked in `diverged` and frozen: it is
+//! never updated again. Diverged systems are left out of the policy error ([`policy_error`]).
+
+pub mod advantage;
+pub mod qlearning;
+
+use std::ops::Range;
+
+use crate::lqr::ParamError;
+use crate::rng::{self, Generator};
+
+pub use advantage::{AdvantageConfig, AdvantageUpdating};
+pub use qlearning::{QLearning, QLearningConfig};
+
+/// A weight beyond this many times (1 + the largest optimal weight) marks divergence.
+pub const DIVERGENCE_FACTOR: f64 = 1e6;
+
+/// The number of random streams each system owns (see the module documentation).
+pub(crate) const N_STREAMS: usize = 5;
+pub(crate) const STREAM_INIT: usize = 0;
+pub(crate) const STREAM_PROTOCOL: usize = 1;
+pub(crate) const STREAM_NORMALIZE: usize = 2;
+pub(crate) const STREAM_NOISE: usize = 3;
+pub(crate) const STREAM_ACT: usize = 4;
+
+/// Initial weights are uniform in [-INIT_RANGE, INIT_RANGE] (paper, section 5 of the notes).
+pub const INIT_RANGE: f64 = 1e-4;
+
+/// Systems per block in the kernels: their weights and generators stay in L1 while a block
+/// runs many time steps, and the independent systems of a block overlap in the pipeline.
+const BLOCK: usize = 64;
+
+/// w2 x^2 + w3 x u + w4 u^2, the paper's A(x, u) or Q(x, u).
+#[inline(always)]
+pub fn quadratic(w2: f64, w3: f64, w4: f64, x: f64, u: f64) -> f64 {
+    w2 * x * x + w3 * x * u + w4 * u * u
+}
+
+/// The greedy action and the maximum of w2 x^2 + w3 x u + w4 u^2 over u in [-1, 1]
+/// (A_ref(x) of eq. 10 for advantage updating, max_u Q(x, u) for Q-learning).
+///
+/// For w4 < 0 the quadratic is concave and the maximum is at the vertex -w3 x / (2 w4),
+/// clipped to [-1, 1]. For w4 >= 0 (convex or, at w4 = 0, linear) it is at an end point:
+/// u = sign(w3 x), with the tie w3 x = 0 going to u = +1, where both ends are equal.
+#[inline(always)]
+pub fn greedy(w2: f64, w3: f64, w4: f64, x: f64) -> (f64, f64) {
+    let b = w3 * x;
+    let u = if w4 < 0.0 {
+        (-b / (2.0 * w4)).clamp(-1.0, 1.0)
+    } else if b >= 0.0 {
+        1.0
+    } else {
+        -1.0
+    };
+    (u, quadratic(w2, w3, w4, x, u))
+}
+
+/// The learned linear policy's gain, k_hat = w3 / (2 w4) (u = -k_hat x).
+#[inline(always)]
+pub fn gain(w3: f64, w4: f64) -> f64 {
+    w3 / (2.0 * w4)
+}
+
+/// |k_hat - k1| for one system; +inf when k_hat is undefined (w3 = w4 = 0).
+#[inline(always)]
+fn gain_error(w3: f64, w4: f64, k1: f64) -> f64 {
+    let e = (gain(w3, w4) - k1).abs();
+    if e.is_nan() { f64::INFINITY } else { e }
+}
+
+/// The paper's criterion: mean |k_hat - k1| over the systems that have not diverged, summed
+/// in system order. +inf where some k_hat is infinite (w4 = 0) or undefined, and when every
+/// system diverged; never NaN.
+pub fn policy_error(w3: &[f64], w4: &[f64], diverged: &[bool], k1: f64) -> f64 {
+    let (mut sum, mut count) = (0.0, 0usize);
+    for ((&a, &b), &d) in w3.iter().zip(w4).zip(diverged) {
+        if !d {
+            sum += gain_error(a, b, k1);
+            count += 1;
+        }
+    }
+    if count == 0 {
+        f64::INFINITY
+    } else {
+        sum / count as f64
+    }
+}
+
+/// Checks a learning rate: finite and > 0.
+pub fn check_rate(name: &'static str, v: f64) -> Result<f64, ParamError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(ParamError::new(
+            name,
+            format!("{name} must be a finite number > 0, got {v}"),
+        ))
+    }
+}
+
+pub fn check_noise(v: f64) -> Result<f64, ParamError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(ParamError::new(
+            "reward_noise_std",
+            format!("reward_noise_std must be a finite number >= 0, got {v}"),
+        ))
+    }
+}
+
+pub fn check_explore_prob(v: f64) -> Result<f64, ParamError> {
+    if (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(ParamError::new(
+            "explore_prob",
+            format!("explore_prob must be in [0, 1], got {v}"),
+        ))
+    }
+}
+
+pub fn check_n_systems(n: usize) -> Result<usize, ParamError> {
+    if n >= 1 {
+        Ok(n)
+    } else {
+        Err(ParamError::new(
+            "n_systems",
+            format!("n_systems must be >= 1, got {n}"),
+        ))
+    }
+}
+
+pub fn check_tol(v: f64) -> Result<f64, ParamError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(ParamError::new(
+            "tol",
+            format!("tol must be a finite number > 0 (or None), got {v}"),
+        ))
+    }
+}
+
+/// The `N_STREAMS` generators of each of `n` systems (see the module documentation).
+pub(crate) fn system_streams(seed: u64, n: usize) -> Vec<[Generator; N_STREAMS]> {
+    let mut start = rng::generator(seed);
+    (0..n)
+        .map(|_| {
+            let mut g = start.clone();
+            start.long_jump();
+            std::array::from_fn(|_| {
+                let s = g.clone();
+                g.jump();
+                s
+            })
+        })
+        .collect()
+}
+
+/// Initial weights uniform in [-INIT_RANGE, INIT_RANGE], `count` of them per system, drawn
+/// in order from each system's stream 0: `out[j][i]` is weight j of system i.
+pub(crate) fn initial_weights(
+    streams: &mut [[Generator; N_STREAMS]],
+    count: usize,
+) -> Vec<Vec<f64>> {
+    let mut out = vec![Vec::with_capacity(streams.len()); count];
+    for s in streams.iter_mut() {
+        for w in out.iter_mut() {
+            w.push(rng::uniform(&mut s[STREAM_INIT], -INIT_RANGE, INIT_RANGE));
+        }
+    }
+    out
+}
+
+/// What a kernel reports about one chunk when a stopping criterion is watched.
+pub(crate) struct Watch {
+    /// err[s]: the sum over non-diverged systems, in system order, of |k_hat - k1| after
+    /// step s of the chunk.
+    pub err: Vec<f64>,
+    /// The first step of the chunk at which some system diverged.
+    pub first_divergence: usize,
+}
+
+/// A batch of learners that the shared `learn` driver can run.
+pub(crate) trait Kernel: Clone {
+    fn n_systems(&self) -> usize;
+    fn any_diverged(&self) -> bool;
+    fn add_steps(&mut self, steps: u64);
+    /// Runs `steps` time steps of the paper's protocol for the systems in `range`, adding to
+    /// `watch` if given.
+    fn run_block(&mut self, range: Range<usize>, steps: usize, watch: Option<&mut Watch>);
+}
+
+/// Why `learn` stopped before its step budget.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stop {
+    /// The mean |k_hat - k1| fell below the tolerance.
+    Learned,
+    /// A system diverged, so the criterion can no longer be met.
+    Diverged,
+}
+
+/// Runs up to `steps` protocol time steps for every system. With `tol`, checks after every
+/// time step whether a system has diverged or the mean |k_hat - k1| is below `tol` and stops
+/// right after that step. Returns the steps run and why it stopped early, if it did.
+///
+/// The result does not depend on how a run is cut into calls: systems are independent,
+/// and the criterion's sum runs over the systems in index order whatever the blocking.
+pub(crate) fn run<K: Kernel>(k: &mut K, steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
+    let n = k.n_systems();
+    let blocks = |k: &mut K, steps: usize, mut watch: Option<&mut Watch>| {
+        let mut lo = 0;
+        while lo < n {
+            let hi = (lo + BLOCK).min(n);
+            k.run_block(lo..hi, steps, watch.as_deref_mut());
+            lo = hi;
+        }
+    };
+    let Some(tol) = tol else {
+        blocks(k, steps as usize, None);
+        k.add_steps(steps);
+        return (steps, None);
+    };
+    if k.any_diverged() {
+        return (0, Some(Stop::Diverged));
+    }
+    let start = k.clone();
+    let len = steps as usize;
+    let mut watch = Watch {
+        err: vec![0.0; len],
+        first_divergence: usize::MAX,
+    };
+    blocks(k, len, Some(&mut watch));
+    let stop = (0..len).find_map(|s| {
+        if watch.first_divergence <= s {
+            Some((s, Stop::Diverged))
+        } else if watch.err[s] / (n as f64) < tol {
+            Some((s, Stop::Learned))
+        } else {
+            None
+        }
+    });
+    match stop {
+        None => {
+            k.add_steps(steps);
+            (steps, None)
+        }
+        Some((s, why)) => {
+            // Rerun from the chunk's start to exactly the stopping step.
+            *k = start;
+            blocks(k, s + 1, None);
+            k.add_steps(s as u64 + 1);
+            (s as u64 + 1, Some(why))
+        }
+    }
+}
+
+/// Whether every weight is within the divergence bound.
+#[inline(always)]
+pub(crate) fn within(bound: f64, w: &[f64]) -> bool {
+    // `<=` is false for NaN, so non-finite weights fail too.
+    w.iter().all(|v| v.abs() <= bound)
+}
+
+#[inline(always)]
+pub(crate) fn watch_add(watch: &mut Option<&mut Watch>, s: usize, w3: f64, w4: f64, k1: f64) {
+    if let Some(w) = watch {
+        w.err[s] += gain_error(w3, w4, k1);
+    }
+}
+
+#[inline(always)]
+pub(crate) fn watch_diverged(watch: &mut Option<&mut Watch>, s: usize) {
+    if let Some(w) = watch {
+        w.first_divergence = w.first_divergence.min(s);
+    }
+}
+
+/// A protocol draw: a state uniform in [-1, 1], an exploration coin with probability
+/// `explore_prob` and an exploratory action uniform in [-1, 1], always all three so that
+/// the stream advances the same way whatever the coin says.
+#[inline(always)]
+pub(crate) fn draw_protocol(g: &mut Generator, explore_prob: f64) -> (f64, bool, f64) {
+    let x = rng::uniform(g, -1.0, 1.0);
+    let explore = rng::unit(g) < explore_prob;
+    let u = rng::uniform(g, -1.0, 1.0);
+    (x, explore, u)
+}
+
+/// Greedy actions for `x`, with exploration (probability `explore_prob`, uniform action)
+/// drawn from each system's `act` stream when `explore` is set.
+pub(crate) fn act(
+    w: (&[f64], &[f64], &[f64]),
+    x: &[f64],
+    explore: Option<(f64, &mut [[Generator; N_STREAMS]])>,
+) -> Vec<f64> {
+    let (w2, w3, w4) = w;
+    match explore {
+        None => (0..x.len())
+            .map(|i| greedy(w2[i], w3[i], w4[i], x[i]).0)
+            .collect(),
+        Some((p, streams)) => (0..x.len())
+            .map(|i| {
+                let g = &mut streams[i][STREAM_ACT];
+                let coin = rng::unit(g) < p;
+                let ue = rng::uniform(g, -1.0, 1.0);
+                if coin {
+                    ue
+                } else {
+                    greedy(w2[i], w3[i], w4[i], x[i]).0
+                }
+            })
+            .collect(),
+    }
+}
+
+/// The generators of every system as bytes (N_STREAMS x 32 per system), for pickling.
+pub(crate) fn streams_to_bytes(streams: &[[Generator; N_STREAMS]]) -> Vec<u8> {
+    streams
+        .iter()
+        .flat_map(|s| s.iter().flat_map(rng::state))
+        .collect()
+}
+
+/// Generators restored from [`streams_to_bytes`]; None unless the length fits `n` systems.
+pub(crate) fn streams_from_bytes(bytes: &[u8], n: usize) -> Option<Vec<[Generator; N_STREAMS]>> {
+    if bytes.len() != n * N_STREAMS * 32 {
+        return None;
+    }
+    Some(
+        bytes
+            .chunks_exact(N_STREAMS * 32)
+            .map(|sys| {
+                std::array::from_fn(|k| {
+                    let mut st = [0u8; 32];
+                    st.copy_from_slice(&sys[k * 32..(k + 1) * 32]);
+                    rng::from_state(st)
+                })
+            })
+            .collect(),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn greedy_matches_a_grid() {
+        let mut g = rng::generator(3);
+        let grid: Vec<f64> = (0..=20_000).map(|j| -1.0 + j as f64 / 10_000.0).collect();
+        for case in 0..2000 {
+            let mut w = [0.0; 3];
+            for v in w.iter_mut() {
+                *v = rng::uniform(&mut g, -2.0, 2.0);
+            }
+            if case % 10 == 0 {
+                w[2] = 0.0;
+            }
+            let x = rng::uniform(&mut g, -1.5, 1.5);
+            let (u, m) = greedy(w[0], w[1], w[2], x);
+            assert!((-1.0..=1.0).contains(&u));
+            assert_eq!(m, quadratic(w[0], w[1], w[2], x, u));
+            let best = grid
+                .iter()
+                .map(|&v| quadratic(w[0], w[1], w[2], x, v))
+                .fold(f64::NEG_INFINITY, f64::max);
+            // The true maximum is >= every grid point and exceeds the best one by at most
+            // the quadratic's change over half a grid spacing.
+            let h = 0.5e-4;
+            assert!(m >= best - 1e-14, "{w:?} {x}: {m} < {best}");
+            assert!(m - best <= (w[1] * x).abs() * h + w[2].abs() * h * h * 4.0 + 1e-14);
+        }
+    }
+
+    #[test]
+    fn streams_do_not_depend_on_the_number_of_systems() {
+        let a = system_streams(9, 3);
+        let b = system_streams(9, 7);
+        for i in 0..3 {
+            for k in 0..N_STREAMS {
+                assert_eq!(rng::state(&a[i][k]), rng::state(&b[i][k]));
+            }
+        }
+        assert_ne!(rng::state(&a[0][0]), rng::state(&a[0][1]));
+        assert_ne!(rng::state(&a[0][0]), rng::state(&a[1][0]));
+    }
+
+    #[test]
+    fn policy_error_skips_diverged_systems_and_is_never_nan() {
+        let k1 = 0.5;
+        let e = policy_error(&[1.0, f64::NAN, 3.0], &[1.0, 1.0, 0.0], &[false, true, false], k1);
+        assert_eq!(e, f64::INFINITY);
+        let e = policy_error(&[1.0, f64::NAN], &[1.0, 1.0], &[false, true], k1);
+        assert_eq!(e, 0.0);
+        assert_eq!(policy_error(&[0.0], &[0.0], &[false], k1), f64::INFINITY);
+        assert_eq!(policy_error(&[1.0], &[1.0], &[true], k1), f64::INFINITY);
+    }
+}

@@ -1,0 +1,333 @@
+//! Q-learning (eq. 7 of the paper) for a batch of independent learners with the paper's
+//! quadratic Q(x, u) = w2 x^2 + w3 x u + w4 u^2.
+
+use std::ops::Range;
+
+use super::{
+    Kernel, N_STREAMS, STREAM_NOISE, STREAM_PROTOCOL, Stop, Watch, check_explore_prob,
+    check_n_systems, check_noise, check_rate, draw_protocol, greedy, initial_weights, quadratic,
+    system_streams, watch_add, watch_diverged, within,
+};
+use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
+use crate::rng::{self, Generator};
+
+/// What a batch of Q-learners is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QLearningConfig {
+    pub n_systems: usize,
+    /// The time step, > 0: Q-learning has no continuous-time form.
+    pub dt: f64,
+    pub gamma: f64,
+    pub alpha: f64,
+    pub reward_noise_std: f64,
+    pub explore_prob: f64,
+    pub seed: u64,
+}
+
+impl QLearningConfig {
+    pub fn validate(self) -> Result<Self, ParamError> {
+        check_n_systems(self.n_systems)?;
+        lqr::check_dt(self.dt)?;
+        if self.dt == 0.0 {
+            return Err(ParamError::new(
+                "dt",
+                "dt must be > 0 for Q-learning: at dt = 0 every Q(x, u) equals V(x), so Q \
+                 carries no policy and Q-learning has no continuous-time form (use \
+                 AdvantageUpdating, which learns at dt = 0 with update 14)",
+            ));
+        }
+        lqr::check_gamma(self.gamma)?;
+        check_rate("alpha", self.alpha)?;
+        check_noise(self.reward_noise_std)?;
+        check_explore_prob(self.explore_prob)?;
+        Ok(self)
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Consts {
+    model: Lqr,
+    step_discount: f64,
+    alpha: f64,
+    bound: f64,
+}
+
+impl Consts {
+    /// Eq. 7, Q(x,u) <-alpha- R + gamma^dt max_u' Q(x', u'), as one gradient step with the
+    /// target held fixed; `w` = [w2, w3, w4], the max over u' in [-1, 1].
+    #[inline(always)]
+    fn learn(&self, w: [f64; 3], x: f64, u: f64, r: f64, x_next: f64) -> [f64; 3] {
+        let [w2, w3, w4] = w;
+        let (_, q_next) = greedy(w2, w3, w4, x_next);
+        let a = self.alpha * (r + self.step_discount * q_next - quadratic(w2, w3, w4, x, u));
+        [w2 + a * x * x, w3 + a * x * u, w4 + a * u * u]
+    }
+}
+
+/// `n_systems` independent Q-learners run with the paper's protocol.
+#[derive(Debug, Clone)]
+pub struct QLearning {
+    config: QLearningConfig,
+    consts: Consts,
+    solution: OptimalSolution,
+    pub w2: Vec<f64>,
+    pub w3: Vec<f64>,
+    pub w4: Vec<f64>,
+    pub diverged: Vec<bool>,
+    streams: Vec<[Generator; N_STREAMS]>,
+    steps_taken: u64,
+}
+
+impl QLearning {
+    pub fn new(config: QLearningConfig) -> Result<Self, ParamError> {
+        let c = config.validate()?;
+        let model = Lqr::new(c.dt, c.gamma)?;
+        let solution = OptimalSolution::new(c.dt, c.gamma)?;
+        let (k1, k2, k3, dt) = (solution.k1, solution.k2, solution.k3, c.dt);
+        // Q* = -(k2 + dt k1^2 k3) x^2 - 2 dt k1 k3 x u - dt k3 u^2.
+        let largest = (k2 + dt * k1 * k1 * k3)
+            .max(2.0 * dt * k1 * k3)
+            .max(dt * k3);
+        let consts = Consts {
+            model,
+            step_discount: model.step_discount(),
+            alpha: c.alpha,
+            bound: super::DIVERGENCE_FACTOR * (1.0 + largest),
+        };
+        let mut streams = system_streams(c.seed, c.n_systems);
+        let mut w = initial_weights(&mut streams, 3).into_iter();
+        let (w2, w3, w4) = (
+            w.next().unwrap_or_default(),
+            w.next().unwrap_or_default(),
+            w.next().unwrap_or_default(),
+        );
+        Ok(Self {
+            config: c,
+            consts,
+            solution,
+            w2,
+            w3,
+            w4,
+            diverged: vec![false; c.n_systems],
+            streams,
+            steps_taken: 0,
+        })
+    }
+
+    pub fn config(&self) -> &QLearningConfig {
+        &self.config
+    }
+
+    pub fn solution(&self) -> &OptimalSolution {
+        &self.solution
+    }
+
+    pub fn n_systems(&self) -> usize {
+        self.config.n_systems
+    }
+
+    pub fn divergence_bound(&self) -> f64 {
+        self.consts.bound
+    }
+
+    pub fn steps_taken(&self) -> u64 {
+        self.steps_taken
+    }
+
+    pub fn set_steps_taken(&mut self, steps: u64) {
+        self.steps_taken = steps;
+    }
+
+    pub fn policy_gains(&self) -> Vec<f64> {
+        self.w3
+            .iter()
+            .zip(&self.w4)
+            .map(|(&a, &b)| super::gain(a, b))
+            .collect()
+    }
+
+    pub fn policy_error(&self) -> f64 {
+        super::policy_error(&self.w3, &self.w4, &self.diverged, self.solution.k1)
+    }
+
+    pub fn learn(&mut self, max_steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
+        super::run(self, max_steps, tol)
+    }
+
+    /// One Q-learning update (eq. 7) for every system from the given transitions; `r` is
+    /// R_dt. Diverged systems are left alone.
+    pub fn update(&mut self, x: &[f64], u: &[f64], r: &[f64], x_next: &[f64]) {
+        let c = self.consts;
+        for i in 0..self.config.n_systems {
+            if self.diverged[i] {
+                continue;
+            }
+            let w = c.learn([self.w2[i], self.w3[i], self.w4[i]], x[i], u[i], r[i], x_next[i]);
+            if within(c.bound, &w) {
+                [self.w2[i], self.w3[i], self.w4[i]] = w;
+            } else {
+                self.diverged[i] = true;
+            }
+        }
+        self.steps_taken += 1;
+    }
+
+    /// Each system's greedy action at its `x` (argmax of Q over [-1, 1]), or, with
+    /// `explore`, a uniform action with probability `explore_prob` instead.
+    pub fn act(&mut self, x: &[f64], explore: bool) -> Vec<f64> {
+        let p = self.config.explore_prob;
+        super::act(
+            (&self.w2, &self.w3, &self.w4),
+            x,
+            explore.then_some((p, self.streams.as_mut_slice())),
+        )
+    }
+
+    /// Q(x, u) for every system.
+    pub fn q_value(&self, x: &[f64], u: &[f64]) -> Vec<f64> {
+        (0..x.len())
+            .map(|i| quadratic(self.w2[i], self.w3[i], self.w4[i], x[i], u[i]))
+            .collect()
+    }
+
+    /// max over u in [-1, 1] of Q(x, u) for every system.
+    pub fn max_q_value(&self, x: &[f64]) -> Vec<f64> {
+        (0..x.len())
+            .map(|i| greedy(self.w2[i], self.w3[i], self.w4[i], x[i]).1)
+            .collect()
+    }
+
+    pub fn streams_bytes(&self) -> Vec<u8> {
+        super::streams_to_bytes(&self.streams)
+    }
+
+    pub fn set_streams_bytes(&mut self, bytes: &[u8]) -> bool {
+        match super::streams_from_bytes(bytes, self.config.n_systems) {
+            Some(s) => {
+                self.streams = s;
+                true
+            }
+            None => false,
+        }
+    }
+}
+
+impl Kernel for QLearning {
+    fn n_systems(&self) -> usize {
+        self.config.n_systems
+    }
+
+    fn any_diverged(&self) -> bool {
+        self.diverged.iter().any(|&d| d)
+    }
+
+    fn add_steps(&mut self, steps: u64) {
+        self.steps_taken += steps;
+    }
+
+    fn run_block(&mut self, range: Range<usize>, steps: usize, mut watch: Option<&mut Watch>) {
+        let c = self.consts;
+        let k1 = self.solution.k1;
+        let p = self.config.explore_prob;
+        let noise_std = self.config.reward_noise_std;
+        let w2 = &mut self.w2[range.clone()];
+        let w3 = &mut self.w3[range.clone()];
+        let w4 = &mut self.w4[range.clone()];
+        let diverged = &mut self.diverged[range.clone()];
+        let streams = &mut self.streams[range];
+        for s in 0..steps {
+            for j in 0..streams.len() {
+                if diverged[j] {
+                    continue;
+                }
+                let st = &mut streams[j];
+                let (x, explore, u_explore) = draw_protocol(&mut st[STREAM_PROTOCOL], p);
+                let noise = if noise_std > 0.0 {
+                    noise_std * rng::normal(&mut st[STREAM_NOISE])
+                } else {
+                    0.0
+                };
+                let w = [w2[j], w3[j], w4[j]];
+                let u = if explore {
+                    u_explore
+                } else {
+                    greedy(w[0], w[1], w[2], x).0
+                };
+                let (x_next, r) = c.model.step(x, u);
+                let w = c.learn(w, x, u, r + noise, x_next);
+                if within(c.bound, &w) {
+                    [w2[j], w3[j], w4[j]] = w;
+                    watch_add(&mut watch, s, w[1], w[2], k1);
+                } else {
+                    diverged[j] = true;
+                    watch_diverged(&mut watch, s);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learners::{AdvantageConfig, AdvantageUpdating};
+
+    fn config(dt: f64) -> QLearningConfig {
+        QLearningConfig {
+            n_systems: 20,
+            dt,
+            gamma: 0.9,
+            alpha: 0.5,
+            reward_noise_std: 0.0,
+            explore_prob: 0.5,
+            seed: 1,
+        }
+    }
+
+    #[test]
+    fn starts_from_the_advantage_learners_weights() {
+        let q = QLearning::new(config(0.03)).unwrap();
+        let a = AdvantageUpdating::new(AdvantageConfig {
+            n_systems: 20,
+            dt: 0.03,
+            gamma: 0.9,
+            alpha: 0.1,
+            beta: 0.1,
+            omega: 0.1,
+            reward_noise_std: 0.0,
+            explore_prob: 0.5,
+            normalizations_per_step: 1,
+            seed: 1,
+        })
+        .unwrap();
+        assert_eq!((&q.w2, &q.w3, &q.w4), (&a.w2, &a.w3, &a.w4));
+        assert!(q.w2.iter().chain(&a.w1).all(|w| w.abs() <= 1e-4));
+        assert_ne!(a.w1, a.w2);
+    }
+
+    #[test]
+    fn the_optimum_is_a_fixed_point_of_the_protocol() {
+        let mut l = QLearning::new(config(0.03)).unwrap();
+        let s = *l.solution();
+        l.w2.fill(-(s.k2 + s.dt * s.k1 * s.k1 * s.k3));
+        l.w3.fill(-2.0 * s.dt * s.k1 * s.k3);
+        l.w4.fill(-s.dt * s.k3);
+        let before = l.w3.clone();
+        l.learn(200, None);
+        for (a, b) in l.w3.iter().zip(&before) {
+            assert!((a - b).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn learns_the_optimal_gain() {
+        let mut l = QLearning::new(config(0.1)).unwrap();
+        let (_, stop) = l.learn(200_000, Some(0.01));
+        assert_eq!(stop, Some(Stop::Learned), "{}", l.policy_error());
+    }
+
+    #[test]
+    fn continuous_time_is_refused() {
+        assert_eq!(QLearning::new(config(0.0)).unwrap_err().name, "dt");
+    }
+}
