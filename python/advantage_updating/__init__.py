@@ -5,8 +5,12 @@ the gymnasium environment, experiments, plotting and the command line.
 """
 
 from advantage_updating._core import (
+    DIVERGENCE_FACTOR,
     DT_MAX,
+    AdvantageUpdating,
+    LearnResult,
     LQRSolution,
+    QLearning,
     __version__,
     discount_integrals,
     lqr_step,
@@ -14,9 +18,13 @@ from advantage_updating._core import (
 from advantage_updating.env import LQREnv
 
 __all__ = [
+    "DIVERGENCE_FACTOR",
     "DT_MAX",
+    "AdvantageUpdating",
     "LQREnv",
     "LQRSolution",
+    "LearnResult",
+    "QLearning",
     "__version__",
     "discount_integrals",
     "lqr_step",

@@ -1,9 +1,22 @@
 """Type stubs for the Rust extension (checked with ``python -m mypy.stubtest``)."""
 
-from typing import Final, overload
+from typing import Final, final, overload
 
 import numpy as np
 import numpy.typing as npt
+
+__all__ = [
+    "DIVERGENCE_FACTOR",
+    "DT_MAX",
+    "AdvantageUpdating",
+    "LQREnvCore",
+    "LQRSolution",
+    "LearnResult",
+    "QLearning",
+    "__version__",
+    "discount_integrals",
+    "lqr_step",
+]
 
 __version__: Final[str]
 DT_MAX: Final[float]
@@ -26,6 +39,7 @@ def lqr_step(
     x: _ArrayLike, u: _ArrayLike, dt: float, gamma: float
 ) -> tuple[_F64Array, _F64Array]: ...
 
+@final
 class LQRSolution:
     """The exact optimal solution of the benchmark for one (dt, gamma) (eq. 20-23).
 
@@ -34,7 +48,7 @@ class LQRSolution:
     bind. dt = 0 gives the continuous-time solution.
     """
 
-    def __init__(self, dt: float, gamma: float) -> None: ...
+    def __new__(cls, dt: float, gamma: float) -> LQRSolution: ...
     @property
     def dt(self) -> float: ...
     @property
@@ -63,11 +77,12 @@ class LQRSolution:
     def q_value(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array: ...
     def __getnewargs__(self) -> tuple[float, float]: ...
 
+@final
 class LQREnvCore:
     """The state machine of one environment (used by ``LQREnv``)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         dt: float,
         gamma: float,
         reward_noise_std: float,
@@ -76,7 +91,7 @@ class LQREnvCore:
         episode_time: float | None,
         x_bound: float | None,
         seed: int,
-    ) -> None: ...
+    ) -> LQREnvCore: ...
     def seed(self, seed: int) -> None: ...
     def reset(self, x0: float | None = None) -> float: ...
     def step(self, u: float) -> tuple[float, float, bool, bool]: ...
@@ -105,3 +120,243 @@ class LQREnvCore:
     ) -> tuple[float, float, float, float, float, float | None, float, int]: ...
     def __getstate__(self) -> tuple[float, int, bytes]: ...
     def __setstate__(self, state: tuple[float, int, bytes]) -> None: ...
+
+DIVERGENCE_FACTOR: Final[float]
+
+@final
+class LearnResult:
+    """What one call of ``learn`` did."""
+
+    def __new__(
+        cls, steps: int, learned: bool, policy_error: float, diverged: bool, n_diverged: int
+    ) -> LearnResult: ...
+    @property
+    def steps(self) -> int:
+        """Time steps run in this call; when the criterion was met, the step at which it was."""
+    @property
+    def learned(self) -> bool:
+        """Whether ``tol`` was given and met: no system diverged and mean |k_hat - k1| < tol."""
+    @property
+    def policy_error(self) -> float:
+        """Mean |k_hat - k1| over the systems that have not diverged, at the end (never NaN)."""
+    @property
+    def diverged(self) -> bool:
+        """Whether any system has diverged."""
+    @property
+    def n_diverged(self) -> int:
+        """How many systems have diverged."""
+    def __getnewargs__(self) -> tuple[int, bool, float, bool, int]: ...
+
+@final
+class AdvantageUpdating:
+    """``n_systems`` independent advantage-updating learners (Baird 1994, eq. 10-14).
+
+    Each system has V(x) = w1 x^2 and A(x, u) = w2 x^2 + w3 x u + w4 u^2, weights initialised
+    uniform in [-1e-4, 1e-4]; a ``QLearning`` with the same ``seed`` starts from the same
+    A weights and sees the same states, exploration coins, exploratory actions and noise.
+
+    ``learn`` runs the paper's protocol, every system at once, one time step after another:
+    draw x uniform in [-1, 1]; with probability ``explore_prob`` a uniform action in
+    [-1, 1], else the greedy one; apply the learning update (11 and 12, or 14 and 12 at
+    dt = 0) to the exact transition and reinforcement (plus Gaussian noise of std
+    ``reward_noise_std``, added to R_dt, or to the rate r at dt = 0), then
+    ``normalizations_per_step`` normalizing updates (13), each at a fresh uniform state with a
+    uniform action. Every maximum over actions considers only u in [-1, 1].
+
+    ``dt = 0`` is continuous time: update 14 replaces 11, with dV/dt = V'(x) u.
+
+    Default rates: one rate for the three updates, as in the paper, from a scan at
+    dt = 0.03, gamma = 0.9 with 100 systems (rates 0.05 to 2, three seeds, time steps until
+    mean |k_hat - k1| < 0.01): the largest one-significant-digit rate at least a factor 2
+    below the smallest rate that diverged. 0.3 learned in ~255 steps (also at dt = 0, 0.1,
+    0.3), 0.5 in ~190, and 0.7 diverged.
+
+    Divergence: after each time step, a system whose weights are non-finite or exceed
+    ``divergence_bound`` (``DIVERGENCE_FACTOR`` times 1 + the largest optimal weight) has that
+    step undone and is frozen and marked in ``diverged``; it is left out of ``policy_error``.
+
+    Randomness: system i's numbers depend on ``seed`` and i only (separate Xoshiro256++
+    streams), so results are the same bit for bit whatever the thread count or chunking.
+    """
+
+    def __new__(
+        cls,
+        n_systems: int = 100,
+        dt: float = 0.03,
+        gamma: float = 0.9,
+        alpha: float = 0.3,
+        beta: float = 0.3,
+        omega: float = 0.3,
+        reward_noise_std: float = 0.0,
+        explore_prob: float = 0.5,
+        normalizations_per_step: int = 1,
+        seed: int = 0,
+    ) -> AdvantageUpdating: ...
+    def learn(self, max_steps: int, tol: float | None = None) -> LearnResult:
+        """Runs up to ``max_steps`` time steps of the protocol for every system.
+
+        With ``tol``, stops right after the first time step after which mean |k_hat - k1| <
+        ``tol`` (learned), or at which a system diverged (the criterion can then never be
+        met). Releases the GIL; Ctrl-C raises KeyboardInterrupt within a chunk of work, and
+        the learner then holds the state after the last completed chunk.
+        """
+    def update(
+        self,
+        x: _ArrayLike,
+        u: _ArrayLike,
+        reward: _ArrayLike,
+        x_next: _ArrayLike | None = None,
+    ) -> None:
+        """One learning update (11 and 12, or 14 and 12) and ``normalizations_per_step``
+        normalizing updates (13, at uniform states and actions from each system's stream)
+        for every system, from transitions of shape (n_systems,).
+
+        ``reward`` is R_dt for dt > 0 (as ``LQREnv`` returns it) and the rate r(x, u) at
+        dt = 0, where ``x_next`` must be None. ``u`` must lie in [-1, 1].
+        """
+    def normalize(self, x: _ArrayLike, u: _ArrayLike) -> None:
+        """One normalizing update (13) for every system at the given states and actions."""
+    def act(self, x: _ArrayLike, explore: bool = False) -> _F64Array:
+        """Each system's greedy action (argmax of A over [-1, 1]) at its ``x``; with
+        ``explore``, a uniform action with probability ``explore_prob`` instead."""
+    def value(self, x: _ArrayLike) -> _F64Array:
+        """V(x) = w1 x^2 for every system."""
+    def advantage(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array:
+        """A(x, u) for every system."""
+    def advantage_ref(self, x: _ArrayLike) -> _F64Array:
+        """A_ref(x) = max over u in [-1, 1] of A(x, u) (eq. 10) for every system."""
+    @property
+    def policy_gains(self) -> _F64Array:
+        """k_hat = w3 / (2 w4) for every system (the policy u = -k_hat x)."""
+    @property
+    def policy_error(self) -> float:
+        """Mean |k_hat - k1| over the non-diverged systems; +inf if every system diverged or
+        some k_hat is infinite or undefined (w4 = 0); never NaN."""
+    @property
+    def steps_taken(self) -> int: ...
+    @property
+    def diverged(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def divergence_bound(self) -> float: ...
+    @property
+    def k1(self) -> float:
+        """The exact optimal gain for (dt, gamma)."""
+    @property
+    def n_systems(self) -> int: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def gamma(self) -> float: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def beta(self) -> float: ...
+    @property
+    def omega(self) -> float: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def explore_prob(self) -> float: ...
+    @property
+    def normalizations_per_step(self) -> int: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def w1(self) -> _F64Array: ...
+    @w1.setter
+    def w1(self, value: _ArrayLike) -> None: ...
+    @property
+    def w2(self) -> _F64Array: ...
+    @w2.setter
+    def w2(self, value: _ArrayLike) -> None: ...
+    @property
+    def w3(self) -> _F64Array: ...
+    @w3.setter
+    def w3(self, value: _ArrayLike) -> None: ...
+    @property
+    def w4(self) -> _F64Array: ...
+    @w4.setter
+    def w4(self, value: _ArrayLike) -> None: ...
+    def __getnewargs__(
+        self,
+    ) -> tuple[int, float, float, float, float, float, float, float, int, int]: ...
+    def __getstate__(self) -> tuple[bytes, bytes, bytes, int]: ...
+    def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None: ...
+
+@final
+class QLearning:
+    """``n_systems`` independent Q-learners (eq. 7) with Q(x, u) = w2 x^2 + w3 x u + w4 u^2.
+
+    Same protocol, initial weights, random streams and divergence handling as
+    ``AdvantageUpdating`` with the same ``seed`` (the paper's fair comparison), with one
+    learning update per time step and no normalization. ``dt`` must be > 0: Q-learning has
+    no continuous-time form.
+
+    Default rate: alpha = 1.0, chosen by the same rule from the same scan as
+    ``AdvantageUpdating``'s: at dt = 0.03 (and 0.1, 0.3), alpha = 1 learned in ~500 steps
+    (1.5 in ~370) and alpha = 2 diverged. The paper optimised Q-learning's rate for each
+    simulation; pass your own for such comparisons.
+    """
+
+    def __new__(
+        cls,
+        n_systems: int = 100,
+        dt: float = 0.03,
+        gamma: float = 0.9,
+        alpha: float = 1.0,
+        reward_noise_std: float = 0.0,
+        explore_prob: float = 0.5,
+        seed: int = 0,
+    ) -> QLearning: ...
+    def learn(self, max_steps: int, tol: float | None = None) -> LearnResult:
+        """Runs up to ``max_steps`` time steps of the protocol (see ``AdvantageUpdating``)."""
+    def update(self, x: _ArrayLike, u: _ArrayLike, reward: _ArrayLike, x_next: _ArrayLike) -> None:
+        """One Q-learning update (eq. 7) for every system; ``reward`` is R_dt."""
+    def act(self, x: _ArrayLike, explore: bool = False) -> _F64Array:
+        """Each system's greedy action (argmax of Q over [-1, 1]), or with ``explore`` a
+        uniform action with probability ``explore_prob``."""
+    def q_value(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array:
+        """Q(x, u) for every system."""
+    def max_q_value(self, x: _ArrayLike) -> _F64Array:
+        """max over u in [-1, 1] of Q(x, u) for every system."""
+    @property
+    def policy_gains(self) -> _F64Array: ...
+    @property
+    def policy_error(self) -> float: ...
+    @property
+    def steps_taken(self) -> int: ...
+    @property
+    def diverged(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def divergence_bound(self) -> float: ...
+    @property
+    def k1(self) -> float: ...
+    @property
+    def n_systems(self) -> int: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def gamma(self) -> float: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def explore_prob(self) -> float: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def w2(self) -> _F64Array: ...
+    @w2.setter
+    def w2(self, value: _ArrayLike) -> None: ...
+    @property
+    def w3(self) -> _F64Array: ...
+    @w3.setter
+    def w3(self, value: _ArrayLike) -> None: ...
+    @property
+    def w4(self) -> _F64Array: ...
+    @w4.setter
+    def w4(self, value: _ArrayLike) -> None: ...
+    def __getnewargs__(self) -> tuple[int, float, float, float, float, float, int]: ...
+    def __getstate__(self) -> tuple[bytes, bytes, bytes, int]: ...
+    def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None: ...

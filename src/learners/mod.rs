@@ -411,7 +411,12 @@ mod tests {
     #[test]
     fn policy_error_skips_diverged_systems_and_is_never_nan() {
         let k1 = 0.5;
-        let e = policy_error(&[1.0, f64::NAN, 3.0], &[1.0, 1.0, 0.0], &[false, true, false], k1);
+        let e = policy_error(
+            &[1.0, f64::NAN, 3.0],
+            &[1.0, 1.0, 0.0],
+            &[false, true, false],
+            k1,
+        );
         assert_eq!(e, f64::INFINITY);
         let e = policy_error(&[1.0, f64::NAN], &[1.0, 1.0], &[false, true], k1);
         assert_eq!(e, 0.0);

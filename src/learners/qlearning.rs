@@ -162,7 +162,13 @@ impl QLearning {
             if self.diverged[i] {
                 continue;
             }
-            let w = c.learn([self.w2[i], self.w3[i], self.w4[i]], x[i], u[i], r[i], x_next[i]);
+            let w = c.learn(
+                [self.w2[i], self.w3[i], self.w4[i]],
+                x[i],
+                u[i],
+                r[i],
+                x_next[i],
+            );
             if within(c.bound, &w) {
                 [self.w2[i], self.w3[i], self.w4[i]] = w;
             } else {

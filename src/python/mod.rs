@@ -113,6 +113,7 @@ pub(crate) fn into_py<'py>(py: Python<'py>, a: ArrayD<f64>) -> PyResult<Bound<'p
 }
 
 mod env;
+mod learners;
 mod lqr;
 
 #[pymodule]
@@ -120,5 +121,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     lqr::register(m)?;
     env::register(m)?;
+    learners::register(m)?;
     Ok(())
 }

@@ -1,0 +1,759 @@
+//! Bindings of the batched learners (`crate::learners`).
+
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyTuple};
+
+use super::value_error;
+use crate::learners::{self, AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, Stop};
+
+/// System-updates per chunk of `learn`: between chunks the GIL is re-acquired to check for
+/// Ctrl-C, so a chunk should take well under a second (a few tens of milliseconds here).
+const CHUNK_UPDATES: u64 = 1 << 22;
+
+/// An integer argument in [min, max] (pyo3 raises TypeError naming it for non-integers).
+fn int_arg(name: &str, v: i128, min: u64, max: u64) -> PyResult<u64> {
+    if (min as i128..=max as i128).contains(&v) {
+        Ok(v as u64)
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{name} must be an integer in [{min}, {max}], got {v}"
+        )))
+    }
+}
+
+/// A float64 copy of a real array argument of shape (n,), checked to be finite.
+fn array_arg(name: &str, v: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<f64>> {
+    let py = v.py();
+    let np = py.import("numpy")?;
+    let a = np.call_method1("asarray", (v,)).map_err(|e| {
+        PyTypeError::new_err(format!("{name} must be an array of real numbers: {e}"))
+    })?;
+    let dtype = a.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    if !matches!(kind.as_str(), "i" | "u" | "f") {
+        return Err(PyTypeError::new_err(format!(
+            "{name} must be an array of real numbers (integer or float dtype), got dtype {}",
+            dtype.str()?
+        )));
+    }
+    let shape: Vec<usize> = a.getattr("shape")?.extract()?;
+    if shape != [n] {
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape ({n},) (one value per system), got {shape:?}"
+        )));
+    }
+    let a = a.call_method1("astype", ("float64",))?;
+    let a: PyReadonlyArray1<'_, f64> = a.extract()?;
+    let out = a.as_array().to_vec();
+    if out.iter().all(|x| x.is_finite()) {
+        Ok(out)
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{name} must be finite, but it contains NaN or inf"
+        )))
+    }
+}
+
+/// Actions must lie in the action bounds, where the approximators are evaluated.
+fn check_actions(name: &str, u: &[f64]) -> PyResult<()> {
+    if u.iter().all(|u| (-1.0..=1.0).contains(u)) {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{name} must be in the action bounds [-1, 1] (clip it as the environment does)"
+        )))
+    }
+}
+
+fn weights_arg(name: &str, v: &Bound<'_, PyAny>, n: usize, bound: f64) -> PyResult<Vec<f64>> {
+    let w = array_arg(name, v, n)?;
+    if w.iter().all(|w| w.abs() <= bound) {
+        Ok(w)
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{name} must be within the divergence bound |w| <= {bound:e}"
+        )))
+    }
+}
+
+fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
+    v.into_pyarray(py)
+}
+
+fn f64_bytes(ws: &[&Vec<f64>]) -> Vec<u8> {
+    ws.iter()
+        .flat_map(|w| w.iter().flat_map(|v| v.to_le_bytes()))
+        .collect()
+}
+
+fn f64s_from_bytes(b: &[u8]) -> Vec<f64> {
+    b.chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+        .collect()
+}
+
+fn tol_arg(tol: Option<f64>) -> PyResult<Option<f64>> {
+    tol.map(learners::check_tol)
+        .transpose()
+        .map_err(value_error)
+}
+
+/// What one call of `learn` did.
+#[pyclass(
+    name = "LearnResult",
+    module = "advantage_updating._core",
+    frozen,
+    get_all,
+    eq
+)]
+#[derive(Debug, Clone, PartialEq)]
+struct PyLearnResult {
+    /// Time steps run in this call (when the criterion was met, the step at which it was).
+    steps: u64,
+    /// Whether the criterion (no system diverged and mean |k_hat - k1| < tol) was met.
+    learned: bool,
+    /// Mean |k_hat - k1| over the systems that have not diverged, at the end.
+    policy_error: f64,
+    /// Whether any system has diverged.
+    diverged: bool,
+    /// How many systems have diverged.
+    n_diverged: usize,
+}
+
+#[pymethods]
+impl PyLearnResult {
+    #[new]
+    fn new(
+        steps: u64,
+        learned: bool,
+        policy_error: f64,
+        diverged: bool,
+        n_diverged: usize,
+    ) -> Self {
+        Self {
+            steps,
+            learned,
+            policy_error,
+            diverged,
+            n_diverged,
+        }
+    }
+
+    fn __getnewargs__(&self) -> (u64, bool, f64, bool, usize) {
+        (
+            self.steps,
+            self.learned,
+            self.policy_error,
+            self.diverged,
+            self.n_diverged,
+        )
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "LearnResult(steps={}, learned={}, policy_error={}, diverged={}, n_diverged={})",
+            self.steps,
+            if self.learned { "True" } else { "False" },
+            self.policy_error,
+            if self.diverged { "True" } else { "False" },
+            self.n_diverged
+        )
+    }
+}
+
+/// The shared `learn` loop: chunks with the GIL released, Ctrl-C checked between them.
+fn learn_loop(
+    py: Python<'_>,
+    n_systems: usize,
+    max_steps: u64,
+    mut run: impl FnMut(Python<'_>, u64) -> (u64, Option<Stop>),
+) -> PyResult<(u64, bool)> {
+    let chunk = (CHUNK_UPDATES / n_systems as u64).max(1);
+    let mut done = 0;
+    while done < max_steps {
+        let (steps, stop) = run(py, chunk.min(max_steps - done));
+        done += steps;
+        match stop {
+            Some(Stop::Learned) => return Ok((done, true)),
+            Some(Stop::Diverged) => return Ok((done, false)),
+            None => {}
+        }
+        py.check_signals()?;
+    }
+    Ok((done, false))
+}
+
+fn result(steps: u64, learned: bool, policy_error: f64, diverged: &[bool]) -> PyLearnResult {
+    let n_diverged = diverged.iter().filter(|&&d| d).count();
+    PyLearnResult {
+        steps,
+        learned,
+        policy_error,
+        diverged: n_diverged > 0,
+        n_diverged,
+    }
+}
+
+/// `n_systems` independent advantage-updating learners (see the stub for the docs).
+#[pyclass(name = "AdvantageUpdating", module = "advantage_updating._core")]
+struct PyAdvantageUpdating(AdvantageUpdating);
+
+#[pymethods]
+impl PyAdvantageUpdating {
+    #[new]
+    #[pyo3(signature = (
+        n_systems=100, dt=0.03, gamma=0.9, alpha=0.3, beta=0.3, omega=0.3,
+        reward_noise_std=0.0, explore_prob=0.5, normalizations_per_step=1, seed=0
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        n_systems: i128,
+        dt: f64,
+        gamma: f64,
+        alpha: f64,
+        beta: f64,
+        omega: f64,
+        reward_noise_std: f64,
+        explore_prob: f64,
+        normalizations_per_step: i128,
+        seed: i128,
+    ) -> PyResult<Self> {
+        let config = AdvantageConfig {
+            n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
+            dt,
+            gamma,
+            alpha,
+            beta,
+            omega,
+            reward_noise_std,
+            explore_prob,
+            normalizations_per_step: int_arg(
+                "normalizations_per_step",
+                normalizations_per_step,
+                0,
+                1000,
+            )? as u32,
+            seed: int_arg("seed", seed, 0, u64::MAX)?,
+        };
+        AdvantageUpdating::new(config)
+            .map(Self)
+            .map_err(value_error)
+    }
+
+    #[pyo3(signature = (max_steps, tol=None))]
+    fn learn(
+        &mut self,
+        py: Python<'_>,
+        max_steps: i128,
+        tol: Option<f64>,
+    ) -> PyResult<PyLearnResult> {
+        let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
+        let tol = tol_arg(tol)?;
+        let l = &mut self.0;
+        let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, |py, s| {
+            py.detach(|| l.learn(s, tol))
+        })?;
+        Ok(result(steps, learned, l.policy_error(), &l.diverged))
+    }
+
+    #[pyo3(signature = (x, u, reward, x_next=None))]
+    fn update(
+        &mut self,
+        x: &Bound<'_, PyAny>,
+        u: &Bound<'_, PyAny>,
+        reward: &Bound<'_, PyAny>,
+        x_next: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        let n = self.0.n_systems();
+        let x = array_arg("x", x, n)?;
+        let u = array_arg("u", u, n)?;
+        check_actions("u", &u)?;
+        let r = array_arg("reward", reward, n)?;
+        let continuous = self.0.config().dt == 0.0;
+        let xn = match (x_next, continuous) {
+            (Some(v), false) => array_arg("x_next", v, n)?,
+            (None, false) => {
+                return Err(PyValueError::new_err(
+                    "x_next is required when dt > 0 (update 11 uses V(x_next))",
+                ));
+            }
+            (None, true) => x.clone(),
+            (Some(_), true) => {
+                return Err(PyValueError::new_err(
+                    "x_next must be None at dt = 0: update 14 uses dV/dt = V'(x) u, not a \
+                     transition, and reward is the rate r(x, u)",
+                ));
+            }
+        };
+        self.0.update(&x, &u, &r, &xn);
+        Ok(())
+    }
+
+    fn normalize(&mut self, x: &Bound<'_, PyAny>, u: &Bound<'_, PyAny>) -> PyResult<()> {
+        let n = self.0.n_systems();
+        let x = array_arg("x", x, n)?;
+        let u = array_arg("u", u, n)?;
+        check_actions("u", &u)?;
+        self.0.normalize(&x, &u);
+        Ok(())
+    }
+
+    #[pyo3(signature = (x, explore=false))]
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        explore: bool,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = array_arg("x", x, self.0.n_systems())?;
+        Ok(array(py, self.0.act(&x, explore)))
+    }
+
+    fn value<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = array_arg("x", x, self.0.n_systems())?;
+        Ok(array(py, self.0.value(&x)))
+    }
+
+    fn advantage<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let n = self.0.n_systems();
+        let (x, u) = (array_arg("x", x, n)?, array_arg("u", u, n)?);
+        Ok(array(py, self.0.advantage(&x, &u)))
+    }
+
+    fn advantage_ref<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = array_arg("x", x, self.0.n_systems())?;
+        Ok(array(py, self.0.advantage_ref(&x)))
+    }
+
+    #[getter]
+    fn policy_gains<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, self.0.policy_gains())
+    }
+    #[getter]
+    fn policy_error(&self) -> f64 {
+        self.0.policy_error()
+    }
+    #[getter]
+    fn steps_taken(&self) -> u64 {
+        self.0.steps_taken()
+    }
+    #[getter]
+    fn diverged<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        self.0.diverged.clone().into_pyarray(py)
+    }
+    #[getter]
+    fn divergence_bound(&self) -> f64 {
+        self.0.divergence_bound()
+    }
+    #[getter]
+    fn k1(&self) -> f64 {
+        self.0.solution().k1
+    }
+    #[getter]
+    fn n_systems(&self) -> usize {
+        self.0.n_systems()
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.0.config().dt
+    }
+    #[getter]
+    fn gamma(&self) -> f64 {
+        self.0.config().gamma
+    }
+    #[getter]
+    fn alpha(&self) -> f64 {
+        self.0.config().alpha
+    }
+    #[getter]
+    fn beta(&self) -> f64 {
+        self.0.config().beta
+    }
+    #[getter]
+    fn omega(&self) -> f64 {
+        self.0.config().omega
+    }
+    #[getter]
+    fn reward_noise_std(&self) -> f64 {
+        self.0.config().reward_noise_std
+    }
+    #[getter]
+    fn explore_prob(&self) -> f64 {
+        self.0.config().explore_prob
+    }
+    #[getter]
+    fn normalizations_per_step(&self) -> u32 {
+        self.0.config().normalizations_per_step
+    }
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.0.config().seed
+    }
+
+    #[getter]
+    fn w1<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, self.0.w1.clone())
+    }
+    #[setter]
+    fn set_w1(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.0.w1 = weights_arg("w1", v, self.0.n_systems(), self.0.divergence_bound())?;
+        Ok(())
+    }
+    #[getter]
+    fn w2<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, self.0.w2.clone())
+    }
+    #[setter]
+    fn set_w2(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.0.w2 = weights_arg("w2", v, self.0.n_systems(), self.0.divergence_bound())?;
+        Ok(())
+    }
+    #[getter]
+    fn w3<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, self.0.w3.clone())
+    }
+    #[setter]
+    fn set_w3(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.0.w3 = weights_arg("w3", v, self.0.n_systems(), self.0.divergence_bound())?;
+        Ok(())
+    }
+    #[getter]
+    fn w4<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, self.0.w4.clone())
+    }
+    #[setter]
+    fn set_w4(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.0.w4 = weights_arg("w4", v, self.0.n_systems(), self.0.divergence_bound())?;
+        Ok(())
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn __getnewargs__(&self) -> (usize, f64, f64, f64, f64, f64, f64, f64, u32, u64) {
+        let c = self.0.config();
+        (
+            c.n_systems,
+            c.dt,
+            c.gamma,
+            c.alpha,
+            c.beta,
+            c.omega,
+            c.reward_noise_std,
+            c.explore_prob,
+            c.normalizations_per_step,
+            c.seed,
+        )
+    }
+
+    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let l = &self.0;
+        let w = f64_bytes(&[&l.w1, &l.w2, &l.w3, &l.w4]);
+        let d: Vec<u8> = l.diverged.iter().map(|&d| d as u8).collect();
+        (
+            PyBytes::new(py, &w),
+            PyBytes::new(py, &d),
+            PyBytes::new(py, &l.streams_bytes()),
+            l.steps_taken(),
+        )
+            .into_pyobject(py)
+    }
+
+    fn __setstate__(&mut self, state: (Vec<u8>, Vec<u8>, Vec<u8>, u64)) -> PyResult<()> {
+        let (w, d, streams, steps) = state;
+        let n = self.0.n_systems();
+        if w.len() != 4 * 8 * n || d.len() != n || !self.0.set_streams_bytes(&streams) {
+            return Err(PyValueError::new_err(format!(
+                "AdvantageUpdating state does not fit n_systems = {n}"
+            )));
+        }
+        let w = f64s_from_bytes(&w);
+        let l = &mut self.0;
+        l.w1 = w[..n].to_vec();
+        l.w2 = w[n..2 * n].to_vec();
+        l.w3 = w[2 * n..3 * n].to_vec();
+        l.w4 = w[3 * n..].to_vec();
+        l.diverged = d.iter().map(|&b| b != 0).collect();
+        l.set_steps_taken(steps);
+        Ok(())
+    }
+
+    fn __repr__(&self) -> String {
+        let c = self.0.config();
+        format!(
+            "AdvantageUpdating(n_systems={}, dt={}, gamma={}, alpha={}, beta={}, omega={}, \
+             reward_noise_std={}, explore_prob={}, normalizations_per_step={}, seed={}) \
+             after {} steps",
+            c.n_systems,
+            c.dt,
+            c.gamma,
+            c.alpha,
+            c.beta,
+            c.omega,
+            c.reward_noise_std,
+            c.explore_prob,
+            c.normalizations_per_step,
+            c.seed,
+            self.0.steps_taken()
+        )
+    }
+}
+
+/// `n_systems` independent Q-learners (see the stub for the docs).
+#[pyclass(name = "QLearning", module = "advantage_updating._core")]
+struct PyQLearning(QLearning);
+
+#[pymethods]
+impl PyQLearning {
+    #[new]
+    #[pyo3(signature = (
+        n_systems=100, dt=0.03, gamma=0.9, alpha=1.0, reward_noise_std=0.0,
+        explore_prob=0.5, seed=0
+    ))]
+    fn new(
+        n_systems: i128,
+        dt: f64,
+        gamma: f64,
+        alpha: f64,
+        reward_noise_std: f64,
+        explore_prob: f64,
+        seed: i128,
+    ) -> PyResult<Self> {
+        let config = QLearningConfig {
+            n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
+            dt,
+            gamma,
+            alpha,
+            reward_noise_std,
+            explore_prob,
+            seed: int_arg("seed", seed, 0, u64::MAX)?,
+        };
+        QLearning::new(config).map(Self).map_err(value_error)
+    }
+
+    #[pyo3(signature = (max_steps, tol=None))]
+    fn learn(
+        &mut self,
+        py: Python<'_>,
+        max_steps: i128,
+        tol: Option<f64>,
+    ) -> PyResult<PyLearnResult> {
+        let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
+        let tol = tol_arg(tol)?;
+        let l = &mut self.0;
+        let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, |py, s| {
+            py.detach(|| l.learn(s, tol))
+        })?;
+        Ok(result(steps, learned, l.policy_error(), &l.diverged))
+    }
+
+    fn update(
+        &mut self,
+        x: &Bound<'_, PyAny>,
+        u: &Bound<'_, PyAny>,
+        reward: &Bound<'_, PyAny>,
+        x_next: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let n = self.0.n_systems();
+        let x = array_arg("x", x, n)?;
+        let u = array_arg("u", u, n)?;
+        check_actions("u", &u)?;
+        let r = array_arg("reward", reward, n)?;
+        let xn = array_arg("x_next", x_next, n)?;
+        self.0.update(&x, &u, &r, &xn);
+        Ok(())
+    }
+
+    #[pyo3(signature = (x, explore=false))]
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        explore: bool,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = array_arg("x", x, self.0.n_systems())?;
+        Ok(array(py, self.0.act(&x, explore)))
+    }
+
+    fn q_value<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let n = self.0.n_systems();
+        let (x, u) = (array_arg("x", x, n)?, array_arg("u", u, n)?);
+        Ok(array(py, self.0.q_value(&x, &u)))
+    }
+
+    fn max_q_value<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = array_arg("x", x, self.0.n_systems())?;
+        Ok(array(py, self.0.max_q_value(&x)))
+    }
+
+    #[getter]
+    fn policy_gains<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, self.0.policy_gains())
+    }
+    #[getter]
+    fn policy_error(&self) -> f64 {
+        self.0.policy_error()
+    }
+    #[getter]
+    fn steps_taken(&self) -> u64 {
+        self.0.steps_taken()
+    }
+    #[getter]
+    fn diverged<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        self.0.diverged.clone().into_pyarray(py)
+    }
+    #[getter]
+    fn divergence_bound(&self) -> f64 {
+        self.0.divergence_bound()
+    }
+    #[getter]
+    fn k1(&self) -> f64 {
+        self.0.solution().k1
+    }
+    #[getter]
+    fn n_systems(&self) -> usize {
+        self.0.n_systems()
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.0.config().dt
+    }
+    #[getter]
+    fn gamma(&self) -> f64 {
+        self.0.config().gamma
+    }
+    #[getter]
+    fn alpha(&self) -> f64 {
+        self.0.config().alpha
+    }
+    #[getter]
+    fn reward_noise_std(&self) -> f64 {
+        self.0.config().reward_noise_std
+    }
+    #[getter]
+    fn explore_prob(&self) -> f64 {
+        self.0.config().explore_prob
+    }
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.0.config().seed
+    }
+
+    #[getter]
+    fn w2<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, self.0.w2.clone())
+    }
+    #[setter]
+    fn set_w2(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.0.w2 = weights_arg("w2", v, self.0.n_systems(), self.0.divergence_bound())?;
+        Ok(())
+    }
+    #[getter]
+    fn w3<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, self.0.w3.clone())
+    }
+    #[setter]
+    fn set_w3(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.0.w3 = weights_arg("w3", v, self.0.n_systems(), self.0.divergence_bound())?;
+        Ok(())
+    }
+    #[getter]
+    fn w4<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array(py, self.0.w4.clone())
+    }
+    #[setter]
+    fn set_w4(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.0.w4 = weights_arg("w4", v, self.0.n_systems(), self.0.divergence_bound())?;
+        Ok(())
+    }
+
+    fn __getnewargs__(&self) -> (usize, f64, f64, f64, f64, f64, u64) {
+        let c = self.0.config();
+        (
+            c.n_systems,
+            c.dt,
+            c.gamma,
+            c.alpha,
+            c.reward_noise_std,
+            c.explore_prob,
+            c.seed,
+        )
+    }
+
+    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let l = &self.0;
+        let w = f64_bytes(&[&l.w2, &l.w3, &l.w4]);
+        let d: Vec<u8> = l.diverged.iter().map(|&d| d as u8).collect();
+        (
+            PyBytes::new(py, &w),
+            PyBytes::new(py, &d),
+            PyBytes::new(py, &l.streams_bytes()),
+            l.steps_taken(),
+        )
+            .into_pyobject(py)
+    }
+
+    fn __setstate__(&mut self, state: (Vec<u8>, Vec<u8>, Vec<u8>, u64)) -> PyResult<()> {
+        let (w, d, streams, steps) = state;
+        let n = self.0.n_systems();
+        if w.len() != 3 * 8 * n || d.len() != n || !self.0.set_streams_bytes(&streams) {
+            return Err(PyValueError::new_err(format!(
+                "QLearning state does not fit n_systems = {n}"
+            )));
+        }
+        let w = f64s_from_bytes(&w);
+        let l = &mut self.0;
+        l.w2 = w[..n].to_vec();
+        l.w3 = w[n..2 * n].to_vec();
+        l.w4 = w[2 * n..].to_vec();
+        l.diverged = d.iter().map(|&b| b != 0).collect();
+        l.set_steps_taken(steps);
+        Ok(())
+    }
+
+    fn __repr__(&self) -> String {
+        let c = self.0.config();
+        format!(
+            "QLearning(n_systems={}, dt={}, gamma={}, alpha={}, reward_noise_std={}, \
+             explore_prob={}, seed={}) after {} steps",
+            c.n_systems,
+            c.dt,
+            c.gamma,
+            c.alpha,
+            c.reward_noise_std,
+            c.explore_prob,
+            c.seed,
+            self.0.steps_taken()
+        )
+    }
+}
+
+pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyLearnResult>()?;
+    m.add_class::<PyAdvantageUpdating>()?;
+    m.add_class::<PyQLearning>()?;
+    m.add("DIVERGENCE_FACTOR", learners::DIVERGENCE_FACTOR)?;
+    Ok(())
+}
