@@ -3,10 +3,11 @@
 
 use std::ops::Range;
 
+use super::lanes::{self, BLOCK, Level, Words};
 use super::{
     Kernel, N_STREAMS, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, Stop, Watch,
-    check_explore_prob, check_n_systems, check_noise, check_rate, draw_protocol, greedy,
-    initial_weights, quadratic, system_streams, watch_add, watch_diverged, within,
+    check_explore_prob, check_n_systems, check_noise, check_rate, greedy, initial_weights,
+    quadratic, system_streams, watch_add, watch_diverged, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
 use crate::rng::{self, Generator};
@@ -49,7 +50,7 @@ impl AdvantageConfig {
 
 /// The per-batch constants of the updates, copied into the kernels.
 #[derive(Debug, Clone, Copy)]
-struct Consts {
+pub(crate) struct Consts {
     model: Lqr,
     continuous: bool,
     step_discount: f64,
@@ -111,6 +112,8 @@ pub struct AdvantageUpdating {
     pub diverged: Vec<bool>,
     streams: Vec<[Generator; N_STREAMS]>,
     steps_taken: u64,
+    /// The instruction set the kernel runs with (the same numbers at every level).
+    pub(crate) level: Level,
 }
 
 impl AdvantageUpdating {
@@ -153,6 +156,7 @@ impl AdvantageUpdating {
             diverged: vec![false; c.n_systems],
             streams,
             steps_taken: 0,
+            level: lanes::level(),
         })
     }
 
@@ -310,53 +314,154 @@ impl Kernel for AdvantageUpdating {
         let p = self.config.explore_prob;
         let noise_std = self.config.reward_noise_std;
         let norms = self.config.normalizations_per_step;
-        let w1 = &mut self.w1[range.clone()];
-        let w2 = &mut self.w2[range.clone()];
-        let w3 = &mut self.w3[range.clone()];
-        let w4 = &mut self.w4[range.clone()];
-        let diverged = &mut self.diverged[range.clone()];
-        let streams = &mut self.streams[range];
+        let len = range.len();
+        debug_assert!(len <= BLOCK);
+        let streams = &mut self.streams[range.clone()];
+        let mut gp = Words::load(streams, STREAM_PROTOCOL);
+        let mut gn = Words::load(streams, STREAM_NORMALIZE);
+        let mut w = [[0.0; BLOCK]; 4];
+        for (k, src) in [&self.w1, &self.w2, &self.w3, &self.w4]
+            .into_iter()
+            .enumerate()
+        {
+            w[k][..len].copy_from_slice(&src[range.clone()]);
+        }
+        let mut frozen = [true; BLOCK];
+        frozen[..len].copy_from_slice(&self.diverged[range.clone()]);
+        let mut noise = [0.0; BLOCK];
+        let mut newly = [false; BLOCK];
         for s in 0..steps {
-            for j in 0..streams.len() {
-                if diverged[j] {
-                    continue;
+            if noise_std > 0.0 {
+                for j in 0..len {
+                    if !frozen[j] {
+                        noise[j] = noise_std * rng::normal(&mut streams[j][STREAM_NOISE]);
+                    }
                 }
-                let st = &mut streams[j];
-                let (x, explore, u_explore) = draw_protocol(&mut st[STREAM_PROTOCOL], p);
-                let noise = if noise_std > 0.0 {
-                    noise_std * rng::normal(&mut st[STREAM_NOISE])
-                } else {
-                    0.0
-                };
-                let w = [w1[j], w2[j], w3[j], w4[j]];
-                let u = if explore {
-                    u_explore
-                } else {
-                    greedy(w[1], w[2], w[3], x).0
-                };
-                let (x_next, r) = if c.continuous {
-                    (x, Lqr::reward_rate(x, u))
-                } else {
-                    c.model.step(x, u)
-                };
-                let mut w = c.learn(w, x, u, r + noise, x_next);
-                let g = &mut st[STREAM_NORMALIZE];
-                for _ in 0..norms {
-                    let xs = rng::uniform(g, -1.0, 1.0);
-                    let us = rng::uniform(g, -1.0, 1.0);
-                    w = c.normalize(w, xs, us);
-                }
-                if within(c.bound, &w) {
-                    [w1[j], w2[j], w3[j], w4[j]] = w;
-                    watch_add(&mut watch, s, w[2], w[3], k1);
-                } else {
-                    diverged[j] = true;
-                    watch_diverged(&mut watch, s);
+            }
+            step_block(
+                self.level,
+                &c,
+                p,
+                norms,
+                len,
+                &mut w,
+                &mut frozen,
+                &mut gp,
+                &mut gn,
+                &noise,
+                &mut newly,
+            );
+            if let Some(wt) = watch.as_deref_mut() {
+                for j in 0..len {
+                    if newly[j] {
+                        watch_diverged(&mut Some(&mut *wt), s);
+                    } else if !frozen[j] {
+                        watch_add(&mut Some(&mut *wt), s, w[2][j], w[3][j], k1);
+                    }
                 }
             }
         }
+        gp.store(streams, STREAM_PROTOCOL);
+        gn.store(streams, STREAM_NORMALIZE);
+        for (k, dst) in [&mut self.w1, &mut self.w2, &mut self.w3, &mut self.w4]
+            .into_iter()
+            .enumerate()
+        {
+            dst[range.clone()].copy_from_slice(&w[k][..len]);
+        }
+        self.diverged[range].copy_from_slice(&frozen[..len]);
     }
 }
+
+/// One protocol time step for a block of systems, written as loops over the block without
+/// data-dependent control flow so that they vectorize across systems. Frozen (diverged)
+/// systems compute too, but neither their weights nor their generators change.
+#[inline(always)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+fn step_block_body(
+    c: &Consts,
+    p: f64,
+    norms: u32,
+    len: usize,
+    w: &mut [[f64; BLOCK]; 4],
+    frozen: &mut [bool; BLOCK],
+    gp: &mut Words,
+    gn: &mut Words,
+    noise: &[f64; BLOCK],
+    newly: &mut [bool; BLOCK],
+) {
+    let len = len.min(BLOCK);
+    let mut nw = [[0.0; BLOCK]; 4];
+    for j in 0..len {
+        let mut st = [gp.s[0][j], gp.s[1][j], gp.s[2][j], gp.s[3][j]];
+        let x = lanes::symmetric(lanes::next(&mut st));
+        let explore = lanes::unit(lanes::next(&mut st)) < p;
+        let u_explore = lanes::symmetric(lanes::next(&mut st));
+        let f = frozen[j];
+        for k in 0..4 {
+            gp.s[k][j] = if f { gp.s[k][j] } else { st[k] };
+        }
+        let wj = [w[0][j], w[1][j], w[2][j], w[3][j]];
+        let u_greedy = greedy(wj[1], wj[2], wj[3], x).0;
+        let u = if explore { u_explore } else { u_greedy };
+        let (x_next, r) = if c.continuous {
+            (x, Lqr::reward_rate(x, u))
+        } else {
+            c.model.step(x, u)
+        };
+        let out = c.learn(wj, x, u, r + noise[j], x_next);
+        for k in 0..4 {
+            nw[k][j] = out[k];
+        }
+    }
+    for _ in 0..norms {
+        for j in 0..len {
+            let mut st = [gn.s[0][j], gn.s[1][j], gn.s[2][j], gn.s[3][j]];
+            let xs = lanes::symmetric(lanes::next(&mut st));
+            let us = lanes::symmetric(lanes::next(&mut st));
+            let f = frozen[j];
+            for k in 0..4 {
+                gn.s[k][j] = if f { gn.s[k][j] } else { st[k] };
+            }
+            let out = c.normalize([nw[0][j], nw[1][j], nw[2][j], nw[3][j]], xs, us);
+            for k in 0..4 {
+                nw[k][j] = out[k];
+            }
+        }
+    }
+    for j in 0..len {
+        let b = c.bound;
+        // `<=` is false for NaN; `&` rather than `&&` keeps the loop branch-free.
+        let ok = (nw[0][j].abs() <= b)
+            & (nw[1][j].abs() <= b)
+            & (nw[2][j].abs() <= b)
+            & (nw[3][j].abs() <= b);
+        let f = frozen[j];
+        let keep = f | !ok;
+        for k in 0..4 {
+            w[k][j] = if keep { w[k][j] } else { nw[k][j] };
+        }
+        newly[j] = !f & !ok;
+        frozen[j] = keep;
+    }
+}
+
+lanes::multiversion!(
+    step_block,
+    step_block_body,
+    (
+        c: &Consts,
+        p: f64,
+        norms: u32,
+        len: usize,
+        w: &mut [[f64; BLOCK]; 4],
+        frozen: &mut [bool; BLOCK],
+        gp: &mut Words,
+        gn: &mut Words,
+        noise: &[f64; BLOCK],
+        newly: &mut [bool; BLOCK],
+    )
+);
 
 #[cfg(test)]
 mod tests {
@@ -442,6 +547,64 @@ mod tests {
             assert!(w.iter().all(|v| v.abs() <= l.divergence_bound()));
         }
         assert!(!l.policy_error().is_nan());
+    }
+
+    /// The protocol written plainly, one system after another with the project's generator,
+    /// against the vectorized kernel at every instruction-set level this CPU has.
+    #[test]
+    fn the_kernel_is_the_plain_protocol_bit_for_bit() {
+        let mut c = config(0.3);
+        c.n_systems = 70; // a full block and a partial one
+        c.reward_noise_std = 0.05;
+        c.normalizations_per_step = 2;
+        (c.alpha, c.beta, c.omega) = (0.1, 0.1, 0.1); // no divergence: the reference has none
+        let mut levels = vec![Level::Baseline];
+        if lanes::level() != Level::Baseline {
+            levels.push(lanes::level());
+        }
+        #[cfg(target_arch = "x86_64")]
+        if lanes::level() == Level::Avx512 {
+            levels.push(Level::Avx2);
+        }
+        let reference = {
+            let mut l = AdvantageUpdating::new(c).unwrap();
+            let k = l.consts;
+            for _ in 0..300 {
+                for i in 0..c.n_systems {
+                    let st = &mut l.streams[i];
+                    let g = &mut st[STREAM_PROTOCOL];
+                    let x = rng::uniform(g, -1.0, 1.0);
+                    let explore = rng::unit(g) < c.explore_prob;
+                    let ue = rng::uniform(g, -1.0, 1.0);
+                    let noise = c.reward_noise_std * rng::normal(&mut st[STREAM_NOISE]);
+                    let w = [l.w1[i], l.w2[i], l.w3[i], l.w4[i]];
+                    let u = if explore {
+                        ue
+                    } else {
+                        greedy(w[1], w[2], w[3], x).0
+                    };
+                    let (xn, r) = k.model.step(x, u);
+                    let mut w = k.learn(w, x, u, r + noise, xn);
+                    for _ in 0..2 {
+                        let g = &mut st[STREAM_NORMALIZE];
+                        let (xs, us) = (rng::uniform(g, -1.0, 1.0), rng::uniform(g, -1.0, 1.0));
+                        w = k.normalize(w, xs, us);
+                    }
+                    [l.w1[i], l.w2[i], l.w3[i], l.w4[i]] = w;
+                }
+            }
+            l
+        };
+        for level in levels {
+            let mut l = AdvantageUpdating::new(c).unwrap();
+            l.level = level;
+            l.learn(300, None);
+            assert!(!l.any_diverged());
+            assert_eq!(l.w1, reference.w1, "{level:?}");
+            assert_eq!(l.w3, reference.w3, "{level:?}");
+            assert_eq!(l.w4, reference.w4, "{level:?}");
+            assert_eq!(l.streams_bytes(), reference.streams_bytes(), "{level:?}");
+        }
     }
 
     #[test]

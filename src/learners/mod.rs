@@ -23,6 +23,7 @@
 //! never updated again. Diverged systems are left out of the policy error ([`policy_error`]).
 
 pub mod advantage;
+pub(crate) mod lanes;
 pub mod qlearning;
 
 use std::ops::Range;
@@ -47,9 +48,7 @@ pub(crate) const STREAM_ACT: usize = 4;
 /// Initial weights are uniform in [-INIT_RANGE, INIT_RANGE] (paper, section 5 of the notes).
 pub const INIT_RANGE: f64 = 1e-4;
 
-/// Systems per block in the kernels: their weights and generators stay in L1 while a block
-/// runs many time steps, and the independent systems of a block overlap in the pipeline.
-const BLOCK: usize = 64;
+use lanes::BLOCK;
 
 /// w2 x^2 + w3 x u + w4 u^2, the paper's A(x, u) or Q(x, u).
 #[inline(always)]
@@ -296,17 +295,6 @@ pub(crate) fn watch_diverged(watch: &mut Option<&mut Watch>, s: usize) {
     if let Some(w) = watch {
         w.first_divergence = w.first_divergence.min(s);
     }
-}
-
-/// A protocol draw: a state uniform in [-1, 1], an exploration coin with probability
-/// `explore_prob` and an exploratory action uniform in [-1, 1], always all three so that
-/// the stream advances the same way whatever the coin says.
-#[inline(always)]
-pub(crate) fn draw_protocol(g: &mut Generator, explore_prob: f64) -> (f64, bool, f64) {
-    let x = rng::uniform(g, -1.0, 1.0);
-    let explore = rng::unit(g) < explore_prob;
-    let u = rng::uniform(g, -1.0, 1.0);
-    (x, explore, u)
 }
 
 /// Greedy actions for `x`, with exploration (probability `explore_prob`, uniform action)

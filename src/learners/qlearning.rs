@@ -3,10 +3,11 @@
 
 use std::ops::Range;
 
+use super::lanes::{self, BLOCK, Level, Words};
 use super::{
     Kernel, N_STREAMS, STREAM_NOISE, STREAM_PROTOCOL, Stop, Watch, check_explore_prob,
-    check_n_systems, check_noise, check_rate, draw_protocol, greedy, initial_weights, quadratic,
-    system_streams, watch_add, watch_diverged, within,
+    check_n_systems, check_noise, check_rate, greedy, initial_weights, quadratic, system_streams,
+    watch_add, watch_diverged, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
 use crate::rng::{self, Generator};
@@ -45,7 +46,7 @@ impl QLearningConfig {
 }
 
 #[derive(Debug, Clone, Copy)]
-struct Consts {
+pub(crate) struct Consts {
     model: Lqr,
     step_discount: f64,
     alpha: f64,
@@ -76,6 +77,8 @@ pub struct QLearning {
     pub diverged: Vec<bool>,
     streams: Vec<[Generator; N_STREAMS]>,
     steps_taken: u64,
+    /// The instruction set the kernel runs with (the same numbers at every level).
+    pub(crate) level: Level,
 }
 
 impl QLearning {
@@ -111,6 +114,7 @@ impl QLearning {
             diverged: vec![false; c.n_systems],
             streams,
             steps_taken: 0,
+            level: lanes::level(),
         })
     }
 
@@ -236,42 +240,112 @@ impl Kernel for QLearning {
         let k1 = self.solution.k1;
         let p = self.config.explore_prob;
         let noise_std = self.config.reward_noise_std;
-        let w2 = &mut self.w2[range.clone()];
-        let w3 = &mut self.w3[range.clone()];
-        let w4 = &mut self.w4[range.clone()];
-        let diverged = &mut self.diverged[range.clone()];
-        let streams = &mut self.streams[range];
+        let len = range.len();
+        debug_assert!(len <= BLOCK);
+        let streams = &mut self.streams[range.clone()];
+        let mut gp = Words::load(streams, STREAM_PROTOCOL);
+        let mut w = [[0.0; BLOCK]; 3];
+        for (k, src) in [&self.w2, &self.w3, &self.w4].into_iter().enumerate() {
+            w[k][..len].copy_from_slice(&src[range.clone()]);
+        }
+        let mut frozen = [true; BLOCK];
+        frozen[..len].copy_from_slice(&self.diverged[range.clone()]);
+        let mut noise = [0.0; BLOCK];
+        let mut newly = [false; BLOCK];
         for s in 0..steps {
-            for j in 0..streams.len() {
-                if diverged[j] {
-                    continue;
+            if noise_std > 0.0 {
+                for j in 0..len {
+                    if !frozen[j] {
+                        noise[j] = noise_std * rng::normal(&mut streams[j][STREAM_NOISE]);
+                    }
                 }
-                let st = &mut streams[j];
-                let (x, explore, u_explore) = draw_protocol(&mut st[STREAM_PROTOCOL], p);
-                let noise = if noise_std > 0.0 {
-                    noise_std * rng::normal(&mut st[STREAM_NOISE])
-                } else {
-                    0.0
-                };
-                let w = [w2[j], w3[j], w4[j]];
-                let u = if explore {
-                    u_explore
-                } else {
-                    greedy(w[0], w[1], w[2], x).0
-                };
-                let (x_next, r) = c.model.step(x, u);
-                let w = c.learn(w, x, u, r + noise, x_next);
-                if within(c.bound, &w) {
-                    [w2[j], w3[j], w4[j]] = w;
-                    watch_add(&mut watch, s, w[1], w[2], k1);
-                } else {
-                    diverged[j] = true;
-                    watch_diverged(&mut watch, s);
+            }
+            step_block(
+                self.level,
+                &c,
+                p,
+                len,
+                &mut w,
+                &mut frozen,
+                &mut gp,
+                &noise,
+                &mut newly,
+            );
+            if let Some(wt) = watch.as_deref_mut() {
+                for j in 0..len {
+                    if newly[j] {
+                        watch_diverged(&mut Some(&mut *wt), s);
+                    } else if !frozen[j] {
+                        watch_add(&mut Some(&mut *wt), s, w[1][j], w[2][j], k1);
+                    }
                 }
             }
         }
+        gp.store(streams, STREAM_PROTOCOL);
+        for (k, dst) in [&mut self.w2, &mut self.w3, &mut self.w4]
+            .into_iter()
+            .enumerate()
+        {
+            dst[range.clone()].copy_from_slice(&w[k][..len]);
+        }
+        self.diverged[range].copy_from_slice(&frozen[..len]);
     }
 }
+
+/// One protocol time step for a block of systems, branch-free across systems so that it
+/// vectorizes; frozen (diverged) systems keep their weights and generators.
+#[inline(always)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+fn step_block_body(
+    c: &Consts,
+    p: f64,
+    len: usize,
+    w: &mut [[f64; BLOCK]; 3],
+    frozen: &mut [bool; BLOCK],
+    gp: &mut Words,
+    noise: &[f64; BLOCK],
+    newly: &mut [bool; BLOCK],
+) {
+    let len = len.min(BLOCK);
+    for j in 0..len {
+        let mut st = [gp.s[0][j], gp.s[1][j], gp.s[2][j], gp.s[3][j]];
+        let x = lanes::symmetric(lanes::next(&mut st));
+        let explore = lanes::unit(lanes::next(&mut st)) < p;
+        let u_explore = lanes::symmetric(lanes::next(&mut st));
+        let f = frozen[j];
+        for k in 0..4 {
+            gp.s[k][j] = if f { gp.s[k][j] } else { st[k] };
+        }
+        let wj = [w[0][j], w[1][j], w[2][j]];
+        let u_greedy = greedy(wj[0], wj[1], wj[2], x).0;
+        let u = if explore { u_explore } else { u_greedy };
+        let (x_next, r) = c.model.step(x, u);
+        let nw = c.learn(wj, x, u, r + noise[j], x_next);
+        let b = c.bound;
+        let ok = (nw[0].abs() <= b) & (nw[1].abs() <= b) & (nw[2].abs() <= b);
+        let keep = f | !ok;
+        for k in 0..3 {
+            w[k][j] = if keep { wj[k] } else { nw[k] };
+        }
+        newly[j] = !f & !ok;
+        frozen[j] = keep;
+    }
+}
+
+lanes::multiversion!(
+    step_block,
+    step_block_body,
+    (
+        c: &Consts,
+        p: f64,
+        len: usize,
+        w: &mut [[f64; BLOCK]; 3],
+        frozen: &mut [bool; BLOCK],
+        gp: &mut Words,
+        noise: &[f64; BLOCK],
+        newly: &mut [bool; BLOCK],
+    )
+);
 
 #[cfg(test)]
 mod tests {
@@ -330,6 +404,47 @@ mod tests {
         let mut l = QLearning::new(config(0.1)).unwrap();
         let (_, stop) = l.learn(200_000, Some(0.01));
         assert_eq!(stop, Some(Stop::Learned), "{}", l.policy_error());
+    }
+
+    #[test]
+    fn the_kernel_is_the_plain_protocol_bit_for_bit() {
+        let mut c = config(0.1);
+        c.n_systems = 70;
+        c.reward_noise_std = 0.3;
+        c.alpha = 0.1; // no divergence: the reference has none
+        let reference = {
+            let mut l = QLearning::new(c).unwrap();
+            let k = l.consts;
+            for _ in 0..300 {
+                for i in 0..c.n_systems {
+                    let st = &mut l.streams[i];
+                    let g = &mut st[STREAM_PROTOCOL];
+                    let x = rng::uniform(g, -1.0, 1.0);
+                    let explore = rng::unit(g) < c.explore_prob;
+                    let ue = rng::uniform(g, -1.0, 1.0);
+                    let noise = c.reward_noise_std * rng::normal(&mut st[STREAM_NOISE]);
+                    let w = [l.w2[i], l.w3[i], l.w4[i]];
+                    let u = if explore {
+                        ue
+                    } else {
+                        greedy(w[0], w[1], w[2], x).0
+                    };
+                    let (xn, r) = k.model.step(x, u);
+                    [l.w2[i], l.w3[i], l.w4[i]] = k.learn(w, x, u, r + noise, xn);
+                }
+            }
+            l
+        };
+        for level in [Level::Baseline, lanes::level()] {
+            let mut l = QLearning::new(c).unwrap();
+            l.level = level;
+            l.learn(300, None);
+            assert_eq!(
+                (&l.w2, &l.w3, &l.w4),
+                (&reference.w2, &reference.w3, &reference.w4)
+            );
+            assert_eq!(l.streams_bytes(), reference.streams_bytes(), "{level:?}");
+        }
     }
 
     #[test]

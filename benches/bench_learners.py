@@ -1,0 +1,134 @@
+"""Speed of the Rust learners against a plain vectorized NumPy version of the same protocol.
+
+Both run the paper's protocol (notes section 5) on the same configuration, side by side in
+one process, single thread: per time step and system, a uniform state, an exploration
+coin, an exploratory action, the greedy action, the exact transition and reinforcement, the
+learning update (eq. 11 and 12 for advantage updating, eq. 7 for Q-learning), one
+normalizing update (eq. 13, advantage updating) and the divergence check. Prints
+system-updates per second and the ratio, at 100 and 100,000 systems.
+
+Run: .venv/bin/python benches/bench_learners.py  (after a release build: scripts/setup.sh)
+"""
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import math  # noqa: E402
+import platform  # noqa: E402
+import subprocess  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+from advantage_updating import AdvantageUpdating, QLearning, discount_integrals  # noqa: E402
+
+DT, GAMMA, RATE, P = 0.03, 0.9, 0.3, 0.5
+
+
+class NumpyLearner:
+    """The protocol for n systems at once with NumPy arrays; `advantage` picks the learner."""
+
+    def __init__(self, n, advantage, seed=0, bound=1e6):
+        self.n, self.advantage, self.bound = n, advantage, bound
+        self.rng = np.random.default_rng(seed)
+        self.w = self.rng.uniform(-1e-4, 1e-4, size=(4, n))
+        i0, i1, i2 = discount_integrals(DT, GAMMA)
+        self.c = (i0, 2 * i1, i0 + i2)
+        self.g = GAMMA**DT
+        self.diverged = np.zeros(n, dtype=bool)
+
+    @staticmethod
+    def greedy(w2, w3, w4, x):
+        b = w3 * x
+        concave = w4 < 0
+        vertex = np.clip(-b / (2 * np.where(concave, w4, -1.0)), -1.0, 1.0)
+        u = np.where(concave, vertex, np.where(b >= 0, 1.0, -1.0))
+        return u, w2 * x * x + b * u + w4 * u * u
+
+    def step(self):
+        n, rng = self.n, self.rng
+        w1, w2, w3, w4 = self.w
+        x = rng.uniform(-1.0, 1.0, n)
+        explore = rng.random(n) < P
+        u_explore = rng.uniform(-1.0, 1.0, n)
+        u_greedy, a_ref_old = self.greedy(w2, w3, w4, x)
+        u = np.where(explore, u_explore, u_greedy)
+        xn = x + DT * u
+        r = -(self.c[0] * x * x + self.c[1] * x * u + self.c[2] * u * u)
+        if self.advantage:
+            target = a_ref_old + (r + self.g * w1 * xn * xn - w1 * x * x) / DT
+        else:
+            target = r + self.g * self.greedy(w2, w3, w4, xn)[1]
+        a = RATE * (target - (w2 * x * x + w3 * x * u + w4 * u * u))
+        n2, n3, n4 = w2 + a * x * x, w3 + a * x * u, w4 + a * u * u
+        n1 = w1
+        if self.advantage:
+            a_ref_new = self.greedy(n2, n3, n4, x)[1]
+            n1 = w1 + RATE * ((a_ref_new - a_ref_old) / RATE) * x * x
+            xs = rng.uniform(-1.0, 1.0, n)
+            us = rng.uniform(-1.0, 1.0, n)
+            a = -RATE * self.greedy(n2, n3, n4, xs)[1]
+            n2, n3, n4 = n2 + a * xs * xs, n3 + a * xs * us, n4 + a * us * us
+        new = np.stack([n1, n2, n3, n4])
+        ok = np.all(np.abs(new) <= self.bound, axis=0) & ~self.diverged
+        self.diverged |= ~ok
+        self.w = np.where(ok, new, self.w)
+
+    def learn(self, steps):
+        for _ in range(steps):
+            self.step()
+
+
+def rate(run, n, steps, repeats=3):
+    """Best of `repeats` system-updates per second."""
+    best = math.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        run(steps)
+        best = min(best, time.perf_counter() - t)
+    return n * steps / best
+
+
+def cpu_model():
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
+        for line in out.splitlines():
+            if line.startswith("Model name"):
+                return line.split(":", 1)[1].strip()
+    except (OSError, subprocess.CalledProcessError):
+        pass
+    return platform.processor() or "unknown"
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--updates", type=float, default=2e7, help="Rust system-updates per run")
+    args = parser.parse_args()
+    print(f"CPU: {cpu_model()}, {os.cpu_count()} logical cores, single thread")
+    print(f"numpy {np.__version__}, Python {platform.python_version()}")
+    print(f"dt = {DT}, gamma = {GAMMA}, rates = {RATE}, explore_prob = {P}\n")
+    header = f"{'learner':<20}{'systems':>9}{'NumPy (upd/s)':>16}{'Rust (upd/s)':>16}{'ratio':>9}"
+    print(header)
+    print("-" * len(header))
+    for name, advantage in (("advantage updating", True), ("Q-learning", False)):
+        for n in (100, 100_000):
+            ref = NumpyLearner(n, advantage)
+            np_steps = max(2, int(2e5 // n) if n < 1000 else int(2e6 // n))
+            ref.learn(2)
+            numpy_rate = rate(ref.learn, n, np_steps)
+            if advantage:
+                learner = AdvantageUpdating(n, DT, GAMMA, RATE, RATE, RATE, explore_prob=P)
+            else:
+                learner = QLearning(n, DT, GAMMA, RATE, explore_prob=P)
+            learner.learn(2)
+            rust_rate = rate(learner.learn, n, max(2, int(args.updates // n)))
+            print(
+                f"{name:<20}{n:>9,}{numpy_rate:>16.3g}{rust_rate:>16.3g}"
+                f"{rust_rate / numpy_rate:>8.0f}x"
+            )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,164 @@
+//! The project's generator laid out for SIMD: the Xoshiro256++ states of a block of systems
+//! as four arrays of words, so that one loop over the block advances every system's stream
+//! at once. It produces exactly the numbers of `crate::rng` (tested below): only the
+//! memory layout differs.
+
+use super::N_STREAMS;
+use crate::rng::{self, Generator};
+
+/// Systems per block: the block's weights and generators stay in L1 while it runs.
+pub(crate) const BLOCK: usize = 64;
+
+/// The states of one stream of up to BLOCK systems, word k of system j in `s[k][j]`.
+#[derive(Clone, Copy)]
+pub(crate) struct Words {
+    pub s: [[u64; BLOCK]; 4],
+}
+
+impl Words {
+    pub fn load(streams: &[[Generator; N_STREAMS]], k: usize) -> Self {
+        let mut s = [[0u64; BLOCK]; 4];
+        for (j, g) in streams.iter().enumerate() {
+            let st = rng::state(&g[k]);
+            for (w, words) in s.iter_mut().enumerate() {
+                let mut b = [0u8; 8];
+                b.copy_from_slice(&st[8 * w..8 * w + 8]);
+                words[j] = u64::from_le_bytes(b);
+            }
+        }
+        Self { s }
+    }
+
+    pub fn store(&self, streams: &mut [[Generator; N_STREAMS]], k: usize) {
+        for (j, g) in streams.iter_mut().enumerate() {
+            let mut st = [0u8; 32];
+            for w in 0..4 {
+                st[8 * w..8 * w + 8].copy_from_slice(&self.s[w][j].to_le_bytes());
+            }
+            g[k] = rng::from_state(st);
+        }
+    }
+}
+
+/// One Xoshiro256++ step on a state held in registers.
+#[inline(always)]
+pub(crate) fn next(s: &mut [u64; 4]) -> u64 {
+    let result = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
+    let t = s[1] << 17;
+    s[2] ^= s[0];
+    s[3] ^= s[1];
+    s[1] ^= s[2];
+    s[0] ^= s[3];
+    s[2] ^= t;
+    s[3] = s[3].rotate_left(45);
+    result
+}
+
+/// `rng::unit` of one output: the top 53 bits scaled to [0, 1). The value is below 2^53,
+/// so the conversion through i64 is exact (and vectorizes where u64 -> f64 would not).
+#[inline(always)]
+pub(crate) fn unit(r: u64) -> f64 {
+    ((r >> 11) as i64) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// `rng::uniform(-1, 1)` of one output.
+#[inline(always)]
+pub(crate) fn symmetric(r: u64) -> f64 {
+    -1.0 + 2.0 * unit(r)
+}
+
+/// Which instruction set the kernels were compiled for at run time.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub(crate) enum Level {
+    Baseline,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+/// The best level this CPU supports. Every level gives the same bits: Rust never contracts
+/// a * b + c into an FMA and the kernels use only IEEE operations, so only speed differs.
+pub(crate) fn level() -> Level {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::sync::OnceLock;
+        static LEVEL: OnceLock<Level> = OnceLock::new();
+        *LEVEL.get_or_init(|| {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512dq")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+            {
+                Level::Avx512
+            } else if std::arch::is_x86_feature_detected!("avx2") {
+                Level::Avx2
+            } else {
+                Level::Baseline
+            }
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    Level::Baseline
+}
+
+/// Defines `$name(level, args)` that runs the `#[inline(always)]` function `$body` compiled
+/// for the given instruction-set level.
+macro_rules! multiversion {
+    ($name:ident, $body:ident, ($($arg:ident: $ty:ty),* $(,)?)) => {
+        #[allow(clippy::too_many_arguments)]
+        pub(crate) fn $name(level: $crate::learners::lanes::Level, $($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                #[allow(clippy::too_many_arguments)]
+                fn avx2($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                #[target_feature(enable = "avx2,avx512f,avx512dq,avx512vl")]
+                #[allow(clippy::too_many_arguments)]
+                fn avx512($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                use $crate::learners::lanes::Level;
+                match level {
+                    // SAFETY: `level()` returns these levels only when the CPU has them.
+                    Level::Avx512 => return unsafe { avx512($($arg),*) },
+                    Level::Avx2 => return unsafe { avx2($($arg),*) },
+                    Level::Baseline => {}
+                }
+            }
+            let _ = level;
+            $body($($arg),*)
+        }
+    };
+}
+pub(crate) use multiversion;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn words_reproduce_the_projects_generator() {
+        let mut streams = super::super::system_streams(5, 10);
+        let mut words = Words::load(&streams, 2);
+        for _ in 0..100 {
+            for (j, sys) in streams.iter_mut().enumerate() {
+                let mut s = [words.s[0][j], words.s[1][j], words.s[2][j], words.s[3][j]];
+                let r = next(&mut s);
+                for (k, &v) in s.iter().enumerate() {
+                    words.s[k][j] = v;
+                }
+                let g = &mut sys[2];
+                let mut copy = g.clone();
+                assert_eq!(unit(r), rng::unit(&mut copy));
+                assert_eq!(symmetric(r), rng::uniform(g, -1.0, 1.0));
+            }
+        }
+        let mut again = streams.clone();
+        words.store(&mut again, 2);
+        for (a, b) in again.iter().zip(&streams) {
+            assert_eq!(rng::state(&a[2]), rng::state(&b[2]));
+        }
+    }
+}
