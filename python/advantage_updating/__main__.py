@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -44,12 +46,54 @@ def _solve(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def _reproduce(args: argparse.Namespace) -> int:
+    from advantage_updating.reproduce import reproduce
+
+    if args.jobs is not None and args.jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    figures = ("1", "2") if args.figure == "all" else (args.figure,)
+    start = time.perf_counter()
+    reproduce(figures, args.preset, args.out, jobs=args.jobs, seed=args.seed)
+    out = Path(args.out)
+    print(f"wrote {out / 'report.md'} and", end=" ")
+    print(", ".join(f"figure{f}.csv/.png" for f in figures), f"in {out}/", end=" ")
+    print(f"({time.perf_counter() - start:.0f} s)")
+    print((out / "report.md").read_text().split("\n## ")[0])
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="advantage-updating",
         description="Baird's advantage updating (1994) on the paper's exact LQR benchmark.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
+    rep = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's Figures 1 and 2 (CSV tables, PNG plots, report.md)",
+        description="Reproduce the paper's Figures 1 and 2: learning-rate search for every "
+        "configuration, CSV tables, PNG figures and a markdown report comparing each of the "
+        "paper's claims with the measurement.",
+    )
+    rep.add_argument("--figure", choices=["1", "2", "all"], default="all")
+    size = rep.add_mutually_exclusive_group()
+    size.add_argument(
+        "--quick", dest="preset", action="store_const", const="quick", help="about a minute"
+    )
+    size.add_argument(
+        "--full",
+        dest="preset",
+        action="store_const",
+        const="full",
+        help="five seeds, more noise levels, dt down to 1e-7",
+    )
+    rep.set_defaults(preset="default")
+    rep.add_argument("--out", default="results", help="output directory (default: results)")
+    rep.add_argument(
+        "--jobs", type=int, default=None, help="parallel processes (default: all cores)"
+    )
+    rep.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    rep.set_defaults(run=_reproduce)
     solve = sub.add_parser("solve", help="print the exact optimal solution and check it")
     solve.add_argument("--dt", type=float, default=0.03, help="time step (default 0.03)")
     solve.add_argument("--gamma", type=float, default=0.9, help="discount (default 0.9)")

@@ -1,0 +1,489 @@
+"""The paper's experiments: steps to learn, the learning-rate search, Figures 1 and 2.
+
+The measurement (the paper's "simulation results"): 100 learners of one algorithm run the
+protocol side by side, and the number of time steps until the mean |k_hat - k1| over them
+falls below ``tol`` is the *steps to learn*. Each configuration uses the learning rate that
+learns fastest, found by :func:`search_learning_rate` (two significant digits for Q-learning,
+one for advantage updating with alpha = beta = omega, as in the paper).
+
+Sweeps are lists of independent configurations and run on any
+:class:`concurrent.futures.Executor`: all local cores by default, or, for instance, the
+executor of a ``dask.distributed`` client. Results are tidy tables (lists of dicts, or
+pandas-free CSV files) with the columns of :data:`COLUMNS`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from advantage_updating._core import AdvantageUpdating, QLearning
+
+__all__ = [
+    "ALGORITHMS",
+    "COARSE_RATES",
+    "COLUMNS",
+    "Case",
+    "RateSearch",
+    "default_max_steps",
+    "figure1",
+    "figure1_cases",
+    "figure2",
+    "figure2_cases",
+    "make_learner",
+    "read_csv",
+    "run_cases",
+    "search_learning_rate",
+    "steps_to_learn",
+    "write_csv",
+]
+
+ALGORITHMS = ("advantage_updating", "q_learning")
+_ALIASES = {
+    "advantage_updating": "advantage_updating",
+    "advantage": "advantage_updating",
+    "au": "advantage_updating",
+    "q_learning": "q_learning",
+    "q": "q_learning",
+    "qlearning": "q_learning",
+}
+
+#: The columns of every results table, in order.
+COLUMNS = (
+    "figure",
+    "algorithm",
+    "dt",
+    "reward_noise_std",
+    "learning_rate",
+    "steps_to_learn",
+    "learned",
+    "seed",
+    "failure",
+    "gamma",
+    "tol",
+    "n_systems",
+    "max_steps",
+    "candidates_tried",
+    "seconds",
+)
+
+
+def _algorithm(name: str) -> str:
+    try:
+        return _ALIASES[name.lower()]
+    except (KeyError, AttributeError):
+        raise ValueError(
+            f"algorithm must be one of {ALGORITHMS} (or 'advantage', 'q'), got {name!r}"
+        ) from None
+
+
+def default_max_steps(algorithm: str, dt: float) -> int:
+    """A step budget that comfortably covers learning with a good rate.
+
+    Advantage updating learns in a roughly dt-independent number of steps; Q-learning needs
+    O(1/dt) (the paper's ~10/dt), so its budget grows like 1/dt.
+    """
+    if _algorithm(algorithm) == "advantage_updating" or dt <= 0:
+        # (Q-learning at dt <= 0 is refused by the learner itself.)
+        return 100_000
+    return int(min(2e9, 100_000 + 50 / dt))
+
+
+def make_learner(
+    algorithm: str,
+    dt: float,
+    rate: float,
+    *,
+    gamma: float = 0.9,
+    reward_noise_std: float = 0.0,
+    n_systems: int = 100,
+    seed: int = 0,
+) -> AdvantageUpdating | QLearning:
+    """A batch of ``n_systems`` learners; for advantage updating alpha = beta = omega = rate."""
+    if _algorithm(algorithm) == "advantage_updating":
+        return AdvantageUpdating(
+            n_systems=n_systems,
+            dt=dt,
+            gamma=gamma,
+            alpha=rate,
+            beta=rate,
+            omega=rate,
+            reward_noise_std=reward_noise_std,
+            seed=seed,
+        )
+    return QLearning(
+        n_systems=n_systems,
+        dt=dt,
+        gamma=gamma,
+        alpha=rate,
+        reward_noise_std=reward_noise_std,
+        seed=seed,
+    )
+
+
+def _measure(
+    algorithm: str,
+    dt: float,
+    gamma: float,
+    reward_noise_std: float,
+    rate: float,
+    n_systems: int,
+    tol: float,
+    max_steps: int,
+    seed: int,
+) -> tuple[int | None, bool]:
+    """(steps to learn or None, whether a system diverged)."""
+    learner = make_learner(
+        algorithm,
+        dt,
+        rate,
+        gamma=gamma,
+        reward_noise_std=reward_noise_std,
+        n_systems=n_systems,
+        seed=seed,
+    )
+    result = learner.learn(max_steps, tol=tol)
+    return (int(result.steps) if result.learned else None), bool(result.diverged)
+
+
+def steps_to_learn(
+    algorithm: str,
+    dt: float,
+    gamma: float = 0.9,
+    reward_noise_std: float = 0.0,
+    rate: float = 0.1,
+    n_systems: int = 100,
+    tol: float = 0.01,
+    max_steps: int | None = None,
+    seed: int = 0,
+) -> int | None:
+    """Time steps until the mean |k_hat - k1| of ``n_systems`` learners falls below ``tol``.
+
+    The paper's measurement. ``rate`` is alpha for Q-learning and alpha = beta = omega for
+    advantage updating. ``None`` when the criterion is not met within ``max_steps`` (default
+    :func:`default_max_steps`) or a system diverges (it then never can be).
+    """
+    if max_steps is None:
+        max_steps = default_max_steps(algorithm, dt)
+    steps, _ = _measure(
+        algorithm, dt, gamma, reward_noise_std, rate, n_systems, tol, max_steps, seed
+    )
+    return steps
+
+
+@dataclass
+class RateSearch:
+    """The outcome of :func:`search_learning_rate`."""
+
+    rate: float | None
+    steps: int | None
+    #: Every candidate evaluated, in order: (rate, steps to learn or None).
+    trials: list[tuple[float, int | None]] = field(default_factory=list)
+    #: The candidates at which some system diverged.
+    diverged: list[float] = field(default_factory=list)
+
+    @property
+    def failure(self) -> str | None:
+        """Why no rate learned: "diverged" (at every rate tried) or "max_steps"."""
+        if self.rate is not None:
+            return None
+        return "diverged" if len(self.diverged) == len(self.trials) else "max_steps"
+
+
+def _round_sig(x: float, digits: int) -> float:
+    return float(f"{x:.{digits - 1}e}")
+
+
+def _neighbours(rate: float, digits: int) -> tuple[float, float]:
+    """The next smaller and next larger numbers with ``digits`` significant digits."""
+    e = math.floor(math.log10(rate))
+    unit = 10.0 ** (e - digits + 1)
+    m = round(rate / unit)  # the integer mantissa, in [10^(d-1), 10^d)
+    lower = (m - 1) * unit if m > 10 ** (digits - 1) else (10**digits - 1) * unit / 10
+    return _round_sig(lower, digits), _round_sig((m + 1) * unit, digits)
+
+
+#: The default coarse grid of :func:`search_learning_rate`: 1 and 3 per decade, 1e-4 to 30.
+COARSE_RATES = tuple(sorted(m * 10.0**k for k in range(-4, 2) for m in (1, 3)))
+
+
+def search_learning_rate(
+    algorithm: str,
+    dt: float,
+    gamma: float = 0.9,
+    reward_noise_std: float = 0.0,
+    n_systems: int = 100,
+    tol: float = 0.01,
+    max_steps: int | None = None,
+    seed: int = 0,
+    digits: int | None = None,
+    coarse: Sequence[float] = COARSE_RATES,
+) -> RateSearch:
+    """The learning rate that learns fastest, to ``digits`` significant digits.
+
+    The paper's tuning: two significant digits for Q-learning, one for advantage updating
+    with alpha = beta = omega (the defaults of ``digits``).
+
+    1. The coarse log grid ``coarse`` is walked from the largest rate down. Too large a rate
+       diverges, which ends its run at once; the walk stops at the first rate below a
+       success that cannot beat it, since smaller rates only learn more slowly.
+    2. A hill climb on the grid of numbers with 1, then 2, ... up to ``digits`` significant
+       digits moves to a faster neighbour until neither neighbour is faster.
+
+    Every candidate runs with the best step count so far as its budget: it cannot win once it
+    has run longer, so a losing candidate costs at most one winning run. Ties keep the rate
+    found first. The search is deterministic: every candidate uses the same ``seed``.
+    """
+    algorithm = _algorithm(algorithm)
+    if digits is None:
+        digits = 2 if algorithm == "q_learning" else 1
+    if digits < 1:
+        raise ValueError(f"digits must be >= 1, got {digits}")
+    budget = default_max_steps(algorithm, dt) if max_steps is None else max_steps
+    seen: dict[float, int | None] = {}
+    search = RateSearch(None, None)
+
+    def evaluate(rate: float, sig: int) -> int | None:
+        rate = _round_sig(rate, sig)
+        if rate in seen:
+            return seen[rate]
+        limit = budget if search.steps is None else search.steps
+        steps, diverged = _measure(
+            algorithm, dt, gamma, reward_noise_std, rate, n_systems, tol, limit, seed
+        )
+        seen[rate] = steps
+        search.trials.append((rate, steps))
+        if diverged:
+            search.diverged.append(rate)
+        if steps is not None and (search.steps is None or steps < search.steps):
+            search.rate, search.steps = rate, steps
+        return steps
+
+    for rate in sorted(coarse, reverse=True):
+        if evaluate(rate, digits) is None and search.rate is not None:
+            break
+    if search.rate is None:
+        return search
+    for sig in range(1, digits + 1):
+        while True:
+            best = search.rate
+            for neighbour in _neighbours(_round_sig(best, sig), sig):
+                evaluate(neighbour, sig)
+            if search.rate == best:
+                break
+    return search
+
+
+# -- sweeps ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Case:
+    """One configuration of a sweep: searched for its best rate, then reported."""
+
+    figure: str
+    algorithm: str
+    dt: float
+    reward_noise_std: float = 0.0
+    gamma: float = 0.9
+    tol: float = 0.01
+    n_systems: int = 100
+    max_steps: int | None = None
+    seed: int = 0
+    #: A fixed learning rate skips the search.
+    rate: float | None = None
+
+
+def _run_case(case: Case) -> dict[str, Any]:
+    start = time.perf_counter()
+    max_steps = case.max_steps or default_max_steps(case.algorithm, case.dt)
+    if case.rate is None:
+        found = search_learning_rate(
+            case.algorithm,
+            case.dt,
+            case.gamma,
+            case.reward_noise_std,
+            case.n_systems,
+            case.tol,
+            max_steps,
+            case.seed,
+        )
+        rate, steps, tried, failure = found.rate, found.steps, len(found.trials), found.failure
+    else:
+        rate, tried = case.rate, 1
+        steps, diverged = _measure(
+            case.algorithm,
+            case.dt,
+            case.gamma,
+            case.reward_noise_std,
+            case.rate,
+            case.n_systems,
+            case.tol,
+            max_steps,
+            case.seed,
+        )
+        failure = None if steps is not None else ("diverged" if diverged else "max_steps")
+    return {
+        "figure": case.figure,
+        "algorithm": _algorithm(case.algorithm),
+        "dt": case.dt,
+        "reward_noise_std": case.reward_noise_std,
+        "learning_rate": rate,
+        "steps_to_learn": steps,
+        "learned": steps is not None,
+        "seed": case.seed,
+        "failure": failure,
+        "gamma": case.gamma,
+        "tol": case.tol,
+        "n_systems": case.n_systems,
+        "max_steps": max_steps,
+        "candidates_tried": tried,
+        "seconds": round(time.perf_counter() - start, 3),
+    }
+
+
+def run_cases(
+    cases: Iterable[Case],
+    executor: Executor | None = None,
+    jobs: int | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Runs every case, in parallel, and returns the rows in the order of ``cases``.
+
+    ``executor``: any :class:`concurrent.futures.Executor`; by default a process pool over
+    ``jobs`` local cores (all of them). ``progress`` is called with each finished row.
+    """
+    cases = list(cases)
+    own = executor is None
+    if own:
+        jobs = jobs or os.cpu_count() or 1
+        if jobs == 1 or len(cases) == 1:
+            rows = []
+            for c in cases:
+                rows.append(_run_case(c))
+                if progress:
+                    progress(rows[-1])
+            return rows
+        executor = ProcessPoolExecutor(max_workers=jobs)
+    assert executor is not None
+    try:
+        futures = [executor.submit(_run_case, c) for c in cases]
+        rows = []
+        for f in futures:
+            rows.append(f.result())
+            if progress:
+                progress(rows[-1])
+        return rows
+    finally:
+        if own:
+            executor.shutdown(cancel_futures=True)
+
+
+#: Figure 1's defaults: a large time step, noise std from none to ~30% of a typical |R_dt|
+#: (for |x|, |u| ~ 0.5 at dt = 0.1, |R_dt| ~ 0.05), and a step budget that lets Q-learning
+#: finish at the noisiest level.
+FIGURE1_DT = 0.1
+FIGURE1_NOISE = (0.0, 0.001, 0.003, 0.01, 0.03)
+FIGURE1_MAX_STEPS = 2_000_000
+#: Figure 2's defaults: dt from 1 down to 1e-5 in half decades (plus dt = 0). Q-learning
+#: needs ~8/dt steps and, from the paper's initial weights, diverges below dt ~ 1e-5.
+FIGURE2_DTS = (1.0, 0.3, 0.1, 0.03, 0.01, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5)
+
+
+def figure1_cases(
+    dt: float = FIGURE1_DT,
+    noise_levels: Sequence[float] = FIGURE1_NOISE,
+    seed: int = 0,
+    **kwargs: Any,
+) -> list[Case]:
+    """Figure 1: steps to learn against reward noise at a large dt, both algorithms."""
+    kwargs.setdefault("max_steps", FIGURE1_MAX_STEPS)
+    return [
+        Case("1", alg, dt, float(noise), seed=seed, **kwargs)
+        for noise in noise_levels
+        for alg in ALGORITHMS
+    ]
+
+
+def figure2_cases(
+    dts: Sequence[float] = FIGURE2_DTS,
+    seed: int = 0,
+    continuous: bool = True,
+    **kwargs: Any,
+) -> list[Case]:
+    """Figure 2: steps to learn against dt, both algorithms, and dt = 0 for advantage updating."""
+    cases = [Case("2", alg, float(dt), seed=seed, **kwargs) for dt in dts for alg in ALGORITHMS]
+    if continuous:
+        cases.append(Case("2", "advantage_updating", 0.0, seed=seed, **kwargs))
+    return cases
+
+
+def figure1(
+    dt: float = FIGURE1_DT,
+    noise_levels: Sequence[float] = FIGURE1_NOISE,
+    seed: int = 0,
+    executor: Executor | None = None,
+    jobs: int | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+    **kwargs: Any,
+) -> list[dict[str, Any]]:
+    """Figure 1's table: one row per (noise level, algorithm), each at its best rate."""
+    return run_cases(figure1_cases(dt, noise_levels, seed, **kwargs), executor, jobs, progress)
+
+
+def figure2(
+    dts: Sequence[float] = FIGURE2_DTS,
+    seed: int = 0,
+    continuous: bool = True,
+    executor: Executor | None = None,
+    jobs: int | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+    **kwargs: Any,
+) -> list[dict[str, Any]]:
+    """Figure 2's table: one row per (dt, algorithm), plus dt = 0 for advantage updating."""
+    return run_cases(figure2_cases(dts, seed, continuous, **kwargs), executor, jobs, progress)
+
+
+# -- tables ----------------------------------------------------------------------------------
+
+
+def write_csv(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str]) -> Path:
+    """Writes a results table; empty cells stand for None (not learned)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(COLUMNS), extrasaction="ignore")
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in COLUMNS})
+    return path
+
+
+def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """Reads a table written by :func:`write_csv`, with numbers and booleans restored."""
+    ints = {"steps_to_learn", "seed", "n_systems", "max_steps", "candidates_tried"}
+    floats = {"dt", "reward_noise_std", "learning_rate", "gamma", "tol", "seconds"}
+    rows = []
+    with Path(path).open(newline="") as f:
+        for raw in csv.DictReader(f):
+            row: dict[str, Any] = {}
+            for k, v in raw.items():
+                if v == "":
+                    row[k] = None
+                elif k in ints:
+                    row[k] = int(v)
+                elif k in floats:
+                    row[k] = float(v)
+                elif k == "learned":
+                    row[k] = v == "True"
+                else:
+                    row[k] = v
+            rows.append(row)
+    return rows

@@ -1,0 +1,142 @@
+"""Figures 1 and 2 of the paper, drawn from the tidy tables of :mod:`.experiments`.
+
+matplotlib is imported lazily (it is the ``plot`` extra); both functions return the figure
+and, given ``path``, also save it.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = ["plot_figure1", "plot_figure2"]
+
+_STYLE = {
+    "advantage_updating": {"label": "advantage updating", "color": "C0", "marker": "o"},
+    "q_learning": {"label": "Q-learning", "color": "C3", "marker": "s"},
+}
+
+
+def _figure() -> tuple[Figure, Any]:
+    import matplotlib
+
+    if os.environ.get("MPLBACKEND") is None and not _in_notebook():
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(figsize=(6.0, 4.2), layout="constrained")
+
+
+def _in_notebook() -> bool:
+    try:
+        from IPython import get_ipython
+
+        return get_ipython() is not None
+    except ImportError:
+        return False
+
+
+def _series(
+    rows: Sequence[dict[str, Any]], algorithm: str, x: str
+) -> tuple[list[float], list[float], list[float]]:
+    """(x, median steps over seeds) where every seed learned, and the x where some did not."""
+    groups: dict[float, list[Any]] = {}
+    for r in rows:
+        if r["algorithm"] == algorithm:
+            groups.setdefault(r[x], []).append(r["steps_to_learn"] if r["learned"] else None)
+    xs, ys, failed = [], [], []
+    for k in sorted(groups):
+        v = groups[k]
+        if any(s is None for s in v):
+            failed.append(k)
+        else:
+            xs.append(k)
+            ys.append(float(statistics.median(v)))
+    return xs, ys, failed
+
+
+def _plot(ax: Any, rows: Sequence[dict[str, Any]], x: str) -> None:
+    """Both algorithms' medians, and a cross on the top edge where one did not learn."""
+    series = {alg: _series(rows, alg, x) for alg in _STYLE}
+    top = max((max(ys) for _, ys, _ in series.values() if ys), default=1.0) * 2
+    for alg, style in _STYLE.items():
+        xs, ys, failed = series[alg]
+        ax.plot(xs, ys, **style)
+        if failed:
+            ax.plot(
+                failed,
+                [top] * len(failed),
+                linestyle="none",
+                marker="x",
+                color=style["color"],
+                label=f"{style['label']}: did not learn",
+            )
+
+
+def _finish(fig: Figure, ax: Any, path: str | os.PathLike[str] | None) -> Figure:
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend()
+    if path is not None:
+        fig.savefig(path, dpi=150)
+    return fig
+
+
+def plot_figure1(
+    rows: Sequence[dict[str, Any]], path: str | os.PathLike[str] | None = None
+) -> Figure:
+    """Figure 1: time steps to learn against the std of the noise added to the reward.
+
+    Medians over the seeds in ``rows``; a cross on the top edge marks a noise level at which
+    an algorithm did not learn. The noise axis is linear near 0 (symlog), log beyond.
+    """
+    fig, ax = _figure()
+    rows = [r for r in rows if r["figure"] in ("1", 1)]
+    _plot(ax, rows, "reward_noise_std")
+    if any(r["reward_noise_std"] == 0 for r in rows):
+        ax.set_xscale(
+            "symlog",
+            linthresh=min(
+                [r["reward_noise_std"] for r in rows if r["reward_noise_std"] > 0] or [1.0]
+            ),
+        )
+    ax.set_yscale("log")
+    ax.set_xlabel("std of the noise added to each reward")
+    ax.set_ylabel("time steps to learn")
+    dt = sorted({r["dt"] for r in rows})
+    ax.set_title(f"Figure 1: learning with noisy reinforcement (dt = {', '.join(map(str, dt))})")
+    return _finish(fig, ax, path)
+
+
+def plot_figure2(
+    rows: Sequence[dict[str, Any]], path: str | os.PathLike[str] | None = None
+) -> Figure:
+    """Figure 2: time steps to learn against dt (log-log, dt shrinking to the right).
+
+    Medians over seeds; dt = 0 (continuous time) as a dashed line; a cross on the top edge
+    marks a dt at which an algorithm did not learn at any rate.
+    """
+    fig, ax = _figure()
+    rows = [r for r in rows if r["figure"] in ("2", 2)]
+    _plot(ax, [r for r in rows if r["dt"] > 0], "dt")
+    for alg, style in _STYLE.items():
+        _, ys, _ = _series([r for r in rows if r["dt"] == 0], alg, "dt")
+        if ys:
+            ax.axhline(
+                ys[0],
+                color=style["color"],
+                linestyle="--",
+                linewidth=1,
+                label=f"{style['label']}, dt = 0 (continuous time)",
+            )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.invert_xaxis()
+    ax.set_xlabel("time step dt (seconds)")
+    ax.set_ylabel("time steps to learn")
+    ax.set_title("Figure 2: learning speed as the time step shrinks")
+    return _finish(fig, ax, path)
