@@ -526,3 +526,51 @@ def test_ctrl_c_interrupts_learn_promptly(cls):
     assert time.monotonic() - start < 5.0
     assert 0 < learner.steps_taken < 10**12  # left at the end of a whole chunk
     learner.learn(1)  # and still usable
+
+
+def test_learn_releases_the_gil():
+    # While one thread runs a long `learn`, a pure-Python loop in this thread must keep
+    # running; with the GIL held it would stall until `learn` returned.
+    learner = AdvantageUpdating(n_systems=1000, dt=0.03, gamma=GAMMA, seed=0)
+    done = threading.Event()
+
+    def work():
+        learner.learn(300_000)
+        done.set()
+
+    t = threading.Thread(target=work)
+    start = time.perf_counter()
+    t.start()
+    spins = 0
+    while not done.is_set():
+        spins += 1
+    t.join()
+    elapsed = time.perf_counter() - start
+    assert elapsed > 0.2, "the run was too short to tell"
+    # A free Python loop spins ~1e7 times a second; a GIL-holding kernel would allow only a
+    # few hundred switch intervals' worth.
+    assert spins > 50_000 * elapsed
+
+
+def test_learning_from_lqrenv_trajectories():
+    # The learners need not use the paper's random states: drive one advantage learner per
+    # environment with real trajectories, exploring as in the protocol.
+    from advantage_updating import LQREnv
+
+    n, dt = 16, 0.1
+    envs = [LQREnv(dt=dt, gamma=GAMMA, episode_time=5.0) for _ in range(n)]
+    x = np.array([env.reset(seed=i)[1]["x"] for i, env in enumerate(envs)])
+    learner = AdvantageUpdating(n_systems=n, dt=dt, gamma=GAMMA, seed=0)
+    for _ in range(3000):
+        u = learner.act(x, explore=True)
+        x_next, reward, ended = np.empty(n), np.empty(n), np.zeros(n, dtype=bool)
+        for i, env in enumerate(envs):
+            _, reward[i], term, trunc, info = env.step(np.array([u[i]], dtype=np.float32))
+            x_next[i], ended[i] = info["x"], term or trunc
+        # The env receives u as float32; learn from the action it really applied.
+        learner.update(x, u.astype(np.float32).astype(np.float64), reward, x_next)
+        x = x_next.copy()
+        for i in np.flatnonzero(ended):
+            x[i] = envs[i].reset()[1]["x"]
+    assert not learner.diverged.any()
+    assert learner.policy_error < 1e-3, learner.policy_gains
