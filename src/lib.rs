@@ -4,6 +4,7 @@
 pub mod env;
 pub mod lqr;
 pub mod rng;
+pub mod vector_env;
 
 #[cfg(feature = "python")]
 mod python;

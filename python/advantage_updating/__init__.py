@@ -12,11 +12,13 @@ from advantage_updating._core import (
     lqr_step,
 )
 from advantage_updating.env import LQREnv
+from advantage_updating.vector import LQRVectorEnv
 
 __all__ = [
     "DT_MAX",
     "LQREnv",
     "LQRSolution",
+    "LQRVectorEnv",
     "__version__",
     "discount_integrals",
     "lqr_step",
@@ -30,6 +32,7 @@ def _register() -> None:
         gymnasium.register(
             id="advantage_updating/LQR-v0",
             entry_point="advantage_updating.env:LQREnv",
+            vector_entry_point="advantage_updating.vector:LQRVectorEnv",
             # The env truncates its own episodes after a fixed physical time, whose number
             # of steps depends on dt; a step-count TimeLimit would not.
             max_episode_steps=None,

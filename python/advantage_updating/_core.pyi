@@ -1,9 +1,20 @@
 """Type stubs for the Rust extension (checked with ``python -m mypy.stubtest``)."""
 
-from typing import Final, overload
+from typing import Final, final, overload
 
 import numpy as np
 import numpy.typing as npt
+from typing_extensions import Self
+
+__all__ = [
+    "DT_MAX",
+    "LQREnvCore",
+    "LQRSolution",
+    "LQRVectorEnvCore",
+    "__version__",
+    "discount_integrals",
+    "lqr_step",
+]
 
 __version__: Final[str]
 DT_MAX: Final[float]
@@ -26,6 +37,7 @@ def lqr_step(
     x: _ArrayLike, u: _ArrayLike, dt: float, gamma: float
 ) -> tuple[_F64Array, _F64Array]: ...
 
+@final
 class LQRSolution:
     """The exact optimal solution of the benchmark for one (dt, gamma) (eq. 20-23).
 
@@ -34,7 +46,7 @@ class LQRSolution:
     bind. dt = 0 gives the continuous-time solution.
     """
 
-    def __init__(self, dt: float, gamma: float) -> None: ...
+    def __new__(cls, dt: float, gamma: float) -> Self: ...
     @property
     def dt(self) -> float: ...
     @property
@@ -63,11 +75,12 @@ class LQRSolution:
     def q_value(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array: ...
     def __getnewargs__(self) -> tuple[float, float]: ...
 
+@final
 class LQREnvCore:
     """The state machine of one environment (used by ``LQREnv``)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         dt: float,
         gamma: float,
         reward_noise_std: float,
@@ -76,7 +89,7 @@ class LQREnvCore:
         episode_time: float | None,
         x_bound: float | None,
         seed: int,
-    ) -> None: ...
+    ) -> Self: ...
     def seed(self, seed: int) -> None: ...
     def reset(self, x0: float | None = None) -> float: ...
     def step(self, u: float) -> tuple[float, float, bool, bool]: ...
@@ -105,3 +118,66 @@ class LQREnvCore:
     ) -> tuple[float, float, float, float, float, float | None, float, int]: ...
     def __getstate__(self) -> tuple[float, int, bytes]: ...
     def __setstate__(self, state: tuple[float, int, bytes]) -> None: ...
+
+_F32Array = npt.NDArray[np.float32]
+_BoolArray = npt.NDArray[np.bool_]
+
+@final
+class LQRVectorEnvCore:
+    """The state machine of ``num_envs`` environments (used by ``LQRVectorEnv``)."""
+
+    def __new__(
+        cls,
+        num_envs: int,
+        dt: float,
+        gamma: float,
+        reward_noise_std: float,
+        init_low: float,
+        init_high: float,
+        episode_time: float | None,
+        x_bound: float | None,
+        max_episode_steps: int | None,
+        autoreset_mode: str,
+        seed: int,
+    ) -> Self: ...
+    def seed(self, seeds: npt.NDArray[np.uint64], mask: _BoolArray) -> None: ...
+    def reset(
+        self, mask: _BoolArray | None = None, x0: _F64Array | None = None
+    ) -> tuple[_F32Array, _F64Array]: ...
+    def step(
+        self, actions: _F64Array
+    ) -> tuple[
+        _F32Array,
+        _F64Array,
+        _F64Array,
+        _BoolArray,
+        _BoolArray,
+        _F32Array | None,
+        _F64Array | None,
+    ]: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def autoreset_mode(self) -> str: ...
+    @property
+    def x(self) -> _F64Array: ...
+    @property
+    def steps(self) -> npt.NDArray[np.uint64]: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def gamma(self) -> float: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def init_range(self) -> tuple[float, float]: ...
+    @property
+    def episode_time(self) -> float | None: ...
+    @property
+    def max_episode_steps(self) -> int | None: ...
+    @property
+    def x_bound(self) -> float: ...
+    @property
+    def obs_bound(self) -> float: ...
+    @property
+    def step_discount(self) -> float: ...

@@ -100,9 +100,7 @@ class LQREnv(gymnasium.Env[np.ndarray, np.ndarray]):
         try:
             low, high = init_range
         except (TypeError, ValueError):
-            raise TypeError(
-                f"init_range must be a pair (low, high), got {init_range!r}"
-            ) from None
+            raise TypeError(f"init_range must be a pair (low, high), got {init_range!r}") from None
         self._core = LQREnvCore(
             _real("dt", dt),
             _real("gamma", gamma),
@@ -200,20 +198,27 @@ class LQREnv(gymnasium.Env[np.ndarray, np.ndarray]):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        h, w = _RENDER_SIZE
-        frame = np.full((h, w, 3), 255, dtype=np.uint8)
-        frame[h // 2 - 1 : h // 2 + 1, :] = 160  # the track
-        def column(x: float) -> int:
-            return int(round((np.clip(x / self._core.x_bound, -1.0, 1.0) + 1.0) / 2.0 * (w - 1)))
-        frame[h // 4 : 3 * h // 4, column(0.0)] = (0, 150, 0)  # the goal, x = 0
-        c = column(self._core.x)
-        frame[h // 2 - 6 : h // 2 + 6, max(0, c - 3) : c + 4] = (200, 30, 30)  # the state
-        return frame
+        return _frame(self._core.x, self._core.x_bound)
 
     def _observation(self, x: float) -> np.ndarray:
         obs = np.array([x], dtype=np.float32)
         np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
         return obs
+
+
+def _frame(x: float, x_bound: float) -> np.ndarray:
+    """A small rgb picture of state ``x`` on the track [-x_bound, x_bound]."""
+    h, w = _RENDER_SIZE
+    frame = np.full((h, w, 3), 255, dtype=np.uint8)
+    frame[h // 2 - 1 : h // 2 + 1, :] = 160  # the track
+
+    def column(x: float) -> int:
+        return round((min(max(x / x_bound, -1.0), 1.0) + 1.0) / 2.0 * (w - 1))
+
+    frame[h // 4 : 3 * h // 4, column(0.0)] = (0, 150, 0)  # the goal, x = 0
+    c = column(x)
+    frame[h // 2 - 6 : h // 2 + 6, max(0, c - 3) : c + 4] = (200, 30, 30)  # the state
+    return frame
 
 
 def _action_value(action: object) -> float:

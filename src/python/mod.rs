@@ -114,11 +114,13 @@ pub(crate) fn into_py<'py>(py: Python<'py>, a: ArrayD<f64>) -> PyResult<Bound<'p
 
 mod env;
 mod lqr;
+mod vector_env;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     lqr::register(m)?;
     env::register(m)?;
+    vector_env::register(m)?;
     Ok(())
 }

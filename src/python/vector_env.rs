@@ -1,0 +1,261 @@
+//! Bindings of the batch of environments (`crate::vector_env`): numpy arrays in, fresh
+//! numpy arrays out, one Rust loop per call.
+
+use ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use super::value_error;
+use crate::env::EnvConfig;
+use crate::vector_env::{AutoresetMode, StepOutput, VecEnvError, VecLqrEnv};
+
+/// From this many sub-environments on, a step runs with the GIL released. A step costs
+/// ~10 ns per sub-environment, so below this the release would cost more than it frees.
+const DETACH_MIN_ENVS: usize = 1 << 11;
+
+fn vec_env_error(py: Python<'_>, e: VecEnvError) -> PyErr {
+    let message = e.to_string();
+    if let VecEnvError::NeedsReset { .. } = e {
+        // The exception gymnasium raises for stepping an environment that needs a reset.
+        match py
+            .import("gymnasium.error")
+            .and_then(|m| m.getattr("ResetNeeded"))
+            .and_then(|cls| cls.call1((message.clone(),)))
+        {
+            Ok(exc) => PyErr::from_value(exc),
+            Err(_) => pyo3::exceptions::PyRuntimeError::new_err(message),
+        }
+    } else {
+        PyValueError::new_err(message)
+    }
+}
+
+type Obs<'py> = Bound<'py, PyArray2<f32>>;
+type F64s<'py> = Bound<'py, PyArray1<f64>>;
+type Bools<'py> = Bound<'py, PyArray1<bool>>;
+
+/// The state machine of `num_envs` environments; `LQRVectorEnv` is its gymnasium face.
+#[pyclass(name = "LQRVectorEnvCore", module = "advantage_updating._core")]
+struct PyLqrVectorEnvCore {
+    env: VecLqrEnv,
+    episode_time: Option<f64>,
+}
+
+impl PyLqrVectorEnvCore {
+    fn observations<'py>(&self, py: Python<'py>, x: &[f64]) -> Obs<'py> {
+        let obs: Vec<f32> = x.iter().map(|&x| self.env.observation(x)).collect();
+        Array2::from_shape_vec((x.len(), 1), obs)
+            .expect("one observation per state")
+            .into_pyarray(py)
+    }
+}
+
+#[pymethods]
+impl PyLqrVectorEnvCore {
+    #[new]
+    #[pyo3(signature = (num_envs, dt, gamma, reward_noise_std, init_low, init_high, episode_time, x_bound, max_episode_steps, autoreset_mode, seed))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        num_envs: usize,
+        dt: f64,
+        gamma: f64,
+        reward_noise_std: f64,
+        init_low: f64,
+        init_high: f64,
+        episode_time: Option<f64>,
+        x_bound: Option<f64>,
+        max_episode_steps: Option<u64>,
+        autoreset_mode: &str,
+        seed: u64,
+    ) -> PyResult<Self> {
+        let mut config = EnvConfig::new(
+            dt,
+            gamma,
+            reward_noise_std,
+            init_low,
+            init_high,
+            episode_time,
+            x_bound,
+        )
+        .map_err(value_error)?;
+        if let Some(n) = max_episode_steps {
+            if n == 0 {
+                return Err(PyValueError::new_err(
+                    "max_episode_steps must be an integer >= 1 or None, got 0",
+                ));
+            }
+            // A step limit on top of the physical one, as gymnasium's TimeLimit adds; the
+            // observation box stays the one episode_time implies.
+            config.max_episode_steps = Some(config.max_episode_steps.map_or(n, |m| m.min(n)));
+        }
+        let mode = AutoresetMode::from_name(autoreset_mode).map_err(value_error)?;
+        Ok(Self {
+            env: VecLqrEnv::new(config, num_envs, mode, seed).map_err(value_error)?,
+            episode_time,
+        })
+    }
+
+    /// Restarts the generator of each sub-environment i with `mask[i]` from `seeds[i]`.
+    fn seed(&mut self, seeds: PyReadonlyArray1<u64>, mask: PyReadonlyArray1<bool>) -> PyResult<()> {
+        let (seeds, mask) = (seeds.as_array(), mask.as_array());
+        let n = self.env.num_envs();
+        if seeds.len() != n || mask.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "seeds and mask must have one entry per sub-environment ({n}), got {} and {}",
+                seeds.len(),
+                mask.len()
+            )));
+        }
+        for i in 0..n {
+            if mask[i] {
+                self.env.seed(i, seeds[i]);
+            }
+        }
+        Ok(())
+    }
+
+    /// Resets the sub-environments in `mask` (all without one), from `x0[i]` where given:
+    /// (observations of every sub-environment, their float64 states).
+    #[pyo3(signature = (mask=None, x0=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        mask: Option<PyReadonlyArray1<'py, bool>>,
+        x0: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<(Obs<'py>, F64s<'py>)> {
+        let mask = mask.as_ref().map(|m| m.as_slice()).transpose()?;
+        let x0 = x0.as_ref().map(|a| a.as_slice()).transpose()?;
+        let mut x = vec![0.0; self.env.num_envs()];
+        self.env
+            .reset(mask, x0, &mut x)
+            .map_err(|e| vec_env_error(py, e))?;
+        Ok((self.observations(py, &x), x.into_pyarray(py)))
+    }
+
+    /// One step of every sub-environment with `actions[i]` (clipped to [-1, 1]):
+    /// (observations, states, rewards, terminated, truncated, final observations, final
+    /// states); the last two are None except in SameStep mode.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<(
+        Obs<'py>,
+        F64s<'py>,
+        F64s<'py>,
+        Bools<'py>,
+        Bools<'py>,
+        Option<Obs<'py>>,
+        Option<F64s<'py>>,
+    )> {
+        let n = self.env.num_envs();
+        let same_step = self.env.mode() == AutoresetMode::SameStep;
+        let mut x = vec![0.0; n];
+        let mut reward = vec![0.0; n];
+        let mut terminated = vec![false; n];
+        let mut truncated = vec![false; n];
+        let mut final_x = if same_step { vec![0.0; n] } else { vec![] };
+        let actions = actions.as_slice()?;
+        let env = &mut self.env;
+        let mut run = || {
+            env.step(
+                actions,
+                StepOutput {
+                    x: &mut x,
+                    reward: &mut reward,
+                    terminated: &mut terminated,
+                    truncated: &mut truncated,
+                    final_x: same_step.then_some(&mut final_x[..]),
+                },
+            )
+        };
+        if n >= DETACH_MIN_ENVS {
+            py.detach(run)
+        } else {
+            run()
+        }
+        .map_err(|e| vec_env_error(py, e))?;
+        let (final_obs, final_x) = if same_step {
+            (
+                Some(self.observations(py, &final_x)),
+                Some(final_x.into_pyarray(py)),
+            )
+        } else {
+            (None, None)
+        };
+        Ok((
+            self.observations(py, &x),
+            x.into_pyarray(py),
+            reward.into_pyarray(py),
+            terminated.into_pyarray(py),
+            truncated.into_pyarray(py),
+            final_obs,
+            final_x,
+        ))
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.env.num_envs()
+    }
+    #[getter]
+    fn autoreset_mode(&self) -> &'static str {
+        self.env.mode().name()
+    }
+    /// The current state of every sub-environment.
+    #[getter]
+    fn x<'py>(&self, py: Python<'py>) -> F64s<'py> {
+        let x: Vec<f64> = self.env.envs().iter().map(|e| e.x()).collect();
+        x.into_pyarray(py)
+    }
+    /// Steps taken in the current episode of every sub-environment.
+    #[getter]
+    fn steps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u64>> {
+        let s: Vec<u64> = self.env.envs().iter().map(|e| e.steps()).collect();
+        s.into_pyarray(py)
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.env.config().dt
+    }
+    #[getter]
+    fn gamma(&self) -> f64 {
+        self.env.config().gamma
+    }
+    #[getter]
+    fn reward_noise_std(&self) -> f64 {
+        self.env.config().reward_noise_std
+    }
+    #[getter]
+    fn init_range(&self) -> (f64, f64) {
+        (self.env.config().init_low, self.env.config().init_high)
+    }
+    #[getter]
+    fn episode_time(&self) -> Option<f64> {
+        self.episode_time
+    }
+    #[getter]
+    fn max_episode_steps(&self) -> Option<u64> {
+        self.env.config().max_episode_steps
+    }
+    #[getter]
+    fn x_bound(&self) -> f64 {
+        self.env.config().x_bound
+    }
+    /// The bound of the float32 observation box (the smallest float32 >= x_bound).
+    #[getter]
+    fn obs_bound(&self) -> f32 {
+        self.env.obs_bound()
+    }
+    #[getter]
+    fn step_discount(&self) -> f64 {
+        self.env.envs()[0].model().step_discount()
+    }
+}
+
+pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyLqrVectorEnvCore>()?;
+    Ok(())
+}
