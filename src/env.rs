@@ -126,29 +126,23 @@ pub struct Step {
     pub truncated: bool,
 }
 
-/// One environment: its model, state, clock and generator.
+/// What one environment carries from step to step: its state, clock and generator. The
+/// configuration and the model are shared by all copies, so a batch stores them once
+/// and steps every copy with this same code.
 #[derive(Debug, Clone)]
-pub struct LqrEnv {
-    pub config: EnvConfig,
-    model: Lqr,
+pub struct EnvState {
     x: f64,
     steps: u64,
     rng: Generator,
 }
 
-impl LqrEnv {
-    pub fn new(config: EnvConfig, seed: u64) -> Self {
+impl EnvState {
+    pub fn new(seed: u64) -> Self {
         Self {
-            model: Lqr::new(config.dt, config.gamma).expect("config is validated"),
-            config,
             x: 0.0,
             steps: 0,
             rng: rng::generator(seed),
         }
-    }
-
-    pub fn model(&self) -> &Lqr {
-        &self.model
     }
 
     pub fn x(&self) -> f64 {
@@ -166,30 +160,30 @@ impl LqrEnv {
 
     /// Starts an episode from a uniform draw in the initial range, or from `x0` (which
     /// still consumes the draw, so that the stream does not depend on the option).
-    pub fn reset(&mut self, x0: Option<f64>) -> f64 {
-        let drawn = rng::uniform(&mut self.rng, self.config.init_low, self.config.init_high);
+    #[inline]
+    pub fn reset(&mut self, config: &EnvConfig, x0: Option<f64>) -> f64 {
+        let drawn = rng::uniform(&mut self.rng, config.init_low, config.init_high);
         self.x = x0.unwrap_or(drawn);
         self.steps = 0;
         self.x
     }
 
-    /// Applies `u` (clipped to [-1, 1], as in the paper) for one step. The noise draw is
-    /// made whatever its std, so that noisy and noise-free runs with one seed share their
-    /// initial states.
-    pub fn step(&mut self, u: f64) -> Step {
+    /// Applies `u` (clipped to [-1, 1], as in the paper) for one step of `model`, the
+    /// model of `config`. The noise draw is made whatever its std, so that noisy and
+    /// noise-free runs with one seed share their initial states.
+    // Always inlined: as a call it doubles the cost of a batch step.
+    #[inline(always)]
+    pub fn step(&mut self, config: &EnvConfig, model: &Lqr, u: f64) -> Step {
         let u = u.clamp(-1.0, 1.0);
-        let (x, reward) = self.model.step(self.x, u);
+        let (x, reward) = model.step(self.x, u);
         let noise = rng::normal(&mut self.rng);
         self.x = x;
         self.steps += 1;
         Step {
             x,
-            reward: reward + self.config.reward_noise_std * noise,
-            terminated: x.abs() > self.config.x_bound,
-            truncated: self
-                .config
-                .max_episode_steps
-                .is_some_and(|n| self.steps >= n),
+            reward: reward + config.reward_noise_std * noise,
+            terminated: x.abs() > config.x_bound,
+            truncated: config.max_episode_steps.is_some_and(|n| self.steps >= n),
         }
     }
 
@@ -202,6 +196,60 @@ impl LqrEnv {
         self.x = x;
         self.steps = steps;
         self.rng = rng::from_state(rng_state);
+    }
+}
+
+/// One environment: its configuration, model and [`EnvState`].
+#[derive(Debug, Clone)]
+pub struct LqrEnv {
+    pub config: EnvConfig,
+    model: Lqr,
+    state: EnvState,
+}
+
+impl LqrEnv {
+    pub fn new(config: EnvConfig, seed: u64) -> Self {
+        Self {
+            model: Lqr::new(config.dt, config.gamma).expect("config is validated"),
+            config,
+            state: EnvState::new(seed),
+        }
+    }
+
+    pub fn model(&self) -> &Lqr {
+        &self.model
+    }
+
+    pub fn x(&self) -> f64 {
+        self.state.x
+    }
+
+    pub fn steps(&self) -> u64 {
+        self.state.steps
+    }
+
+    /// Restarts the generator's stream from `seed`.
+    pub fn seed(&mut self, seed: u64) {
+        self.state.seed(seed);
+    }
+
+    /// Starts an episode (see [`EnvState::reset`]).
+    pub fn reset(&mut self, x0: Option<f64>) -> f64 {
+        self.state.reset(&self.config, x0)
+    }
+
+    /// One step with action `u` (see [`EnvState::step`]).
+    pub fn step(&mut self, u: f64) -> Step {
+        self.state.step(&self.config, &self.model, u)
+    }
+
+    /// Everything needed to continue exactly where this environment is: (x, steps, rng).
+    pub fn state(&self) -> (f64, u64, [u8; 32]) {
+        self.state.state()
+    }
+
+    pub fn set_state(&mut self, x: f64, steps: u64, rng_state: [u8; 32]) {
+        self.state.set_state(x, steps, rng_state);
     }
 }
 

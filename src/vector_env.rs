@@ -1,8 +1,8 @@
 //! A batch of environments stepped in one call: the state machine behind `LQRVectorEnv`.
 //!
-//! Sub-environment i is an ordinary [`LqrEnv`] with its own generator, so a batch seeded
-//! with s, s + 1, ... reproduces separate environments seeded the same way number for
-//! number. What the batch adds is the autoreset logic of gymnasium's vector API, for the
+//! Sub-environment i is an [`EnvState`] with its own generator, stepped by the same code
+//! as a single [`crate::env::LqrEnv`], so a batch seeded with s, s + 1, ... reproduces
+//! separate environments seeded the same way number for number. What the batch adds is the autoreset logic of gymnasium's vector API, for the
 //! three modes of `gymnasium.vector.AutoresetMode`, exactly as `SyncVectorEnv` applies
 //! them:
 //!
@@ -16,8 +16,8 @@
 
 use std::fmt;
 
-use crate::env::{EnvConfig, LqrEnv};
-use crate::lqr::ParamError;
+use crate::env::{EnvConfig, EnvState};
+use crate::lqr::{Lqr, ParamError};
 
 /// gymnasium's `AutoresetMode`, named by its values ("NextStep", "SameStep", "Disabled").
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -161,8 +161,11 @@ pub fn float32_bound(x_bound: f64) -> f32 {
 #[derive(Debug, Clone)]
 pub struct VecLqrEnv {
     config: EnvConfig,
+    // One model for the batch: per environment only the state is stored, which halves the
+    // cost of a step against a Vec<LqrEnv>.
+    model: Lqr,
     mode: AutoresetMode,
-    envs: Vec<LqrEnv>,
+    envs: Vec<EnvState>,
     status: Vec<Status>,
     obs_bound: f32,
 }
@@ -184,9 +187,10 @@ impl VecLqrEnv {
         }
         Ok(Self {
             config,
+            model: Lqr::new(config.dt, config.gamma)?,
             mode,
             envs: (0..num_envs)
-                .map(|i| LqrEnv::new(config, seed.wrapping_add(i as u64)))
+                .map(|i| EnvState::new(seed.wrapping_add(i as u64)))
                 .collect(),
             status: vec![Status::NeedsReset; num_envs],
             obs_bound: float32_bound(config.x_bound),
@@ -205,7 +209,11 @@ impl VecLqrEnv {
         self.mode
     }
 
-    pub fn envs(&self) -> &[LqrEnv] {
+    pub fn model(&self) -> &Lqr {
+        &self.model
+    }
+
+    pub fn envs(&self) -> &[EnvState] {
         &self.envs
     }
 
@@ -265,7 +273,7 @@ impl VecLqrEnv {
         }
         for (i, env) in self.envs.iter_mut().enumerate() {
             if mask.is_none_or(|m| m[i]) {
-                env.reset(x0.map(|x0| x0[i]));
+                env.reset(&self.config, x0.map(|x0| x0[i]));
                 self.status[i] = Status::Running;
             }
             x[i] = env.x();
@@ -274,8 +282,13 @@ impl VecLqrEnv {
     }
 
     /// Applies `actions[i]` (clipped to [-1, 1]) to env i, resetting environments as the
-    /// autoreset mode says.
-    pub fn step(&mut self, actions: &[f64], out: StepOutput<'_>) -> Result<(), VecEnvError> {
+    /// autoreset mode says. Actions are float64 or float32 (what agents usually send),
+    /// widened in the loop rather than copied first.
+    pub fn step<A: Copy + Into<f64>>(
+        &mut self,
+        actions: &[A],
+        out: StepOutput<'_>,
+    ) -> Result<(), VecEnvError> {
         let n = self.num_envs();
         check_len("actions", n, Some(actions.len()))?;
         for (name, len) in [
@@ -286,11 +299,11 @@ impl VecLqrEnv {
         ] {
             check_len(name, n, Some(len))?;
         }
-        if let Some(i) = actions.iter().position(|u| !u.is_finite()) {
+        if let Some(i) = actions.iter().position(|&u| !u.into().is_finite()) {
             return Err(VecEnvError::NotFinite {
                 name: "actions",
                 index: i,
-                value: actions[i],
+                value: actions[i].into(),
             });
         }
         let blocked = |s: Status| match s {
@@ -314,25 +327,31 @@ impl VecLqrEnv {
             truncated,
             final_x,
         } = out;
+        // Zipped iterators rather than indexing: no bounds checks in the hot loop.
+        let flags = terminated.iter_mut().zip(truncated.iter_mut());
+        let outs = x.iter_mut().zip(reward.iter_mut()).zip(flags);
+        let (config, model) = (&self.config, &self.model);
         match self.mode {
             AutoresetMode::NextStep | AutoresetMode::Disabled => {
-                for i in 0..n {
-                    let env = &mut self.envs[i];
-                    if self.status[i] == Status::Done {
+                let envs = self.envs.iter_mut().zip(self.status.iter_mut());
+                for (((env, status), u), ((x, reward), (terminated, truncated))) in
+                    envs.zip(actions).zip(outs)
+                {
+                    if *status == Status::Done {
                         // Only reachable in NextStep mode (Disabled was refused above).
-                        x[i] = env.reset(None);
-                        reward[i] = 0.0;
-                        terminated[i] = false;
-                        truncated[i] = false;
-                        self.status[i] = Status::Running;
+                        *x = env.reset(config, None);
+                        *reward = 0.0;
+                        *terminated = false;
+                        *truncated = false;
+                        *status = Status::Running;
                     } else {
-                        let s = env.step(actions[i]);
-                        x[i] = s.x;
-                        reward[i] = s.reward;
-                        terminated[i] = s.terminated;
-                        truncated[i] = s.truncated;
+                        let s = env.step(config, model, (*u).into());
+                        *x = s.x;
+                        *reward = s.reward;
+                        *terminated = s.terminated;
+                        *truncated = s.truncated;
                         if s.terminated || s.truncated {
-                            self.status[i] = Status::Done;
+                            *status = Status::Done;
                         }
                     }
                 }
@@ -344,18 +363,20 @@ impl VecLqrEnv {
                     got: 0,
                 })?;
                 check_len("final_x", n, Some(final_x.len()))?;
-                for i in 0..n {
-                    let env = &mut self.envs[i];
-                    let s = env.step(actions[i]);
-                    final_x[i] = s.x;
-                    x[i] = if s.terminated || s.truncated {
-                        env.reset(None)
+                let envs = self.envs.iter_mut().zip(actions);
+                for (((env, u), ((x, reward), (terminated, truncated))), final_x) in
+                    envs.zip(outs).zip(final_x.iter_mut())
+                {
+                    let s = env.step(config, model, (*u).into());
+                    *final_x = s.x;
+                    *x = if s.terminated || s.truncated {
+                        env.reset(config, None)
                     } else {
                         s.x
                     };
-                    reward[i] = s.reward;
-                    terminated[i] = s.terminated;
-                    truncated[i] = s.truncated;
+                    *reward = s.reward;
+                    *terminated = s.terminated;
+                    *truncated = s.truncated;
                 }
             }
         }
@@ -377,7 +398,7 @@ fn check_len(name: &'static str, expected: usize, got: Option<usize>) -> Result<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::Step;
+    use crate::env::{LqrEnv, Step};
 
     fn config() -> EnvConfig {
         // Short episodes and a tight bound, so that both truncation and termination occur.
@@ -544,6 +565,7 @@ mod tests {
         );
         // A refused call changes nothing.
         assert_eq!(v.envs()[0].state(), before.envs()[0].state());
+        assert_eq!(v.envs()[1].state(), before.envs()[1].state());
         v.reset(Some(&[false, true]), None, &mut x).unwrap();
         assert_eq!(x[0], 0.0);
         assert!(x[1].abs() <= 1.0);

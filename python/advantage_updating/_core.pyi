@@ -145,7 +145,7 @@ class LQRVectorEnvCore:
         self, mask: _BoolArray | None = None, x0: _F64Array | None = None
     ) -> tuple[_F32Array, _F64Array]: ...
     def step(
-        self, actions: _F64Array
+        self, actions: _F32Array | _F64Array
     ) -> tuple[
         _F32Array,
         _F64Array,

@@ -115,6 +115,7 @@ class LQREnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self._core.dt))}
         bound = _float32_bound(self._core.x_bound)
         self.observation_space = spaces.Box(-bound, bound, shape=(1,), dtype=np.float32)
+        self._obs_bound = float(bound)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self._seeded = False
         self._needs_reset = True
@@ -201,9 +202,11 @@ class LQREnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return _frame(self._core.x, self._core.x_bound)
 
     def _observation(self, x: float) -> np.ndarray:
-        obs = np.array([x], dtype=np.float32)
-        np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
-        return obs
+        # Clipping the float64 state to the float32 bound (a float32 number) before the
+        # conversion gives the same float32 as converting and then clipping, at a fraction
+        # of np.clip's cost on a one-element array.
+        b = self._obs_bound
+        return np.array([min(max(x, -b), b)], dtype=np.float32)
 
 
 def _frame(x: float, x_bound: float) -> np.ndarray:
@@ -228,7 +231,7 @@ def _action_value(action: object) -> float:
             raise ValueError(f"action must have shape (1,), got shape {action.shape}")
         if action.dtype.kind not in "fiu":
             raise TypeError(f"action must be a real number array, got dtype {action.dtype}")
-        return float(action.reshape(-1)[0])
+        return float(action.item())
     if isinstance(action, bool) or not isinstance(action, numbers.Real):
         a = np.asarray(action)
         if a.dtype.kind in "fiu":

@@ -270,7 +270,11 @@ class LQRVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         n = self.num_envs
         if a.shape != (n, 1) and a.shape != (n,):
             raise ValueError(f"actions must have shape ({n}, 1) or ({n},), got shape {a.shape}")
-        return np.ascontiguousarray(a.reshape(n), dtype=np.float64)
+        a = a.reshape(n)
+        if a.dtype == np.float32 or a.dtype == np.float64:
+            # The core reads float32 and float64 in place.
+            return np.ascontiguousarray(a)
+        return np.ascontiguousarray(a, dtype=np.float64)
 
     def _seeds(self, seed: object) -> list[int | None]:
         n = self.num_envs

@@ -31,6 +31,13 @@ fn vec_env_error(py: Python<'_>, e: VecEnvError) -> PyErr {
     }
 }
 
+/// Actions as agents send them: float32 (SB3, gymnasium's Box samples) or float64.
+#[derive(FromPyObject)]
+enum Actions<'py> {
+    F32(PyReadonlyArray1<'py, f32>),
+    F64(PyReadonlyArray1<'py, f64>),
+}
+
 type Obs<'py> = Bound<'py, PyArray2<f32>>;
 type F64s<'py> = Bound<'py, PyArray1<f64>>;
 type Bools<'py> = Bound<'py, PyArray1<bool>>;
@@ -140,7 +147,7 @@ impl PyLqrVectorEnvCore {
     fn step<'py>(
         &mut self,
         py: Python<'py>,
-        actions: PyReadonlyArray1<'py, f64>,
+        actions: Actions<'py>,
     ) -> PyResult<(
         Obs<'py>,
         F64s<'py>,
@@ -157,24 +164,32 @@ impl PyLqrVectorEnvCore {
         let mut terminated = vec![false; n];
         let mut truncated = vec![false; n];
         let mut final_x = if same_step { vec![0.0; n] } else { vec![] };
-        let actions = actions.as_slice()?;
         let env = &mut self.env;
-        let mut run = || {
-            env.step(
-                actions,
-                StepOutput {
-                    x: &mut x,
-                    reward: &mut reward,
-                    terminated: &mut terminated,
-                    truncated: &mut truncated,
-                    final_x: same_step.then_some(&mut final_x[..]),
-                },
-            )
+        let out = StepOutput {
+            x: &mut x,
+            reward: &mut reward,
+            terminated: &mut terminated,
+            truncated: &mut truncated,
+            final_x: same_step.then_some(&mut final_x[..]),
         };
-        if n >= DETACH_MIN_ENVS {
-            py.detach(run)
-        } else {
-            run()
+        let detach = n >= DETACH_MIN_ENVS;
+        match &actions {
+            Actions::F32(a) => {
+                let a = a.as_slice()?;
+                if detach {
+                    py.detach(|| env.step(a, out))
+                } else {
+                    env.step(a, out)
+                }
+            }
+            Actions::F64(a) => {
+                let a = a.as_slice()?;
+                if detach {
+                    py.detach(|| env.step(a, out))
+                } else {
+                    env.step(a, out)
+                }
+            }
         }
         .map_err(|e| vec_env_error(py, e))?;
         let (final_obs, final_x) = if same_step {
@@ -251,7 +266,7 @@ impl PyLqrVectorEnvCore {
     }
     #[getter]
     fn step_discount(&self) -> f64 {
-        self.env.envs()[0].model().step_discount()
+        self.env.model().step_discount()
     }
 }
 
