@@ -86,6 +86,17 @@ def _calls(seconds_per_call: float, budget: float) -> int:
     return max(3, int(budget / seconds_per_call))
 
 
+def _cycling(env: gymnasium.vector.VectorEnv, actions: list[np.ndarray]) -> Callable[[], None]:
+    """A step of ``env`` with the next of ``actions``, cycling."""
+    k = [0]
+
+    def step() -> None:
+        env.step(actions[k[0] % len(actions)])
+        k[0] += 1
+
+    return step
+
+
 def vector_rows(sizes: list[int], repeats: int, budget: float) -> list[tuple[int, float, float]]:
     rows = []
     for n in sizes:
@@ -98,15 +109,9 @@ def vector_rows(sizes: list[int], repeats: int, budget: float) -> list[tuple[int
         rng = np.random.default_rng(0)
         # Episodes of 334 steps: runs long enough to include the autoresets.
         actions = [rng.uniform(-1, 1, size=(n, 1)).astype(np.float32) for _ in range(16)]
-        k = {"fast": 0, "sync": 0}
-
-        def step(env: gymnasium.vector.VectorEnv, side: str) -> None:
-            env.step(actions[k[side] % 16])
-            k[side] += 1
-
         sides = {
-            "fast": (lambda: step(fast, "fast"), 0),
-            "sync": (lambda: step(sync, "sync"), 0),
+            "fast": (_cycling(fast, actions), 0),
+            "sync": (_cycling(sync, actions), 0),
         }
         probe = {name: _timed(f, 3) for name, (f, _) in sides.items()}
         sides = {name: (f, _calls(probe[name], budget)) for name, (f, _) in sides.items()}
