@@ -609,6 +609,32 @@ mod tests {
     }
 
     #[test]
+    fn float32_actions_are_their_float64_values() {
+        let a32: Vec<f32> = vec![0.1, -0.7, 1.5];
+        let a64: Vec<f64> = a32.iter().map(|&u| u as f64).collect();
+        let run = |f32_actions: bool| {
+            let mut v = VecLqrEnv::new(config(), 3, AutoresetMode::NextStep, 5).unwrap();
+            let mut x = vec![0.0; 3];
+            v.reset(None, None, &mut x).unwrap();
+            let (mut r, mut te, mut tr) = (vec![0.0; 3], vec![false; 3], vec![false; 3]);
+            let out = StepOutput {
+                x: &mut x,
+                reward: &mut r,
+                terminated: &mut te,
+                truncated: &mut tr,
+                final_x: None,
+            };
+            if f32_actions {
+                v.step(&a32, out).unwrap();
+            } else {
+                v.step(&a64, out).unwrap();
+            }
+            (x, r)
+        };
+        assert_eq!(run(true), run(false));
+    }
+
+    #[test]
     fn observations_are_clipped_float32() {
         assert_eq!(float32_bound(1.0), 1.0);
         let b = float32_bound(0.1);
