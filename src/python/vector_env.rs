@@ -1,8 +1,7 @@
 //! Bindings of the batch of environments (`crate::vector_env`): numpy arrays in, fresh
 //! numpy arrays out, one Rust loop per call.
 
-use ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -50,11 +49,21 @@ struct PyLqrVectorEnvCore {
 }
 
 impl PyLqrVectorEnvCore {
-    fn observations<'py>(&self, py: Python<'py>, x: &[f64]) -> Obs<'py> {
-        let obs: Vec<f32> = x.iter().map(|&x| self.env.observation(x)).collect();
-        Array2::from_shape_vec((x.len(), 1), obs)
-            .expect("one observation per state")
-            .into_pyarray(py)
+    /// The float32 observations, shape (n, 1), of the states in `x`.
+    fn observations<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyArray1<f64>>,
+    ) -> PyResult<Obs<'py>> {
+        let x = x.readonly();
+        let x = x.as_slice()?;
+        let obs = PyArray2::<f32>::zeros(py, (x.len(), 1), false);
+        // SAFETY: the array was just created here and nothing else refers to it.
+        let out = unsafe { obs.as_slice_mut()? };
+        for (o, &x) in out.iter_mut().zip(x) {
+            *o = self.env.observation(x);
+        }
+        Ok(obs)
     }
 }
 
@@ -133,11 +142,12 @@ impl PyLqrVectorEnvCore {
     ) -> PyResult<(Obs<'py>, F64s<'py>)> {
         let mask = mask.as_ref().map(|m| m.as_slice()).transpose()?;
         let x0 = x0.as_ref().map(|a| a.as_slice()).transpose()?;
-        let mut x = vec![0.0; self.env.num_envs()];
+        let x = PyArray1::<f64>::zeros(py, self.env.num_envs(), false);
+        // SAFETY: the array was just created here and nothing else refers to it.
         self.env
-            .reset(mask, x0, &mut x)
+            .reset(mask, x0, unsafe { x.as_slice_mut()? })
             .map_err(|e| vec_env_error(py, e))?;
-        Ok((self.observations(py, &x), x.into_pyarray(py)))
+        Ok((self.observations(py, &x)?, x))
     }
 
     /// One step of every sub-environment with `actions[i]` (clipped to [-1, 1]):
@@ -159,56 +169,62 @@ impl PyLqrVectorEnvCore {
     )> {
         let n = self.env.num_envs();
         let same_step = self.env.mode() == AutoresetMode::SameStep;
-        let mut x = vec![0.0; n];
-        let mut reward = vec![0.0; n];
-        let mut terminated = vec![false; n];
-        let mut truncated = vec![false; n];
-        let mut final_x = if same_step { vec![0.0; n] } else { vec![] };
-        let env = &mut self.env;
-        let out = StepOutput {
-            x: &mut x,
-            reward: &mut reward,
-            terminated: &mut terminated,
-            truncated: &mut truncated,
-            final_x: same_step.then_some(&mut final_x[..]),
-        };
-        let detach = n >= DETACH_MIN_ENVS;
-        match &actions {
-            Actions::F32(a) => {
-                let a = a.as_slice()?;
-                if detach {
-                    py.detach(|| env.step(a, out))
-                } else {
-                    env.step(a, out)
+        // The results are written straight into new numpy arrays: no copy, no owner object.
+        let x = PyArray1::<f64>::zeros(py, n, false);
+        let reward = PyArray1::<f64>::zeros(py, n, false);
+        let terminated = PyArray1::<bool>::zeros(py, n, false);
+        let truncated = PyArray1::<bool>::zeros(py, n, false);
+        let final_x = same_step.then(|| PyArray1::<f64>::zeros(py, n, false));
+        {
+            // SAFETY: the arrays were just created here and nothing else refers to them.
+            let (xs, rs, tes, trs) = unsafe {
+                (
+                    x.as_slice_mut()?,
+                    reward.as_slice_mut()?,
+                    terminated.as_slice_mut()?,
+                    truncated.as_slice_mut()?,
+                )
+            };
+            let fs = match &final_x {
+                // SAFETY: as above.
+                Some(f) => Some(unsafe { f.as_slice_mut()? }),
+                None => None,
+            };
+            let env = &mut self.env;
+            let out = StepOutput {
+                x: xs,
+                reward: rs,
+                terminated: tes,
+                truncated: trs,
+                final_x: fs,
+            };
+            let detach = n >= DETACH_MIN_ENVS;
+            match &actions {
+                Actions::F32(a) => {
+                    let a = a.as_slice()?;
+                    if detach {
+                        py.detach(|| env.step(a, out))
+                    } else {
+                        env.step(a, out)
+                    }
+                }
+                Actions::F64(a) => {
+                    let a = a.as_slice()?;
+                    if detach {
+                        py.detach(|| env.step(a, out))
+                    } else {
+                        env.step(a, out)
+                    }
                 }
             }
-            Actions::F64(a) => {
-                let a = a.as_slice()?;
-                if detach {
-                    py.detach(|| env.step(a, out))
-                } else {
-                    env.step(a, out)
-                }
-            }
+            .map_err(|e| vec_env_error(py, e))?;
         }
-        .map_err(|e| vec_env_error(py, e))?;
-        let (final_obs, final_x) = if same_step {
-            (
-                Some(self.observations(py, &final_x)),
-                Some(final_x.into_pyarray(py)),
-            )
-        } else {
-            (None, None)
+        let obs = self.observations(py, &x)?;
+        let final_obs = match &final_x {
+            Some(f) => Some(self.observations(py, f)?),
+            None => None,
         };
-        Ok((
-            self.observations(py, &x),
-            x.into_pyarray(py),
-            reward.into_pyarray(py),
-            terminated.into_pyarray(py),
-            truncated.into_pyarray(py),
-            final_obs,
-            final_x,
-        ))
+        Ok((obs, x, reward, terminated, truncated, final_obs, final_x))
     }
 
     #[getter]
