@@ -171,7 +171,8 @@ impl EnvState {
     /// Applies `u` (clipped to [-1, 1], as in the paper) for one step of `model`, the
     /// model of `config`. The noise draw is made whatever its std, so that noisy and
     /// noise-free runs with one seed share their initial states.
-    // Always inlined: as a call it doubles the cost of a batch step.
+    // Always inlined: the compiler otherwise left it as a call per sub-environment in the
+    // batch step, which then spent about as long in calls as in arithmetic.
     #[inline(always)]
     pub fn step(&mut self, config: &EnvConfig, model: &Lqr, u: f64) -> Step {
         let u = u.clamp(-1.0, 1.0);

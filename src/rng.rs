@@ -39,8 +39,8 @@ pub fn uniform(rng: &mut Generator, low: f64, high: f64) -> f64 {
 
 /// A standard normal draw (ziggurat, from rand_distr).
 // Always inlined, and through `Distribution::sample` (what `Rng::sample` calls) rather than
-// `Rng::sample`, which the compiler declined to inline into the batch step, doubling its
-// cost. Same draws either way.
+// `Rng::sample`, which the compiler left as a call per sub-environment in the batch step.
+// Same draws either way.
 #[inline(always)]
 pub fn normal(rng: &mut Generator) -> f64 {
     use rand_distr::Distribution;
