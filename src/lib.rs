@@ -5,6 +5,7 @@ pub mod env;
 pub mod learners;
 pub mod lqr;
 pub mod rng;
+pub mod vector_env;
 
 #[cfg(feature = "python")]
 mod python;

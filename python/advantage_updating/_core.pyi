@@ -11,6 +11,7 @@ __all__ = [
     "AdvantageUpdating",
     "LQREnvCore",
     "LQRSolution",
+    "LQRVectorEnvCore",
     "LearnResult",
     "QLearning",
     "__version__",
@@ -360,3 +361,66 @@ class QLearning:
     def __getnewargs__(self) -> tuple[int, float, float, float, float, float, int]: ...
     def __getstate__(self) -> tuple[bytes, bytes, bytes, int]: ...
     def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None: ...
+
+_F32Array = npt.NDArray[np.float32]
+_BoolArray = npt.NDArray[np.bool_]
+
+@final
+class LQRVectorEnvCore:
+    """The state machine of ``num_envs`` environments (used by ``LQRVectorEnv``)."""
+
+    def __new__(
+        cls,
+        num_envs: int,
+        dt: float,
+        gamma: float,
+        reward_noise_std: float,
+        init_low: float,
+        init_high: float,
+        episode_time: float | None,
+        x_bound: float | None,
+        max_episode_steps: int | None,
+        autoreset_mode: str,
+        seed: int,
+    ) -> LQRVectorEnvCore: ...
+    def seed(self, seeds: npt.NDArray[np.uint64], mask: _BoolArray) -> None: ...
+    def reset(
+        self, mask: _BoolArray | None = None, x0: _F64Array | None = None
+    ) -> tuple[_F32Array, _F64Array]: ...
+    def step(
+        self, actions: _F32Array | _F64Array
+    ) -> tuple[
+        _F32Array,
+        _F64Array,
+        _F64Array,
+        _BoolArray,
+        _BoolArray,
+        _F32Array | None,
+        _F64Array | None,
+    ]: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def autoreset_mode(self) -> str: ...
+    @property
+    def x(self) -> _F64Array: ...
+    @property
+    def steps(self) -> npt.NDArray[np.uint64]: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def gamma(self) -> float: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def init_range(self) -> tuple[float, float]: ...
+    @property
+    def episode_time(self) -> float | None: ...
+    @property
+    def max_episode_steps(self) -> int | None: ...
+    @property
+    def x_bound(self) -> float: ...
+    @property
+    def obs_bound(self) -> float: ...
+    @property
+    def step_discount(self) -> float: ...

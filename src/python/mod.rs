@@ -115,6 +115,7 @@ pub(crate) fn into_py<'py>(py: Python<'py>, a: ArrayD<f64>) -> PyResult<Bound<'p
 mod env;
 mod learners;
 mod lqr;
+mod vector_env;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -122,5 +123,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     lqr::register(m)?;
     env::register(m)?;
     learners::register(m)?;
+    vector_env::register(m)?;
     Ok(())
 }
