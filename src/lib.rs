@@ -6,6 +6,7 @@ pub mod learners;
 pub mod lqr;
 pub mod rng;
 pub mod vector_env;
+pub mod ziggurat;
 
 #[cfg(feature = "python")]
 mod python;

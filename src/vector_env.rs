@@ -1,6 +1,6 @@
 //! A batch of environments stepped in one call: the state machine behind `LQRVectorEnv`.
 //!
-//! Sub-environment i is an [`EnvState`] with its own generator, stepped by the same code
+//! Sub-environment i has its own state and generator, stepped by the same arithmetic
 //! as a single [`crate::env::LqrEnv`], so a batch seeded with s, s + 1, ... reproduces
 //! separate environments seeded the same way number for number. What the batch adds is the autoreset logic of gymnasium's vector API, for the
 //! three modes of `gymnasium.vector.AutoresetMode`, exactly as `SyncVectorEnv` applies
@@ -16,8 +16,11 @@
 
 use std::fmt;
 
-use crate::env::{EnvConfig, EnvState};
+use crate::env::EnvConfig;
+use crate::learners::lanes;
 use crate::lqr::{Lqr, ParamError};
+use crate::rng::{self, Generator};
+use crate::ziggurat;
 
 /// gymnasium's `AutoresetMode`, named by its values ("NextStep", "SameStep", "Disabled").
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -56,6 +59,7 @@ impl AutoresetMode {
 
 /// Where a sub-environment is in its episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
 pub enum Status {
     /// Never reset: it cannot be stepped.
     NeedsReset,
@@ -136,6 +140,8 @@ impl std::error::Error for VecEnvError {}
 
 /// Where [`VecLqrEnv::step`] writes its results, one entry per sub-environment.
 pub struct StepOutput<'a> {
+    /// The float32 observation of `x` (see [`VecLqrEnv::observation`]).
+    pub obs: &'a mut [f32],
     /// The state observed after the step (after the reset, for a reset environment).
     pub x: &'a mut [f64],
     pub reward: &'a mut [f64],
@@ -144,6 +150,8 @@ pub struct StepOutput<'a> {
     /// SameStep mode only: the state an episode ended in, where one ended (elsewhere the
     /// same as `x`). Ignored (may be `None`) in the other modes.
     pub final_x: Option<&'a mut [f64]>,
+    /// SameStep mode only: the observation of `final_x`.
+    pub final_obs: Option<&'a mut [f32]>,
 }
 
 /// The largest float32 observation: the smallest float32 >= x_bound, so that the float32
@@ -158,16 +166,44 @@ pub fn float32_bound(x_bound: f64) -> f32 {
 }
 
 /// A batch of environments sharing one configuration.
+///
+/// The sub-environments are stored as columns (states, step counts, statuses and the four
+/// Xoshiro256++ words of every generator in separate arrays), so that the batch step runs
+/// as loops over contiguous arrays that the compiler vectorizes; env i's numbers are still
+/// exactly those of an [`crate::env::LqrEnv`] with env i's seed (tested below).
 #[derive(Debug, Clone)]
 pub struct VecLqrEnv {
     config: EnvConfig,
-    // One model for the batch: per environment only the state is stored, which halves the
-    // cost of a step against a Vec<LqrEnv>.
+    // One model for the batch: per environment only the state is stored.
     model: Lqr,
     mode: AutoresetMode,
-    envs: Vec<EnvState>,
+    x: Vec<f64>,
+    steps: Vec<u64>,
     status: Vec<Status>,
+    /// Word k of env i's generator state in `words[k][i]`.
+    words: [Vec<u64>; 4],
     obs_bound: f32,
+    num_threads: usize,
+}
+
+/// Environments per block of the batch step: a block's scratch arrays stay in L1.
+const BLOCK: usize = 256;
+
+/// From this many environments per thread on, a step is split across threads; below it,
+/// starting a thread (~10 us) would cost more than it saves.
+pub const MIN_ENVS_PER_THREAD: usize = 2048;
+
+fn words_of(g: &Generator) -> [u64; 4] {
+    let st = rng::state(g);
+    std::array::from_fn(|k| u64::from_le_bytes(st[8 * k..8 * k + 8].try_into().unwrap()))
+}
+
+fn generator_of(w: [u64; 4]) -> Generator {
+    let mut st = [0u8; 32];
+    for (k, v) in w.iter().enumerate() {
+        st[8 * k..8 * k + 8].copy_from_slice(&v.to_le_bytes());
+    }
+    rng::from_state(st)
 }
 
 impl VecLqrEnv {
@@ -185,20 +221,25 @@ impl VecLqrEnv {
                 "num_envs must be an integer >= 1, got 0",
             ));
         }
-        Ok(Self {
+        let mut v = Self {
             config,
             model: Lqr::new(config.dt, config.gamma)?,
             mode,
-            envs: (0..num_envs)
-                .map(|i| EnvState::new(seed.wrapping_add(i as u64)))
-                .collect(),
+            x: vec![0.0; num_envs],
+            steps: vec![0; num_envs],
             status: vec![Status::NeedsReset; num_envs],
+            words: std::array::from_fn(|_| vec![0; num_envs]),
             obs_bound: float32_bound(config.x_bound),
-        })
+            num_threads: 1,
+        };
+        for i in 0..num_envs {
+            v.seed(i, seed.wrapping_add(i as u64));
+        }
+        Ok(v)
     }
 
     pub fn num_envs(&self) -> usize {
-        self.envs.len()
+        self.x.len()
     }
 
     pub fn config(&self) -> &EnvConfig {
@@ -213,12 +254,41 @@ impl VecLqrEnv {
         &self.model
     }
 
-    pub fn envs(&self) -> &[EnvState] {
-        &self.envs
+    /// The current state of every environment.
+    pub fn x(&self) -> &[f64] {
+        &self.x
+    }
+
+    /// Steps taken in the current episode of every environment.
+    pub fn steps(&self) -> &[u64] {
+        &self.steps
     }
 
     pub fn status(&self) -> &[Status] {
         &self.status
+    }
+
+    /// Everything needed to continue env i exactly where it is: (x, steps, rng), as
+    /// [`crate::env::LqrEnv::state`].
+    pub fn env_state(&self, i: usize) -> (f64, u64, [u8; 32]) {
+        (self.x[i], self.steps[i], rng::state(&self.generator(i)))
+    }
+
+    /// Threads a large step is split across (1: the calling thread only). The results do
+    /// not depend on it: every environment is stepped by the same code whatever the split.
+    pub fn num_threads(&self) -> usize {
+        self.num_threads
+    }
+
+    pub fn set_num_threads(&mut self, num_threads: usize) -> Result<(), ParamError> {
+        if num_threads == 0 {
+            return Err(ParamError::new(
+                "num_threads",
+                "num_threads must be an integer >= 1, got 0",
+            ));
+        }
+        self.num_threads = num_threads;
+        Ok(())
     }
 
     /// The float32 observation of state `x`: rounded, then clipped to the observation box.
@@ -231,9 +301,19 @@ impl VecLqrEnv {
         self.obs_bound
     }
 
+    fn generator(&self, i: usize) -> Generator {
+        generator_of(std::array::from_fn(|k| self.words[k][i]))
+    }
+
+    fn set_generator(&mut self, i: usize, g: &Generator) {
+        for (k, w) in words_of(g).into_iter().enumerate() {
+            self.words[k][i] = w;
+        }
+    }
+
     /// Restarts env i's generator from `seed`.
     pub fn seed(&mut self, i: usize, seed: u64) {
-        self.envs[i].seed(seed);
+        self.set_generator(i, &rng::generator(seed));
     }
 
     /// Resets the environments selected by `mask` (all without one), each from its own
@@ -271,12 +351,17 @@ impl VecLqrEnv {
                 }
             }
         }
-        for (i, env) in self.envs.iter_mut().enumerate() {
+        for i in 0..n {
             if mask.is_none_or(|m| m[i]) {
-                env.reset(&self.config, x0.map(|x0| x0[i]));
+                // The single env's reset, on env i's state.
+                let mut g = self.generator(i);
+                let drawn = rng::uniform(&mut g, self.config.init_low, self.config.init_high);
+                self.set_generator(i, &g);
+                self.x[i] = x0.map_or(drawn, |x0| x0[i]);
+                self.steps[i] = 0;
                 self.status[i] = Status::Running;
             }
-            x[i] = env.x();
+            x[i] = self.x[i];
         }
         Ok(())
     }
@@ -284,7 +369,7 @@ impl VecLqrEnv {
     /// Applies `actions[i]` (clipped to [-1, 1]) to env i, resetting environments as the
     /// autoreset mode says. Actions are float64 or float32 (what agents usually send),
     /// widened in the loop rather than copied first.
-    pub fn step<A: Copy + Into<f64>>(
+    pub fn step<A: Copy + Into<f64> + Send + Sync>(
         &mut self,
         actions: &[A],
         out: StepOutput<'_>,
@@ -292,12 +377,22 @@ impl VecLqrEnv {
         let n = self.num_envs();
         check_len("actions", n, Some(actions.len()))?;
         for (name, len) in [
+            ("obs", out.obs.len()),
             ("x", out.x.len()),
             ("reward", out.reward.len()),
             ("terminated", out.terminated.len()),
             ("truncated", out.truncated.len()),
         ] {
             check_len(name, n, Some(len))?;
+        }
+        let same_step = self.mode == AutoresetMode::SameStep;
+        if same_step {
+            for (name, len) in [
+                ("final_obs", out.final_obs.as_ref().map(|f| f.len())),
+                ("final_x", out.final_x.as_ref().map(|f| f.len())),
+            ] {
+                check_len(name, n, Some(len.unwrap_or(0)))?;
+            }
         }
         if let Some(i) = actions.iter().position(|&u| !u.into().is_finite()) {
             return Err(VecEnvError::NotFinite {
@@ -321,66 +416,414 @@ impl VecLqrEnv {
             return Err(VecEnvError::NeedsReset { indices, done });
         }
         let StepOutput {
+            obs,
             x,
             reward,
             terminated,
             truncated,
+            final_obs,
             final_x,
         } = out;
-        // Zipped iterators rather than indexing: no bounds checks in the hot loop.
-        let flags = terminated.iter_mut().zip(truncated.iter_mut());
-        let outs = x.iter_mut().zip(reward.iter_mut()).zip(flags);
-        let (config, model) = (&self.config, &self.model);
-        match self.mode {
-            AutoresetMode::NextStep | AutoresetMode::Disabled => {
-                let envs = self.envs.iter_mut().zip(self.status.iter_mut());
-                for (((env, status), u), ((x, reward), (terminated, truncated))) in
-                    envs.zip(actions).zip(outs)
-                {
-                    if *status == Status::Done {
-                        // Only reachable in NextStep mode (Disabled was refused above).
-                        *x = env.reset(config, None);
-                        *reward = 0.0;
-                        *terminated = false;
-                        *truncated = false;
-                        *status = Status::Running;
-                    } else {
-                        let s = env.step(config, model, (*u).into());
-                        *x = s.x;
-                        *reward = s.reward;
-                        *terminated = s.terminated;
-                        *truncated = s.truncated;
-                        if s.terminated || s.truncated {
-                            *status = Status::Done;
-                        }
-                    }
-                }
+        let [w0, w1, w2, w3] = &mut self.words;
+        let part = Part {
+            actions,
+            x: &mut self.x,
+            steps: &mut self.steps,
+            status: &mut self.status,
+            words: [w0, w1, w2, w3],
+            out_obs: obs,
+            out_x: x,
+            reward,
+            terminated,
+            truncated,
+            final_obs: if same_step { final_obs } else { None },
+            final_x: if same_step { final_x } else { None },
+        };
+        let kernel = Kernel {
+            config: &self.config,
+            model: &self.model,
+            obs_bound: self.obs_bound,
+            level: lanes::level(),
+        };
+        let threads = self.num_threads.min(n / MIN_ENVS_PER_THREAD).max(1);
+        if threads == 1 {
+            kernel.run(part);
+        } else {
+            // Contiguous parts of whole blocks: each env is stepped by the same code on
+            // its own columns, so the split cannot change a number.
+            let per = n.div_ceil(threads).div_ceil(BLOCK) * BLOCK;
+            let mut parts = Vec::with_capacity(threads);
+            let mut rest = part;
+            while rest.len() > per {
+                let (a, b) = rest.split_at(per);
+                parts.push(a);
+                rest = b;
             }
-            AutoresetMode::SameStep => {
-                let final_x = final_x.ok_or(VecEnvError::Length {
-                    name: "final_x",
-                    expected: n,
-                    got: 0,
-                })?;
-                check_len("final_x", n, Some(final_x.len()))?;
-                let envs = self.envs.iter_mut().zip(actions);
-                for (((env, u), ((x, reward), (terminated, truncated))), final_x) in
-                    envs.zip(outs).zip(final_x.iter_mut())
-                {
-                    let s = env.step(config, model, (*u).into());
-                    *final_x = s.x;
-                    *x = if s.terminated || s.truncated {
-                        env.reset(config, None)
-                    } else {
-                        s.x
-                    };
-                    *reward = s.reward;
-                    *terminated = s.terminated;
-                    *truncated = s.truncated;
+            let kernel = &kernel;
+            std::thread::scope(|s| {
+                for p in parts {
+                    s.spawn(move || kernel.run(p));
+                }
+                kernel.run(rest);
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The shared, read-only side of a batch step.
+struct Kernel<'a> {
+    config: &'a EnvConfig,
+    model: &'a Lqr,
+    obs_bound: f32,
+    level: lanes::Level,
+}
+
+/// A contiguous range of environments and their outputs.
+struct Part<'a, A> {
+    actions: &'a [A],
+    x: &'a mut [f64],
+    steps: &'a mut [u64],
+    status: &'a mut [Status],
+    words: [&'a mut [u64]; 4],
+    out_obs: &'a mut [f32],
+    out_x: &'a mut [f64],
+    reward: &'a mut [f64],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    final_obs: Option<&'a mut [f32]>,
+    final_x: Option<&'a mut [f64]>,
+}
+
+fn split<T>(s: &mut [T], at: usize) -> (&mut [T], &mut [T]) {
+    s.split_at_mut(at.min(s.len()))
+}
+
+impl<'a, A> Part<'a, A> {
+    fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    fn split_at(self, at: usize) -> (Self, Self) {
+        let at = at.min(self.len());
+        let (a0, a1) = self.actions.split_at(at);
+        let (x0, x1) = split(self.x, at);
+        let (s0, s1) = split(self.steps, at);
+        let (st0, st1) = split(self.status, at);
+        let [w0, w1, w2, w3] = self.words;
+        let (w00, w01) = split(w0, at);
+        let (w10, w11) = split(w1, at);
+        let (w20, w21) = split(w2, at);
+        let (w30, w31) = split(w3, at);
+        let (o0, o1) = split(self.out_obs, at);
+        let (ox0, ox1) = split(self.out_x, at);
+        let (r0, r1) = split(self.reward, at);
+        let (te0, te1) = split(self.terminated, at);
+        let (tr0, tr1) = split(self.truncated, at);
+        let (fo0, fo1) = match self.final_obs {
+            Some(f) => {
+                let (a, b) = split(f, at);
+                (Some(a), Some(b))
+            }
+            None => (None, None),
+        };
+        let (fx0, fx1) = match self.final_x {
+            Some(f) => {
+                let (a, b) = split(f, at);
+                (Some(a), Some(b))
+            }
+            None => (None, None),
+        };
+        (
+            Part {
+                actions: a0,
+                x: x0,
+                steps: s0,
+                status: st0,
+                words: [w00, w10, w20, w30],
+                out_obs: o0,
+                out_x: ox0,
+                reward: r0,
+                terminated: te0,
+                truncated: tr0,
+                final_obs: fo0,
+                final_x: fx0,
+            },
+            Part {
+                actions: a1,
+                x: x1,
+                steps: s1,
+                status: st1,
+                words: [w01, w11, w21, w31],
+                out_obs: o1,
+                out_x: ox1,
+                reward: r1,
+                terminated: te1,
+                truncated: tr1,
+                final_obs: fo1,
+                final_x: fx1,
+            },
+        )
+    }
+}
+
+impl Kernel<'_> {
+    /// Steps `part` block by block, with the instructions of the best available level.
+    fn run<A: Copy + Into<f64>>(&self, mut part: Part<'_, A>) {
+        // Boxed and reused by every block: zeroing it per block cost a tenth of the step.
+        let mut scratch = Box::new(Scratch {
+            before: [[0; BLOCK]; 4],
+            base: [0.0; BLOCK],
+            slow: [false; BLOCK],
+            pass: PassScratch {
+                bits: [0; BLOCK],
+                noise: [0.0; BLOCK],
+                accepted: [false; BLOCK],
+            },
+        });
+        while part.len() > 0 {
+            let (head, rest) = part.split_at(BLOCK);
+            self.block_dispatch(head, &mut scratch);
+            part = rest;
+        }
+    }
+
+    fn block_dispatch<A: Copy + Into<f64>>(&self, part: Part<'_, A>, scratch: &mut Scratch) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "avx2,avx512f,avx512dq,avx512vl")]
+            fn avx512<A: Copy + Into<f64>>(k: &Kernel<'_>, p: Part<'_, A>, s: &mut Scratch) {
+                k.block(p, s)
+            }
+            #[target_feature(enable = "avx2")]
+            fn avx2<A: Copy + Into<f64>>(k: &Kernel<'_>, p: Part<'_, A>, s: &mut Scratch) {
+                k.block(p, s)
+            }
+            match self.level {
+                // SAFETY: `lanes::level()` returns these levels only when the CPU has them.
+                lanes::Level::Avx512 => return unsafe { avx512(self, part, scratch) },
+                lanes::Level::Avx2 => return unsafe { avx2(self, part, scratch) },
+                lanes::Level::Baseline => {}
+            }
+        }
+        self.block(part, scratch)
+    }
+
+    /// One block (at most BLOCK environments) of the step, as [`EnvState`]'s step and
+    /// reset would do it env by env, in passes over the block's columns:
+    ///
+    /// 1. (vectorized) every env's next output; the first stage of the normal draw
+    ///    ([`ziggurat::first_stage`]); the clipped action, transition, reward, flags; for
+    ///    an env that finished its episode in the previous step (NextStep), the reset
+    ///    from the same output (a reset's uniform draw is that output).
+    /// 2. the rare normal draws (~1%) that need rand_distr's later stages: the generator
+    ///    is restarted from its state before the output and `rng::normal` draws.
+    /// 3. SameStep: the resets of the envs whose episodes just ended, from their next
+    ///    output.
+    /// 4. (vectorized) the float32 observations.
+    ///
+    /// Every float operation is the single env's, in its order (Rust never fuses a
+    /// multiply-add), so every instruction-set level gives the same bits.
+    #[inline(always)]
+    fn block<A: Copy + Into<f64>>(&self, p: Part<'_, A>, scratch: &mut Scratch) {
+        let n = p.len();
+        let Part {
+            actions,
+            x,
+            steps,
+            status,
+            words: [w0, w1, w2, w3],
+            out_obs,
+            out_x,
+            reward,
+            terminated,
+            truncated,
+            final_obs,
+            final_x,
+        } = p;
+        // Equal lengths, stated up front, so that the loops below have no bounds checks.
+        let (actions, x, steps, status) = (
+            &actions[..n],
+            &mut x[..n],
+            &mut steps[..n],
+            &mut status[..n],
+        );
+        let (w0, w1, w2, w3) = (&mut w0[..n], &mut w1[..n], &mut w2[..n], &mut w3[..n]);
+        let (out_obs, out_x, reward) = (&mut out_obs[..n], &mut out_x[..n], &mut reward[..n]);
+        let (terminated, truncated) = (&mut terminated[..n], &mut truncated[..n]);
+        let (config, model) = (self.config, self.model);
+        let (low, high) = (config.init_low, config.init_high);
+        let (std, bound) = (config.reward_noise_std, config.x_bound);
+        let limit = config.max_episode_steps.unwrap_or(u64::MAX);
+        // The block's generator states before this step's output, the rewards before
+        // noise, and the draws whose first stage was rejected.
+        let before = &mut scratch.before;
+        let (base, slow) = (&mut scratch.base[..n], &mut scratch.slow[..n]);
+        {
+            let [b0, b1, b2, b3] = before;
+            let consts = Consts {
+                model: *model,
+                low,
+                high,
+                std,
+                bound,
+                limit,
+            };
+            first_pass(
+                &consts,
+                actions,
+                x,
+                steps,
+                status,
+                [w0, w1, w2, w3],
+                [&mut b0[..n], &mut b1[..n], &mut b2[..n], &mut b3[..n]],
+                out_x,
+                base,
+                reward,
+                terminated,
+                truncated,
+                slow,
+                &mut scratch.pass,
+            );
+        }
+        if slow.iter().any(|&s| s) {
+            for j in 0..n {
+                if slow[j] {
+                    let mut g =
+                        generator_of([before[0][j], before[1][j], before[2][j], before[3][j]]);
+                    let noise = rng::normal(&mut g);
+                    [w0[j], w1[j], w2[j], w3[j]] = words_of(&g);
+                    reward[j] = base[j] + std * noise;
                 }
             }
         }
-        Ok(())
+        if let (Some(final_obs), Some(final_x)) = (final_obs, final_x) {
+            let (final_obs, final_x) = (&mut final_obs[..n], &mut final_x[..n]);
+            final_x.copy_from_slice(x);
+            for j in 0..n {
+                if status[j] == Status::Done {
+                    let mut s = [w0[j], w1[j], w2[j], w3[j]];
+                    let bits = lanes::next(&mut s);
+                    (w0[j], w1[j], w2[j], w3[j]) = (s[0], s[1], s[2], s[3]);
+                    x[j] = low + (high - low) * lanes::unit(bits);
+                    out_x[j] = x[j];
+                    steps[j] = 0;
+                    status[j] = Status::Running;
+                }
+            }
+            let b = self.obs_bound;
+            for (o, &v) in final_obs.iter_mut().zip(final_x.iter()) {
+                *o = (v as f32).clamp(-b, b);
+            }
+        }
+        let b = self.obs_bound;
+        for (o, &v) in out_obs.iter_mut().zip(out_x.iter()) {
+            *o = (v as f32).clamp(-b, b);
+        }
+    }
+}
+
+/// A block's working arrays: the generator states before this step's output, the rewards
+/// before noise, the draws whose first stage was rejected, and pass 1's own.
+struct Scratch {
+    before: [[u64; BLOCK]; 4],
+    base: [f64; BLOCK],
+    slow: [bool; BLOCK],
+    pass: PassScratch,
+}
+
+struct PassScratch {
+    bits: [u64; BLOCK],
+    noise: [f64; BLOCK],
+    accepted: [bool; BLOCK],
+}
+
+/// The step's constants, copied out of the batch so that the compiler sees they cannot
+/// change inside the loop.
+struct Consts {
+    model: Lqr,
+    low: f64,
+    high: f64,
+    std: f64,
+    bound: f64,
+    limit: u64,
+}
+
+/// Pass 1 of [`Kernel::block`]. Every column is its own argument, so that the compiler
+/// knows they do not overlap and vectorizes the loop (with gathers for the ziggurat table).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn first_pass<A: Copy + Into<f64>>(
+    c: &Consts,
+    actions: &[A],
+    x: &mut [f64],
+    steps: &mut [u64],
+    status: &mut [Status],
+    words: [&mut [u64]; 4],
+    before: [&mut [u64]; 4],
+    out_x: &mut [f64],
+    base: &mut [f64],
+    reward: &mut [f64],
+    terminated: &mut [bool],
+    truncated: &mut [bool],
+    slow: &mut [bool],
+    scratch: &mut PassScratch,
+) {
+    let n = x.len();
+    let [w0, w1, w2, w3] = words;
+    let [b0, b1, b2, b3] = before;
+    let (w0, w1, w2, w3) = (&mut w0[..n], &mut w1[..n], &mut w2[..n], &mut w3[..n]);
+    let (b0, b1, b2, b3) = (&mut b0[..n], &mut b1[..n], &mut b2[..n], &mut b3[..n]);
+    let (actions, steps, status) = (&actions[..n], &mut steps[..n], &mut status[..n]);
+    let (out_x, base, reward) = (&mut out_x[..n], &mut base[..n], &mut reward[..n]);
+    let (terminated, truncated, slow) = (&mut terminated[..n], &mut truncated[..n], &mut slow[..n]);
+    let Consts {
+        model,
+        low,
+        high,
+        std,
+        bound,
+        limit,
+    } = *c;
+    // Three loops rather than one: the compiler vectorizes each, but not their fusion
+    // (it cannot bound the table lookups against the stores of the others).
+    let bits = &mut scratch.bits[..n];
+    for j in 0..n {
+        let mut s = [w0[j], w1[j], w2[j], w3[j]];
+        (b0[j], b1[j], b2[j], b3[j]) = (s[0], s[1], s[2], s[3]);
+        bits[j] = lanes::next(&mut s);
+        (w0[j], w1[j], w2[j], w3[j]) = (s[0], s[1], s[2], s[3]);
+    }
+    let (noise, accepted) = (&mut scratch.noise[..n], &mut scratch.accepted[..n]);
+    for j in 0..n {
+        (noise[j], accepted[j]) = ziggurat::first_stage(bits[j]);
+    }
+    for j in 0..n {
+        let (bits, noise, accepted) = (bits[j], noise[j], accepted[j]);
+        let u = actions[j].into().clamp(-1.0, 1.0);
+        let (x_next, r) = model.step(x[j], u);
+        base[j] = r;
+        let r = r + std * noise;
+        let count = steps[j] + 1;
+        let ended_term = x_next.abs() > bound;
+        let ended_trunc = count >= limit;
+        // Only NextStep leaves an env Done between steps (Disabled refused it): such an
+        // env is reset instead, from the same output (rng::uniform of it).
+        let reset = status[j] == Status::Done;
+        let x_reset = low + (high - low) * lanes::unit(bits);
+        let x_new = if reset { x_reset } else { x_next };
+        x[j] = x_new;
+        out_x[j] = x_new;
+        steps[j] = if reset { 0 } else { count };
+        reward[j] = if reset { 0.0 } else { r };
+        terminated[j] = !reset & ended_term;
+        truncated[j] = !reset & ended_trunc;
+        status[j] = if !reset & (ended_term | ended_trunc) {
+            Status::Done
+        } else {
+            Status::Running
+        };
+        slow[j] = !reset & !accepted;
     }
 }
 
@@ -424,11 +867,13 @@ mod tests {
         v.step(
             a,
             StepOutput {
+                obs: &mut vec![0.0; n],
                 x: &mut vec![0.0; n],
                 reward: &mut vec![0.0; n],
                 terminated: &mut vec![false; n],
                 truncated: &mut vec![false; n],
                 final_x: None,
+                final_obs: None,
             },
         )
     }
@@ -445,11 +890,13 @@ mod tests {
         v.step(
             a,
             StepOutput {
+                obs: &mut vec![0.0; n],
                 x: &mut o.x,
                 reward: &mut o.reward,
                 terminated: &mut o.terminated,
                 truncated: &mut o.truncated,
                 final_x: Some(&mut o.final_x),
+                final_obs: Some(&mut vec![0.0; n]),
             },
         )
         .unwrap();
@@ -528,6 +975,66 @@ mod tests {
     }
 
     #[test]
+    fn many_blocks_and_any_thread_count_match_separate_envs() {
+        // More envs than one block (and not a multiple of it), over enough steps for
+        // hundreds of normal draws to need rand_distr's later stages (~1% of them).
+        for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
+            let (n, seed, steps) = (2 * BLOCK + 37, 3, 24);
+            let want = reference(mode, n, seed, steps);
+            for threads in [1, 2, 3] {
+                let mut v = VecLqrEnv::new(config(), n, mode, seed).unwrap();
+                v.set_num_threads(threads).unwrap();
+                let mut x = vec![0.0; n];
+                v.reset(None, None, &mut x).unwrap();
+                for (t, row) in want.iter().enumerate() {
+                    let o = step(&mut v, &actions(t, n));
+                    for (i, s) in row.iter().enumerate() {
+                        let ctx = format!("{mode:?} threads={threads} t={t} i={i}");
+                        assert_eq!(o.reward[i].to_bits(), s.reward.to_bits(), "{ctx}");
+                        assert_eq!(
+                            (o.terminated[i], o.truncated[i]),
+                            (s.terminated, s.truncated)
+                        );
+                        let x = if mode == AutoresetMode::SameStep {
+                            o.final_x[i]
+                        } else {
+                            o.x[i]
+                        };
+                        assert_eq!(x.to_bits(), s.x.to_bits(), "{ctx}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn splitting_across_threads_changes_no_number() {
+        // Large enough for the split to happen (MIN_ENVS_PER_THREAD per thread).
+        let n = 2 * MIN_ENVS_PER_THREAD + 100;
+        let run = |threads: usize| {
+            let mut v = VecLqrEnv::new(config(), n, AutoresetMode::NextStep, 9).unwrap();
+            v.set_num_threads(threads).unwrap();
+            let mut x = vec![0.0; n];
+            v.reset(None, None, &mut x).unwrap();
+            let mut all = vec![];
+            for t in 0..12 {
+                let o = step(&mut v, &actions(t, n));
+                all.extend(o.x.iter().chain(&o.reward).map(|v| v.to_bits()));
+            }
+            (all, (0..n).map(|i| v.env_state(i)).collect::<Vec<_>>())
+        };
+        let one = run(1);
+        assert_eq!(run(2), one);
+        assert_eq!(run(3), one);
+        assert!(
+            VecLqrEnv::new(config(), 1, AutoresetMode::NextStep, 0)
+                .unwrap()
+                .set_num_threads(0)
+                .is_err()
+        );
+    }
+
+    #[test]
     fn same_step_returns_the_next_episodes_start() {
         let mut v = VecLqrEnv::new(config(), 1, AutoresetMode::SameStep, 3).unwrap();
         let mut e = LqrEnv::new(config(), 3);
@@ -564,8 +1071,8 @@ mod tests {
             })
         );
         // A refused call changes nothing.
-        assert_eq!(v.envs()[0].state(), before.envs()[0].state());
-        assert_eq!(v.envs()[1].state(), before.envs()[1].state());
+        assert_eq!(v.env_state(0), before.env_state(0));
+        assert_eq!(v.env_state(1), before.env_state(1));
         v.reset(Some(&[false, true]), None, &mut x).unwrap();
         assert_eq!(x[0], 0.0);
         assert!(x[1].abs() <= 1.0);
@@ -618,11 +1125,13 @@ mod tests {
             v.reset(None, None, &mut x).unwrap();
             let (mut r, mut te, mut tr) = (vec![0.0; 3], vec![false; 3], vec![false; 3]);
             let out = StepOutput {
+                obs: &mut [0.0; 3],
                 x: &mut x,
                 reward: &mut r,
                 terminated: &mut te,
                 truncated: &mut tr,
                 final_x: None,
+                final_obs: None,
             };
             if f32_actions {
                 v.step(&a32, out).unwrap();

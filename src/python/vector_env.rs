@@ -170,33 +170,47 @@ impl PyLqrVectorEnvCore {
         let n = self.env.num_envs();
         let same_step = self.env.mode() == AutoresetMode::SameStep;
         // The results are written straight into new numpy arrays: no copy, no owner object.
-        let x = PyArray1::<f64>::zeros(py, n, false);
-        let reward = PyArray1::<f64>::zeros(py, n, false);
-        let terminated = PyArray1::<bool>::zeros(py, n, false);
-        let truncated = PyArray1::<bool>::zeros(py, n, false);
-        let final_x = same_step.then(|| PyArray1::<f64>::zeros(py, n, false));
+        // Uninitialised: the step writes every entry, and zeroing cost a tenth of it.
+        // SAFETY (for the `new` calls and slices below): the arrays were just created here,
+        // nothing else refers to them, and every element is written before they are read.
+        let (obs, x, reward, terminated, truncated) = unsafe {
+            (
+                PyArray2::<f32>::new(py, (n, 1), false),
+                PyArray1::<f64>::new(py, n, false),
+                PyArray1::<f64>::new(py, n, false),
+                PyArray1::<bool>::new(py, n, false),
+                PyArray1::<bool>::new(py, n, false),
+            )
+        };
+        let finals = same_step.then(|| unsafe {
+            (
+                PyArray2::<f32>::new(py, (n, 1), false),
+                PyArray1::<f64>::new(py, n, false),
+            )
+        });
         {
-            // SAFETY: the arrays were just created here and nothing else refers to them.
-            let (xs, rs, tes, trs) = unsafe {
+            let (os, xs, rs, tes, trs) = unsafe {
                 (
+                    obs.as_slice_mut()?,
                     x.as_slice_mut()?,
                     reward.as_slice_mut()?,
                     terminated.as_slice_mut()?,
                     truncated.as_slice_mut()?,
                 )
             };
-            let fs = match &final_x {
-                // SAFETY: as above.
-                Some(f) => Some(unsafe { f.as_slice_mut()? }),
-                None => None,
+            let (final_obs, final_x) = match &finals {
+                Some((fo, fx)) => unsafe { (Some(fo.as_slice_mut()?), Some(fx.as_slice_mut()?)) },
+                None => (None, None),
             };
             let env = &mut self.env;
             let out = StepOutput {
+                obs: os,
                 x: xs,
                 reward: rs,
                 terminated: tes,
                 truncated: trs,
-                final_x: fs,
+                final_x,
+                final_obs,
             };
             let detach = n >= DETACH_MIN_ENVS;
             match &actions {
@@ -219,10 +233,9 @@ impl PyLqrVectorEnvCore {
             }
             .map_err(|e| vec_env_error(py, e))?;
         }
-        let obs = self.observations(py, &x)?;
-        let final_obs = match &final_x {
-            Some(f) => Some(self.observations(py, f)?),
-            None => None,
+        let (final_obs, final_x) = match finals {
+            Some((fo, fx)) => (Some(fo), Some(fx)),
+            None => (None, None),
         };
         Ok((obs, x, reward, terminated, truncated, final_obs, final_x))
     }
@@ -238,14 +251,12 @@ impl PyLqrVectorEnvCore {
     /// The current state of every sub-environment.
     #[getter]
     fn x<'py>(&self, py: Python<'py>) -> F64s<'py> {
-        let x: Vec<f64> = self.env.envs().iter().map(|e| e.x()).collect();
-        x.into_pyarray(py)
+        self.env.x().to_vec().into_pyarray(py)
     }
     /// Steps taken in the current episode of every sub-environment.
     #[getter]
     fn steps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u64>> {
-        let s: Vec<u64> = self.env.envs().iter().map(|e| e.steps()).collect();
-        s.into_pyarray(py)
+        self.env.steps().to_vec().into_pyarray(py)
     }
     #[getter]
     fn dt(&self) -> f64 {
