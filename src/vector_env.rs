@@ -394,7 +394,14 @@ impl VecLqrEnv {
                 check_len(name, n, Some(len.unwrap_or(0)))?;
             }
         }
-        if let Some(i) = actions.iter().position(|&u| !u.into().is_finite()) {
+        // A fold rather than `position`: it vectorizes, and the search runs only on error.
+        let finite = actions
+            .iter()
+            .fold(true, |ok, &u| ok & u.into().is_finite());
+        if let Some(i) = (!finite)
+            .then(|| actions.iter().position(|&u| !u.into().is_finite()))
+            .flatten()
+        {
             return Err(VecEnvError::NotFinite {
                 name: "actions",
                 index: i,
@@ -406,7 +413,11 @@ impl VecLqrEnv {
             Status::Done => self.mode == AutoresetMode::Disabled,
             Status::Running => false,
         };
-        if self.status.iter().any(|&s| blocked(s)) {
+        let any_blocked = self.status.iter().fold(false, |b, &s| {
+            b | (s == Status::NeedsReset)
+                | ((s == Status::Done) & (self.mode == AutoresetMode::Disabled))
+        });
+        if any_blocked {
             let indices: Vec<usize> = (0..n).filter(|&i| blocked(self.status[i])).collect();
             let done = self.status[indices[0]] == Status::Done;
             let indices = indices
@@ -571,16 +582,16 @@ impl Kernel<'_> {
     /// Steps `part` block by block, with the instructions of the best available level.
     fn run<A: Copy + Into<f64>>(&self, mut part: Part<'_, A>) {
         // Boxed and reused by every block: zeroing it per block cost a tenth of the step.
-        let mut scratch = Box::new(Scratch {
-            before: [[0; BLOCK]; 4],
-            base: [0.0; BLOCK],
-            slow: [false; BLOCK],
-            pass: PassScratch {
-                bits: [0; BLOCK],
-                noise: [0.0; BLOCK],
-                accepted: [false; BLOCK],
-            },
-        });
+        // SAFETY: all-zero bits are a valid value of every field (integers, floats, bytes,
+        // bools). Zeroed on the heap, not built on the stack and copied there.
+        let mut scratch: Box<Scratch> = unsafe {
+            let layout = std::alloc::Layout::new::<Scratch>();
+            let p = std::alloc::alloc_zeroed(layout).cast::<Scratch>();
+            if p.is_null() {
+                std::alloc::handle_alloc_error(layout);
+            }
+            Box::from_raw(p)
+        };
         while part.len() > 0 {
             let (head, rest) = part.split_at(BLOCK);
             self.block_dispatch(head, &mut scratch);
@@ -686,9 +697,14 @@ impl Kernel<'_> {
                 &mut scratch.pass,
             );
         }
-        if slow.iter().any(|&s| s) {
-            for j in 0..n {
-                if slow[j] {
+        for (c, chunk) in slow.chunks(8).enumerate() {
+            let mut word = [0u8; 8];
+            word[..chunk.len()].copy_from_slice(chunk);
+            if u64::from_ne_bytes(word) == 0 {
+                continue;
+            }
+            for j in (8 * c..).take(chunk.len()) {
+                if slow[j] != 0 {
                     let mut g =
                         generator_of([before[0][j], before[1][j], before[2][j], before[3][j]]);
                     let noise = rng::normal(&mut g);
@@ -728,7 +744,8 @@ impl Kernel<'_> {
 struct Scratch {
     before: [[u64; BLOCK]; 4],
     base: [f64; BLOCK],
-    slow: [bool; BLOCK],
+    /// 1 where the first stage was rejected (bytes, so that 8 are tested at once).
+    slow: [u8; BLOCK],
     pass: PassScratch,
 }
 
@@ -766,7 +783,7 @@ fn first_pass<A: Copy + Into<f64>>(
     reward: &mut [f64],
     terminated: &mut [bool],
     truncated: &mut [bool],
-    slow: &mut [bool],
+    slow: &mut [u8],
     scratch: &mut PassScratch,
 ) {
     let n = x.len();
@@ -823,7 +840,7 @@ fn first_pass<A: Copy + Into<f64>>(
         } else {
             Status::Running
         };
-        slow[j] = !reset & !accepted;
+        slow[j] = (!reset & !accepted) as u8;
     }
 }
 

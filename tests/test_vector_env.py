@@ -139,6 +139,25 @@ def test_large_batch_releases_the_gil_and_still_matches() -> None:
     assert counts["truncated"] > 0
 
 
+@pytest.mark.parametrize("mode", MODES, ids=lambda m: m.value)
+def test_two_threads_give_the_same_numbers(mode: AutoresetMode) -> None:
+    # Large enough to be split (2048 sub-environments per thread at least).
+    n, kw = 4200, {"reward_noise_std": 0.3, "episode_time": 0.3, "dt": 0.1}
+    one = LQRVectorEnv(n, autoreset_mode=mode, **kw)
+    two = LQRVectorEnv(n, autoreset_mode=mode, num_threads=2, **kw)
+    assert two._core.num_threads == 2
+    rng = np.random.default_rng(0)
+    assert_same(one.reset(seed=5), two.reset(seed=5), "reset")
+    for t in range(8):
+        actions = rng.uniform(-1.2, 2.0, size=(n, 1)).astype(np.float32)
+        out_one, out_two = one.step(actions), two.step(actions)
+        assert_same(out_one, out_two, f"step {t}")
+        done = out_one[2] | out_one[3]
+        if mode == AutoresetMode.DISABLED and done.any():
+            mask = {"reset_mask": done.copy()}
+            assert_same(one.reset(options=mask), two.reset(options=mask), f"masked reset {t}")
+
+
 def test_spaces_metadata_and_make_vec() -> None:
     env = gymnasium.make_vec("advantage_updating/LQR-v0", num_envs=1024, dt=0.1)
     assert isinstance(env, LQRVectorEnv)
@@ -332,6 +351,8 @@ def test_bad_reset_arguments_are_refused(
         ({"autoreset_mode": "sometimes"}, ValueError, "autoreset_mode"),
         ({"render_mode": "human"}, ValueError, "render_mode"),
         ({"init_range": 1.0}, TypeError, "init_range"),
+        ({"num_threads": 0}, ValueError, "num_threads"),
+        ({"num_threads": 1.5}, TypeError, "num_threads"),
     ],
 )
 def test_bad_construction_is_refused(

@@ -395,9 +395,14 @@ class LQRVectorEnvCore:
         _F64Array,
         _BoolArray,
         _BoolArray,
+        _BoolArray,
         _F32Array | None,
         _F64Array | None,
     ]: ...
+    @property
+    def num_threads(self) -> int: ...
+    @num_threads.setter
+    def num_threads(self, num_threads: int) -> None: ...
     @property
     def num_envs(self) -> int: ...
     @property

@@ -55,6 +55,12 @@ class LQRVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             ``NEXT_STEP`` (the default), ``SAME_STEP`` or ``DISABLED``, with exactly
             :class:`~gymnasium.vector.SyncVectorEnv`'s semantics, stored in
             ``metadata["autoreset_mode"]``.
+        num_threads: threads a step is split across, once each thread gets at least 2048
+            sub-environments (smaller batches always step on the calling thread). The
+            default, 1, suits the usual case of an agent training in the same process on a
+            small machine: a second thread only pays when a core is otherwise idle (it
+            roughly halves a 4096-env step on an idle 2-core machine). The numbers are the
+            same for every value.
 
     Observations are float32 arrays of shape (num_envs, 1) (clipped to the observation
     box; the true states are in ``info["x"]``), rewards float64 and flags bool arrays of
@@ -84,6 +90,7 @@ class LQRVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        num_threads: int = 1,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral):
             raise TypeError(f"num_envs must be an int, got {type(num_envs).__name__}")
@@ -107,6 +114,10 @@ class LQRVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                 f"got {render_mode!r}"
             )
         mode = _autoreset_mode(autoreset_mode)
+        if isinstance(num_threads, bool) or not isinstance(num_threads, numbers.Integral):
+            raise TypeError(f"num_threads must be an int, got {type(num_threads).__name__}")
+        if num_threads < 1:
+            raise ValueError(f"num_threads must be an integer >= 1, got {num_threads}")
         try:
             low, high = init_range
         except (TypeError, ValueError):
@@ -124,6 +135,7 @@ class LQRVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             mode.value,
             0,
         )
+        self._core.num_threads = int(num_threads)
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
         self.autoreset_mode = mode
@@ -232,16 +244,16 @@ class LQRVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        obs, x, reward, terminated, truncated, final_obs, final_x = self._core.step(
+        obs, x, reward, terminated, truncated, x_mask, final_obs, final_x = self._core.step(
             self._actions(actions)
         )
-        n = self.num_envs
-        infos: dict[str, Any] = {"x": x, "_x": np.ones(n, dtype=np.bool_)}
+        infos: dict[str, Any] = {"x": x, "_x": x_mask}
         if final_x is not None:
             done = terminated | truncated
             if done.any():
                 # SyncVectorEnv's SAME_STEP convention: the last observation of each
                 # finished episode in an object array, its info in "final_info".
+                n = self.num_envs
                 ended = np.flatnonzero(done)
                 objs = np.full(n, None, dtype=object)
                 for i in ended:

@@ -151,8 +151,9 @@ impl PyLqrVectorEnvCore {
     }
 
     /// One step of every sub-environment with `actions[i]` (clipped to [-1, 1]):
-    /// (observations, states, rewards, terminated, truncated, final observations, final
-    /// states); the last two are None except in SameStep mode.
+    /// (observations, states, rewards, terminated, truncated, all-true mask of the states
+    /// (gymnasium's info["_x"]), final observations, final states); the last two are None
+    /// except in SameStep mode.
     #[allow(clippy::type_complexity)]
     fn step<'py>(
         &mut self,
@@ -162,6 +163,7 @@ impl PyLqrVectorEnvCore {
         Obs<'py>,
         F64s<'py>,
         F64s<'py>,
+        Bools<'py>,
         Bools<'py>,
         Bools<'py>,
         Option<Obs<'py>>,
@@ -237,9 +239,23 @@ impl PyLqrVectorEnvCore {
             Some((fo, fx)) => (Some(fo), Some(fx)),
             None => (None, None),
         };
-        Ok((obs, x, reward, terminated, truncated, final_obs, final_x))
+        // Made here: numpy's own np.ones costs more in call overhead than the fill.
+        let mask = unsafe { PyArray1::<bool>::new(py, n, false) };
+        // SAFETY: just created here, nothing else refers to it.
+        unsafe { mask.as_slice_mut()? }.fill(true);
+        Ok((obs, x, reward, terminated, truncated, mask, final_obs, final_x))
     }
 
+    /// Threads a step of at least 2 * 2048 sub-environments is split across (see
+    /// `crate::vector_env::VecLqrEnv::set_num_threads`); the numbers do not depend on it.
+    #[getter]
+    fn num_threads(&self) -> usize {
+        self.env.num_threads()
+    }
+    #[setter]
+    fn set_num_threads(&mut self, num_threads: usize) -> PyResult<()> {
+        self.env.set_num_threads(num_threads).map_err(value_error)
+    }
     #[getter]
     fn num_envs(&self) -> usize {
         self.env.num_envs()
