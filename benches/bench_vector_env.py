@@ -2,7 +2,9 @@
 
 1. ``LQRVectorEnv`` (one Rust call per batch step) against gymnasium's ``SyncVectorEnv``
    over ``LQREnv`` (one Python call per sub-environment), at 1, 64 and 4096 environments,
-   in env-steps per second. Targets: >= 50x at 64 environments, >= 500x at 4096.
+   in env-steps per second. Targets: >= 50x at 64 environments, >= 500x at 4096. The
+   main rows use LQRVectorEnv's default, one thread; an extra 4096 row uses the opt-in
+   ``num_threads=--threads`` (the baseline always runs on one thread).
 2. One ``LQREnv.step`` against ``PythonLQREnv`` below, a plain-Python gymnasium env doing
    the same arithmetic (clip, x' = x + dt u, the reward of eq. 18, a noise draw, the two
    flags, a float32 observation). Target: ratio >= 1 (our step costs no more).
@@ -97,10 +99,12 @@ def _cycling(env: gymnasium.vector.VectorEnv, actions: list[np.ndarray]) -> Call
     return step
 
 
-def vector_rows(sizes: list[int], repeats: int, budget: float) -> list[tuple[int, float, float]]:
+def vector_rows(
+    sizes: list[int], repeats: int, budget: float, num_threads: int = 1
+) -> list[tuple[int, float, float]]:
     rows = []
     for n in sizes:
-        fast = LQRVectorEnv(n, dt=DT, gamma=GAMMA, reward_noise_std=NOISE)
+        fast = LQRVectorEnv(n, dt=DT, gamma=GAMMA, reward_noise_std=NOISE, num_threads=num_threads)
         sync = gymnasium.vector.SyncVectorEnv(
             [lambda: LQREnv(dt=DT, gamma=GAMMA, reward_noise_std=NOISE) for _ in range(n)]
         )
@@ -157,14 +161,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="short blocks (a smoke run)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=2,
+        help="also time 4096 envs with LQRVectorEnv(num_threads=THREADS) (1: skip)",
+    )
     args = parser.parse_args()
     budget = 0.05 if args.quick else 0.3
     print(f"machine: {cpu_model()}; numpy {np.__version__}, gymnasium {gymnasium.__version__}")
     print(f"dt={DT}, gamma={GAMMA}, reward_noise_std={NOISE}; best of {args.repeats} blocks\n")
-    print("| envs | LQRVectorEnv (env-steps/s) | SyncVectorEnv(LQREnv) (env-steps/s) | ratio |")
-    print("|---:|---:|---:|---:|")
-    for n, fast, sync in vector_rows([1, 64, 4096], args.repeats, budget):
-        print(f"| {n} | {fast:,.0f} | {sync:,.0f} | {fast / sync:,.1f}x |")
+    print(
+        "| envs | threads | LQRVectorEnv (env-steps/s) | SyncVectorEnv(LQREnv) (env-steps/s)",
+        end="",
+    )
+    print(" | ratio |")
+    print("|---:|---:|---:|---:|---:|")
+    rows = [(1, r) for r in vector_rows([1, 64, 4096], args.repeats, budget)]
+    if args.threads > 1:
+        # The opt-in split (LQRVectorEnv(num_threads=...)); the baseline stays one thread.
+        rows += [(args.threads, r) for r in vector_rows([4096], args.repeats, budget, args.threads)]
+    for threads, (n, fast, sync) in rows:
+        print(f"| {n} | {threads} | {fast:,.0f} | {sync:,.0f} | {fast / sync:,.1f}x |")
     ours, plain = single_row(args.repeats, budget)
     print("\n| single env step | us/step |")
     print("|---|---:|")
