@@ -10,7 +10,7 @@ use crate::env::EnvConfig;
 use crate::vector_env::{AutoresetMode, StepOutput, VecEnvError, VecLqrEnv};
 
 /// From this many sub-environments on, a step runs with the GIL released. A step costs
-/// ~10 ns per sub-environment, so below this the release would cost more than it frees.
+/// ~5 ns per sub-environment, so below this the release would cost more than it frees.
 const DETACH_MIN_ENVS: usize = 1 << 11;
 
 fn vec_env_error(py: Python<'_>, e: VecEnvError) -> PyErr {
@@ -240,10 +240,12 @@ impl PyLqrVectorEnvCore {
             None => (None, None),
         };
         // Made here: numpy's own np.ones costs more in call overhead than the fill.
+        // SAFETY: just created here, nothing else refers to it, filled before it is read.
         let mask = unsafe { PyArray1::<bool>::new(py, n, false) };
-        // SAFETY: just created here, nothing else refers to it.
         unsafe { mask.as_slice_mut()? }.fill(true);
-        Ok((obs, x, reward, terminated, truncated, mask, final_obs, final_x))
+        Ok((
+            obs, x, reward, terminated, truncated, mask, final_obs, final_x,
+        ))
     }
 
     /// Threads a step of at least 2 * 2048 sub-environments is split across (see
