@@ -10,7 +10,7 @@ use crate::env::EnvConfig;
 use crate::vector_env::{AutoresetMode, StepOutput, VecEnvError, VecLqrEnv};
 
 /// From this many sub-environments on, a step runs with the GIL released. A step costs
-/// ~10 ns per sub-environment, so below this the release would cost more than it frees.
+/// ~5 ns per sub-environment, so below this the release would cost more than it frees.
 const DETACH_MIN_ENVS: usize = 1 << 11;
 
 fn vec_env_error(py: Python<'_>, e: VecEnvError) -> PyErr {
@@ -151,8 +151,9 @@ impl PyLqrVectorEnvCore {
     }
 
     /// One step of every sub-environment with `actions[i]` (clipped to [-1, 1]):
-    /// (observations, states, rewards, terminated, truncated, final observations, final
-    /// states); the last two are None except in SameStep mode.
+    /// (observations, states, rewards, terminated, truncated, all-true mask of the states
+    /// (gymnasium's info["_x"]), final observations, final states); the last two are None
+    /// except in SameStep mode.
     #[allow(clippy::type_complexity)]
     fn step<'py>(
         &mut self,
@@ -164,39 +165,54 @@ impl PyLqrVectorEnvCore {
         F64s<'py>,
         Bools<'py>,
         Bools<'py>,
+        Bools<'py>,
         Option<Obs<'py>>,
         Option<F64s<'py>>,
     )> {
         let n = self.env.num_envs();
         let same_step = self.env.mode() == AutoresetMode::SameStep;
         // The results are written straight into new numpy arrays: no copy, no owner object.
-        let x = PyArray1::<f64>::zeros(py, n, false);
-        let reward = PyArray1::<f64>::zeros(py, n, false);
-        let terminated = PyArray1::<bool>::zeros(py, n, false);
-        let truncated = PyArray1::<bool>::zeros(py, n, false);
-        let final_x = same_step.then(|| PyArray1::<f64>::zeros(py, n, false));
+        // Uninitialised: the step writes every entry, and zeroing cost a tenth of it.
+        // SAFETY (for the `new` calls and slices below): the arrays were just created here,
+        // nothing else refers to them, and every element is written before they are read.
+        let (obs, x, reward, terminated, truncated) = unsafe {
+            (
+                PyArray2::<f32>::new(py, (n, 1), false),
+                PyArray1::<f64>::new(py, n, false),
+                PyArray1::<f64>::new(py, n, false),
+                PyArray1::<bool>::new(py, n, false),
+                PyArray1::<bool>::new(py, n, false),
+            )
+        };
+        let finals = same_step.then(|| unsafe {
+            (
+                PyArray2::<f32>::new(py, (n, 1), false),
+                PyArray1::<f64>::new(py, n, false),
+            )
+        });
         {
-            // SAFETY: the arrays were just created here and nothing else refers to them.
-            let (xs, rs, tes, trs) = unsafe {
+            let (os, xs, rs, tes, trs) = unsafe {
                 (
+                    obs.as_slice_mut()?,
                     x.as_slice_mut()?,
                     reward.as_slice_mut()?,
                     terminated.as_slice_mut()?,
                     truncated.as_slice_mut()?,
                 )
             };
-            let fs = match &final_x {
-                // SAFETY: as above.
-                Some(f) => Some(unsafe { f.as_slice_mut()? }),
-                None => None,
+            let (final_obs, final_x) = match &finals {
+                Some((fo, fx)) => unsafe { (Some(fo.as_slice_mut()?), Some(fx.as_slice_mut()?)) },
+                None => (None, None),
             };
             let env = &mut self.env;
             let out = StepOutput {
+                obs: os,
                 x: xs,
                 reward: rs,
                 terminated: tes,
                 truncated: trs,
-                final_x: fs,
+                final_x,
+                final_obs,
             };
             let detach = n >= DETACH_MIN_ENVS;
             match &actions {
@@ -219,14 +235,29 @@ impl PyLqrVectorEnvCore {
             }
             .map_err(|e| vec_env_error(py, e))?;
         }
-        let obs = self.observations(py, &x)?;
-        let final_obs = match &final_x {
-            Some(f) => Some(self.observations(py, f)?),
-            None => None,
+        let (final_obs, final_x) = match finals {
+            Some((fo, fx)) => (Some(fo), Some(fx)),
+            None => (None, None),
         };
-        Ok((obs, x, reward, terminated, truncated, final_obs, final_x))
+        // Made here: numpy's own np.ones costs more in call overhead than the fill.
+        // SAFETY: just created here, nothing else refers to it, filled before it is read.
+        let mask = unsafe { PyArray1::<bool>::new(py, n, false) };
+        unsafe { mask.as_slice_mut()? }.fill(true);
+        Ok((
+            obs, x, reward, terminated, truncated, mask, final_obs, final_x,
+        ))
     }
 
+    /// Threads a step of at least 2 * 2048 sub-environments is split across (see
+    /// `crate::vector_env::VecLqrEnv::set_num_threads`); the numbers do not depend on it.
+    #[getter]
+    fn num_threads(&self) -> usize {
+        self.env.num_threads()
+    }
+    #[setter]
+    fn set_num_threads(&mut self, num_threads: usize) -> PyResult<()> {
+        self.env.set_num_threads(num_threads).map_err(value_error)
+    }
     #[getter]
     fn num_envs(&self) -> usize {
         self.env.num_envs()
@@ -238,14 +269,12 @@ impl PyLqrVectorEnvCore {
     /// The current state of every sub-environment.
     #[getter]
     fn x<'py>(&self, py: Python<'py>) -> F64s<'py> {
-        let x: Vec<f64> = self.env.envs().iter().map(|e| e.x()).collect();
-        x.into_pyarray(py)
+        self.env.x().to_vec().into_pyarray(py)
     }
     /// Steps taken in the current episode of every sub-environment.
     #[getter]
     fn steps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u64>> {
-        let s: Vec<u64> = self.env.envs().iter().map(|e| e.steps()).collect();
-        s.into_pyarray(py)
+        self.env.steps().to_vec().into_pyarray(py)
     }
     #[getter]
     fn dt(&self) -> f64 {
