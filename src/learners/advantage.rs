@@ -3,9 +3,9 @@
 
 use std::ops::Range;
 
-use super::lanes::{self, BLOCK, Level, Words};
+use super::lanes::{self, BLOCK, LANES, Level, Words};
 use super::{
-    Kernel, N_STREAMS, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, Stop, Watch,
+    Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, Stop, Watch,
     check_explore_prob, check_n_systems, check_noise, check_rate, greedy, initial_weights,
     quadratic, system_streams, watch_add, watch_diverged, within,
 };
@@ -72,29 +72,57 @@ impl Consts {
     /// Each `<-` is one gradient step on the squared error with the target held fixed.
     #[inline(always)]
     fn learn(&self, w: [f64; 4], x: f64, u: f64, r: f64, x_next: f64) -> [f64; 4] {
+        let aref_old = greedy(w[1], w[2], w[3], x).1;
+        if self.continuous {
+            self.learn_from::<true>(w, aref_old, x, u, r, x_next).0
+        } else {
+            self.learn_from::<false>(w, aref_old, x, u, r, x_next).0
+        }
+    }
+
+    /// [`Self::learn`] given A_ref_old(x) (the kernel has it from choosing the greedy
+    /// action); also returns the maximizer of the updated A, which the normalizing update
+    /// that follows reuses (same weights, so the same reciprocal of w4). CONTINUOUS is
+    /// `self.continuous`, a const so that the kernel's loop has no branch.
+    #[inline(always)]
+    fn learn_from<const CONTINUOUS: bool>(
+        &self,
+        w: [f64; 4],
+        aref_old: f64,
+        x: f64,
+        u: f64,
+        r: f64,
+        x_next: f64,
+    ) -> ([f64; 4], Maximizer) {
         let [w1, w2, w3, w4] = w;
-        let (_, aref_old) = greedy(w2, w3, w4, x);
-        let v = w1 * x * x;
-        let target = if self.continuous {
+        let v = w1 * (x * x);
+        let target = if CONTINUOUS {
             aref_old + r + self.ln_gamma * v + 2.0 * w1 * x * u
         } else {
-            aref_old + (r + self.step_discount * w1 * x_next * x_next - v) * self.inv_dt
+            aref_old + (r + self.step_discount * w1 * (x_next * x_next) - v) * self.inv_dt
         };
         let a = self.alpha * (target - quadratic(w2, w3, w4, x, u));
-        let (w2, w3, w4) = (w2 + a * x * x, w3 + a * x * u, w4 + a * u * u);
-        let (_, aref_new) = greedy(w2, w3, w4, x);
-        let w1 = w1 + self.beta * ((aref_new - aref_old) * self.inv_alpha) * x * x;
-        [w1, w2, w3, w4]
+        let (w2, w3, w4) = (w2 + a * (x * x), w3 + a * (x * u), w4 + a * (u * u));
+        let new = Maximizer::new(w2, w3, w4);
+        let (_, aref_new) = new.at(x);
+        let w1 = w1 + self.beta * ((aref_new - aref_old) * self.inv_alpha) * (x * x);
+        ([w1, w2, w3, w4], new)
     }
 
     /// Update 13 in state `x` with action `u`: A(x,u) <-omega- A(x,u) - A_ref(x), whose
     /// error is -A_ref(x).
     #[inline(always)]
     fn normalize(&self, w: [f64; 4], x: f64, u: f64) -> [f64; 4] {
+        self.normalize_with(w, &Maximizer::new(w[1], w[2], w[3]), x, u)
+    }
+
+    /// [`Self::normalize`] with `m`, the maximizer of w's A.
+    #[inline(always)]
+    fn normalize_with(&self, w: [f64; 4], m: &Maximizer, x: f64, u: f64) -> [f64; 4] {
         let [w1, w2, w3, w4] = w;
-        let (_, aref) = greedy(w2, w3, w4, x);
+        let (_, aref) = m.at(x);
         let a = -self.omega * aref;
-        [w1, w2 + a * x * x, w3 + a * x * u, w4 + a * u * u]
+        [w1, w2 + a * (x * x), w3 + a * (x * u), w4 + a * (u * u)]
     }
 }
 
@@ -311,11 +339,12 @@ impl Kernel for AdvantageUpdating {
     fn run_block(&mut self, range: Range<usize>, steps: usize, mut watch: Option<&mut Watch>) {
         let c = self.consts;
         let k1 = self.solution.k1;
-        let p = self.config.explore_prob;
+        let coin = lanes::coin_threshold(self.config.explore_prob);
         let noise_std = self.config.reward_noise_std;
         let norms = self.config.normalizations_per_step;
         let len = range.len();
         debug_assert!(len <= BLOCK);
+        let lanes = len.next_multiple_of(LANES).min(BLOCK);
         let streams = &mut self.streams[range.clone()];
         let mut gp = Words::load(streams, STREAM_PROTOCOL);
         let mut gn = Words::load(streams, STREAM_NORMALIZE);
@@ -326,36 +355,47 @@ impl Kernel for AdvantageUpdating {
         {
             w[k][..len].copy_from_slice(&src[range.clone()]);
         }
-        let mut frozen = [true; BLOCK];
-        frozen[..len].copy_from_slice(&self.diverged[range.clone()]);
+        // The padding systems len..lanes are frozen: they compute but never change.
+        let mut frozen = [1u64; BLOCK];
+        for (f, &d) in frozen.iter_mut().zip(&self.diverged[range.clone()]) {
+            *f = d as u64;
+        }
         let mut noise = [0.0; BLOCK];
-        let mut newly = [false; BLOCK];
+        let step = match (c.continuous, norms) {
+            (false, 0) => step_block::<false, 0>,
+            (false, 1) => step_block::<false, 1>,
+            (false, _) => step_block::<false, 2>,
+            (true, 0) => step_block::<true, 0>,
+            (true, 1) => step_block::<true, 1>,
+            (true, _) => step_block::<true, 2>,
+        };
         for s in 0..steps {
             if noise_std > 0.0 {
                 for j in 0..len {
-                    if !frozen[j] {
+                    if frozen[j] == 0 {
                         noise[j] = noise_std * rng::normal(&mut streams[j][STREAM_NOISE]);
                     }
                 }
             }
-            step_block(
+            // Only the criterion needs to know which systems diverged during the step.
+            let before = if watch.is_some() { frozen } else { [0; BLOCK] };
+            step(
                 self.level,
                 &c,
-                p,
+                coin,
                 norms,
-                len,
+                lanes,
                 &mut w,
                 &mut frozen,
                 &mut gp,
                 &mut gn,
                 &noise,
-                &mut newly,
             );
             if let Some(wt) = watch.as_deref_mut() {
                 for j in 0..len {
-                    if newly[j] {
+                    if frozen[j] != before[j] {
                         watch_diverged(&mut Some(&mut *wt), s);
-                    } else if !frozen[j] {
+                    } else if frozen[j] == 0 {
                         watch_add(&mut Some(&mut *wt), s, w[2][j], w[3][j], k1);
                     }
                 }
@@ -369,97 +409,130 @@ impl Kernel for AdvantageUpdating {
         {
             dst[range.clone()].copy_from_slice(&w[k][..len]);
         }
-        self.diverged[range].copy_from_slice(&frozen[..len]);
+        for (d, &f) in self.diverged[range].iter_mut().zip(&frozen) {
+            *d = f != 0;
+        }
     }
 }
 
-/// One protocol time step for a block of systems, written as loops over the block without
-/// data-dependent control flow so that they vectorize across systems. Frozen (diverged)
-/// systems compute too, but neither their weights nor their generators change.
+/// One protocol time step for the first `lanes` systems of a block (a multiple of LANES),
+/// written as one loop over the systems without data-dependent control flow, so that it
+/// vectorizes across systems with everything of a system in registers: draws, learning
+/// update, normalizing update and divergence check. Frozen (diverged or padding) systems
+/// compute too, but neither their weights nor their generators change.
+///
+/// The branches that are the same for every system are const parameters, so each case is
+/// its own loop: CONTINUOUS (update 14 instead of 11) and NORMS, the normalizing updates
+/// per step: 0, 1 (fused into the loop), or 2 meaning `norms` >= 2 (the first fused, the
+/// others in passes of their own, then the check).
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
-fn step_block_body(
+fn step_block_body<const CONTINUOUS: bool, const NORMS: u8>(
     c: &Consts,
-    p: f64,
+    coin: u64,
     norms: u32,
-    len: usize,
+    lanes: usize,
     w: &mut [[f64; BLOCK]; 4],
-    frozen: &mut [bool; BLOCK],
+    frozen: &mut [u64; BLOCK],
     gp: &mut Words,
     gn: &mut Words,
     noise: &[f64; BLOCK],
-    newly: &mut [bool; BLOCK],
 ) {
-    let len = len.min(BLOCK);
+    let lanes = lanes.min(BLOCK);
+    // Where the learning update leaves the weights when more normalizations follow.
     let mut nw = [[0.0; BLOCK]; 4];
-    for j in 0..len {
-        let mut st = [gp.s[0][j], gp.s[1][j], gp.s[2][j], gp.s[3][j]];
+    for j in 0..lanes {
+        let f = frozen[j] != 0;
+        let mut st = gp.get(j);
         let x = lanes::symmetric(lanes::next(&mut st));
-        let explore = lanes::unit(lanes::next(&mut st)) < p;
+        let explore = lanes::below(lanes::next(&mut st), coin);
         let u_explore = lanes::symmetric(lanes::next(&mut st));
-        let f = frozen[j];
-        for k in 0..4 {
-            gp.s[k][j] = if f { gp.s[k][j] } else { st[k] };
-        }
+        gp.set_unless(j, f, st);
         let wj = [w[0][j], w[1][j], w[2][j], w[3][j]];
-        let u_greedy = greedy(wj[1], wj[2], wj[3], x).0;
+        let (u_greedy, aref_old) = Maximizer::new(wj[1], wj[2], wj[3]).at(x);
         let u = if explore { u_explore } else { u_greedy };
-        let (x_next, r) = if c.continuous {
+        let (x_next, r) = if CONTINUOUS {
             (x, Lqr::reward_rate(x, u))
         } else {
             c.model.step(x, u)
         };
-        let out = c.learn(wj, x, u, r + noise[j], x_next);
-        for k in 0..4 {
-            nw[k][j] = out[k];
-        }
-    }
-    for _ in 0..norms {
-        for j in 0..len {
-            let mut st = [gn.s[0][j], gn.s[1][j], gn.s[2][j], gn.s[3][j]];
+        let (mut out, new) = c.learn_from::<CONTINUOUS>(wj, aref_old, x, u, r + noise[j], x_next);
+        if NORMS >= 1 {
+            let mut st = gn.get(j);
             let xs = lanes::symmetric(lanes::next(&mut st));
             let us = lanes::symmetric(lanes::next(&mut st));
-            let f = frozen[j];
-            for k in 0..4 {
-                gn.s[k][j] = if f { gn.s[k][j] } else { st[k] };
-            }
-            let out = c.normalize([nw[0][j], nw[1][j], nw[2][j], nw[3][j]], xs, us);
+            gn.set_unless(j, f, st);
+            out = c.normalize_with(out, &new, xs, us);
+        }
+        if NORMS >= 2 {
             for k in 0..4 {
                 nw[k][j] = out[k];
             }
+        } else {
+            commit(c.bound, j, out, w, frozen);
         }
     }
-    for j in 0..len {
-        let b = c.bound;
-        // `<=` is false for NaN; `&` rather than `&&` keeps the loop branch-free.
-        let ok = (nw[0][j].abs() <= b)
-            & (nw[1][j].abs() <= b)
-            & (nw[2][j].abs() <= b)
-            & (nw[3][j].abs() <= b);
-        let f = frozen[j];
-        let keep = f | !ok;
-        for k in 0..4 {
-            w[k][j] = if keep { w[k][j] } else { nw[k][j] };
+    if NORMS >= 2 {
+        for _ in 1..norms {
+            for j in 0..lanes {
+                let mut st = gn.get(j);
+                let xs = lanes::symmetric(lanes::next(&mut st));
+                let us = lanes::symmetric(lanes::next(&mut st));
+                gn.set_unless(j, frozen[j] != 0, st);
+                let out = c.normalize([nw[0][j], nw[1][j], nw[2][j], nw[3][j]], xs, us);
+                for k in 0..4 {
+                    nw[k][j] = out[k];
+                }
+            }
         }
-        newly[j] = !f & !ok;
-        frozen[j] = keep;
+        for j in 0..lanes {
+            commit(
+                c.bound,
+                j,
+                [nw[0][j], nw[1][j], nw[2][j], nw[3][j]],
+                w,
+                frozen,
+            );
+        }
     }
+}
+
+/// Stores system j's updated weights `out`, unless it is frozen or `out` diverges, in which
+/// case it becomes (or stays) frozen with its old weights.
+#[inline(always)]
+fn commit(
+    bound: f64,
+    j: usize,
+    out: [f64; 4],
+    w: &mut [[f64; BLOCK]; 4],
+    frozen: &mut [u64; BLOCK],
+) {
+    // `<=` is false for NaN; `&` rather than `&&` keeps the loop branch-free.
+    let ok = (out[0].abs() <= bound)
+        & (out[1].abs() <= bound)
+        & (out[2].abs() <= bound)
+        & (out[3].abs() <= bound);
+    let keep = (frozen[j] != 0) | !ok;
+    for k in 0..4 {
+        w[k][j] = if keep { w[k][j] } else { out[k] };
+    }
+    frozen[j] = keep as u64;
 }
 
 lanes::multiversion!(
     step_block,
     step_block_body,
+    [const CONTINUOUS: bool, const NORMS: u8],
     (
         c: &Consts,
-        p: f64,
+        coin: u64,
         norms: u32,
-        len: usize,
+        lanes: usize,
         w: &mut [[f64; BLOCK]; 4],
-        frozen: &mut [bool; BLOCK],
+        frozen: &mut [u64; BLOCK],
         gp: &mut Words,
         gn: &mut Words,
         noise: &[f64; BLOCK],
-        newly: &mut [bool; BLOCK],
     )
 );
 

@@ -9,6 +9,11 @@ use crate::rng::{self, Generator};
 /// Systems per block: the block's weights and generators stay in L1 while it runs.
 pub(crate) const BLOCK: usize = 64;
 
+/// The kernels run a block's systems in groups of this many (eight f64 lanes of an AVX-512
+/// register): a partial block is padded with frozen systems to a multiple of LANES so that
+/// no system takes a scalar remainder loop.
+pub(crate) const LANES: usize = 8;
+
 /// The states of one stream of up to BLOCK systems, word k of system j in `s[k][j]`.
 #[derive(Clone, Copy)]
 pub(crate) struct Words {
@@ -27,6 +32,20 @@ impl Words {
             }
         }
         Self { s }
+    }
+
+    /// The state of system `j`, to advance in registers.
+    #[inline(always)]
+    pub fn get(&self, j: usize) -> [u64; 4] {
+        [self.s[0][j], self.s[1][j], self.s[2][j], self.s[3][j]]
+    }
+
+    /// Stores the advanced state `st` of system `j`, unless it is frozen.
+    #[inline(always)]
+    pub fn set_unless(&mut self, j: usize, frozen: bool, st: [u64; 4]) {
+        for (k, v) in st.into_iter().enumerate() {
+            self.s[k][j] = if frozen { self.s[k][j] } else { v };
+        }
     }
 
     pub fn store(&self, streams: &mut [[Generator; N_STREAMS]], k: usize) {
@@ -57,14 +76,29 @@ pub(crate) fn next(s: &mut [u64; 4]) -> u64 {
 /// `rng::unit` of one output: the top 53 bits scaled to [0, 1). The value is below 2^53,
 /// so the conversion through i64 is exact (and vectorizes where u64 -> f64 would not).
 #[inline(always)]
+#[cfg(test)]
 pub(crate) fn unit(r: u64) -> f64 {
     ((r >> 11) as i64) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
-/// `rng::uniform(-1, 1)` of one output.
+/// `rng::uniform(-1, 1)` of one output, -1 + 2 unit(r), as k 2^-52 - 1: scaling by a power
+/// of two is exact, so this is the same number with one multiplication fewer.
 #[inline(always)]
 pub(crate) fn symmetric(r: u64) -> f64 {
-    -1.0 + 2.0 * unit(r)
+    ((r >> 11) as i64) as f64 * (1.0 / (1u64 << 52) as f64) - 1.0
+}
+
+/// The integer threshold t with `unit(r) < p` exactly when `r >> 11 < t` ([`below`]):
+/// unit(r) = k 2^-53 with k = r >> 11 an integer, and k 2^-53 < p iff k < ceil(p 2^53)
+/// (p 2^53 is exact). An integer comparison replaces a conversion and a multiplication.
+pub(crate) fn coin_threshold(p: f64) -> u64 {
+    (p.clamp(0.0, 1.0) * (1u64 << 53) as f64).ceil() as u64
+}
+
+/// Whether `unit(r) < p` for `t = coin_threshold(p)`.
+#[inline(always)]
+pub(crate) fn below(r: u64, t: u64) -> bool {
+    (r >> 11) < t
 }
 
 /// Which instruction set the kernels were compiled for at run time.
@@ -101,34 +135,37 @@ pub(crate) fn level() -> Level {
     Level::Baseline
 }
 
-/// Defines `$name(level, args)` that runs the `#[inline(always)]` function `$body` compiled
-/// for the given instruction-set level.
+/// Defines `$name::<consts>(level, args)` that runs the `#[inline(always)]` function `$body`
+/// (generic over the same const parameters) compiled for the given instruction-set level.
 macro_rules! multiversion {
-    ($name:ident, $body:ident, ($($arg:ident: $ty:ty),* $(,)?)) => {
+    ($name:ident, $body:ident, [$(const $g:ident: $gt:ty),* $(,)?], ($($arg:ident: $ty:ty),* $(,)?)) => {
         #[allow(clippy::too_many_arguments)]
-        pub(crate) fn $name(level: $crate::learners::lanes::Level, $($arg: $ty),*) {
+        pub(crate) fn $name<$(const $g: $gt),*>(
+            level: $crate::learners::lanes::Level,
+            $($arg: $ty),*
+        ) {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx2")]
                 #[allow(clippy::too_many_arguments)]
-                fn avx2($($arg: $ty),*) {
-                    $body($($arg),*)
+                fn avx2<$(const $g: $gt),*>($($arg: $ty),*) {
+                    $body::<$($g),*>($($arg),*)
                 }
                 #[target_feature(enable = "avx2,avx512f,avx512dq,avx512vl")]
                 #[allow(clippy::too_many_arguments)]
-                fn avx512($($arg: $ty),*) {
-                    $body($($arg),*)
+                fn avx512<$(const $g: $gt),*>($($arg: $ty),*) {
+                    $body::<$($g),*>($($arg),*)
                 }
                 use $crate::learners::lanes::Level;
                 match level {
                     // SAFETY: `level()` returns these levels only when the CPU has them.
-                    Level::Avx512 => return unsafe { avx512($($arg),*) },
-                    Level::Avx2 => return unsafe { avx2($($arg),*) },
+                    Level::Avx512 => return unsafe { avx512::<$($g),*>($($arg),*) },
+                    Level::Avx2 => return unsafe { avx2::<$($g),*>($($arg),*) },
                     Level::Baseline => {}
                 }
             }
             let _ = level;
-            $body($($arg),*)
+            $body::<$($g),*>($($arg),*)
         }
     };
 }
@@ -153,6 +190,14 @@ mod tests {
                 let mut copy = g.clone();
                 assert_eq!(unit(r), rng::unit(&mut copy));
                 assert_eq!(symmetric(r), rng::uniform(g, -1.0, 1.0));
+            }
+        }
+        for p in [0.0, 1e-300, 0.3, 0.5, 0.7, 1.0 - 1e-16, 1.0] {
+            let t = coin_threshold(p);
+            let mut g = rng::generator(11);
+            let edges = [0, 2047, 2048, u64::MAX, t.saturating_sub(1) << 11, t << 11];
+            for r in (0..1000).map(|_| rand::Rng::next_u64(&mut g)).chain(edges) {
+                assert_eq!(below(r, t), unit(r) < p, "p={p} r={r}");
             }
         }
         let mut again = streams.clone();

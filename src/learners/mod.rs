@@ -50,29 +50,58 @@ pub const INIT_RANGE: f64 = 1e-4;
 
 use lanes::BLOCK;
 
-/// w2 x^2 + w3 x u + w4 u^2, the paper's A(x, u) or Q(x, u).
+/// w2 x^2 + w3 x u + w4 u^2, the paper's A(x, u) or Q(x, u), grouped as
+/// w2 (x x) + (w3 x) u + w4 (u u) so that the kernels share x x, w3 x and u u between the
+/// several quadratics they evaluate at one state.
 #[inline(always)]
 pub fn quadratic(w2: f64, w3: f64, w4: f64, x: f64, u: f64) -> f64 {
-    w2 * x * x + w3 * x * u + w4 * u * u
+    w2 * (x * x) + (w3 * x) * u + w4 * (u * u)
 }
 
-/// The greedy action and the maximum of w2 x^2 + w3 x u + w4 u^2 over u in [-1, 1]
+/// The maximum over u in [-1, 1] of w2 x^2 + w3 x u + w4 u^2 for fixed weights, at any x
 /// (A_ref(x) of eq. 10 for advantage updating, max_u Q(x, u) for Q-learning).
 ///
 /// For w4 < 0 the quadratic is concave and the maximum is at the vertex -w3 x / (2 w4),
 /// clipped to [-1, 1]. For w4 >= 0 (convex or, at w4 = 0, linear) it is at an end point:
 /// u = sign(w3 x), with the tie w3 x = 0 going to u = +1, where both ends are equal.
+///
+/// The one division, -1 / (2 w4), depends on the weights only: it is done once here and
+/// serves every state the same weights are maximized at (division is the slowest
+/// arithmetic in the kernels).
+#[derive(Debug, Clone, Copy)]
+pub struct Maximizer {
+    w2: f64,
+    w3: f64,
+    w4: f64,
+    /// -1 / (2 w4) for w4 < 0; +inf for w4 >= 0, which sends w3 x != 0 to the end point
+    /// sign(w3 x) through the clipping, and w3 x = 0 to NaN, clipped to +1 (the tie rule).
+    slope: f64,
+}
+
+impl Maximizer {
+    #[inline(always)]
+    pub fn new(w2: f64, w3: f64, w4: f64) -> Self {
+        let slope = if w4 < 0.0 { -0.5 / w4 } else { f64::INFINITY };
+        Self { w2, w3, w4, slope }
+    }
+
+    /// The greedy action and the maximum at `x`.
+    #[inline(always)]
+    pub fn at(&self, x: f64) -> (f64, f64) {
+        let v = (self.w3 * x) * self.slope;
+        // Written as comparisons rather than `clamp` so that NaN (only from 0 * inf, the
+        // tie of a convex or linear quadratic) goes to +1, in single min/max instructions.
+        let v = if v < 1.0 { v } else { 1.0 };
+        let u = if v > -1.0 { v } else { -1.0 };
+        (u, quadratic(self.w2, self.w3, self.w4, x, u))
+    }
+}
+
+/// The greedy action and the maximum of w2 x^2 + w3 x u + w4 u^2 over u in [-1, 1]
+/// ([`Maximizer`]).
 #[inline(always)]
 pub fn greedy(w2: f64, w3: f64, w4: f64, x: f64) -> (f64, f64) {
-    let b = w3 * x;
-    let u = if w4 < 0.0 {
-        (-b / (2.0 * w4)).clamp(-1.0, 1.0)
-    } else if b >= 0.0 {
-        1.0
-    } else {
-        -1.0
-    };
-    (u, quadratic(w2, w3, w4, x, u))
+    Maximizer::new(w2, w3, w4).at(x)
 }
 
 /// The learned linear policy's gain, k_hat = w3 / (2 w4) (u = -k_hat x).

@@ -3,9 +3,9 @@
 
 use std::ops::Range;
 
-use super::lanes::{self, BLOCK, Level, Words};
+use super::lanes::{self, BLOCK, LANES, Level, Words};
 use super::{
-    Kernel, N_STREAMS, STREAM_NOISE, STREAM_PROTOCOL, Stop, Watch, check_explore_prob,
+    Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_PROTOCOL, Stop, Watch, check_explore_prob,
     check_n_systems, check_noise, check_rate, greedy, initial_weights, quadratic, system_streams,
     watch_add, watch_diverged, within,
 };
@@ -58,10 +58,25 @@ impl Consts {
     /// target held fixed; `w` = [w2, w3, w4], the max over u' in [-1, 1].
     #[inline(always)]
     fn learn(&self, w: [f64; 3], x: f64, u: f64, r: f64, x_next: f64) -> [f64; 3] {
+        self.learn_with(w, &Maximizer::new(w[0], w[1], w[2]), x, u, r, x_next)
+    }
+
+    /// [`Self::learn`] with `m`, the maximizer of w's Q, which the kernel also used to choose
+    /// the greedy action (one reciprocal of w4 for both maxima).
+    #[inline(always)]
+    fn learn_with(
+        &self,
+        w: [f64; 3],
+        m: &Maximizer,
+        x: f64,
+        u: f64,
+        r: f64,
+        x_next: f64,
+    ) -> [f64; 3] {
         let [w2, w3, w4] = w;
-        let (_, q_next) = greedy(w2, w3, w4, x_next);
+        let (_, q_next) = m.at(x_next);
         let a = self.alpha * (r + self.step_discount * q_next - quadratic(w2, w3, w4, x, u));
-        [w2 + a * x * x, w3 + a * x * u, w4 + a * u * u]
+        [w2 + a * (x * x), w3 + a * (x * u), w4 + a * (u * u)]
     }
 }
 
@@ -238,44 +253,48 @@ impl Kernel for QLearning {
     fn run_block(&mut self, range: Range<usize>, steps: usize, mut watch: Option<&mut Watch>) {
         let c = self.consts;
         let k1 = self.solution.k1;
-        let p = self.config.explore_prob;
+        let coin = lanes::coin_threshold(self.config.explore_prob);
         let noise_std = self.config.reward_noise_std;
         let len = range.len();
         debug_assert!(len <= BLOCK);
+        let lanes = len.next_multiple_of(LANES).min(BLOCK);
         let streams = &mut self.streams[range.clone()];
         let mut gp = Words::load(streams, STREAM_PROTOCOL);
         let mut w = [[0.0; BLOCK]; 3];
         for (k, src) in [&self.w2, &self.w3, &self.w4].into_iter().enumerate() {
             w[k][..len].copy_from_slice(&src[range.clone()]);
         }
-        let mut frozen = [true; BLOCK];
-        frozen[..len].copy_from_slice(&self.diverged[range.clone()]);
+        // The padding systems len..lanes are frozen: they compute but never change.
+        let mut frozen = [1u64; BLOCK];
+        for (f, &d) in frozen.iter_mut().zip(&self.diverged[range.clone()]) {
+            *f = d as u64;
+        }
         let mut noise = [0.0; BLOCK];
-        let mut newly = [false; BLOCK];
         for s in 0..steps {
             if noise_std > 0.0 {
                 for j in 0..len {
-                    if !frozen[j] {
+                    if frozen[j] == 0 {
                         noise[j] = noise_std * rng::normal(&mut streams[j][STREAM_NOISE]);
                     }
                 }
             }
+            // Only the criterion needs to know which systems diverged during the step.
+            let before = if watch.is_some() { frozen } else { [0; BLOCK] };
             step_block(
                 self.level,
                 &c,
-                p,
-                len,
+                coin,
+                lanes,
                 &mut w,
                 &mut frozen,
                 &mut gp,
                 &noise,
-                &mut newly,
             );
             if let Some(wt) = watch.as_deref_mut() {
                 for j in 0..len {
-                    if newly[j] {
+                    if frozen[j] != before[j] {
                         watch_diverged(&mut Some(&mut *wt), s);
-                    } else if !frozen[j] {
+                    } else if frozen[j] == 0 {
                         watch_add(&mut Some(&mut *wt), s, w[1][j], w[2][j], k1);
                     }
                 }
@@ -288,62 +307,61 @@ impl Kernel for QLearning {
         {
             dst[range.clone()].copy_from_slice(&w[k][..len]);
         }
-        self.diverged[range].copy_from_slice(&frozen[..len]);
+        for (d, &f) in self.diverged[range].iter_mut().zip(&frozen) {
+            *d = f != 0;
+        }
     }
 }
 
-/// One protocol time step for a block of systems, branch-free across systems so that it
-/// vectorizes; frozen (diverged) systems keep their weights and generators.
+/// One protocol time step for the first `lanes` systems of a block (a multiple of LANES),
+/// branch-free across systems so that it vectorizes with a system's whole update in
+/// registers; frozen (diverged or padding) systems keep their weights and generators.
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn step_block_body(
     c: &Consts,
-    p: f64,
-    len: usize,
+    coin: u64,
+    lanes: usize,
     w: &mut [[f64; BLOCK]; 3],
-    frozen: &mut [bool; BLOCK],
+    frozen: &mut [u64; BLOCK],
     gp: &mut Words,
     noise: &[f64; BLOCK],
-    newly: &mut [bool; BLOCK],
 ) {
-    let len = len.min(BLOCK);
-    for j in 0..len {
-        let mut st = [gp.s[0][j], gp.s[1][j], gp.s[2][j], gp.s[3][j]];
+    for j in 0..lanes.min(BLOCK) {
+        let f = frozen[j] != 0;
+        let mut st = gp.get(j);
         let x = lanes::symmetric(lanes::next(&mut st));
-        let explore = lanes::unit(lanes::next(&mut st)) < p;
+        let explore = lanes::below(lanes::next(&mut st), coin);
         let u_explore = lanes::symmetric(lanes::next(&mut st));
-        let f = frozen[j];
-        for k in 0..4 {
-            gp.s[k][j] = if f { gp.s[k][j] } else { st[k] };
-        }
+        gp.set_unless(j, f, st);
         let wj = [w[0][j], w[1][j], w[2][j]];
-        let u_greedy = greedy(wj[0], wj[1], wj[2], x).0;
-        let u = if explore { u_explore } else { u_greedy };
+        let m = Maximizer::new(wj[0], wj[1], wj[2]);
+        let u = if explore { u_explore } else { m.at(x).0 };
         let (x_next, r) = c.model.step(x, u);
-        let nw = c.learn(wj, x, u, r + noise[j], x_next);
+        let nw = c.learn_with(wj, &m, x, u, r + noise[j], x_next);
         let b = c.bound;
+        // `<=` is false for NaN; `&` rather than `&&` keeps the loop branch-free.
         let ok = (nw[0].abs() <= b) & (nw[1].abs() <= b) & (nw[2].abs() <= b);
         let keep = f | !ok;
         for k in 0..3 {
             w[k][j] = if keep { wj[k] } else { nw[k] };
         }
-        newly[j] = !f & !ok;
-        frozen[j] = keep;
+        frozen[j] = keep as u64;
     }
 }
 
 lanes::multiversion!(
     step_block,
     step_block_body,
+    [],
     (
         c: &Consts,
-        p: f64,
-        len: usize,
+        coin: u64,
+        lanes: usize,
         w: &mut [[f64; BLOCK]; 3],
-        frozen: &mut [bool; BLOCK],
+        frozen: &mut [u64; BLOCK],
         gp: &mut Words,
         noise: &[f64; BLOCK],
-        newly: &mut [bool; BLOCK],
     )
 );
 

@@ -1,0 +1,68 @@
+//! Runs one learner kernel on the benchmark's configuration (dt = 0.03, gamma = 0.9, rates
+//! 0.3, explore_prob 0.5) and prints ns per system-update (best of 5). Meant for profiling
+//! the kernels in isolation, e.g. with `valgrind --tool=callgrind` for instruction counts
+//! (valgrind hides AVX-512, so that measures the AVX2 build) or `perf record`.
+//!
+//! cargo run --release --example learner_kernel -- [au|q] [n_systems] [steps]
+
+use std::time::Instant;
+
+use _core::learners::{AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let which = args.get(1).map_or("au", String::as_str).to_owned();
+    let n: usize = args
+        .get(2)
+        .map_or(100_000, |s| s.parse().expect("n_systems"));
+    let steps: u64 = args.get(3).map_or(100, |s| s.parse().expect("steps"));
+    let (dt, gamma, rate, p) = (0.03, 0.9, 0.3, 0.5);
+    let mut run: Box<dyn FnMut(u64)> = match which.as_str() {
+        "au" => {
+            let mut l = AdvantageUpdating::new(AdvantageConfig {
+                n_systems: n,
+                dt,
+                gamma,
+                alpha: rate,
+                beta: rate,
+                omega: rate,
+                reward_noise_std: 0.0,
+                explore_prob: p,
+                normalizations_per_step: 1,
+                seed: 0,
+            })
+            .expect("config");
+            Box::new(move |s| {
+                l.learn(s, None);
+                std::hint::black_box(&l.w3);
+            })
+        }
+        "q" => {
+            let mut l = QLearning::new(QLearningConfig {
+                n_systems: n,
+                dt,
+                gamma,
+                alpha: rate,
+                reward_noise_std: 0.0,
+                explore_prob: p,
+                seed: 0,
+            })
+            .expect("config");
+            Box::new(move |s| {
+                l.learn(s, None);
+                std::hint::black_box(&l.w3);
+            })
+        }
+        other => panic!("unknown learner {other}: use au or q"),
+    };
+    let mut best = f64::INFINITY;
+    for _ in 0..5 {
+        let t = Instant::now();
+        run(steps);
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    println!(
+        "{which} n={n} steps={steps}: {:.3} ns per system-update",
+        best * 1e9 / (n as f64 * steps as f64)
+    );
+}
