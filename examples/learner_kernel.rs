@@ -3,7 +3,10 @@
 //! the kernels in isolation, e.g. with `valgrind --tool=callgrind` for instruction counts
 //! (valgrind hides AVX-512, so that measures the AVX2 build) or `perf record`.
 //!
-//! cargo run --release --example learner_kernel -- [au|q] [n_systems] [steps]
+//! cargo run --release --example learner_kernel -- [au|q] [n_systems] [steps] [chunk]
+//!
+//! `chunk` (default: all steps at once) splits the steps into `learn` calls of that many,
+//! as the Python binding does (2^22 system-updates per call).
 
 use std::time::Instant;
 
@@ -16,6 +19,7 @@ fn main() {
         .get(2)
         .map_or(100_000, |s| s.parse().expect("n_systems"));
     let steps: u64 = args.get(3).map_or(100, |s| s.parse().expect("steps"));
+    let chunk: u64 = args.get(4).map_or(steps, |s| s.parse().expect("chunk"));
     let (dt, gamma, rate, p) = (0.03, 0.9, 0.3, 0.5);
     let mut run: Box<dyn FnMut(u64)> = match which.as_str() {
         "au" => {
@@ -33,7 +37,9 @@ fn main() {
             })
             .expect("config");
             Box::new(move |s| {
-                l.learn(s, None);
+                for lo in (0..s).step_by(chunk as usize) {
+                    l.learn(chunk.min(s - lo), None);
+                }
                 std::hint::black_box(&l.w3);
             })
         }
@@ -49,7 +55,9 @@ fn main() {
             })
             .expect("config");
             Box::new(move |s| {
-                l.learn(s, None);
+                for lo in (0..s).step_by(chunk as usize) {
+                    l.learn(chunk.min(s - lo), None);
+                }
                 std::hint::black_box(&l.w3);
             })
         }

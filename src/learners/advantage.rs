@@ -355,20 +355,21 @@ impl Kernel for AdvantageUpdating {
         {
             w[k][..len].copy_from_slice(&src[range.clone()]);
         }
-        // The padding systems len..lanes are frozen: they compute but never change.
-        let mut frozen = [1u64; BLOCK];
+        let mut frozen = [0u64; BLOCK];
         for (f, &d) in frozen.iter_mut().zip(&self.diverged[range.clone()]) {
             *f = d as u64;
         }
+        // The padding systems len..lanes copy the last system, so that they compute on
+        // ordinary numbers; they are never stored back.
+        for j in len..lanes {
+            for wk in w.iter_mut() {
+                wk[j] = wk[len - 1];
+            }
+            frozen[j] = frozen[len - 1];
+        }
+        gp.pad(len, lanes);
+        gn.pad(len, lanes);
         let mut noise = [0.0; BLOCK];
-        let step = match (c.continuous, norms) {
-            (false, 0) => step_block::<false, 0>,
-            (false, 1) => step_block::<false, 1>,
-            (false, _) => step_block::<false, 2>,
-            (true, 0) => step_block::<true, 0>,
-            (true, 1) => step_block::<true, 1>,
-            (true, _) => step_block::<true, 2>,
-        };
         for s in 0..steps {
             if noise_std > 0.0 {
                 for j in 0..len {
@@ -379,6 +380,23 @@ impl Kernel for AdvantageUpdating {
             }
             // Only the criterion needs to know which systems diverged during the step.
             let before = if watch.is_some() { frozen } else { [0; BLOCK] };
+            // Until a system of the block diverges, the kernel need not mask anything.
+            // (A branch-free fold: an early-exit `any` costs a branch per system.)
+            let any_frozen = frozen[..len].iter().fold(0, |a, &f| a | f) != 0;
+            let step = match (c.continuous, norms, any_frozen) {
+                (false, 0, false) => step_block::<false, 0, false>,
+                (false, 1, false) => step_block::<false, 1, false>,
+                (false, _, false) => step_block::<false, 2, false>,
+                (true, 0, false) => step_block::<true, 0, false>,
+                (true, 1, false) => step_block::<true, 1, false>,
+                (true, _, false) => step_block::<true, 2, false>,
+                (false, 0, true) => step_block::<false, 0, true>,
+                (false, 1, true) => step_block::<false, 1, true>,
+                (false, _, true) => step_block::<false, 2, true>,
+                (true, 0, true) => step_block::<true, 0, true>,
+                (true, 1, true) => step_block::<true, 1, true>,
+                (true, _, true) => step_block::<true, 2, true>,
+            };
             step(
                 self.level,
                 &c,
@@ -418,16 +436,18 @@ impl Kernel for AdvantageUpdating {
 /// One protocol time step for the first `lanes` systems of a block (a multiple of LANES),
 /// written as one loop over the systems without data-dependent control flow, so that it
 /// vectorizes across systems with everything of a system in registers: draws, learning
-/// update, normalizing update and divergence check. Frozen (diverged or padding) systems
+/// update, normalizing update and divergence check. Frozen (diverged) systems
 /// compute too, but neither their weights nor their generators change.
 ///
 /// The branches that are the same for every system are const parameters, so each case is
 /// its own loop: CONTINUOUS (update 14 instead of 11) and NORMS, the normalizing updates
 /// per step: 0, 1 (fused into the loop), or 2 meaning `norms` >= 2 (the first fused, the
-/// others in passes of their own, then the check).
+/// others in passes of their own, then the check); and FROZEN, whether some system of the
+/// block may be frozen: without, no system's generators or weights need masking, only the
+/// divergence check's.
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
-fn step_block_body<const CONTINUOUS: bool, const NORMS: u8>(
+fn step_block_body<const CONTINUOUS: bool, const NORMS: u8, const FROZEN: bool>(
     c: &Consts,
     coin: u64,
     norms: u32,
@@ -442,7 +462,7 @@ fn step_block_body<const CONTINUOUS: bool, const NORMS: u8>(
     // Where the learning update leaves the weights when more normalizations follow.
     let mut nw = [[0.0; BLOCK]; 4];
     for j in 0..lanes {
-        let f = frozen[j] != 0;
+        let f = FROZEN && frozen[j] != 0;
         let mut st = gp.get(j);
         let x = lanes::symmetric(lanes::next(&mut st));
         let explore = lanes::below(lanes::next(&mut st), coin);
@@ -469,7 +489,7 @@ fn step_block_body<const CONTINUOUS: bool, const NORMS: u8>(
                 nw[k][j] = out[k];
             }
         } else {
-            commit(c.bound, j, out, w, frozen);
+            commit::<FROZEN>(c.bound, j, out, w, frozen);
         }
     }
     if NORMS >= 2 {
@@ -478,7 +498,7 @@ fn step_block_body<const CONTINUOUS: bool, const NORMS: u8>(
                 let mut st = gn.get(j);
                 let xs = lanes::symmetric(lanes::next(&mut st));
                 let us = lanes::symmetric(lanes::next(&mut st));
-                gn.set_unless(j, frozen[j] != 0, st);
+                gn.set_unless(j, FROZEN && frozen[j] != 0, st);
                 let out = c.normalize([nw[0][j], nw[1][j], nw[2][j], nw[3][j]], xs, us);
                 for k in 0..4 {
                     nw[k][j] = out[k];
@@ -486,7 +506,7 @@ fn step_block_body<const CONTINUOUS: bool, const NORMS: u8>(
             }
         }
         for j in 0..lanes {
-            commit(
+            commit::<FROZEN>(
                 c.bound,
                 j,
                 [nw[0][j], nw[1][j], nw[2][j], nw[3][j]],
@@ -498,21 +518,17 @@ fn step_block_body<const CONTINUOUS: bool, const NORMS: u8>(
 }
 
 /// Stores system j's updated weights `out`, unless it is frozen or `out` diverges, in which
-/// case it becomes (or stays) frozen with its old weights.
+/// case it becomes (or stays) frozen with its old weights. Without FROZEN, no system of the
+/// block was frozen before this step.
 #[inline(always)]
-fn commit(
+fn commit<const FROZEN: bool>(
     bound: f64,
     j: usize,
     out: [f64; 4],
     w: &mut [[f64; BLOCK]; 4],
     frozen: &mut [u64; BLOCK],
 ) {
-    // `<=` is false for NaN; `&` rather than `&&` keeps the loop branch-free.
-    let ok = (out[0].abs() <= bound)
-        & (out[1].abs() <= bound)
-        & (out[2].abs() <= bound)
-        & (out[3].abs() <= bound);
-    let keep = (frozen[j] != 0) | !ok;
+    let keep = (FROZEN && frozen[j] != 0) | !within(bound, &out);
     for k in 0..4 {
         w[k][j] = if keep { w[k][j] } else { out[k] };
     }
@@ -522,7 +538,7 @@ fn commit(
 lanes::multiversion!(
     step_block,
     step_block_body,
-    [const CONTINUOUS: bool, const NORMS: u8],
+    [const CONTINUOUS: bool, const NORMS: u8, const FROZEN: bool],
     (
         c: &Consts,
         coin: u64,
@@ -639,11 +655,15 @@ mod tests {
         if lanes::level() == Level::Avx512 {
             levels.push(Level::Avx2);
         }
+        // System 3 starts frozen, so block 0 runs the masked kernel and block 1 (systems
+        // 64..70, padded to 72) the unmasked one.
+        let frozen = 3;
         let reference = {
             let mut l = AdvantageUpdating::new(c).unwrap();
+            l.diverged[frozen] = true;
             let k = l.consts;
             for _ in 0..300 {
-                for i in 0..c.n_systems {
+                for i in (0..c.n_systems).filter(|&i| i != frozen) {
                     let st = &mut l.streams[i];
                     let g = &mut st[STREAM_PROTOCOL];
                     let x = rng::uniform(g, -1.0, 1.0);
@@ -671,8 +691,9 @@ mod tests {
         for level in levels {
             let mut l = AdvantageUpdating::new(c).unwrap();
             l.level = level;
+            l.diverged[frozen] = true;
             l.learn(300, None);
-            assert!(!l.any_diverged());
+            assert_eq!(l.diverged.iter().filter(|&&d| d).count(), 1);
             assert_eq!(l.w1, reference.w1, "{level:?}");
             assert_eq!(l.w3, reference.w3, "{level:?}");
             assert_eq!(l.w4, reference.w4, "{level:?}");

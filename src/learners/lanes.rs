@@ -34,6 +34,14 @@ impl Words {
         Self { s }
     }
 
+    /// Fills systems len..lanes with copies of system len - 1 (padding, never stored).
+    pub fn pad(&mut self, len: usize, lanes: usize) {
+        for words in self.s.iter_mut() {
+            let last = words[len - 1];
+            words[len..lanes].fill(last);
+        }
+    }
+
     /// The state of system `j`, to advance in registers.
     #[inline(always)]
     pub fn get(&self, j: usize) -> [u64; 4] {

@@ -305,11 +305,15 @@ pub(crate) fn run<K: Kernel>(k: &mut K, steps: u64, tol: Option<f64>) -> (u64, O
     }
 }
 
-/// Whether every weight is within the divergence bound.
+/// Whether every weight is within the divergence bound (a finite bound >= 0).
+///
+/// Compared as integers: for |v| the bit patterns order like the values, and NaN and
+/// infinity lie above every finite number, so this is `|v| <= bound` for each weight (false
+/// for non-finite ones) in one maximum and one comparison per weight, vectorized.
 #[inline(always)]
 pub(crate) fn within(bound: f64, w: &[f64]) -> bool {
-    // `<=` is false for NaN, so non-finite weights fail too.
-    w.iter().all(|v| v.abs() <= bound)
+    let magnitude = |v: &f64| v.to_bits() & !(1u64 << 63);
+    w.iter().map(magnitude).fold(0, u64::max) <= bound.to_bits()
 }
 
 #[inline(always)]

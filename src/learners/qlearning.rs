@@ -264,11 +264,19 @@ impl Kernel for QLearning {
         for (k, src) in [&self.w2, &self.w3, &self.w4].into_iter().enumerate() {
             w[k][..len].copy_from_slice(&src[range.clone()]);
         }
-        // The padding systems len..lanes are frozen: they compute but never change.
-        let mut frozen = [1u64; BLOCK];
+        let mut frozen = [0u64; BLOCK];
         for (f, &d) in frozen.iter_mut().zip(&self.diverged[range.clone()]) {
             *f = d as u64;
         }
+        // The padding systems len..lanes copy the last system, so that they compute on
+        // ordinary numbers; they are never stored back.
+        for j in len..lanes {
+            for wk in w.iter_mut() {
+                wk[j] = wk[len - 1];
+            }
+            frozen[j] = frozen[len - 1];
+        }
+        gp.pad(len, lanes);
         let mut noise = [0.0; BLOCK];
         for s in 0..steps {
             if noise_std > 0.0 {
@@ -280,7 +288,15 @@ impl Kernel for QLearning {
             }
             // Only the criterion needs to know which systems diverged during the step.
             let before = if watch.is_some() { frozen } else { [0; BLOCK] };
-            step_block(
+            // Until a system of the block diverges, the kernel need not mask anything.
+            // (A branch-free fold: an early-exit `any` costs a branch per system.)
+            let any_frozen = frozen[..len].iter().fold(0, |a, &f| a | f) != 0;
+            let step = if any_frozen {
+                step_block::<true>
+            } else {
+                step_block::<false>
+            };
+            step(
                 self.level,
                 &c,
                 coin,
@@ -315,10 +331,12 @@ impl Kernel for QLearning {
 
 /// One protocol time step for the first `lanes` systems of a block (a multiple of LANES),
 /// branch-free across systems so that it vectorizes with a system's whole update in
-/// registers; frozen (diverged or padding) systems keep their weights and generators.
+/// registers; frozen (diverged) systems keep their weights and generators. Without FROZEN,
+/// no system of the block was frozen before this step, and nothing needs masking but the
+/// divergence check's.
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
-fn step_block_body(
+fn step_block_body<const FROZEN: bool>(
     c: &Consts,
     coin: u64,
     lanes: usize,
@@ -328,7 +346,7 @@ fn step_block_body(
     noise: &[f64; BLOCK],
 ) {
     for j in 0..lanes.min(BLOCK) {
-        let f = frozen[j] != 0;
+        let f = FROZEN && frozen[j] != 0;
         let mut st = gp.get(j);
         let x = lanes::symmetric(lanes::next(&mut st));
         let explore = lanes::below(lanes::next(&mut st), coin);
@@ -339,10 +357,7 @@ fn step_block_body(
         let u = if explore { u_explore } else { m.at(x).0 };
         let (x_next, r) = c.model.step(x, u);
         let nw = c.learn_with(wj, &m, x, u, r + noise[j], x_next);
-        let b = c.bound;
-        // `<=` is false for NaN; `&` rather than `&&` keeps the loop branch-free.
-        let ok = (nw[0].abs() <= b) & (nw[1].abs() <= b) & (nw[2].abs() <= b);
-        let keep = f | !ok;
+        let keep = f | !within(c.bound, &nw);
         for k in 0..3 {
             w[k][j] = if keep { wj[k] } else { nw[k] };
         }
@@ -353,7 +368,7 @@ fn step_block_body(
 lanes::multiversion!(
     step_block,
     step_block_body,
-    [],
+    [const FROZEN: bool],
     (
         c: &Consts,
         coin: u64,
@@ -430,11 +445,15 @@ mod tests {
         c.n_systems = 70;
         c.reward_noise_std = 0.3;
         c.alpha = 0.1; // no divergence: the reference has none
+        // System 3 starts frozen, so block 0 runs the masked kernel and block 1 (systems
+        // 64..70, padded to 72) the unmasked one.
+        let frozen = 3;
         let reference = {
             let mut l = QLearning::new(c).unwrap();
+            l.diverged[frozen] = true;
             let k = l.consts;
             for _ in 0..300 {
-                for i in 0..c.n_systems {
+                for i in (0..c.n_systems).filter(|&i| i != frozen) {
                     let st = &mut l.streams[i];
                     let g = &mut st[STREAM_PROTOCOL];
                     let x = rng::uniform(g, -1.0, 1.0);
@@ -456,7 +475,9 @@ mod tests {
         for level in [Level::Baseline, lanes::level()] {
             let mut l = QLearning::new(c).unwrap();
             l.level = level;
+            l.diverged[frozen] = true;
             l.learn(300, None);
+            assert_eq!(l.diverged.iter().filter(|&&d| d).count(), 1);
             assert_eq!(
                 (&l.w2, &l.w3, &l.w4),
                 (&reference.w2, &reference.w3, &reference.w4)

@@ -9,8 +9,10 @@ use super::value_error;
 use crate::learners::{self, AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, Stop};
 
 /// System-updates per chunk of `learn`: between chunks the GIL is re-acquired to check for
-/// Ctrl-C, so a chunk should take well under a second (a few tens of milliseconds here).
-const CHUNK_UPDATES: u64 = 1 << 22;
+/// Ctrl-C, so a chunk should take well under a second (30 to 100 ms here). Each chunk
+/// reloads every system's generators and weights into the kernel's blocks, so chunks much
+/// shorter than this cost measurable time with many systems.
+const CHUNK_UPDATES: u64 = 1 << 24;
 
 /// An integer argument in [min, max] (pyo3 raises TypeError naming it for non-integers).
 fn int_arg(name: &str, v: i128, min: u64, max: u64) -> PyResult<u64> {
