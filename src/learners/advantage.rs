@@ -99,13 +99,18 @@ impl Consts {
         let target = if CONTINUOUS {
             aref_old + r + self.ln_gamma * v + 2.0 * w1 * x * u
         } else {
-            aref_old + (r + self.step_discount * w1 * (x_next * x_next) - v) * self.inv_dt
+            ((self.step_discount * w1).mul_add(x_next * x_next, r) - v)
+                .mul_add(self.inv_dt, aref_old)
         };
         let a = self.alpha * (target - quadratic(w2, w3, w4, x, u));
-        let (w2, w3, w4) = (w2 + a * (x * x), w3 + a * (x * u), w4 + a * (u * u));
+        let (w2, w3, w4) = (
+            a.mul_add(x * x, w2),
+            a.mul_add(x * u, w3),
+            a.mul_add(u * u, w4),
+        );
         let new = Maximizer::new(w2, w3, w4);
         let (_, aref_new) = new.at(x);
-        let w1 = w1 + self.beta * ((aref_new - aref_old) * self.inv_alpha) * (x * x);
+        let w1 = (self.beta * ((aref_new - aref_old) * self.inv_alpha)).mul_add(x * x, w1);
         ([w1, w2, w3, w4], new)
     }
 
@@ -122,7 +127,12 @@ impl Consts {
         let [w1, w2, w3, w4] = w;
         let (_, aref) = m.at(x);
         let a = -self.omega * aref;
-        [w1, w2 + a * (x * x), w3 + a * (x * u), w4 + a * (u * u)]
+        [
+            w1,
+            a.mul_add(x * x, w2),
+            a.mul_add(x * u, w3),
+            a.mul_add(u * u, w4),
+        ]
     }
 }
 
@@ -238,43 +248,27 @@ impl AdvantageUpdating {
     /// R_dt for dt > 0 and the rate r(x, u) at dt = 0, where `x_next` is not used.
     /// Slices have length n_systems; diverged systems are left alone.
     pub fn update(&mut self, x: &[f64], u: &[f64], r: &[f64], x_next: &[f64]) {
-        let c = self.consts;
-        let norms = self.config.normalizations_per_step;
-        for i in 0..self.config.n_systems {
-            if self.diverged[i] {
-                continue;
-            }
-            let w = [self.w1[i], self.w2[i], self.w3[i], self.w4[i]];
-            let xn = if c.continuous { x[i] } else { x_next[i] };
-            let mut w = c.learn(w, x[i], u[i], r[i], xn);
-            let g = &mut self.streams[i][STREAM_NORMALIZE];
-            for _ in 0..norms {
-                let xs = rng::uniform(g, -1.0, 1.0);
-                let us = rng::uniform(g, -1.0, 1.0);
-                w = c.normalize(w, xs, us);
-            }
-            self.store(i, w);
-        }
+        update_systems(
+            self.level,
+            &self.consts,
+            self.config.normalizations_per_step,
+            [x, u, r, x_next],
+            [&mut self.w1, &mut self.w2, &mut self.w3, &mut self.w4],
+            &mut self.diverged,
+            &mut self.streams,
+        );
         self.steps_taken += 1;
     }
 
     /// One normalizing update (13) for every system at the given states and actions.
     pub fn normalize(&mut self, x: &[f64], u: &[f64]) {
-        let c = self.consts;
-        for i in 0..self.config.n_systems {
-            if !self.diverged[i] {
-                let w = [self.w1[i], self.w2[i], self.w3[i], self.w4[i]];
-                self.store(i, c.normalize(w, x[i], u[i]));
-            }
-        }
-    }
-
-    fn store(&mut self, i: usize, w: [f64; 4]) {
-        if within(self.consts.bound, &w) {
-            [self.w1[i], self.w2[i], self.w3[i], self.w4[i]] = w;
-        } else {
-            self.diverged[i] = true;
-        }
+        normalize_systems(
+            self.level,
+            &self.consts,
+            [x, u],
+            [&mut self.w1, &mut self.w2, &mut self.w3, &mut self.w4],
+            &mut self.diverged,
+        );
     }
 
     /// Each system's greedy action at its `x` (argmax of A over [-1, 1]), or, with
@@ -432,6 +426,77 @@ impl Kernel for AdvantageUpdating {
         }
     }
 }
+
+/// [`AdvantageUpdating::update`] over the systems, compiled per instruction-set level like
+/// the kernels (for its fused multiply-adds); `t` = [x, u, r, x_next].
+#[inline(always)]
+fn update_body(
+    c: &Consts,
+    norms: u32,
+    t: [&[f64]; 4],
+    w: [&mut [f64]; 4],
+    diverged: &mut [bool],
+    streams: &mut [[Generator; N_STREAMS]],
+) {
+    let [x, u, r, x_next] = t;
+    let [w1, w2, w3, w4] = w;
+    for i in 0..diverged.len() {
+        if diverged[i] {
+            continue;
+        }
+        let xn = if c.continuous { x[i] } else { x_next[i] };
+        let mut out = c.learn([w1[i], w2[i], w3[i], w4[i]], x[i], u[i], r[i], xn);
+        let g = &mut streams[i][STREAM_NORMALIZE];
+        for _ in 0..norms {
+            let xs = rng::uniform(g, -1.0, 1.0);
+            let us = rng::uniform(g, -1.0, 1.0);
+            out = c.normalize(out, xs, us);
+        }
+        if within(c.bound, &out) {
+            [w1[i], w2[i], w3[i], w4[i]] = out;
+        } else {
+            diverged[i] = true;
+        }
+    }
+}
+
+lanes::multiversion!(
+    update_systems,
+    update_body,
+    [],
+    (
+        c: &Consts,
+        norms: u32,
+        t: [&[f64]; 4],
+        w: [&mut [f64]; 4],
+        diverged: &mut [bool],
+        streams: &mut [[Generator; N_STREAMS]],
+    )
+);
+
+/// [`AdvantageUpdating::normalize`] over the systems, per instruction-set level.
+#[inline(always)]
+fn normalize_body(c: &Consts, t: [&[f64]; 2], w: [&mut [f64]; 4], diverged: &mut [bool]) {
+    let [x, u] = t;
+    let [w1, w2, w3, w4] = w;
+    for i in 0..diverged.len() {
+        if !diverged[i] {
+            let out = c.normalize([w1[i], w2[i], w3[i], w4[i]], x[i], u[i]);
+            if within(c.bound, &out) {
+                [w1[i], w2[i], w3[i], w4[i]] = out;
+            } else {
+                diverged[i] = true;
+            }
+        }
+    }
+}
+
+lanes::multiversion!(
+    normalize_systems,
+    normalize_body,
+    [],
+    (c: &Consts, t: [&[f64]; 2], w: [&mut [f64]; 4], diverged: &mut [bool])
+);
 
 /// One protocol time step for the first `lanes` systems of a block (a multiple of LANES),
 /// written as one loop over the systems without data-dependent control flow, so that it

@@ -89,11 +89,11 @@ pub(crate) fn unit(r: u64) -> f64 {
     ((r >> 11) as i64) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
-/// `rng::uniform(-1, 1)` of one output, -1 + 2 unit(r), as k 2^-52 - 1: scaling by a power
-/// of two is exact, so this is the same number with one multiplication fewer.
+/// `rng::uniform(-1, 1)` of one output, -1 + 2 unit(r), as k 2^-52 - 1 in one fused
+/// multiply-add: scaling by a power of two is exact, so this is the same number.
 #[inline(always)]
 pub(crate) fn symmetric(r: u64) -> f64 {
-    ((r >> 11) as i64) as f64 * (1.0 / (1u64 << 52) as f64) - 1.0
+    (((r >> 11) as i64) as f64).mul_add(1.0 / (1u64 << 52) as f64, -1.0)
 }
 
 /// The integer threshold t with `unit(r) < p` exactly when `r >> 11 < t` ([`below`]):
@@ -119,20 +119,26 @@ pub(crate) enum Level {
     Avx512,
 }
 
-/// The best level this CPU supports. Every level gives the same bits: Rust never contracts
-/// a * b + c into an FMA and the kernels use only IEEE operations, so only speed differs.
+/// The best level this CPU supports. Every level gives the same bits: the kernels use only
+/// correctly rounded IEEE operations, Rust never contracts a * b + c on its own, and the
+/// fused multiply-adds the code asks for (`mul_add`) are exact-then-rounded everywhere: one
+/// instruction at these levels, and at the baseline a call to the C library's `fma`, which
+/// uses the instruction where the CPU has it and a (slow, still correctly rounded) software
+/// fallback on x86-64 CPUs older than FMA (before 2013). So only speed differs.
 pub(crate) fn level() -> Level {
     #[cfg(target_arch = "x86_64")]
     {
         use std::sync::OnceLock;
         static LEVEL: OnceLock<Level> = OnceLock::new();
         *LEVEL.get_or_init(|| {
-            if std::arch::is_x86_feature_detected!("avx512f")
+            let fma = std::arch::is_x86_feature_detected!("fma");
+            if fma
+                && std::arch::is_x86_feature_detected!("avx512f")
                 && std::arch::is_x86_feature_detected!("avx512dq")
                 && std::arch::is_x86_feature_detected!("avx512vl")
             {
                 Level::Avx512
-            } else if std::arch::is_x86_feature_detected!("avx2") {
+            } else if fma && std::arch::is_x86_feature_detected!("avx2") {
                 Level::Avx2
             } else {
                 Level::Baseline
@@ -154,12 +160,12 @@ macro_rules! multiversion {
         ) {
             #[cfg(target_arch = "x86_64")]
             {
-                #[target_feature(enable = "avx2")]
+                #[target_feature(enable = "avx2,fma")]
                 #[allow(clippy::too_many_arguments)]
                 fn avx2<$(const $g: $gt),*>($($arg: $ty),*) {
                     $body::<$($g),*>($($arg),*)
                 }
-                #[target_feature(enable = "avx2,avx512f,avx512dq,avx512vl")]
+                #[target_feature(enable = "avx2,fma,avx512f,avx512dq,avx512vl")]
                 #[allow(clippy::too_many_arguments)]
                 fn avx512<$(const $g: $gt),*>($($arg: $ty),*) {
                     $body::<$($g),*>($($arg),*)

@@ -52,10 +52,11 @@ use lanes::BLOCK;
 
 /// w2 x^2 + w3 x u + w4 u^2, the paper's A(x, u) or Q(x, u), grouped as
 /// w2 (x x) + (w3 x) u + w4 (u u) so that the kernels share x x, w3 x and u u between the
-/// several quadratics they evaluate at one state.
+/// several quadratics they evaluate at one state, and summed with fused multiply-adds
+/// (fewer instructions and roundings; the same bits on every CPU, see `lanes::level`).
 #[inline(always)]
 pub fn quadratic(w2: f64, w3: f64, w4: f64, x: f64, u: f64) -> f64 {
-    w2 * (x * x) + (w3 * x) * u + w4 * (u * u)
+    w4.mul_add(u * u, (w3 * x).mul_add(u, w2 * (x * x)))
 }
 
 /// The maximum over u in [-1, 1] of w2 x^2 + w3 x u + w4 u^2 for fixed weights, at any x

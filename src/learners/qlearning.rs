@@ -75,8 +75,12 @@ impl Consts {
     ) -> [f64; 3] {
         let [w2, w3, w4] = w;
         let (_, q_next) = m.at(x_next);
-        let a = self.alpha * (r + self.step_discount * q_next - quadratic(w2, w3, w4, x, u));
-        [w2 + a * (x * x), w3 + a * (x * u), w4 + a * (u * u)]
+        let a = self.alpha * (self.step_discount.mul_add(q_next, r) - quadratic(w2, w3, w4, x, u));
+        [
+            a.mul_add(x * x, w2),
+            a.mul_add(x * u, w3),
+            a.mul_add(u * u, w4),
+        ]
     }
 }
 
@@ -176,24 +180,13 @@ impl QLearning {
     /// One Q-learning update (eq. 7) for every system from the given transitions; `r` is
     /// R_dt. Diverged systems are left alone.
     pub fn update(&mut self, x: &[f64], u: &[f64], r: &[f64], x_next: &[f64]) {
-        let c = self.consts;
-        for i in 0..self.config.n_systems {
-            if self.diverged[i] {
-                continue;
-            }
-            let w = c.learn(
-                [self.w2[i], self.w3[i], self.w4[i]],
-                x[i],
-                u[i],
-                r[i],
-                x_next[i],
-            );
-            if within(c.bound, &w) {
-                [self.w2[i], self.w3[i], self.w4[i]] = w;
-            } else {
-                self.diverged[i] = true;
-            }
-        }
+        update_systems(
+            self.level,
+            &self.consts,
+            [x, u, r, x_next],
+            [&mut self.w2, &mut self.w3, &mut self.w4],
+            &mut self.diverged,
+        );
         self.steps_taken += 1;
     }
 
@@ -328,6 +321,32 @@ impl Kernel for QLearning {
         }
     }
 }
+
+/// [`QLearning::update`] over the systems, compiled per instruction-set level like the
+/// kernel (for its fused multiply-adds); `t` = [x, u, r, x_next].
+#[inline(always)]
+fn update_body(c: &Consts, t: [&[f64]; 4], w: [&mut [f64]; 3], diverged: &mut [bool]) {
+    let [x, u, r, x_next] = t;
+    let [w2, w3, w4] = w;
+    for i in 0..diverged.len() {
+        if diverged[i] {
+            continue;
+        }
+        let out = c.learn([w2[i], w3[i], w4[i]], x[i], u[i], r[i], x_next[i]);
+        if within(c.bound, &out) {
+            [w2[i], w3[i], w4[i]] = out;
+        } else {
+            diverged[i] = true;
+        }
+    }
+}
+
+lanes::multiversion!(
+    update_systems,
+    update_body,
+    [],
+    (c: &Consts, t: [&[f64]; 4], w: [&mut [f64]; 3], diverged: &mut [bool])
+);
 
 /// One protocol time step for the first `lanes` systems of a block (a multiple of LANES),
 /// branch-free across systems so that it vectorizes with a system's whole update in
