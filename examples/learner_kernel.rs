@@ -63,14 +63,26 @@ fn main() {
         }
         other => panic!("unknown learner {other}: use au or q"),
     };
-    let mut best = f64::INFINITY;
+    let (mut best, mut best_cpu) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..5 {
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_ns());
         run(steps);
-        best = best.min(t.elapsed().as_secs_f64());
+        best = best.min(t.elapsed().as_secs_f64() * 1e9);
+        best_cpu = best_cpu.min(cpu_ns() - c);
     }
+    let updates = n as f64 * steps as f64;
     println!(
-        "{which} n={n} steps={steps}: {:.3} ns per system-update",
-        best * 1e9 / (n as f64 * steps as f64)
+        "{which} n={n} steps={steps}: {:.3} ns per system-update ({:.3} ns of CPU time)",
+        best / updates,
+        best_cpu / updates,
     );
+}
+
+/// This thread's time on a CPU so far, in ns (Linux; NaN elsewhere): unlike wall time, it
+/// does not count the time other jobs on a shared machine hold the CPU.
+fn cpu_ns() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(f64::NAN)
 }

@@ -197,6 +197,16 @@ impl Lqr {
         self.integrals.gamma
     }
 
+    /// The shift of R_dt's completed square: R_dt = -dt [J0 (x + shift u)^2 + curvature u^2].
+    pub fn shift(&self) -> f64 {
+        self.shift
+    }
+
+    /// The curvature of R_dt's completed square (see [`Self::shift`]).
+    pub fn curvature(&self) -> f64 {
+        self.curvature
+    }
+
     /// gamma^dt, the discount of one step (eq. 19).
     pub fn step_discount(&self) -> f64 {
         self.integrals.step_discount

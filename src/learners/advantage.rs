@@ -5,9 +5,9 @@ use std::ops::Range;
 
 use super::lanes::{self, BLOCK, LANES, Level, Words};
 use super::{
-    Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, Stop, Watch,
-    check_explore_prob, check_n_systems, check_noise, check_rate, greedy, initial_weights,
-    quadratic, system_streams, watch_add, watch_diverged, within,
+    Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, Stop,
+    Transition, Watch, check_explore_prob, check_n_systems, check_noise, check_rate, greedy,
+    initial_weights, quadratic, system_streams, watch_add, watch_diverged, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
 use crate::rng::{self, Generator};
@@ -51,14 +51,14 @@ impl AdvantageConfig {
 /// The per-batch constants of the updates, copied into the kernels.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Consts {
-    model: Lqr,
+    transition: Transition,
     continuous: bool,
     step_discount: f64,
     inv_dt: f64,
     ln_gamma: f64,
     alpha: f64,
-    inv_alpha: f64,
-    beta: f64,
+    /// beta / alpha: update 12's rate and its 1 / alpha, folded into one factor.
+    beta_over_alpha: f64,
     omega: f64,
     bound: f64,
 }
@@ -95,12 +95,12 @@ impl Consts {
         x_next: f64,
     ) -> ([f64; 4], Maximizer) {
         let [w1, w2, w3, w4] = w;
-        let v = w1 * (x * x);
         let target = if CONTINUOUS {
-            aref_old + r + self.ln_gamma * v + 2.0 * w1 * x * u
+            aref_old + r + self.ln_gamma * (w1 * (x * x)) + 2.0 * w1 * x * u
         } else {
-            ((self.step_discount * w1).mul_add(x_next * x_next, r) - v)
-                .mul_add(self.inv_dt, aref_old)
+            // gamma^dt V(x') - V(x) = w1 (gamma^dt x'^2 - x^2): one multiplication by w1.
+            let dv = self.step_discount.mul_add(x_next * x_next, -(x * x));
+            w1.mul_add(dv, r).mul_add(self.inv_dt, aref_old)
         };
         let a = self.alpha * (target - quadratic(w2, w3, w4, x, u));
         let (w2, w3, w4) = (
@@ -110,7 +110,7 @@ impl Consts {
         );
         let new = Maximizer::new(w2, w3, w4);
         let (_, aref_new) = new.at(x);
-        let w1 = (self.beta * ((aref_new - aref_old) * self.inv_alpha)).mul_add(x * x, w1);
+        let w1 = ((aref_new - aref_old) * self.beta_over_alpha).mul_add(x * x, w1);
         ([w1, w2, w3, w4], new)
     }
 
@@ -163,14 +163,13 @@ impl AdvantageUpdating {
         // The optimal weights: w1 = -k2, (w2, w3, w4) = -k3 (k1^2, 2 k1, 1).
         let largest = k2.max(k3 * k1 * k1).max(2.0 * k3 * k1).max(k3);
         let consts = Consts {
-            model,
+            transition: Transition::new(&model),
             continuous: c.dt == 0.0,
             step_discount: model.step_discount(),
             inv_dt: if c.dt > 0.0 { 1.0 / c.dt } else { 0.0 },
             ln_gamma: c.gamma.ln(),
             alpha: c.alpha,
-            inv_alpha: 1.0 / c.alpha,
-            beta: c.beta,
+            beta_over_alpha: c.beta / c.alpha,
             omega: c.omega,
             bound: super::DIVERGENCE_FACTOR * (1.0 + largest),
         };
@@ -539,7 +538,7 @@ fn step_block_body<const CONTINUOUS: bool, const NORMS: u8, const FROZEN: bool>(
         let (x_next, r) = if CONTINUOUS {
             (x, Lqr::reward_rate(x, u))
         } else {
-            c.model.step(x, u)
+            c.transition.step(x, u, u * u)
         };
         let (mut out, new) = c.learn_from::<CONTINUOUS>(wj, aref_old, x, u, r + noise[j], x_next);
         if NORMS >= 1 {
@@ -741,7 +740,7 @@ mod tests {
                     } else {
                         greedy(w[1], w[2], w[3], x).0
                     };
-                    let (xn, r) = k.model.step(x, u);
+                    let (xn, r) = k.transition.step(x, u, u * u);
                     let mut w = k.learn(w, x, u, r + noise, xn);
                     for _ in 0..2 {
                         let g = &mut st[STREAM_NORMALIZE];

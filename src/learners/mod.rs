@@ -28,7 +28,7 @@ pub mod qlearning;
 
 use std::ops::Range;
 
-use crate::lqr::ParamError;
+use crate::lqr::{Lqr, ParamError};
 use crate::rng::{self, Generator};
 
 pub use advantage::{AdvantageConfig, AdvantageUpdating};
@@ -103,6 +103,37 @@ impl Maximizer {
 #[inline(always)]
 pub fn greedy(w2: f64, w3: f64, w4: f64, x: f64) -> (f64, f64) {
     Maximizer::new(w2, w3, w4).at(x)
+}
+
+/// The exact transition of the LQR (eq. 17, 18) in the kernels' form: x' = x + dt u and
+/// R_dt = c0 y^2 + c1 u^2 with y = x + shift u, c0 = -dt J0 and c1 = -dt curvature, which is
+/// [`Lqr::step`]'s completed square with the constants folded and fused multiply-adds
+/// (equal to it up to rounding, with five operations fewer per step).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Transition {
+    dt: f64,
+    shift: f64,
+    c0: f64,
+    c1: f64,
+}
+
+impl Transition {
+    pub fn new(model: &Lqr) -> Self {
+        let dt = model.dt();
+        Self {
+            dt,
+            shift: model.shift(),
+            c0: -dt * model.integrals.j[0],
+            c1: -dt * model.curvature(),
+        }
+    }
+
+    /// (x', R_dt(x, u)) given u and u2 = u * u.
+    #[inline(always)]
+    pub fn step(&self, x: f64, u: f64, u2: f64) -> (f64, f64) {
+        let y = self.shift.mul_add(u, x);
+        (self.dt.mul_add(u, x), self.c0.mul_add(y * y, self.c1 * u2))
+    }
 }
 
 /// The learned linear policy's gain, k_hat = w3 / (2 w4) (u = -k_hat x).

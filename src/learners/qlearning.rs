@@ -5,9 +5,9 @@ use std::ops::Range;
 
 use super::lanes::{self, BLOCK, LANES, Level, Words};
 use super::{
-    Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_PROTOCOL, Stop, Watch, check_explore_prob,
-    check_n_systems, check_noise, check_rate, greedy, initial_weights, quadratic, system_streams,
-    watch_add, watch_diverged, within,
+    Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_PROTOCOL, Stop, Transition, Watch,
+    check_explore_prob, check_n_systems, check_noise, check_rate, greedy, initial_weights,
+    quadratic, system_streams, watch_add, watch_diverged, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
 use crate::rng::{self, Generator};
@@ -47,7 +47,7 @@ impl QLearningConfig {
 
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Consts {
-    model: Lqr,
+    transition: Transition,
     step_discount: f64,
     alpha: f64,
     bound: f64,
@@ -111,7 +111,7 @@ impl QLearning {
             .max(2.0 * dt * k1 * k3)
             .max(dt * k3);
         let consts = Consts {
-            model,
+            transition: Transition::new(&model),
             step_discount: model.step_discount(),
             alpha: c.alpha,
             bound: super::DIVERGENCE_FACTOR * (1.0 + largest),
@@ -374,7 +374,7 @@ fn step_block_body<const FROZEN: bool>(
         let wj = [w[0][j], w[1][j], w[2][j]];
         let m = Maximizer::new(wj[0], wj[1], wj[2]);
         let u = if explore { u_explore } else { m.at(x).0 };
-        let (x_next, r) = c.model.step(x, u);
+        let (x_next, r) = c.transition.step(x, u, u * u);
         let nw = c.learn_with(wj, &m, x, u, r + noise[j], x_next);
         let keep = f | !within(c.bound, &nw);
         for k in 0..3 {
@@ -485,7 +485,7 @@ mod tests {
                     } else {
                         greedy(w[0], w[1], w[2], x).0
                     };
-                    let (xn, r) = k.model.step(x, u);
+                    let (xn, r) = k.transition.step(x, u, u * u);
                     [l.w2[i], l.w3[i], l.w4[i]] = k.learn(w, x, u, r + noise, xn);
                 }
             }
