@@ -9,10 +9,11 @@ use super::value_error;
 use crate::learners::{self, AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, Stop};
 
 /// System-updates per chunk of `learn`: between chunks the GIL is re-acquired to check for
-/// Ctrl-C, so a chunk should take well under a second (30 to 100 ms here). Each chunk
-/// reloads every system's generators and weights into the kernel's blocks, so chunks much
-/// shorter than this cost measurable time with many systems.
-const CHUNK_UPDATES: u64 = 1 << 24;
+/// Ctrl-C, so a chunk should take well under a second (70 to 150 ms here). Each chunk
+/// streams every system's generators and weights through the kernel's blocks once, which
+/// with 100,000 systems costs about as much as 5 to 10 time steps (measured): at this size
+/// a chunk runs 335 of them.
+const CHUNK_UPDATES: u64 = 1 << 25;
 
 /// An integer argument in [min, max] (pyo3 raises TypeError naming it for non-integers).
 fn int_arg(name: &str, v: i128, min: u64, max: u64) -> PyResult<u64> {
