@@ -3,7 +3,7 @@
 
 use std::ops::Range;
 
-use super::lanes::{self, BLOCK, LANES, Level, Words};
+use super::lanes::{self, BLOCK, LANES, Level, Words, frozen_mask};
 use super::{
     Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, Stop,
     Transition, Watch, check_explore_prob, check_n_systems, check_noise, check_rate, greedy,
@@ -350,7 +350,7 @@ impl Kernel for AdvantageUpdating {
         }
         let mut frozen = [0u64; BLOCK];
         for (f, &d) in frozen.iter_mut().zip(&self.diverged[range.clone()]) {
-            *f = d as u64;
+            *f = frozen_mask(d);
         }
         // The padding systems len..lanes copy the last system, so that they compute on
         // ordinary numbers; they are never stored back.
@@ -404,7 +404,7 @@ impl Kernel for AdvantageUpdating {
             );
             if let Some(wt) = watch.as_deref_mut() {
                 for j in 0..len {
-                    if frozen[j] != before[j] {
+                    if (frozen[j] != 0) != (before[j] != 0) {
                         watch_diverged(&mut Some(&mut *wt), s);
                     } else if frozen[j] == 0 {
                         watch_add(&mut Some(&mut *wt), s, w[2][j], w[3][j], k1);
@@ -596,7 +596,7 @@ fn commit<const FROZEN: bool>(
     for k in 0..4 {
         w[k][j] = if keep { w[k][j] } else { out[k] };
     }
-    frozen[j] = keep as u64;
+    frozen[j] = frozen_mask(keep);
 }
 
 lanes::multiversion!(

@@ -14,6 +14,13 @@ pub(crate) const BLOCK: usize = 64;
 /// no system takes a scalar remainder loop.
 pub(crate) const LANES: usize = 8;
 
+/// A system's frozen flag as the kernels keep it: all ones or zero (a vector comparison's
+/// own mask, stored in one instruction), tested with `!= 0`.
+#[inline(always)]
+pub(crate) fn frozen_mask(frozen: bool) -> u64 {
+    (frozen as u64).wrapping_neg()
+}
+
 /// The states of one stream of up to BLOCK systems, word k of system j in `s[k][j]`.
 #[derive(Clone, Copy)]
 pub(crate) struct Words {

@@ -3,7 +3,7 @@
 
 use std::ops::Range;
 
-use super::lanes::{self, BLOCK, LANES, Level, Words};
+use super::lanes::{self, BLOCK, LANES, Level, Words, frozen_mask};
 use super::{
     Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_PROTOCOL, Stop, Transition, Watch,
     check_explore_prob, check_n_systems, check_noise, check_rate, greedy, initial_weights,
@@ -259,7 +259,7 @@ impl Kernel for QLearning {
         }
         let mut frozen = [0u64; BLOCK];
         for (f, &d) in frozen.iter_mut().zip(&self.diverged[range.clone()]) {
-            *f = d as u64;
+            *f = frozen_mask(d);
         }
         // The padding systems len..lanes copy the last system, so that they compute on
         // ordinary numbers; they are never stored back.
@@ -301,7 +301,7 @@ impl Kernel for QLearning {
             );
             if let Some(wt) = watch.as_deref_mut() {
                 for j in 0..len {
-                    if frozen[j] != before[j] {
+                    if (frozen[j] != 0) != (before[j] != 0) {
                         watch_diverged(&mut Some(&mut *wt), s);
                     } else if frozen[j] == 0 {
                         watch_add(&mut Some(&mut *wt), s, w[1][j], w[2][j], k1);
@@ -380,7 +380,7 @@ fn step_block_body<const FROZEN: bool>(
         for k in 0..3 {
             w[k][j] = if keep { wj[k] } else { nw[k] };
         }
-        frozen[j] = keep as u64;
+        frozen[j] = frozen_mask(keep);
     }
 }
 
