@@ -76,6 +76,8 @@ pub struct Maximizer {
     w4: f64,
     /// -1 / (2 w4) for w4 < 0; +inf for w4 >= 0, which sends w3 x != 0 to the end point
     /// sign(w3 x) through the clipping, and w3 x = 0 to NaN, clipped to +1 (the tie rule).
+    /// (-1 / (2 w4) overflows to +inf only for subnormal w4 < 0, where the quadratic is
+    /// flat in u to 1e-308 and the same tie rule applies.)
     slope: f64,
 }
 
