@@ -3,11 +3,11 @@
 
 use std::ops::Range;
 
-use super::lanes::{self, BLOCK, Level, Words};
+use super::lanes::{self, BLOCK, LANES, Level, Words, frozen_mask};
 use super::{
-    Kernel, N_STREAMS, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, Stop, Watch,
-    check_explore_prob, check_n_systems, check_noise, check_rate, greedy, initial_weights,
-    quadratic, system_streams, watch_add, watch_diverged, within,
+    Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, Stop,
+    Transition, Watch, check_explore_prob, check_n_systems, check_noise, check_rate, greedy,
+    initial_weights, quadratic, system_streams, watch_add, watch_diverged, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
 use crate::rng::{self, Generator};
@@ -51,14 +51,14 @@ impl AdvantageConfig {
 /// The per-batch constants of the updates, copied into the kernels.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Consts {
-    model: Lqr,
+    transition: Transition,
     continuous: bool,
     step_discount: f64,
     inv_dt: f64,
     ln_gamma: f64,
     alpha: f64,
-    inv_alpha: f64,
-    beta: f64,
+    /// beta / alpha: update 12's rate and its 1 / alpha, folded into one factor.
+    beta_over_alpha: f64,
     omega: f64,
     bound: f64,
 }
@@ -72,29 +72,67 @@ impl Consts {
     /// Each `<-` is one gradient step on the squared error with the target held fixed.
     #[inline(always)]
     fn learn(&self, w: [f64; 4], x: f64, u: f64, r: f64, x_next: f64) -> [f64; 4] {
-        let [w1, w2, w3, w4] = w;
-        let (_, aref_old) = greedy(w2, w3, w4, x);
-        let v = w1 * x * x;
-        let target = if self.continuous {
-            aref_old + r + self.ln_gamma * v + 2.0 * w1 * x * u
+        let aref_old = greedy(w[1], w[2], w[3], x).1;
+        if self.continuous {
+            self.learn_from::<true>(w, aref_old, x, u, r, x_next).0
         } else {
-            aref_old + (r + self.step_discount * w1 * x_next * x_next - v) * self.inv_dt
+            self.learn_from::<false>(w, aref_old, x, u, r, x_next).0
+        }
+    }
+
+    /// [`Self::learn`] given A_ref_old(x) (the kernel has it from choosing the greedy
+    /// action); also returns the maximizer of the updated A, which the normalizing update
+    /// that follows reuses (same weights, so the same reciprocal of w4). CONTINUOUS is
+    /// `self.continuous`, a const so that the kernel's loop has no branch.
+    #[inline(always)]
+    fn learn_from<const CONTINUOUS: bool>(
+        &self,
+        w: [f64; 4],
+        aref_old: f64,
+        x: f64,
+        u: f64,
+        r: f64,
+        x_next: f64,
+    ) -> ([f64; 4], Maximizer) {
+        let [w1, w2, w3, w4] = w;
+        let target = if CONTINUOUS {
+            aref_old + r + self.ln_gamma * (w1 * (x * x)) + 2.0 * w1 * x * u
+        } else {
+            // gamma^dt V(x') - V(x) = w1 (gamma^dt x'^2 - x^2): one multiplication by w1.
+            let dv = self.step_discount.mul_add(x_next * x_next, -(x * x));
+            w1.mul_add(dv, r).mul_add(self.inv_dt, aref_old)
         };
         let a = self.alpha * (target - quadratic(w2, w3, w4, x, u));
-        let (w2, w3, w4) = (w2 + a * x * x, w3 + a * x * u, w4 + a * u * u);
-        let (_, aref_new) = greedy(w2, w3, w4, x);
-        let w1 = w1 + self.beta * ((aref_new - aref_old) * self.inv_alpha) * x * x;
-        [w1, w2, w3, w4]
+        let (w2, w3, w4) = (
+            a.mul_add(x * x, w2),
+            a.mul_add(x * u, w3),
+            a.mul_add(u * u, w4),
+        );
+        let new = Maximizer::new(w2, w3, w4);
+        let (_, aref_new) = new.at(x);
+        let w1 = ((aref_new - aref_old) * self.beta_over_alpha).mul_add(x * x, w1);
+        ([w1, w2, w3, w4], new)
     }
 
     /// Update 13 in state `x` with action `u`: A(x,u) <-omega- A(x,u) - A_ref(x), whose
     /// error is -A_ref(x).
     #[inline(always)]
     fn normalize(&self, w: [f64; 4], x: f64, u: f64) -> [f64; 4] {
+        self.normalize_with(w, &Maximizer::new(w[1], w[2], w[3]), x, u)
+    }
+
+    /// [`Self::normalize`] with `m`, the maximizer of w's A.
+    #[inline(always)]
+    fn normalize_with(&self, w: [f64; 4], m: &Maximizer, x: f64, u: f64) -> [f64; 4] {
         let [w1, w2, w3, w4] = w;
-        let (_, aref) = greedy(w2, w3, w4, x);
+        let (_, aref) = m.at(x);
         let a = -self.omega * aref;
-        [w1, w2 + a * x * x, w3 + a * x * u, w4 + a * u * u]
+        [
+            w1,
+            a.mul_add(x * x, w2),
+            a.mul_add(x * u, w3),
+            a.mul_add(u * u, w4),
+        ]
     }
 }
 
@@ -125,14 +163,13 @@ impl AdvantageUpdating {
         // The optimal weights: w1 = -k2, (w2, w3, w4) = -k3 (k1^2, 2 k1, 1).
         let largest = k2.max(k3 * k1 * k1).max(2.0 * k3 * k1).max(k3);
         let consts = Consts {
-            model,
+            transition: Transition::new(&model),
             continuous: c.dt == 0.0,
             step_discount: model.step_discount(),
             inv_dt: if c.dt > 0.0 { 1.0 / c.dt } else { 0.0 },
             ln_gamma: c.gamma.ln(),
             alpha: c.alpha,
-            inv_alpha: 1.0 / c.alpha,
-            beta: c.beta,
+            beta_over_alpha: c.beta / c.alpha,
             omega: c.omega,
             bound: super::DIVERGENCE_FACTOR * (1.0 + largest),
         };
@@ -210,43 +247,27 @@ impl AdvantageUpdating {
     /// R_dt for dt > 0 and the rate r(x, u) at dt = 0, where `x_next` is not used.
     /// Slices have length n_systems; diverged systems are left alone.
     pub fn update(&mut self, x: &[f64], u: &[f64], r: &[f64], x_next: &[f64]) {
-        let c = self.consts;
-        let norms = self.config.normalizations_per_step;
-        for i in 0..self.config.n_systems {
-            if self.diverged[i] {
-                continue;
-            }
-            let w = [self.w1[i], self.w2[i], self.w3[i], self.w4[i]];
-            let xn = if c.continuous { x[i] } else { x_next[i] };
-            let mut w = c.learn(w, x[i], u[i], r[i], xn);
-            let g = &mut self.streams[i][STREAM_NORMALIZE];
-            for _ in 0..norms {
-                let xs = rng::uniform(g, -1.0, 1.0);
-                let us = rng::uniform(g, -1.0, 1.0);
-                w = c.normalize(w, xs, us);
-            }
-            self.store(i, w);
-        }
+        update_systems(
+            self.level,
+            &self.consts,
+            self.config.normalizations_per_step,
+            [x, u, r, x_next],
+            [&mut self.w1, &mut self.w2, &mut self.w3, &mut self.w4],
+            &mut self.diverged,
+            &mut self.streams,
+        );
         self.steps_taken += 1;
     }
 
     /// One normalizing update (13) for every system at the given states and actions.
     pub fn normalize(&mut self, x: &[f64], u: &[f64]) {
-        let c = self.consts;
-        for i in 0..self.config.n_systems {
-            if !self.diverged[i] {
-                let w = [self.w1[i], self.w2[i], self.w3[i], self.w4[i]];
-                self.store(i, c.normalize(w, x[i], u[i]));
-            }
-        }
-    }
-
-    fn store(&mut self, i: usize, w: [f64; 4]) {
-        if within(self.consts.bound, &w) {
-            [self.w1[i], self.w2[i], self.w3[i], self.w4[i]] = w;
-        } else {
-            self.diverged[i] = true;
-        }
+        normalize_systems(
+            self.level,
+            &self.consts,
+            [x, u],
+            [&mut self.w1, &mut self.w2, &mut self.w3, &mut self.w4],
+            &mut self.diverged,
+        );
     }
 
     /// Each system's greedy action at its `x` (argmax of A over [-1, 1]), or, with
@@ -311,11 +332,12 @@ impl Kernel for AdvantageUpdating {
     fn run_block(&mut self, range: Range<usize>, steps: usize, mut watch: Option<&mut Watch>) {
         let c = self.consts;
         let k1 = self.solution.k1;
-        let p = self.config.explore_prob;
+        let coin = lanes::coin_threshold(self.config.explore_prob);
         let noise_std = self.config.reward_noise_std;
         let norms = self.config.normalizations_per_step;
         let len = range.len();
         debug_assert!(len <= BLOCK);
+        let lanes = len.next_multiple_of(LANES).min(BLOCK);
         let streams = &mut self.streams[range.clone()];
         let mut gp = Words::load(streams, STREAM_PROTOCOL);
         let mut gn = Words::load(streams, STREAM_NORMALIZE);
@@ -326,36 +348,65 @@ impl Kernel for AdvantageUpdating {
         {
             w[k][..len].copy_from_slice(&src[range.clone()]);
         }
-        let mut frozen = [true; BLOCK];
-        frozen[..len].copy_from_slice(&self.diverged[range.clone()]);
+        let mut frozen = [0u64; BLOCK];
+        for (f, &d) in frozen.iter_mut().zip(&self.diverged[range.clone()]) {
+            *f = frozen_mask(d);
+        }
+        // The padding systems len..lanes copy the last system, so that they compute on
+        // ordinary numbers; they are never stored back.
+        for j in len..lanes {
+            for wk in w.iter_mut() {
+                wk[j] = wk[len - 1];
+            }
+            frozen[j] = frozen[len - 1];
+        }
+        gp.pad(len, lanes);
+        gn.pad(len, lanes);
         let mut noise = [0.0; BLOCK];
-        let mut newly = [false; BLOCK];
         for s in 0..steps {
             if noise_std > 0.0 {
                 for j in 0..len {
-                    if !frozen[j] {
+                    if frozen[j] == 0 {
                         noise[j] = noise_std * rng::normal(&mut streams[j][STREAM_NOISE]);
                     }
                 }
             }
-            step_block(
+            // Only the criterion needs to know which systems diverged during the step.
+            let before = if watch.is_some() { frozen } else { [0; BLOCK] };
+            // Until a system of the block diverges, the kernel need not mask anything.
+            // (A branch-free fold: an early-exit `any` costs a branch per system.)
+            let any_frozen = frozen[..len].iter().fold(0, |a, &f| a | f) != 0;
+            let step = match (c.continuous, norms, any_frozen) {
+                (false, 0, false) => step_block::<false, 0, false>,
+                (false, 1, false) => step_block::<false, 1, false>,
+                (false, _, false) => step_block::<false, 2, false>,
+                (true, 0, false) => step_block::<true, 0, false>,
+                (true, 1, false) => step_block::<true, 1, false>,
+                (true, _, false) => step_block::<true, 2, false>,
+                (false, 0, true) => step_block::<false, 0, true>,
+                (false, 1, true) => step_block::<false, 1, true>,
+                (false, _, true) => step_block::<false, 2, true>,
+                (true, 0, true) => step_block::<true, 0, true>,
+                (true, 1, true) => step_block::<true, 1, true>,
+                (true, _, true) => step_block::<true, 2, true>,
+            };
+            step(
                 self.level,
                 &c,
-                p,
+                coin,
                 norms,
-                len,
+                lanes,
                 &mut w,
                 &mut frozen,
                 &mut gp,
                 &mut gn,
                 &noise,
-                &mut newly,
             );
             if let Some(wt) = watch.as_deref_mut() {
                 for j in 0..len {
-                    if newly[j] {
+                    if (frozen[j] != 0) != (before[j] != 0) {
                         watch_diverged(&mut Some(&mut *wt), s);
-                    } else if !frozen[j] {
+                    } else if frozen[j] == 0 {
                         watch_add(&mut Some(&mut *wt), s, w[2][j], w[3][j], k1);
                     }
                 }
@@ -369,97 +420,199 @@ impl Kernel for AdvantageUpdating {
         {
             dst[range.clone()].copy_from_slice(&w[k][..len]);
         }
-        self.diverged[range].copy_from_slice(&frozen[..len]);
+        for (d, &f) in self.diverged[range].iter_mut().zip(&frozen) {
+            *d = f != 0;
+        }
     }
 }
 
-/// One protocol time step for a block of systems, written as loops over the block without
-/// data-dependent control flow so that they vectorize across systems. Frozen (diverged)
-/// systems compute too, but neither their weights nor their generators change.
+/// [`AdvantageUpdating::update`] over the systems, compiled per instruction-set level like
+/// the kernels (for its fused multiply-adds); `t` = [x, u, r, x_next].
+#[inline(always)]
+fn update_body(
+    c: &Consts,
+    norms: u32,
+    t: [&[f64]; 4],
+    w: [&mut [f64]; 4],
+    diverged: &mut [bool],
+    streams: &mut [[Generator; N_STREAMS]],
+) {
+    let [x, u, r, x_next] = t;
+    let [w1, w2, w3, w4] = w;
+    for i in 0..diverged.len() {
+        if diverged[i] {
+            continue;
+        }
+        let xn = if c.continuous { x[i] } else { x_next[i] };
+        let mut out = c.learn([w1[i], w2[i], w3[i], w4[i]], x[i], u[i], r[i], xn);
+        let g = &mut streams[i][STREAM_NORMALIZE];
+        for _ in 0..norms {
+            let xs = rng::uniform(g, -1.0, 1.0);
+            let us = rng::uniform(g, -1.0, 1.0);
+            out = c.normalize(out, xs, us);
+        }
+        if within(c.bound, &out) {
+            [w1[i], w2[i], w3[i], w4[i]] = out;
+        } else {
+            diverged[i] = true;
+        }
+    }
+}
+
+lanes::multiversion!(
+    update_systems,
+    update_body,
+    [],
+    (
+        c: &Consts,
+        norms: u32,
+        t: [&[f64]; 4],
+        w: [&mut [f64]; 4],
+        diverged: &mut [bool],
+        streams: &mut [[Generator; N_STREAMS]],
+    )
+);
+
+/// [`AdvantageUpdating::normalize`] over the systems, per instruction-set level.
+#[inline(always)]
+fn normalize_body(c: &Consts, t: [&[f64]; 2], w: [&mut [f64]; 4], diverged: &mut [bool]) {
+    let [x, u] = t;
+    let [w1, w2, w3, w4] = w;
+    for i in 0..diverged.len() {
+        if !diverged[i] {
+            let out = c.normalize([w1[i], w2[i], w3[i], w4[i]], x[i], u[i]);
+            if within(c.bound, &out) {
+                [w1[i], w2[i], w3[i], w4[i]] = out;
+            } else {
+                diverged[i] = true;
+            }
+        }
+    }
+}
+
+lanes::multiversion!(
+    normalize_systems,
+    normalize_body,
+    [],
+    (c: &Consts, t: [&[f64]; 2], w: [&mut [f64]; 4], diverged: &mut [bool])
+);
+
+/// One protocol time step for the first `lanes` systems of a block (a multiple of LANES),
+/// written as one loop over the systems without data-dependent control flow, so that it
+/// vectorizes across systems with everything of a system in registers: draws, learning
+/// update, normalizing update and divergence check. Frozen (diverged) systems
+/// compute too, but neither their weights nor their generators change.
+///
+/// The branches that are the same for every system are const parameters, so each case is
+/// its own loop: CONTINUOUS (update 14 instead of 11) and NORMS, the normalizing updates
+/// per step: 0, 1 (fused into the loop), or 2 meaning `norms` >= 2 (the first fused, the
+/// others in passes of their own, then the check); and FROZEN, whether some system of the
+/// block may be frozen: without, no system's generators or weights need masking, only the
+/// divergence check's.
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
-fn step_block_body(
+fn step_block_body<const CONTINUOUS: bool, const NORMS: u8, const FROZEN: bool>(
     c: &Consts,
-    p: f64,
+    coin: u64,
     norms: u32,
-    len: usize,
+    lanes: usize,
     w: &mut [[f64; BLOCK]; 4],
-    frozen: &mut [bool; BLOCK],
+    frozen: &mut [u64; BLOCK],
     gp: &mut Words,
     gn: &mut Words,
     noise: &[f64; BLOCK],
-    newly: &mut [bool; BLOCK],
 ) {
-    let len = len.min(BLOCK);
+    let lanes = lanes.min(BLOCK);
+    // Where the learning update leaves the weights when more normalizations follow.
     let mut nw = [[0.0; BLOCK]; 4];
-    for j in 0..len {
-        let mut st = [gp.s[0][j], gp.s[1][j], gp.s[2][j], gp.s[3][j]];
+    for j in 0..lanes {
+        let f = FROZEN && frozen[j] != 0;
+        let mut st = gp.get(j);
         let x = lanes::symmetric(lanes::next(&mut st));
-        let explore = lanes::unit(lanes::next(&mut st)) < p;
+        let explore = lanes::below(lanes::next(&mut st), coin);
         let u_explore = lanes::symmetric(lanes::next(&mut st));
-        let f = frozen[j];
-        for k in 0..4 {
-            gp.s[k][j] = if f { gp.s[k][j] } else { st[k] };
-        }
+        gp.set_unless(j, f, st);
         let wj = [w[0][j], w[1][j], w[2][j], w[3][j]];
-        let u_greedy = greedy(wj[1], wj[2], wj[3], x).0;
+        let (u_greedy, aref_old) = Maximizer::new(wj[1], wj[2], wj[3]).at(x);
         let u = if explore { u_explore } else { u_greedy };
-        let (x_next, r) = if c.continuous {
+        let (x_next, r) = if CONTINUOUS {
             (x, Lqr::reward_rate(x, u))
         } else {
-            c.model.step(x, u)
+            c.transition.step(x, u, u * u)
         };
-        let out = c.learn(wj, x, u, r + noise[j], x_next);
-        for k in 0..4 {
-            nw[k][j] = out[k];
-        }
-    }
-    for _ in 0..norms {
-        for j in 0..len {
-            let mut st = [gn.s[0][j], gn.s[1][j], gn.s[2][j], gn.s[3][j]];
+        let (mut out, new) = c.learn_from::<CONTINUOUS>(wj, aref_old, x, u, r + noise[j], x_next);
+        if NORMS >= 1 {
+            let mut st = gn.get(j);
             let xs = lanes::symmetric(lanes::next(&mut st));
             let us = lanes::symmetric(lanes::next(&mut st));
-            let f = frozen[j];
-            for k in 0..4 {
-                gn.s[k][j] = if f { gn.s[k][j] } else { st[k] };
-            }
-            let out = c.normalize([nw[0][j], nw[1][j], nw[2][j], nw[3][j]], xs, us);
+            gn.set_unless(j, f, st);
+            out = c.normalize_with(out, &new, xs, us);
+        }
+        if NORMS >= 2 {
             for k in 0..4 {
                 nw[k][j] = out[k];
             }
+        } else {
+            commit::<FROZEN>(c.bound, j, out, w, frozen);
         }
     }
-    for j in 0..len {
-        let b = c.bound;
-        // `<=` is false for NaN; `&` rather than `&&` keeps the loop branch-free.
-        let ok = (nw[0][j].abs() <= b)
-            & (nw[1][j].abs() <= b)
-            & (nw[2][j].abs() <= b)
-            & (nw[3][j].abs() <= b);
-        let f = frozen[j];
-        let keep = f | !ok;
-        for k in 0..4 {
-            w[k][j] = if keep { w[k][j] } else { nw[k][j] };
+    if NORMS >= 2 {
+        for _ in 1..norms {
+            for j in 0..lanes {
+                let mut st = gn.get(j);
+                let xs = lanes::symmetric(lanes::next(&mut st));
+                let us = lanes::symmetric(lanes::next(&mut st));
+                gn.set_unless(j, FROZEN && frozen[j] != 0, st);
+                let out = c.normalize([nw[0][j], nw[1][j], nw[2][j], nw[3][j]], xs, us);
+                for k in 0..4 {
+                    nw[k][j] = out[k];
+                }
+            }
         }
-        newly[j] = !f & !ok;
-        frozen[j] = keep;
+        for j in 0..lanes {
+            commit::<FROZEN>(
+                c.bound,
+                j,
+                [nw[0][j], nw[1][j], nw[2][j], nw[3][j]],
+                w,
+                frozen,
+            );
+        }
     }
+}
+
+/// Stores system j's updated weights `out`, unless it is frozen or `out` diverges, in which
+/// case it becomes (or stays) frozen with its old weights. Without FROZEN, no system of the
+/// block was frozen before this step.
+#[inline(always)]
+fn commit<const FROZEN: bool>(
+    bound: f64,
+    j: usize,
+    out: [f64; 4],
+    w: &mut [[f64; BLOCK]; 4],
+    frozen: &mut [u64; BLOCK],
+) {
+    let keep = (FROZEN && frozen[j] != 0) | !within(bound, &out);
+    for k in 0..4 {
+        w[k][j] = if keep { w[k][j] } else { out[k] };
+    }
+    frozen[j] = frozen_mask(keep);
 }
 
 lanes::multiversion!(
     step_block,
     step_block_body,
+    [const CONTINUOUS: bool, const NORMS: u8, const FROZEN: bool],
     (
         c: &Consts,
-        p: f64,
+        coin: u64,
         norms: u32,
-        len: usize,
+        lanes: usize,
         w: &mut [[f64; BLOCK]; 4],
-        frozen: &mut [bool; BLOCK],
+        frozen: &mut [u64; BLOCK],
         gp: &mut Words,
         gn: &mut Words,
         noise: &[f64; BLOCK],
-        newly: &mut [bool; BLOCK],
     )
 );
 
@@ -566,11 +719,15 @@ mod tests {
         if lanes::level() == Level::Avx512 {
             levels.push(Level::Avx2);
         }
+        // System 3 starts frozen, so block 0 runs the masked kernel and block 1 (systems
+        // 64..70, padded to 72) the unmasked one.
+        let frozen = 3;
         let reference = {
             let mut l = AdvantageUpdating::new(c).unwrap();
+            l.diverged[frozen] = true;
             let k = l.consts;
             for _ in 0..300 {
-                for i in 0..c.n_systems {
+                for i in (0..c.n_systems).filter(|&i| i != frozen) {
                     let st = &mut l.streams[i];
                     let g = &mut st[STREAM_PROTOCOL];
                     let x = rng::uniform(g, -1.0, 1.0);
@@ -583,7 +740,7 @@ mod tests {
                     } else {
                         greedy(w[1], w[2], w[3], x).0
                     };
-                    let (xn, r) = k.model.step(x, u);
+                    let (xn, r) = k.transition.step(x, u, u * u);
                     let mut w = k.learn(w, x, u, r + noise, xn);
                     for _ in 0..2 {
                         let g = &mut st[STREAM_NORMALIZE];
@@ -598,8 +755,9 @@ mod tests {
         for level in levels {
             let mut l = AdvantageUpdating::new(c).unwrap();
             l.level = level;
+            l.diverged[frozen] = true;
             l.learn(300, None);
-            assert!(!l.any_diverged());
+            assert_eq!(l.diverged.iter().filter(|&&d| d).count(), 1);
             assert_eq!(l.w1, reference.w1, "{level:?}");
             assert_eq!(l.w3, reference.w3, "{level:?}");
             assert_eq!(l.w4, reference.w4, "{level:?}");

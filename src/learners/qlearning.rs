@@ -3,11 +3,11 @@
 
 use std::ops::Range;
 
-use super::lanes::{self, BLOCK, Level, Words};
+use super::lanes::{self, BLOCK, LANES, Level, Words, frozen_mask};
 use super::{
-    Kernel, N_STREAMS, STREAM_NOISE, STREAM_PROTOCOL, Stop, Watch, check_explore_prob,
-    check_n_systems, check_noise, check_rate, greedy, initial_weights, quadratic, system_streams,
-    watch_add, watch_diverged, within,
+    Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_PROTOCOL, Stop, Transition, Watch,
+    check_explore_prob, check_n_systems, check_noise, check_rate, greedy, initial_weights,
+    quadratic, system_streams, watch_add, watch_diverged, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
 use crate::rng::{self, Generator};
@@ -47,7 +47,7 @@ impl QLearningConfig {
 
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Consts {
-    model: Lqr,
+    transition: Transition,
     step_discount: f64,
     alpha: f64,
     bound: f64,
@@ -58,10 +58,29 @@ impl Consts {
     /// target held fixed; `w` = [w2, w3, w4], the max over u' in [-1, 1].
     #[inline(always)]
     fn learn(&self, w: [f64; 3], x: f64, u: f64, r: f64, x_next: f64) -> [f64; 3] {
+        self.learn_with(w, &Maximizer::new(w[0], w[1], w[2]), x, u, r, x_next)
+    }
+
+    /// [`Self::learn`] with `m`, the maximizer of w's Q, which the kernel also used to choose
+    /// the greedy action (one reciprocal of w4 for both maxima).
+    #[inline(always)]
+    fn learn_with(
+        &self,
+        w: [f64; 3],
+        m: &Maximizer,
+        x: f64,
+        u: f64,
+        r: f64,
+        x_next: f64,
+    ) -> [f64; 3] {
         let [w2, w3, w4] = w;
-        let (_, q_next) = greedy(w2, w3, w4, x_next);
-        let a = self.alpha * (r + self.step_discount * q_next - quadratic(w2, w3, w4, x, u));
-        [w2 + a * x * x, w3 + a * x * u, w4 + a * u * u]
+        let (_, q_next) = m.at(x_next);
+        let a = self.alpha * (self.step_discount.mul_add(q_next, r) - quadratic(w2, w3, w4, x, u));
+        [
+            a.mul_add(x * x, w2),
+            a.mul_add(x * u, w3),
+            a.mul_add(u * u, w4),
+        ]
     }
 }
 
@@ -92,7 +111,7 @@ impl QLearning {
             .max(2.0 * dt * k1 * k3)
             .max(dt * k3);
         let consts = Consts {
-            model,
+            transition: Transition::new(&model),
             step_discount: model.step_discount(),
             alpha: c.alpha,
             bound: super::DIVERGENCE_FACTOR * (1.0 + largest),
@@ -161,24 +180,13 @@ impl QLearning {
     /// One Q-learning update (eq. 7) for every system from the given transitions; `r` is
     /// R_dt. Diverged systems are left alone.
     pub fn update(&mut self, x: &[f64], u: &[f64], r: &[f64], x_next: &[f64]) {
-        let c = self.consts;
-        for i in 0..self.config.n_systems {
-            if self.diverged[i] {
-                continue;
-            }
-            let w = c.learn(
-                [self.w2[i], self.w3[i], self.w4[i]],
-                x[i],
-                u[i],
-                r[i],
-                x_next[i],
-            );
-            if within(c.bound, &w) {
-                [self.w2[i], self.w3[i], self.w4[i]] = w;
-            } else {
-                self.diverged[i] = true;
-            }
-        }
+        update_systems(
+            self.level,
+            &self.consts,
+            [x, u, r, x_next],
+            [&mut self.w2, &mut self.w3, &mut self.w4],
+            &mut self.diverged,
+        );
         self.steps_taken += 1;
     }
 
@@ -238,44 +246,64 @@ impl Kernel for QLearning {
     fn run_block(&mut self, range: Range<usize>, steps: usize, mut watch: Option<&mut Watch>) {
         let c = self.consts;
         let k1 = self.solution.k1;
-        let p = self.config.explore_prob;
+        let coin = lanes::coin_threshold(self.config.explore_prob);
         let noise_std = self.config.reward_noise_std;
         let len = range.len();
         debug_assert!(len <= BLOCK);
+        let lanes = len.next_multiple_of(LANES).min(BLOCK);
         let streams = &mut self.streams[range.clone()];
         let mut gp = Words::load(streams, STREAM_PROTOCOL);
         let mut w = [[0.0; BLOCK]; 3];
         for (k, src) in [&self.w2, &self.w3, &self.w4].into_iter().enumerate() {
             w[k][..len].copy_from_slice(&src[range.clone()]);
         }
-        let mut frozen = [true; BLOCK];
-        frozen[..len].copy_from_slice(&self.diverged[range.clone()]);
+        let mut frozen = [0u64; BLOCK];
+        for (f, &d) in frozen.iter_mut().zip(&self.diverged[range.clone()]) {
+            *f = frozen_mask(d);
+        }
+        // The padding systems len..lanes copy the last system, so that they compute on
+        // ordinary numbers; they are never stored back.
+        for j in len..lanes {
+            for wk in w.iter_mut() {
+                wk[j] = wk[len - 1];
+            }
+            frozen[j] = frozen[len - 1];
+        }
+        gp.pad(len, lanes);
         let mut noise = [0.0; BLOCK];
-        let mut newly = [false; BLOCK];
         for s in 0..steps {
             if noise_std > 0.0 {
                 for j in 0..len {
-                    if !frozen[j] {
+                    if frozen[j] == 0 {
                         noise[j] = noise_std * rng::normal(&mut streams[j][STREAM_NOISE]);
                     }
                 }
             }
-            step_block(
+            // Only the criterion needs to know which systems diverged during the step.
+            let before = if watch.is_some() { frozen } else { [0; BLOCK] };
+            // Until a system of the block diverges, the kernel need not mask anything.
+            // (A branch-free fold: an early-exit `any` costs a branch per system.)
+            let any_frozen = frozen[..len].iter().fold(0, |a, &f| a | f) != 0;
+            let step = if any_frozen {
+                step_block::<true>
+            } else {
+                step_block::<false>
+            };
+            step(
                 self.level,
                 &c,
-                p,
-                len,
+                coin,
+                lanes,
                 &mut w,
                 &mut frozen,
                 &mut gp,
                 &noise,
-                &mut newly,
             );
             if let Some(wt) = watch.as_deref_mut() {
                 for j in 0..len {
-                    if newly[j] {
+                    if (frozen[j] != 0) != (before[j] != 0) {
                         watch_diverged(&mut Some(&mut *wt), s);
-                    } else if !frozen[j] {
+                    } else if frozen[j] == 0 {
                         watch_add(&mut Some(&mut *wt), s, w[1][j], w[2][j], k1);
                     }
                 }
@@ -288,62 +316,86 @@ impl Kernel for QLearning {
         {
             dst[range.clone()].copy_from_slice(&w[k][..len]);
         }
-        self.diverged[range].copy_from_slice(&frozen[..len]);
+        for (d, &f) in self.diverged[range].iter_mut().zip(&frozen) {
+            *d = f != 0;
+        }
     }
 }
 
-/// One protocol time step for a block of systems, branch-free across systems so that it
-/// vectorizes; frozen (diverged) systems keep their weights and generators.
+/// [`QLearning::update`] over the systems, compiled per instruction-set level like the
+/// kernel (for its fused multiply-adds); `t` = [x, u, r, x_next].
+#[inline(always)]
+fn update_body(c: &Consts, t: [&[f64]; 4], w: [&mut [f64]; 3], diverged: &mut [bool]) {
+    let [x, u, r, x_next] = t;
+    let [w2, w3, w4] = w;
+    for i in 0..diverged.len() {
+        if diverged[i] {
+            continue;
+        }
+        let out = c.learn([w2[i], w3[i], w4[i]], x[i], u[i], r[i], x_next[i]);
+        if within(c.bound, &out) {
+            [w2[i], w3[i], w4[i]] = out;
+        } else {
+            diverged[i] = true;
+        }
+    }
+}
+
+lanes::multiversion!(
+    update_systems,
+    update_body,
+    [],
+    (c: &Consts, t: [&[f64]; 4], w: [&mut [f64]; 3], diverged: &mut [bool])
+);
+
+/// One protocol time step for the first `lanes` systems of a block (a multiple of LANES),
+/// branch-free across systems so that it vectorizes with a system's whole update in
+/// registers; frozen (diverged) systems keep their weights and generators. Without FROZEN,
+/// no system of the block was frozen before this step, and nothing needs masking but the
+/// divergence check's.
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
-fn step_block_body(
+fn step_block_body<const FROZEN: bool>(
     c: &Consts,
-    p: f64,
-    len: usize,
+    coin: u64,
+    lanes: usize,
     w: &mut [[f64; BLOCK]; 3],
-    frozen: &mut [bool; BLOCK],
+    frozen: &mut [u64; BLOCK],
     gp: &mut Words,
     noise: &[f64; BLOCK],
-    newly: &mut [bool; BLOCK],
 ) {
-    let len = len.min(BLOCK);
-    for j in 0..len {
-        let mut st = [gp.s[0][j], gp.s[1][j], gp.s[2][j], gp.s[3][j]];
+    for j in 0..lanes.min(BLOCK) {
+        let f = FROZEN && frozen[j] != 0;
+        let mut st = gp.get(j);
         let x = lanes::symmetric(lanes::next(&mut st));
-        let explore = lanes::unit(lanes::next(&mut st)) < p;
+        let explore = lanes::below(lanes::next(&mut st), coin);
         let u_explore = lanes::symmetric(lanes::next(&mut st));
-        let f = frozen[j];
-        for k in 0..4 {
-            gp.s[k][j] = if f { gp.s[k][j] } else { st[k] };
-        }
+        gp.set_unless(j, f, st);
         let wj = [w[0][j], w[1][j], w[2][j]];
-        let u_greedy = greedy(wj[0], wj[1], wj[2], x).0;
-        let u = if explore { u_explore } else { u_greedy };
-        let (x_next, r) = c.model.step(x, u);
-        let nw = c.learn(wj, x, u, r + noise[j], x_next);
-        let b = c.bound;
-        let ok = (nw[0].abs() <= b) & (nw[1].abs() <= b) & (nw[2].abs() <= b);
-        let keep = f | !ok;
+        let m = Maximizer::new(wj[0], wj[1], wj[2]);
+        let u = if explore { u_explore } else { m.at(x).0 };
+        let (x_next, r) = c.transition.step(x, u, u * u);
+        let nw = c.learn_with(wj, &m, x, u, r + noise[j], x_next);
+        let keep = f | !within(c.bound, &nw);
         for k in 0..3 {
             w[k][j] = if keep { wj[k] } else { nw[k] };
         }
-        newly[j] = !f & !ok;
-        frozen[j] = keep;
+        frozen[j] = frozen_mask(keep);
     }
 }
 
 lanes::multiversion!(
     step_block,
     step_block_body,
+    [const FROZEN: bool],
     (
         c: &Consts,
-        p: f64,
-        len: usize,
+        coin: u64,
+        lanes: usize,
         w: &mut [[f64; BLOCK]; 3],
-        frozen: &mut [bool; BLOCK],
+        frozen: &mut [u64; BLOCK],
         gp: &mut Words,
         noise: &[f64; BLOCK],
-        newly: &mut [bool; BLOCK],
     )
 );
 
@@ -412,11 +464,15 @@ mod tests {
         c.n_systems = 70;
         c.reward_noise_std = 0.3;
         c.alpha = 0.1; // no divergence: the reference has none
+        // System 3 starts frozen, so block 0 runs the masked kernel and block 1 (systems
+        // 64..70, padded to 72) the unmasked one.
+        let frozen = 3;
         let reference = {
             let mut l = QLearning::new(c).unwrap();
+            l.diverged[frozen] = true;
             let k = l.consts;
             for _ in 0..300 {
-                for i in 0..c.n_systems {
+                for i in (0..c.n_systems).filter(|&i| i != frozen) {
                     let st = &mut l.streams[i];
                     let g = &mut st[STREAM_PROTOCOL];
                     let x = rng::uniform(g, -1.0, 1.0);
@@ -429,7 +485,7 @@ mod tests {
                     } else {
                         greedy(w[0], w[1], w[2], x).0
                     };
-                    let (xn, r) = k.model.step(x, u);
+                    let (xn, r) = k.transition.step(x, u, u * u);
                     [l.w2[i], l.w3[i], l.w4[i]] = k.learn(w, x, u, r + noise, xn);
                 }
             }
@@ -438,7 +494,9 @@ mod tests {
         for level in [Level::Baseline, lanes::level()] {
             let mut l = QLearning::new(c).unwrap();
             l.level = level;
+            l.diverged[frozen] = true;
             l.learn(300, None);
+            assert_eq!(l.diverged.iter().filter(|&&d| d).count(), 1);
             assert_eq!(
                 (&l.w2, &l.w3, &l.w4),
                 (&reference.w2, &reference.w3, &reference.w4)
