@@ -91,7 +91,6 @@ pub(crate) fn next(s: &mut [u64; 4]) -> u64 {
 /// `rng::unit` of one output: the top 53 bits scaled to [0, 1). The value is below 2^53,
 /// so the conversion through i64 is exact (and vectorizes where u64 -> f64 would not).
 #[inline(always)]
-#[cfg(test)]
 pub(crate) fn unit(r: u64) -> f64 {
     ((r >> 11) as i64) as f64 * (1.0 / (1u64 << 53) as f64)
 }
