@@ -166,17 +166,31 @@ impl PyLearnResult {
     }
 }
 
+/// Time steps of the first chunk when a stopping criterion is watched.
+const FIRST_WATCHED_STEPS: u64 = 256;
+
 /// The shared `learn` loop: chunks with the GIL released, Ctrl-C checked between them.
+///
+/// A watched run (`tol` given) computes a whole chunk before it looks for the stopping step
+/// (and then reruns up to it), so its chunks start small and double: a run that stops after
+/// s steps costs at most about 2s + 256 steps, not a full chunk of up to millions.
 fn learn_loop(
     py: Python<'_>,
     n_systems: usize,
     max_steps: u64,
+    watched: bool,
     mut run: impl FnMut(Python<'_>, u64) -> (u64, Option<Stop>),
 ) -> PyResult<(u64, bool)> {
     let chunk = (CHUNK_UPDATES / n_systems as u64).max(1);
+    let mut next = if watched {
+        FIRST_WATCHED_STEPS.min(chunk)
+    } else {
+        chunk
+    };
     let mut done = 0;
     while done < max_steps {
-        let (steps, stop) = run(py, chunk.min(max_steps - done));
+        let (steps, stop) = run(py, next.min(max_steps - done));
+        next = (2 * next).min(chunk);
         done += steps;
         match stop {
             Some(Stop::Learned) => return Ok((done, true)),
@@ -255,7 +269,7 @@ impl PyAdvantageUpdating {
         let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
         let tol = tol_arg(tol)?;
         let l = &mut self.0;
-        let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, |py, s| {
+        let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, tol.is_some(), |py, s| {
             py.detach(|| l.learn(s, tol))
         })?;
         Ok(result(steps, learned, l.policy_error(), &l.diverged))
@@ -557,7 +571,7 @@ impl PyQLearning {
         let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
         let tol = tol_arg(tol)?;
         let l = &mut self.0;
-        let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, |py, s| {
+        let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, tol.is_some(), |py, s| {
             py.detach(|| l.learn(s, tol))
         })?;
         Ok(result(steps, learned, l.policy_error(), &l.diverged))
