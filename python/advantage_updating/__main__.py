@@ -85,7 +85,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         dest="preset",
         action="store_const",
         const="full",
-        help="five seeds, ten noise levels, dt down to 1e-7 (about 15-30 minutes on 2 cores)",
+        help="five seeds, ten noise levels, dt down to 1e-7 (about 15 minutes on 2 cores)",
     )
     rep.set_defaults(preset="default")
     rep.add_argument("--out", default="results", help="output directory (default: results)")
