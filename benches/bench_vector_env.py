@@ -2,9 +2,9 @@
 
 1. ``LQRVectorEnv`` (one Rust call per batch step) against gymnasium's ``SyncVectorEnv``
    over ``LQREnv`` (one Python call per sub-environment), at 1, 64 and 4096 environments,
-   in env-steps per second. Targets: >= 50x at 64 environments, >= 500x at 4096. The
-   main rows use LQRVectorEnv's default, one thread; an extra 4096 row uses the opt-in
-   ``num_threads=--threads`` (the baseline always runs on one thread).
+   in env-steps per second. Targets: >= 50x at 64 environments, >= 500x at 4096. These
+   rows use LQRVectorEnv's default, one thread, like the baseline. A last table times the
+   opt-in ``num_threads=--threads`` against one thread at 262,144 environments.
 2. One ``LQREnv.step`` against ``PythonLQREnv`` below, a plain-Python gymnasium env doing
    the same arithmetic (clip, x' = x + dt u, the reward of eq. 18, a noise draw, the two
    flags, a float32 observation). Target: ratio >= 1 (our step costs no more).
@@ -157,6 +157,24 @@ def cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
+def thread_rows(n: int, repeats: int, budget: float, threads: int) -> tuple[float, float]:
+    """Env-steps/s of LQRVectorEnv(n) on one thread and on ``threads``, side by side."""
+    envs = {
+        k: LQRVectorEnv(n, dt=DT, gamma=GAMMA, reward_noise_std=NOISE, num_threads=t)
+        for k, t in (("one", 1), ("many", threads))
+    }
+    rng = np.random.default_rng(0)
+    actions = [rng.uniform(-1, 1, size=(n, 1)).astype(np.float32) for _ in range(4)]
+    sides = {}
+    for k, env in envs.items():
+        env.reset(seed=0)
+        sides[k] = (_cycling(env, actions), 0)
+    probe = {k: _timed(f, 3) for k, (f, _) in sides.items()}
+    sides = {k: (f, _calls(probe[k], budget)) for k, (f, _) in sides.items()}
+    best = _best_of(sides, repeats)
+    return n / best["one"], n / best["many"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
@@ -165,7 +183,7 @@ def main() -> None:
         "--threads",
         type=int,
         default=2,
-        help="also time 4096 envs with LQRVectorEnv(num_threads=THREADS) (1: skip)",
+        help="also time 262,144 envs with 1 and THREADS threads (1: skip)",
     )
     args = parser.parse_args()
     budget = 0.05 if args.quick else 0.3
@@ -178,11 +196,17 @@ def main() -> None:
     print(" | ratio |")
     print("|---:|---:|---:|---:|---:|")
     rows = [(1, r) for r in vector_rows([1, 64, 4096], args.repeats, budget)]
-    if args.threads > 1:
-        # The opt-in split (LQRVectorEnv(num_threads=...)); the baseline stays one thread.
-        rows += [(args.threads, r) for r in vector_rows([4096], args.repeats, budget, args.threads)]
     for threads, (n, fast, sync) in rows:
         print(f"| {n} | {threads} | {fast:,.0f} | {sync:,.0f} | {fast / sync:,.1f}x |")
+    if args.threads > 1:
+        # The opt-in split only applies from 2 x 32,768 sub-environments on; compared with
+        # LQRVectorEnv on one thread (SyncVectorEnv over 262,144 envs would take minutes).
+        n = 262_144
+        one, many = thread_rows(n, args.repeats, budget, args.threads)
+        print(f"\n| {n} envs | env-steps/s | vs 1 thread |")
+        print("|---|---:|---:|")
+        print(f"| 1 thread | {one:,.0f} | 1.0x |")
+        print(f"| {args.threads} threads | {many:,.0f} | {many / one:.2f}x |")
     ours, plain = single_row(args.repeats, budget)
     print("\n| single env step | us/step |")
     print("|---|---:|")

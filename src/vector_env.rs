@@ -189,9 +189,11 @@ pub struct VecLqrEnv {
 /// Environments per block of the batch step: a block's scratch arrays stay in L1.
 const BLOCK: usize = 256;
 
-/// From this many environments per thread on, a step is split across threads; below it,
-/// starting a thread (~10 us) would cost more than it saves.
-pub const MIN_ENVS_PER_THREAD: usize = 2048;
+/// From this many environments per thread on, a step is split across threads. Starting the
+/// scoped threads of one step costs ~50 us (measured), the work of ~12,000 environments at
+/// ~4 ns each; on an idle 2-core machine two threads broke even at 65,536 environments and
+/// were 1.7x faster at 262,144, and were 4x slower at 4,096.
+pub const MIN_ENVS_PER_THREAD: usize = 32_768;
 
 fn words_of(g: &Generator) -> [u64; 4] {
     let st = rng::state(g);

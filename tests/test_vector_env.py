@@ -141,8 +141,8 @@ def test_large_batch_releases_the_gil_and_still_matches() -> None:
 
 @pytest.mark.parametrize("mode", MODES, ids=lambda m: m.value)
 def test_two_threads_give_the_same_numbers(mode: AutoresetMode) -> None:
-    # Large enough to be split (2048 sub-environments per thread at least).
-    n, kw = 4200, {"reward_noise_std": 0.3, "episode_time": 0.3, "dt": 0.1}
+    # Large enough to be split (32,768 sub-environments per thread at least).
+    n, kw = 2 * 32_768 + 100, {"reward_noise_std": 0.3, "episode_time": 0.3, "dt": 0.1}
     one = LQRVectorEnv(n, autoreset_mode=mode, **kw)
     two = LQRVectorEnv(n, autoreset_mode=mode, num_threads=2, **kw)
     assert two._core.num_threads == 2

@@ -55,11 +55,12 @@ class LQRVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             ``NEXT_STEP`` (the default), ``SAME_STEP`` or ``DISABLED``, with exactly
             :class:`~gymnasium.vector.SyncVectorEnv`'s semantics, stored in
             ``metadata["autoreset_mode"]``.
-        num_threads: threads a step is split across, once each thread gets at least 2048
-            sub-environments (smaller batches always step on the calling thread). The
-            default, 1, suits the usual case of an agent training in the same process on a
-            small machine: a second thread only pays when a core is otherwise idle (it
-            roughly halves a 4096-env step on an idle 2-core machine). The numbers are the
+        num_threads: threads a step is split across, once each thread gets at least 32,768
+            sub-environments (smaller batches always step on the calling thread, since
+            starting threads costs ~50 us a step). The default, 1, suits the usual case of
+            an agent training in the same process on a small machine: a second thread only
+            pays for very large batches on an otherwise idle core (1.7x at 262,144
+            sub-environments on an idle 2-core machine). The numbers are the
             same for every value.
 
     Observations are float32 arrays of shape (num_envs, 1) (clipped to the observation

@@ -248,7 +248,7 @@ impl PyLqrVectorEnvCore {
         ))
     }
 
-    /// Threads a step of at least 2 * 2048 sub-environments is split across (see
+    /// Threads a step of at least 2 * 32,768 sub-environments is split across (see
     /// `crate::vector_env::VecLqrEnv::set_num_threads`); the numbers do not depend on it.
     #[getter]
     fn num_threads(&self) -> usize {
