@@ -273,6 +273,12 @@ def test_bad_input_to_the_functions(call, exc, match) -> None:
 
 
 def test_type_errors_name_the_argument() -> None:
-    with pytest.raises(TypeError) as info:
-        au.LQRSolution("0.1", 0.9)  # type: ignore[arg-type]
-    assert "dt" in " ".join(getattr(info.value, "__notes__", []))
+    # In the message itself, not only in pyo3's exception note (which Python 3.10 lacks).
+    for call, name in [
+        (lambda: au.LQRSolution("0.1", 0.9), "dt"),
+        (lambda: au.LQRSolution(0.1, None), "gamma"),
+        (lambda: au.lqr_step(0.0, 0.0, 0.1, "0.9"), "gamma"),
+        (lambda: au.discount_integrals([0.1], 0.9), "dt"),
+    ]:
+        with pytest.raises(TypeError, match=f"^{name} must be a real number"):
+            call()

@@ -226,16 +226,16 @@ impl PyAdvantageUpdating {
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        n_systems: i128,
-        dt: f64,
-        gamma: f64,
-        alpha: f64,
-        beta: f64,
-        omega: f64,
-        reward_noise_std: f64,
-        explore_prob: f64,
-        normalizations_per_step: i128,
-        seed: i128,
+        #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
+        #[pyo3(from_py_with = super::args::dt)] dt: f64,
+        #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
+        #[pyo3(from_py_with = super::args::alpha)] alpha: f64,
+        #[pyo3(from_py_with = super::args::beta)] beta: f64,
+        #[pyo3(from_py_with = super::args::omega)] omega: f64,
+        #[pyo3(from_py_with = super::args::reward_noise_std)] reward_noise_std: f64,
+        #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
+        #[pyo3(from_py_with = super::args::normalizations_per_step)] normalizations_per_step: i128,
+        #[pyo3(from_py_with = super::args::seed)] seed: i128,
     ) -> PyResult<Self> {
         let config = AdvantageConfig {
             n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
@@ -263,8 +263,8 @@ impl PyAdvantageUpdating {
     fn learn(
         &mut self,
         py: Python<'_>,
-        max_steps: i128,
-        tol: Option<f64>,
+        #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
+        #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
     ) -> PyResult<PyLearnResult> {
         let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
         let tol = tol_arg(tol)?;
@@ -541,13 +541,13 @@ impl PyQLearning {
         explore_prob=0.5, seed=0
     ))]
     fn new(
-        n_systems: i128,
-        dt: f64,
-        gamma: f64,
-        alpha: f64,
-        reward_noise_std: f64,
-        explore_prob: f64,
-        seed: i128,
+        #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
+        #[pyo3(from_py_with = super::args::dt)] dt: f64,
+        #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
+        #[pyo3(from_py_with = super::args::alpha)] alpha: f64,
+        #[pyo3(from_py_with = super::args::reward_noise_std)] reward_noise_std: f64,
+        #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
+        #[pyo3(from_py_with = super::args::seed)] seed: i128,
     ) -> PyResult<Self> {
         let config = QLearningConfig {
             n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
@@ -565,8 +565,8 @@ impl PyQLearning {
     fn learn(
         &mut self,
         py: Python<'_>,
-        max_steps: i128,
-        tol: Option<f64>,
+        #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
+        #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
     ) -> PyResult<PyLearnResult> {
         let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
         let tol = tol_arg(tol)?;

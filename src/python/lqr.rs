@@ -7,7 +7,10 @@ use crate::lqr::{self, Lqr, OptimalSolution};
 
 /// I_k = Int_0^dt tau^k gamma^tau dtau for k = 0, 1, 2 (the integrals of eq. 18).
 #[pyfunction]
-fn discount_integrals(dt: f64, gamma: f64) -> PyResult<(f64, f64, f64)> {
+fn discount_integrals(
+    #[pyo3(from_py_with = super::args::dt)] dt: f64,
+    #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
+) -> PyResult<(f64, f64, f64)> {
     let [a, b, c] = lqr::discount_integrals(dt, gamma).map_err(value_error)?;
     Ok((a, b, c))
 }
@@ -18,8 +21,8 @@ fn lqr_step<'py>(
     py: Python<'py>,
     x: FloatArray<'py>,
     u: FloatArray<'py>,
-    dt: f64,
-    gamma: f64,
+    #[pyo3(from_py_with = super::args::dt)] dt: f64,
+    #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     let model = Lqr::new(dt, gamma).map_err(value_error)?;
     Ok((
@@ -37,7 +40,10 @@ struct PyLqrSolution(OptimalSolution);
 impl PyLqrSolution {
     #[new]
     #[pyo3(signature = (dt, gamma))]
-    fn new(dt: f64, gamma: f64) -> PyResult<Self> {
+    fn new(
+        #[pyo3(from_py_with = super::args::dt)] dt: f64,
+        #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
+    ) -> PyResult<Self> {
         OptimalSolution::new(dt, gamma)
             .map(Self)
             .map_err(value_error)

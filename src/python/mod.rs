@@ -126,3 +126,72 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     vector_env::register(m)?;
     Ok(())
 }
+
+/// A real-number argument, read with a TypeError that names it: pyo3 names an argument only
+/// in an exception note, which Python 3.10 cannot attach.
+pub(crate) fn real_arg(name: &str, ob: &Bound<'_, PyAny>) -> PyResult<f64> {
+    ob.extract::<f64>().map_err(|_| {
+        pyo3::exceptions::PyTypeError::new_err(format!(
+            "{name} must be a real number, got {}",
+            ob.get_type()
+                .name()
+                .map(|n| n.to_string())
+                .unwrap_or_else(|_| "?".into())
+        ))
+    })
+}
+
+/// An optional real-number argument (None allowed), read with a TypeError that names it.
+pub(crate) fn opt_real_arg(name: &str, ob: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    if ob.is_none() {
+        Ok(None)
+    } else {
+        real_arg(name, ob).map(Some)
+    }
+}
+
+/// An integer argument (any size; ranges are checked by the caller), read with a TypeError
+/// that names it.
+pub(crate) fn integer_arg(name: &str, ob: &Bound<'_, PyAny>) -> PyResult<i128> {
+    ob.extract::<i128>().map_err(|_| {
+        pyo3::exceptions::PyTypeError::new_err(format!(
+            "{name} must be an integer, got {}",
+            ob.get_type()
+                .name()
+                .map(|n| n.to_string())
+                .unwrap_or_else(|_| "?".into())
+        ))
+    })
+}
+
+/// One extractor function per argument name, for `#[pyo3(from_py_with = ...)]`.
+macro_rules! named_args {
+    ($($f:ident: $kind:ident($name:literal) -> $t:ty;)*) => {
+        $(
+            pub(crate) fn $f(ob: &Bound<'_, PyAny>) -> PyResult<$t> {
+                $kind($name, ob)
+            }
+        )*
+    };
+}
+
+/// Extractors for the scalar arguments of the public constructors and functions.
+pub(crate) mod args {
+    use super::{integer_arg, opt_real_arg, real_arg};
+    use pyo3::prelude::*;
+
+    named_args! {
+        dt: real_arg("dt") -> f64;
+        gamma: real_arg("gamma") -> f64;
+        alpha: real_arg("alpha") -> f64;
+        beta: real_arg("beta") -> f64;
+        omega: real_arg("omega") -> f64;
+        reward_noise_std: real_arg("reward_noise_std") -> f64;
+        explore_prob: real_arg("explore_prob") -> f64;
+        tol: opt_real_arg("tol") -> Option<f64>;
+        n_systems: integer_arg("n_systems") -> i128;
+        normalizations_per_step: integer_arg("normalizations_per_step") -> i128;
+        seed: integer_arg("seed") -> i128;
+        max_steps: integer_arg("max_steps") -> i128;
+    }
+}
