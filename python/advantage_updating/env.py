@@ -15,7 +15,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from advantage_updating._core import LQREnvCore, LQRSolution
+from advantage_updating._core import LQREnvCore, LQRSolution, LQRVectorEnvCore
 
 __all__ = ["LQREnv"]
 
@@ -47,7 +47,45 @@ def _float32_bound(bound: float) -> np.float32:
     return b
 
 
-class LQREnv(gymnasium.Env[np.ndarray, np.ndarray]):
+class _Problem:
+    """What the paper calls the problem, read from the Rust core ``self._core``: shared by
+    :class:`LQREnv` and :class:`~advantage_updating.LQRVectorEnv`."""
+
+    _core: LQREnvCore | LQRVectorEnvCore
+
+    @property
+    def dt(self) -> float:
+        return self._core.dt
+
+    @property
+    def gamma(self) -> float:
+        return self._core.gamma
+
+    @property
+    def reward_noise_std(self) -> float:
+        return self._core.reward_noise_std
+
+    @property
+    def step_discount(self) -> float:
+        """gamma**dt: the discount per step, the ``gamma`` to give a discrete-time agent."""
+        return self._core.step_discount
+
+    @property
+    def max_episode_steps(self) -> int | None:
+        """Steps per episode, ``ceil(episode_time / dt)``, or ``None`` without a limit."""
+        return self._core.max_episode_steps
+
+    @property
+    def x_bound(self) -> float:
+        return self._core.x_bound
+
+    @property
+    def solution(self) -> LQRSolution:
+        """The exact optimal solution (k1, k2, k3) for this env's dt and gamma."""
+        return LQRSolution(self._core.dt, self._core.gamma)
+
+
+class LQREnv(_Problem, gymnasium.Env[np.ndarray, np.ndarray]):
     """Baird's one-dimensional linear quadratic regulator, sampled every ``dt`` seconds.
 
     The state ``x`` moves as dx/dt = u, with the action ``u`` held for ``dt`` seconds, so
@@ -123,40 +161,9 @@ class LQREnv(gymnasium.Env[np.ndarray, np.ndarray]):
     # -- what the paper calls the problem ------------------------------------------------
 
     @property
-    def dt(self) -> float:
-        return self._core.dt
-
-    @property
-    def gamma(self) -> float:
-        return self._core.gamma
-
-    @property
-    def reward_noise_std(self) -> float:
-        return self._core.reward_noise_std
-
-    @property
-    def step_discount(self) -> float:
-        """gamma**dt: the discount per step, the ``gamma`` to give a discrete-time agent."""
-        return self._core.step_discount
-
-    @property
-    def max_episode_steps(self) -> int | None:
-        """Steps per episode, ``ceil(episode_time / dt)``, or ``None`` without a limit."""
-        return self._core.max_episode_steps
-
-    @property
-    def x_bound(self) -> float:
-        return self._core.x_bound
-
-    @property
     def state(self) -> float:
         """The current state x in float64 (observations are float32)."""
         return self._core.x
-
-    @property
-    def solution(self) -> LQRSolution:
-        """The exact optimal solution (k1, k2, k3) for this env's dt and gamma."""
-        return LQRSolution(self._core.dt, self._core.gamma)
 
     # -- gymnasium API -------------------------------------------------------------------
 

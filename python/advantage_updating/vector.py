@@ -18,8 +18,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from advantage_updating._core import LQRSolution, LQRVectorEnvCore
-from advantage_updating.env import _SEED_LIMIT, _frame, _real, _seed64
+from advantage_updating._core import LQRVectorEnvCore
+from advantage_updating.env import _SEED_LIMIT, _frame, _Problem, _real, _seed64
 
 __all__ = ["LQRVectorEnv"]
 
@@ -37,7 +37,7 @@ def _autoreset_mode(mode: object) -> AutoresetMode:
         ) from None
 
 
-class LQRVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
+class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     """``num_envs`` independent copies of :class:`~advantage_updating.LQREnv`, stepped at once.
 
     Each sub-environment is Baird's one-dimensional LQR sampled every ``dt`` seconds:
@@ -155,40 +155,9 @@ class LQRVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     # -- what the paper calls the problem ------------------------------------------------
 
     @property
-    def dt(self) -> float:
-        return self._core.dt
-
-    @property
-    def gamma(self) -> float:
-        return self._core.gamma
-
-    @property
-    def reward_noise_std(self) -> float:
-        return self._core.reward_noise_std
-
-    @property
-    def step_discount(self) -> float:
-        """gamma**dt: the discount per step, the ``gamma`` to give a discrete-time agent."""
-        return self._core.step_discount
-
-    @property
-    def max_episode_steps(self) -> int | None:
-        """Steps per episode, or ``None`` without a limit."""
-        return self._core.max_episode_steps
-
-    @property
-    def x_bound(self) -> float:
-        return self._core.x_bound
-
-    @property
     def state(self) -> np.ndarray:
         """The current states of all sub-environments in float64 (a new array)."""
         return self._core.x
-
-    @property
-    def solution(self) -> LQRSolution:
-        """The exact optimal solution (k1, k2, k3) for this env's dt and gamma."""
-        return LQRSolution(self._core.dt, self._core.gamma)
 
     # -- gymnasium API -------------------------------------------------------------------
 
