@@ -15,7 +15,7 @@ SMALL = {"n_systems": 20}
 
 
 def test_steps_to_learn_measures_the_learners_criterion() -> None:
-    steps = ex.steps_to_learn("advantage_updating", 0.1, rate=0.3, seed=1, **SMALL)
+    steps = ex.steps_to_learn("advantage_updating", 0.1, rates=0.3, seed=1, **SMALL)
     assert steps is not None
     learner = ex.make_learner("advantage_updating", 0.1, 0.3, seed=1, **SMALL)
     # One step short of the measurement the criterion is not met; at it, it is.
@@ -24,8 +24,8 @@ def test_steps_to_learn_measures_the_learners_criterion() -> None:
     result = learner.learn(1, tol=0.01)
     assert result.learned and learner.policy_error < 0.01
     # A budget too small gives None; so does a rate that diverges.
-    assert ex.steps_to_learn("au", 0.1, rate=0.3, max_steps=steps - 1, seed=1, **SMALL) is None
-    assert ex.steps_to_learn("q", 0.1, rate=30.0, seed=1, **SMALL) is None
+    assert ex.steps_to_learn("au", 0.1, rates=0.3, max_steps=steps - 1, seed=1, **SMALL) is None
+    assert ex.steps_to_learn("q", 0.1, rates=30.0, seed=1, **SMALL) is None
 
 
 @pytest.mark.parametrize(("algorithm", "digits"), [("advantage_updating", 1), ("q_learning", 2)])
@@ -38,7 +38,7 @@ def test_search_finds_the_exhaustive_optimum(algorithm: str, digits: int) -> Non
     unit = 10.0 ** (int(f"{found.rate:e}".split("e")[1]) - digits + 1)
     m = round(found.rate / unit)
     window = [k * unit for k in range(max(1, m - 15), m + 16)]
-    exhaustive = {r: ex.steps_to_learn(algorithm, dt, rate=r, seed=2, **SMALL) for r in window}
+    exhaustive = {r: ex.steps_to_learn(algorithm, dt, rates=r, seed=2, **SMALL) for r in window}
     best = min((s, r) for r, s in exhaustive.items() if s is not None)
     assert found.steps == best[0]
     assert found.steps == exhaustive[min(window, key=lambda r: abs(r - found.rate))]
@@ -89,7 +89,7 @@ def test_tables_round_trip_through_csv(tmp_path) -> None:
 def test_rows_rerun_from_their_recorded_seed_and_rate() -> None:
     (row,) = ex.run_cases([ex.Case("2", "q_learning", 0.1, seed=4, **SMALL)], jobs=1)
     again = ex.steps_to_learn(
-        row["algorithm"], row["dt"], rate=row["learning_rate"], seed=row["seed"], **SMALL
+        row["algorithm"], row["dt"], rates=row["learning_rate"], seed=row["seed"], **SMALL
     )
     assert again == row["steps_to_learn"]
 
@@ -117,6 +117,21 @@ def test_a_dask_cluster_gives_the_local_table() -> None:
     ):
         remote = ex.run_cases(cases, executor=client.get_executor())
     assert _strip_time(remote) == _strip_time(ex.run_cases(cases, jobs=1))
+
+
+def test_rates_name_each_rate_or_set_them_all() -> None:
+    au = ex.make_learner("advantage_updating", 0.1, {"alpha": 0.5, "omega": 0.2})
+    assert (au.alpha, au.beta, au.omega) == (0.5, 0.3, 0.2)  # beta keeps its default
+    q = ex.make_learner("q", 0.1, 0.7)
+    assert q.alpha == 0.7
+    one = ex.steps_to_learn("au", 0.3, rates=0.4, seed=3, **SMALL)
+    every = {"alpha": 0.4, "beta": 0.4, "omega": 0.4}
+    same = ex.steps_to_learn("au", 0.3, rates=every, seed=3, **SMALL)
+    assert one == same is not None
+    with pytest.raises(ValueError, match="rates"):
+        ex.make_learner("q", 0.1, {"beta": 0.1})
+    with pytest.raises(ValueError, match="rates"):
+        ex.make_learner("au", 0.1, {})
 
 
 def test_bad_arguments() -> None:

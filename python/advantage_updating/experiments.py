@@ -18,7 +18,7 @@ import csv
 import math
 import os
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +32,7 @@ __all__ = [
     "COLUMNS",
     "Case",
     "RateSearch",
+    "Rates",
     "default_max_steps",
     "figure1",
     "figure1_cases",
@@ -96,35 +97,47 @@ def default_max_steps(algorithm: str, dt: float) -> int:
     return int(min(2e9, 100_000 + 50 / dt))
 
 
+#: A learning rate: one number (alpha for Q-learning; alpha = beta = omega for advantage
+#: updating, as in the paper) or a mapping of the algorithm's rate names to values.
+Rates = float | Mapping[str, float]
+
+
+def _rates(algorithm: str, rates: Rates) -> dict[str, float]:
+    names = ("alpha", "beta", "omega") if algorithm == "advantage_updating" else ("alpha",)
+    if isinstance(rates, Mapping):
+        unknown = set(rates) - set(names)
+        if unknown or not rates:
+            raise ValueError(
+                f"rates for {algorithm} must be a number or a mapping with keys from {names}, "
+                f"got {dict(rates)!r}"
+            )
+        return dict(rates)
+    return dict.fromkeys(names, rates)
+
+
 def make_learner(
     algorithm: str,
     dt: float,
-    rate: float,
+    rates: Rates,
     *,
     gamma: float = 0.9,
     reward_noise_std: float = 0.0,
     n_systems: int = 100,
     seed: int = 0,
 ) -> AdvantageUpdating | QLearning:
-    """A batch of ``n_systems`` learners; for advantage updating alpha = beta = omega = rate."""
-    if _algorithm(algorithm) == "advantage_updating":
-        return AdvantageUpdating(
-            n_systems=n_systems,
-            dt=dt,
-            gamma=gamma,
-            alpha=rate,
-            beta=rate,
-            omega=rate,
-            reward_noise_std=reward_noise_std,
-            seed=seed,
-        )
-    return QLearning(
+    """A batch of ``n_systems`` learners with the given learning ``rates``.
+
+    Rates a mapping leaves out keep the learner's defaults.
+    """
+    algorithm = _algorithm(algorithm)
+    cls = AdvantageUpdating if algorithm == "advantage_updating" else QLearning
+    return cls(
         n_systems=n_systems,
         dt=dt,
         gamma=gamma,
-        alpha=rate,
         reward_noise_std=reward_noise_std,
         seed=seed,
+        **_rates(algorithm, rates),
     )
 
 
@@ -133,7 +146,7 @@ def _measure(
     dt: float,
     gamma: float,
     reward_noise_std: float,
-    rate: float,
+    rates: Rates,
     n_systems: int,
     tol: float,
     max_steps: int,
@@ -143,7 +156,7 @@ def _measure(
     learner = make_learner(
         algorithm,
         dt,
-        rate,
+        rates,
         gamma=gamma,
         reward_noise_std=reward_noise_std,
         n_systems=n_systems,
@@ -158,7 +171,7 @@ def steps_to_learn(
     dt: float,
     gamma: float = 0.9,
     reward_noise_std: float = 0.0,
-    rate: float = 0.1,
+    rates: Rates = 0.1,
     n_systems: int = 100,
     tol: float = 0.01,
     max_steps: int | None = None,
@@ -166,14 +179,15 @@ def steps_to_learn(
 ) -> int | None:
     """Time steps until the mean |k_hat - k1| of ``n_systems`` learners falls below ``tol``.
 
-    The paper's measurement. ``rate`` is alpha for Q-learning and alpha = beta = omega for
-    advantage updating. ``None`` when the criterion is not met within ``max_steps`` (default
+    The paper's measurement. ``rates`` is one number (alpha for Q-learning, alpha = beta =
+    omega for advantage updating) or a mapping such as ``{"alpha": 0.5, "omega": 0.1}``.
+    ``None`` when the criterion is not met within ``max_steps`` (default
     :func:`default_max_steps`) or a system diverges (it then never can be).
     """
     if max_steps is None:
         max_steps = default_max_steps(algorithm, dt)
     steps, _ = _measure(
-        algorithm, dt, gamma, reward_noise_std, rate, n_systems, tol, max_steps, seed
+        algorithm, dt, gamma, reward_noise_std, rates, n_systems, tol, max_steps, seed
     )
     return steps
 
