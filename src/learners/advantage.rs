@@ -224,11 +224,7 @@ impl AdvantageUpdating {
 
     /// k_hat = w3 / (2 w4) for every system.
     pub fn policy_gains(&self) -> Vec<f64> {
-        self.w3
-            .iter()
-            .zip(&self.w4)
-            .map(|(&a, &b)| super::gain(a, b))
-            .collect()
+        super::policy_gains(&self.w3, &self.w4)
     }
 
     /// Mean |k_hat - k1| over the systems that have not diverged ([`super::policy_error`]).

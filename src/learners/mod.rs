@@ -153,6 +153,11 @@ fn gain_error(w3: f64, w4: f64, k1: f64) -> f64 {
 
 /// The paper's criterion: mean |k_hat - k1| over the systems that have not diverged, summed
 /// in system order. +inf where some k_hat is infinite (w4 = 0) or undefined, and when every
+/// k_hat = w3 / (2 w4) for every system.
+pub fn policy_gains(w3: &[f64], w4: &[f64]) -> Vec<f64> {
+    w3.iter().zip(w4).map(|(&a, &b)| gain(a, b)).collect()
+}
+
 /// system diverged; never NaN.
 pub fn policy_error(w3: &[f64], w4: &[f64], diverged: &[bool], k1: f64) -> f64 {
     let (mut sum, mut count) = (0.0, 0usize);

@@ -162,11 +162,7 @@ impl QLearning {
     }
 
     pub fn policy_gains(&self) -> Vec<f64> {
-        self.w3
-            .iter()
-            .zip(&self.w4)
-            .map(|(&a, &b)| super::gain(a, b))
-            .collect()
+        super::policy_gains(&self.w3, &self.w4)
     }
 
     pub fn policy_error(&self) -> f64 {

@@ -317,17 +317,6 @@ impl PyAdvantageUpdating {
         Ok(())
     }
 
-    #[pyo3(signature = (x, explore=false))]
-    fn act<'py>(
-        &mut self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-        explore: bool,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let x = array_arg("x", x, self.0.n_systems())?;
-        Ok(array(py, self.0.act(&x, explore)))
-    }
-
     fn value<'py>(
         &self,
         py: Python<'py>,
@@ -358,46 +347,6 @@ impl PyAdvantageUpdating {
     }
 
     #[getter]
-    fn policy_gains<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array(py, self.0.policy_gains())
-    }
-    #[getter]
-    fn policy_error(&self) -> f64 {
-        self.0.policy_error()
-    }
-    #[getter]
-    fn steps_taken(&self) -> u64 {
-        self.0.steps_taken()
-    }
-    #[getter]
-    fn diverged<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        self.0.diverged.clone().into_pyarray(py)
-    }
-    #[getter]
-    fn divergence_bound(&self) -> f64 {
-        self.0.divergence_bound()
-    }
-    #[getter]
-    fn k1(&self) -> f64 {
-        self.0.solution().k1
-    }
-    #[getter]
-    fn n_systems(&self) -> usize {
-        self.0.n_systems()
-    }
-    #[getter]
-    fn dt(&self) -> f64 {
-        self.0.config().dt
-    }
-    #[getter]
-    fn gamma(&self) -> f64 {
-        self.0.config().gamma
-    }
-    #[getter]
-    fn alpha(&self) -> f64 {
-        self.0.config().alpha
-    }
-    #[getter]
     fn beta(&self) -> f64 {
         self.0.config().beta
     }
@@ -406,20 +355,8 @@ impl PyAdvantageUpdating {
         self.0.config().omega
     }
     #[getter]
-    fn reward_noise_std(&self) -> f64 {
-        self.0.config().reward_noise_std
-    }
-    #[getter]
-    fn explore_prob(&self) -> f64 {
-        self.0.config().explore_prob
-    }
-    #[getter]
     fn normalizations_per_step(&self) -> u32 {
         self.0.config().normalizations_per_step
-    }
-    #[getter]
-    fn seed(&self) -> u64 {
-        self.0.config().seed
     }
 
     #[getter]
@@ -429,33 +366,6 @@ impl PyAdvantageUpdating {
     #[setter]
     fn set_w1(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
         self.0.w1 = weights_arg("w1", v, self.0.n_systems(), self.0.divergence_bound())?;
-        Ok(())
-    }
-    #[getter]
-    fn w2<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array(py, self.0.w2.clone())
-    }
-    #[setter]
-    fn set_w2(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.0.w2 = weights_arg("w2", v, self.0.n_systems(), self.0.divergence_bound())?;
-        Ok(())
-    }
-    #[getter]
-    fn w3<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array(py, self.0.w3.clone())
-    }
-    #[setter]
-    fn set_w3(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.0.w3 = weights_arg("w3", v, self.0.n_systems(), self.0.divergence_bound())?;
-        Ok(())
-    }
-    #[getter]
-    fn w4<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array(py, self.0.w4.clone())
-    }
-    #[setter]
-    fn set_w4(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.0.w4 = weights_arg("w4", v, self.0.n_systems(), self.0.divergence_bound())?;
         Ok(())
     }
 
@@ -594,17 +504,6 @@ impl PyQLearning {
         Ok(())
     }
 
-    #[pyo3(signature = (x, explore=false))]
-    fn act<'py>(
-        &mut self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-        explore: bool,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let x = array_arg("x", x, self.0.n_systems())?;
-        Ok(array(py, self.0.act(&x, explore)))
-    }
-
     fn q_value<'py>(
         &self,
         py: Python<'py>,
@@ -623,87 +522,6 @@ impl PyQLearning {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let x = array_arg("x", x, self.0.n_systems())?;
         Ok(array(py, self.0.max_q_value(&x)))
-    }
-
-    #[getter]
-    fn policy_gains<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array(py, self.0.policy_gains())
-    }
-    #[getter]
-    fn policy_error(&self) -> f64 {
-        self.0.policy_error()
-    }
-    #[getter]
-    fn steps_taken(&self) -> u64 {
-        self.0.steps_taken()
-    }
-    #[getter]
-    fn diverged<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        self.0.diverged.clone().into_pyarray(py)
-    }
-    #[getter]
-    fn divergence_bound(&self) -> f64 {
-        self.0.divergence_bound()
-    }
-    #[getter]
-    fn k1(&self) -> f64 {
-        self.0.solution().k1
-    }
-    #[getter]
-    fn n_systems(&self) -> usize {
-        self.0.n_systems()
-    }
-    #[getter]
-    fn dt(&self) -> f64 {
-        self.0.config().dt
-    }
-    #[getter]
-    fn gamma(&self) -> f64 {
-        self.0.config().gamma
-    }
-    #[getter]
-    fn alpha(&self) -> f64 {
-        self.0.config().alpha
-    }
-    #[getter]
-    fn reward_noise_std(&self) -> f64 {
-        self.0.config().reward_noise_std
-    }
-    #[getter]
-    fn explore_prob(&self) -> f64 {
-        self.0.config().explore_prob
-    }
-    #[getter]
-    fn seed(&self) -> u64 {
-        self.0.config().seed
-    }
-
-    #[getter]
-    fn w2<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array(py, self.0.w2.clone())
-    }
-    #[setter]
-    fn set_w2(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.0.w2 = weights_arg("w2", v, self.0.n_systems(), self.0.divergence_bound())?;
-        Ok(())
-    }
-    #[getter]
-    fn w3<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array(py, self.0.w3.clone())
-    }
-    #[setter]
-    fn set_w3(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.0.w3 = weights_arg("w3", v, self.0.n_systems(), self.0.divergence_bound())?;
-        Ok(())
-    }
-    #[getter]
-    fn w4<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array(py, self.0.w4.clone())
-    }
-    #[setter]
-    fn set_w4(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.0.w4 = weights_arg("w4", v, self.0.n_systems(), self.0.divergence_bound())?;
-        Ok(())
     }
 
     fn __getnewargs__(&self) -> (usize, f64, f64, f64, f64, f64, u64) {
@@ -774,3 +592,106 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DIVERGENCE_FACTOR", learners::DIVERGENCE_FACTOR)?;
     Ok(())
 }
+
+/// The methods both learner classes share, read from fields and methods of the same names
+/// on their cores (`AdvantageUpdating`, `QLearning`); each class adds its own in its main
+/// `#[pymethods]` block.
+macro_rules! shared_learner_methods {
+    ($class:ty) => {
+        #[pymethods]
+        impl $class {
+            #[pyo3(signature = (x, explore=false))]
+            fn act<'py>(
+                &mut self,
+                py: Python<'py>,
+                x: &Bound<'py, PyAny>,
+                explore: bool,
+            ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+                let x = array_arg("x", x, self.0.n_systems())?;
+                Ok(array(py, self.0.act(&x, explore)))
+            }
+            #[getter]
+            fn policy_gains<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+                array(py, self.0.policy_gains())
+            }
+            #[getter]
+            fn policy_error(&self) -> f64 {
+                self.0.policy_error()
+            }
+            #[getter]
+            fn steps_taken(&self) -> u64 {
+                self.0.steps_taken()
+            }
+            #[getter]
+            fn diverged<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+                self.0.diverged.clone().into_pyarray(py)
+            }
+            #[getter]
+            fn divergence_bound(&self) -> f64 {
+                self.0.divergence_bound()
+            }
+            #[getter]
+            fn k1(&self) -> f64 {
+                self.0.solution().k1
+            }
+            #[getter]
+            fn n_systems(&self) -> usize {
+                self.0.n_systems()
+            }
+            #[getter]
+            fn dt(&self) -> f64 {
+                self.0.config().dt
+            }
+            #[getter]
+            fn gamma(&self) -> f64 {
+                self.0.config().gamma
+            }
+            #[getter]
+            fn alpha(&self) -> f64 {
+                self.0.config().alpha
+            }
+            #[getter]
+            fn reward_noise_std(&self) -> f64 {
+                self.0.config().reward_noise_std
+            }
+            #[getter]
+            fn explore_prob(&self) -> f64 {
+                self.0.config().explore_prob
+            }
+            #[getter]
+            fn seed(&self) -> u64 {
+                self.0.config().seed
+            }
+            #[getter]
+            fn w2<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+                array(py, self.0.w2.clone())
+            }
+            #[setter]
+            fn set_w2(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+                self.0.w2 = weights_arg("w2", v, self.0.n_systems(), self.0.divergence_bound())?;
+                Ok(())
+            }
+            #[getter]
+            fn w3<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+                array(py, self.0.w3.clone())
+            }
+            #[setter]
+            fn set_w3(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+                self.0.w3 = weights_arg("w3", v, self.0.n_systems(), self.0.divergence_bound())?;
+                Ok(())
+            }
+            #[getter]
+            fn w4<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+                array(py, self.0.w4.clone())
+            }
+            #[setter]
+            fn set_w4(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+                self.0.w4 = weights_arg("w4", v, self.0.n_systems(), self.0.divergence_bound())?;
+                Ok(())
+            }
+        }
+    };
+}
+
+shared_learner_methods!(PyAdvantageUpdating);
+shared_learner_methods!(PyQLearning);
