@@ -224,6 +224,18 @@ def _neighbours(rate: float, digits: int) -> tuple[float, float]:
     return _round_sig(lower, digits), _round_sig((m + 1) * unit, digits)
 
 
+def _between(lo: float, hi: float, digits: int) -> list[float]:
+    """Every number with ``digits`` significant digits strictly between ``lo`` and ``hi``."""
+    out = []
+    x = _round_sig(lo, digits)
+    if x <= lo:
+        x = _neighbours(x, digits)[1]
+    while x < hi:
+        out.append(x)
+        x = _neighbours(x, digits)[1]
+    return out
+
+
 #: The default coarse grid of :func:`search_learning_rate`: 1 and 3 per decade, 1e-4 to 30.
 COARSE_RATES = tuple(sorted(m * 10.0**k for k in range(-4, 2) for m in (1, 3)))
 
@@ -248,8 +260,11 @@ def search_learning_rate(
     1. The coarse log grid ``coarse`` is walked from the largest rate down. Too large a rate
        diverges, which ends its run at once; the walk stops at the first rate below a
        success that cannot beat it, since smaller rates only learn more slowly.
-    2. A hill climb on the grid of numbers with 1, then 2, ... up to ``digits`` significant
-       digits moves to a faster neighbour until neither neighbour is faster.
+    2. For 1, then 2, ... up to ``digits`` significant digits: every rate with that many
+       digits strictly between the best rate's neighbours at the previous precision (on
+       the coarse grid, then with one digit fewer) is tried. An exhaustive scan of the
+       bracket, not a hill climb: the step counts are integers with long plateaus, on
+       which a hill climb stops short of the optimum.
 
     Every candidate runs with the best step count so far as its budget: it cannot win once it
     has run longer, so a losing candidate costs at most one winning run. Ties keep the rate
@@ -285,13 +300,17 @@ def search_learning_rate(
             break
     if search.rate is None:
         return search
+    grid = sorted(_round_sig(r, digits) for r in coarse)
     for sig in range(1, digits + 1):
-        while True:
-            best = search.rate
-            for neighbour in _neighbours(_round_sig(best, sig), sig):
-                evaluate(neighbour, sig)
-            if search.rate == best:
-                break
+        best = search.rate
+        if sig == 1:
+            i = grid.index(best)
+            lo = grid[i - 1] if i > 0 else best / 3
+            hi = grid[i + 1] if i + 1 < len(grid) else best * 3
+        else:
+            lo, hi = _neighbours(_round_sig(best, sig - 1), sig - 1)
+        for rate in _between(lo, hi, sig):
+            evaluate(rate, sig)
     return search
 
 
