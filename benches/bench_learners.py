@@ -1,11 +1,12 @@
 """Speed of the Rust learners against a plain vectorized NumPy version of the same protocol.
 
 Both run the paper's protocol (notes section 5) on the same configuration, side by side in
-one process, single thread: per time step and system, a uniform state, an exploration
-coin, an exploratory action, the greedy action, the exact transition and reinforcement, the
-learning update (eq. 11 and 12 for advantage updating, eq. 7 for Q-learning), one
-normalizing update (eq. 13, advantage updating) and the divergence check. Prints
-system-updates per second and the ratio, at 100 and 100,000 systems.
+one process, single thread, timed in turns: per time step and system, a uniform state, an
+exploration coin and exploratory action (from one uniform draw), the greedy action, the
+exact transition and reinforcement, the learning update (eq. 11 and 12 for advantage
+updating, eq. 7 for Q-learning), one normalizing update (eq. 13, advantage updating) and the
+divergence check. Prints system-updates per second and the ratio, at 100 and 100,000
+systems.
 
 Run: .venv/bin/python benches/bench_learners.py  (after a release build: scripts/setup.sh)
 """
@@ -52,8 +53,11 @@ class NumpyLearner:
         n, rng = self.n, self.rng
         w1, w2, w3, w4 = self.w
         x = rng.uniform(-1.0, 1.0, n)
-        explore = rng.random(n) < P
-        u_explore = rng.uniform(-1.0, 1.0, n)
+        # One draw gives the coin and, when it explores, the action (as the Rust kernels):
+        # given v < P, v / P is uniform on [0, 1).
+        v = rng.random(n)
+        explore = v < P
+        u_explore = v * (2.0 / P) - 1.0
         u_greedy, a_ref_old = self.greedy(w2, w3, w4, x)
         u = np.where(explore, u_explore, u_greedy)
         xn = x + DT * u
@@ -82,14 +86,17 @@ class NumpyLearner:
             self.step()
 
 
-def rate(run, n, steps, repeats=3):
-    """Best of `repeats` system-updates per second."""
-    best = math.inf
+def rates(runs, repeats):
+    """Best system-updates per second of each (run, n, steps) in `runs`, timed in turns
+    (one of each per round), so that a change in the machine's speed during the benchmark
+    (a busy neighbour, the clock) reaches both sides of a ratio alike."""
+    best = [math.inf] * len(runs)
     for _ in range(repeats):
-        t = time.perf_counter()
-        run(steps)
-        best = min(best, time.perf_counter() - t)
-    return n * steps / best
+        for i, (run, _, steps) in enumerate(runs):
+            t = time.perf_counter()
+            run(steps)
+            best[i] = min(best[i], time.perf_counter() - t)
+    return [n * steps / b for (_, n, steps), b in zip(runs, best, strict=True)]
 
 
 def cpu_model():
@@ -106,6 +113,7 @@ def cpu_model():
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=float, default=2e7, help="Rust system-updates per run")
+    parser.add_argument("--repeats", type=int, default=5, help="rounds of timing (best kept)")
     args = parser.parse_args()
     print(f"CPU: {cpu_model()}, {os.cpu_count()} logical cores, single thread")
     print(f"numpy {np.__version__}, Python {platform.python_version()}")
@@ -118,13 +126,15 @@ def main():
             ref = NumpyLearner(n, advantage)
             np_steps = max(2, int(2e5 // n) if n < 1000 else int(2e6 // n))
             ref.learn(2)
-            numpy_rate = rate(ref.learn, n, np_steps)
             if advantage:
                 learner = AdvantageUpdating(n, DT, GAMMA, RATE, RATE, RATE, explore_prob=P)
             else:
                 learner = QLearning(n, DT, GAMMA, RATE, explore_prob=P)
             learner.learn(2)
-            rust_rate = rate(learner.learn, n, max(2, int(args.updates // n)))
+            rust_steps = max(2, int(args.updates // n))
+            numpy_rate, rust_rate = rates(
+                [(ref.learn, n, np_steps), (learner.learn, n, rust_steps)], args.repeats
+            )
             print(
                 f"{name:<20}{n:>9,}{numpy_rate:>16.3g}{rust_rate:>16.3g}"
                 f"{rust_rate / numpy_rate:>8.0f}x"

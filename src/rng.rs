@@ -22,6 +22,12 @@ pub fn from_state(state: [u8; 32]) -> Generator {
     Generator::from_seed(state)
 }
 
+/// The next raw 64-bit output.
+#[inline]
+pub fn next(rng: &mut Generator) -> u64 {
+    rng.next_u64()
+}
+
 /// A uniform draw in [0, 1) from the top 53 bits of one output.
 ///
 /// Written out rather than taken from a distribution type, so that the mapping from the
@@ -35,6 +41,26 @@ pub fn unit(rng: &mut Generator) -> f64 {
 #[inline]
 pub fn uniform(rng: &mut Generator, low: f64, high: f64) -> f64 {
     low + (high - low) * unit(rng)
+}
+
+/// Two uniform draws in [-1, 1) from one output: -1 + k 2^-31 for k its high and its low
+/// 32 bits. The learners' protocol draws its states and actions this way: two numbers per
+/// output halve the generator's work, which is most of the kernels' arithmetic, and 2^32
+/// levels (finer than a float32 uniform's 2^24) are far below anything the protocol can
+/// resolve. Each half becomes the top of the mantissa of a number in [2, 4), from which 3
+/// is subtracted exactly: no integer conversion, which runs on a single port.
+#[inline(always)]
+pub fn symmetric_pair(r: u64) -> (f64, f64) {
+    const MANTISSA_TOP: u64 = 0x000f_ffff_fff0_0000; // mantissa bits 51..20
+    let hi = f64::from_bits(((r >> 12) & MANTISSA_TOP) | 0x4000_0000_0000_0000) - 3.0;
+    let lo = f64::from_bits(((r << 20) & MANTISSA_TOP) | 0x4000_0000_0000_0000) - 3.0;
+    (hi, lo)
+}
+
+/// [`symmetric_pair`] of the next output.
+#[inline]
+pub fn pair(rng: &mut Generator) -> (f64, f64) {
+    symmetric_pair(rng.next_u64())
 }
 
 /// A standard normal draw (ziggurat, from rand_distr).
@@ -81,6 +107,31 @@ mod tests {
             s2 += z * z;
         }
         assert!((s / n as f64).abs() < 0.01 && (s2 / n as f64 - 1.0).abs() < 0.01);
+    }
+
+    #[test]
+    fn pairs_are_the_halves_of_one_output() {
+        let mut rng = generator(2);
+        let n = 200_000;
+        let (mut s, mut s2, mut cross) = (0.0, 0.0, 0.0);
+        for _ in 0..n {
+            let r = rng.next_u64();
+            let (a, b) = symmetric_pair(r);
+            assert_eq!(a, -1.0 + (r >> 32) as f64 / 2f64.powi(31));
+            assert_eq!(b, -1.0 + (r & 0xffff_ffff) as f64 / 2f64.powi(31));
+            assert!((-1.0..1.0).contains(&a) && (-1.0..1.0).contains(&b));
+            s += a + b;
+            s2 += a * a + b * b;
+            cross += a * b;
+        }
+        let m = 2.0 * n as f64;
+        assert!((s / m).abs() < 0.01 && (s2 / m - 1.0 / 3.0).abs() < 0.01);
+        assert!((cross / n as f64).abs() < 0.01, "the halves are correlated");
+        assert_eq!(symmetric_pair(0), (-1.0, -1.0));
+        assert_eq!(
+            symmetric_pair(u64::MAX),
+            (1.0 - 2f64.powi(-31), 1.0 - 2f64.powi(-31))
+        );
     }
 
     #[test]

@@ -169,7 +169,7 @@ class AdvantageUpdating:
     Default rates: one rate for the three updates, as in the paper, from a scan at
     dt = 0.03, gamma = 0.9 with 100 systems (rates 0.05 to 2, three seeds, time steps until
     mean |k_hat - k1| < 0.01): the largest one-significant-digit rate at least a factor 2
-    below the smallest rate that diverged. 0.3 learned in ~255 steps (also at dt = 0, 0.1,
+    below the smallest rate that diverged. 0.3 learned in ~265 steps (also at dt = 0, 0.1,
     0.3), 0.5 in ~190, and 0.7 diverged.
 
     Divergence: after each time step, a system whose weights are non-finite or exceed
@@ -178,6 +178,11 @@ class AdvantageUpdating:
 
     Randomness: system i's numbers depend on ``seed`` and i only (separate Xoshiro256++
     streams), so results are the same bit for bit whatever the thread count or chunking.
+    Each time step takes one 64-bit output for x (its high 32 bits) and the exploration coin
+    and action (its low 32 bits: the coin is k < ceil(explore_prob 2^32), the action
+    2 k / ceil(explore_prob 2^32) - 1), and one output per normalizing update for its state
+    and action: uniform on 2^32 levels, finer than a float32 uniform's 2^24, for half the
+    generator work of one output per number.
     """
 
     def __new__(
@@ -294,7 +299,7 @@ class QLearning:
     no continuous-time form.
 
     Default rate: alpha = 1.0, chosen by the same rule from the same scan as
-    ``AdvantageUpdating``'s: at dt = 0.03 (and 0.1, 0.3), alpha = 1 learned in ~500 steps
+    ``AdvantageUpdating``'s: at dt = 0.03 (and 0.1, 0.3), alpha = 1 learned in ~480 steps
     (1.5 in ~370) and alpha = 2 diverged. The paper optimised Q-learning's rate for each
     simulation; pass your own for such comparisons.
     """

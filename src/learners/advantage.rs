@@ -3,10 +3,10 @@
 
 use std::ops::Range;
 
-use super::lanes::{self, BLOCK, LANES, Level, Words, frozen_mask};
+use super::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use super::{
-    Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, Stop,
-    Transition, Watch, check_explore_prob, check_n_systems, check_noise, check_rate, greedy,
+    Exploration, Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL,
+    Stop, Watch, check_explore_prob, check_n_systems, check_noise, check_rate, greedy,
     initial_weights, quadratic, system_streams, watch_add, watch_diverged, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
@@ -51,7 +51,6 @@ impl AdvantageConfig {
 /// The per-batch constants of the updates, copied into the kernels.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Consts {
-    transition: Transition,
     continuous: bool,
     step_discount: f64,
     inv_dt: f64,
@@ -61,6 +60,68 @@ pub(crate) struct Consts {
     beta_over_alpha: f64,
     omega: f64,
     bound: f64,
+    /// The temporal difference on the protocol's own transitions ([`TdForm`]).
+    td: TdForm,
+}
+
+/// Update 11's temporal difference [R_dt + noise + gamma^dt V(x') - V(x)] / dt on the
+/// protocol's transitions, x' = x + dt u and R_dt from eq. 18, written out as a quadratic
+/// form in (x, u): P x^2 + Q x u + S u^2 + noise / dt, where each coefficient is linear
+/// in w1 (P = p0 + p1 w1, ...). At dt = 0 the same form is update 14's
+/// r(x, u) + noise + ln(gamma) V(x) + V'(x) u.
+///
+/// Mathematically the same as the general form the `update` method uses, with fewer
+/// operations in the kernel (no x', no R_dt), and more accurate at small dt: the general
+/// form divides gamma^dt x'^2 - x^2, computed to 1e-16, by dt.
+#[derive(Debug, Clone, Copy)]
+struct TdForm {
+    p: [f64; 2],
+    q: [f64; 2],
+    s: [f64; 2],
+    noise: f64,
+}
+
+impl TdForm {
+    fn new(model: &Lqr, gamma: f64) -> Self {
+        let dt = model.dt();
+        let ln_gamma = gamma.ln();
+        if dt == 0.0 {
+            // r = -x^2 - u^2, ln(gamma) w1 x^2 and V'(x) u = 2 w1 x u.
+            return Self {
+                p: [-1.0, ln_gamma],
+                q: [0.0, 2.0],
+                s: [-1.0, 0.0],
+                noise: 1.0,
+            };
+        }
+        // R_dt / dt = -J0 (x + shift u)^2 - curvature u^2, and
+        // w1 (g x'^2 - x^2) / dt = w1 [(g - 1) / dt x^2 + 2 g x u + g dt u^2], g = gamma^dt.
+        let (j0, shift, g) = (model.integrals.j[0], model.shift(), model.step_discount());
+        Self {
+            p: [-j0, (dt * ln_gamma).exp_m1() / dt],
+            q: [-2.0 * j0 * shift, 2.0 * g],
+            s: [-(j0 * shift * shift + model.curvature()), g * dt],
+            noise: 1.0 / dt,
+        }
+    }
+
+    /// The temporal difference for value weight `w1` at the products (x x, x u, u u), plus
+    /// `base`. Without NOISY the noise is taken as 0 (the same number, one operation less).
+    #[inline(always)]
+    fn at<const NOISY: bool>(&self, w1: f64, p: (f64, f64, f64), noise: f64, base: f64) -> f64 {
+        let (xx, xu, uu) = p;
+        let cp = w1.mul_add(self.p[1], self.p[0]);
+        let cq = w1.mul_add(self.q[1], self.q[0]);
+        let cs = w1.mul_add(self.s[1], self.s[0]);
+        let s = if NOISY {
+            cs.mul_add(uu, noise * self.noise)
+        } else {
+            cs * uu
+        };
+        // `base` (in the kernel, A_ref_old(x) - A(x, u)) is added last: it is the longest
+        // chain of arithmetic into the sum.
+        cp.mul_add(xx, cq.mul_add(xu, s)) + base
+    }
 }
 
 impl Consts {
@@ -73,65 +134,112 @@ impl Consts {
     #[inline(always)]
     fn learn(&self, w: [f64; 4], x: f64, u: f64, r: f64, x_next: f64) -> [f64; 4] {
         let aref_old = greedy(w[1], w[2], w[3], x).1;
-        if self.continuous {
-            self.learn_from::<true>(w, aref_old, x, u, r, x_next).0
+        let a_xu = quadratic(w[1], w[2], w[3], x, u);
+        let s = (x, x * x, u);
+        let [w2, w3, w4] = if self.continuous {
+            self.learn_advantage::<true>(w, aref_old, a_xu, s, r, x_next)
         } else {
-            self.learn_from::<false>(w, aref_old, x, u, r, x_next).0
-        }
+            self.learn_advantage::<false>(w, aref_old, a_xu, s, r, x_next)
+        };
+        let aref_new = greedy(w2, w3, w4, x).1;
+        [
+            self.learn_value(w[0], aref_old, aref_new, x * x),
+            w2,
+            w3,
+            w4,
+        ]
     }
 
-    /// [`Self::learn`] given A_ref_old(x) (the kernel has it from choosing the greedy
-    /// action); also returns the maximizer of the updated A, which the normalizing update
-    /// that follows reuses (same weights, so the same reciprocal of w4). CONTINUOUS is
+    /// Update 11 (or 14): the new A weights [w2, w3, w4], given A_ref_old(x) and A(x, u)
+    /// (the kernel has both from choosing the action) and `s` = (x, x x, u). CONTINUOUS is
     /// `self.continuous`, a const so that the kernel's loop has no branch.
     #[inline(always)]
-    fn learn_from<const CONTINUOUS: bool>(
+    fn learn_advantage<const CONTINUOUS: bool>(
         &self,
         w: [f64; 4],
         aref_old: f64,
-        x: f64,
-        u: f64,
+        a_xu: f64,
+        s: (f64, f64, f64),
         r: f64,
         x_next: f64,
-    ) -> ([f64; 4], Maximizer) {
+    ) -> [f64; 3] {
         let [w1, w2, w3, w4] = w;
+        let (x, xx, u) = s;
         let target = if CONTINUOUS {
-            aref_old + r + self.ln_gamma * (w1 * (x * x)) + 2.0 * w1 * x * u
+            aref_old + r + self.ln_gamma * (w1 * xx) + 2.0 * w1 * x * u
         } else {
             // gamma^dt V(x') - V(x) = w1 (gamma^dt x'^2 - x^2): one multiplication by w1.
-            let dv = self.step_discount.mul_add(x_next * x_next, -(x * x));
+            let dv = self.step_discount.mul_add(x_next * x_next, -xx);
             w1.mul_add(dv, r).mul_add(self.inv_dt, aref_old)
         };
-        let a = self.alpha * (target - quadratic(w2, w3, w4, x, u));
-        let (w2, w3, w4) = (
-            a.mul_add(x * x, w2),
+        let a = self.alpha * (target - a_xu);
+        [
+            a.mul_add(xx, w2),
             a.mul_add(x * u, w3),
             a.mul_add(u * u, w4),
-        );
-        let new = Maximizer::new(w2, w3, w4);
-        let (_, aref_new) = new.at(x);
-        let w1 = ((aref_new - aref_old) * self.beta_over_alpha).mul_add(x * x, w1);
-        ([w1, w2, w3, w4], new)
+        ]
+    }
+
+    /// [`Self::learn`] on the protocol's transition from `x` with action `u` (its own x'
+    /// and R_dt, see [`TdForm`]) and reinforcement noise `noise`: what the kernel computes,
+    /// written plainly for the tests.
+    #[cfg(test)]
+    fn learn_protocol(&self, w: [f64; 4], x: f64, u: f64, noise: f64) -> [f64; 4] {
+        let aref_old = greedy(w[1], w[2], w[3], x).1;
+        let a_xu = quadratic(w[1], w[2], w[3], x, u);
+        let [w2, w3, w4] = self.learn_advantage_protocol::<true>(w, aref_old, a_xu, x, u, noise);
+        let aref_new = greedy(w2, w3, w4, x).1;
+        [
+            self.learn_value(w[0], aref_old, aref_new, x * x),
+            w2,
+            w3,
+            w4,
+        ]
+    }
+
+    /// Update 11 (or 14) on the protocol's transition: the new [w2, w3, w4] given A_ref_old(x)
+    /// and A(x, u), which the kernel has from choosing the action.
+    #[inline(always)]
+    fn learn_advantage_protocol<const NOISY: bool>(
+        &self,
+        w: [f64; 4],
+        aref_old: f64,
+        a_xu: f64,
+        x: f64,
+        u: f64,
+        noise: f64,
+    ) -> [f64; 3] {
+        let [w1, w2, w3, w4] = w;
+        let p = (x * x, x * u, u * u);
+        // target - A(x, u) = [A_ref_old(x) - A(x, u)] + the temporal difference.
+        let a = self.alpha * self.td.at::<NOISY>(w1, p, noise, aref_old - a_xu);
+        [a.mul_add(p.0, w2), a.mul_add(p.1, w3), a.mul_add(p.2, w4)]
+    }
+
+    /// Update 12: the new w1, given A_ref(x) before and after update 11 (or 14), and x x.
+    #[inline(always)]
+    fn learn_value(&self, w1: f64, aref_old: f64, aref_new: f64, xx: f64) -> f64 {
+        ((aref_new - aref_old) * self.beta_over_alpha).mul_add(xx, w1)
     }
 
     /// Update 13 in state `x` with action `u`: A(x,u) <-omega- A(x,u) - A_ref(x), whose
     /// error is -A_ref(x).
     #[inline(always)]
     fn normalize(&self, w: [f64; 4], x: f64, u: f64) -> [f64; 4] {
-        self.normalize_with(w, &Maximizer::new(w[1], w[2], w[3]), x, u)
+        let aref = greedy(w[1], w[2], w[3], x).1;
+        self.normalize_from(w, aref, (x * x, x * u, u * u))
     }
 
-    /// [`Self::normalize`] with `m`, the maximizer of w's A.
+    /// [`Self::normalize`] given A_ref(x) and the products `p` = (x x, x u, u u).
     #[inline(always)]
-    fn normalize_with(&self, w: [f64; 4], m: &Maximizer, x: f64, u: f64) -> [f64; 4] {
+    fn normalize_from(&self, w: [f64; 4], aref: f64, p: (f64, f64, f64)) -> [f64; 4] {
         let [w1, w2, w3, w4] = w;
-        let (_, aref) = m.at(x);
         let a = -self.omega * aref;
         [
             w1,
-            a.mul_add(x * x, w2),
-            a.mul_add(x * u, w3),
-            a.mul_add(u * u, w4),
+            a.mul_add(p.0, w2),
+            a.mul_add(p.1, w3),
+            a.mul_add(p.2, w4),
         ]
     }
 }
@@ -163,7 +271,6 @@ impl AdvantageUpdating {
         // The optimal weights: w1 = -k2, (w2, w3, w4) = -k3 (k1^2, 2 k1, 1).
         let largest = k2.max(k3 * k1 * k1).max(2.0 * k3 * k1).max(k3);
         let consts = Consts {
-            transition: Transition::new(&model),
             continuous: c.dt == 0.0,
             step_discount: model.step_discount(),
             inv_dt: if c.dt > 0.0 { 1.0 / c.dt } else { 0.0 },
@@ -172,6 +279,7 @@ impl AdvantageUpdating {
             beta_over_alpha: c.beta / c.alpha,
             omega: c.omega,
             bound: super::DIVERGENCE_FACTOR * (1.0 + largest),
+            td: TdForm::new(&model, c.gamma),
         };
         let mut streams = system_streams(c.seed, c.n_systems);
         // A first, in the order Q-learning draws its Q weights, then V.
@@ -325,89 +433,61 @@ impl Kernel for AdvantageUpdating {
         self.steps_taken += steps;
     }
 
-    fn run_block(&mut self, range: Range<usize>, steps: usize, mut watch: Option<&mut Watch>) {
+    fn run_block(&mut self, range: Range<usize>, steps: usize, watch: Option<&mut Watch>) {
         let c = self.consts;
-        let k1 = self.solution.k1;
-        let coin = lanes::coin_threshold(self.config.explore_prob);
-        let noise_std = self.config.reward_noise_std;
         let norms = self.config.normalizations_per_step;
         let len = range.len();
         debug_assert!(len <= BLOCK);
         let lanes = len.next_multiple_of(LANES).min(BLOCK);
         let streams = &mut self.streams[range.clone()];
-        let mut gp = Words::load(streams, STREAM_PROTOCOL);
-        let mut gn = Words::load(streams, STREAM_NORMALIZE);
-        let mut w = [[0.0; BLOCK]; 4];
+        let mut b = Box::new(Block {
+            w: [Col::splat(0.0); 4],
+            frozen: Col::splat(0),
+            gp: Words::load(streams, STREAM_PROTOCOL),
+            gn: Words::load(streams, STREAM_NORMALIZE),
+            noise: Col::splat(0.0),
+            scratch: Scratch::new(),
+        });
         for (k, src) in [&self.w1, &self.w2, &self.w3, &self.w4]
             .into_iter()
             .enumerate()
         {
-            w[k][..len].copy_from_slice(&src[range.clone()]);
+            b.w[k][..len].copy_from_slice(&src[range.clone()]);
         }
-        let mut frozen = [0u64; BLOCK];
-        for (f, &d) in frozen.iter_mut().zip(&self.diverged[range.clone()]) {
+        for (f, &d) in b.frozen.iter_mut().zip(&self.diverged[range.clone()]) {
             *f = frozen_mask(d);
         }
         // The padding systems len..lanes copy the last system, so that they compute on
         // ordinary numbers; they are never stored back.
         for j in len..lanes {
-            for wk in w.iter_mut() {
+            for wk in b.w.iter_mut() {
                 wk[j] = wk[len - 1];
             }
-            frozen[j] = frozen[len - 1];
+            b.frozen[j] = b.frozen[len - 1];
         }
-        gp.pad(len, lanes);
-        gn.pad(len, lanes);
-        let mut noise = [0.0; BLOCK];
-        for s in 0..steps {
-            if noise_std > 0.0 {
-                for j in 0..len {
-                    if frozen[j] == 0 {
-                        noise[j] = noise_std * rng::normal(&mut streams[j][STREAM_NOISE]);
-                    }
-                }
-            }
-            // Only the criterion needs to know which systems diverged during the step.
-            let before = if watch.is_some() { frozen } else { [0; BLOCK] };
-            // Until a system of the block diverges, the kernel need not mask anything.
-            // (A branch-free fold: an early-exit `any` costs a branch per system.)
-            let any_frozen = frozen[..len].iter().fold(0, |a, &f| a | f) != 0;
-            let step = match (c.continuous, norms, any_frozen) {
-                (false, 0, false) => step_block::<false, 0, false>,
-                (false, 1, false) => step_block::<false, 1, false>,
-                (false, _, false) => step_block::<false, 2, false>,
-                (true, 0, false) => step_block::<true, 0, false>,
-                (true, 1, false) => step_block::<true, 1, false>,
-                (true, _, false) => step_block::<true, 2, false>,
-                (false, 0, true) => step_block::<false, 0, true>,
-                (false, 1, true) => step_block::<false, 1, true>,
-                (false, _, true) => step_block::<false, 2, true>,
-                (true, 0, true) => step_block::<true, 0, true>,
-                (true, 1, true) => step_block::<true, 1, true>,
-                (true, _, true) => step_block::<true, 2, true>,
-            };
-            step(
-                self.level,
-                &c,
-                coin,
-                norms,
-                lanes,
-                &mut w,
-                &mut frozen,
-                &mut gp,
-                &mut gn,
-                &noise,
-            );
-            if let Some(wt) = watch.as_deref_mut() {
-                for j in 0..len {
-                    if (frozen[j] != 0) != (before[j] != 0) {
-                        watch_diverged(&mut Some(&mut *wt), s);
-                    } else if frozen[j] == 0 {
-                        watch_add(&mut Some(&mut *wt), s, w[2][j], w[3][j], k1);
-                    }
-                }
-            }
-        }
+        b.gp.pad(len, lanes);
+        b.gn.pad(len, lanes);
+        let p = RunParams {
+            c,
+            exploration: Exploration::new(self.config.explore_prob),
+            norms,
+            len,
+            lanes,
+            noise_std: self.config.reward_noise_std,
+            k1: self.solution.k1,
+        };
+        let run = match (norms, p.noise_std > 0.0) {
+            (0, false) => run_steps::<0, false>,
+            (1, false) => run_steps::<1, false>,
+            (_, false) => run_steps::<2, false>,
+            (0, true) => run_steps::<0, true>,
+            (1, true) => run_steps::<1, true>,
+            (_, true) => run_steps::<2, true>,
+        };
+        run(self.level, &p, &mut b, streams, steps, watch);
+        let Block {
+            w, frozen, gp, gn, ..
+        } = *b;
         gp.store(streams, STREAM_PROTOCOL);
         gn.store(streams, STREAM_NORMALIZE);
         for (k, dst) in [&mut self.w1, &mut self.w2, &mut self.w3, &mut self.w4]
@@ -416,7 +496,7 @@ impl Kernel for AdvantageUpdating {
         {
             dst[range.clone()].copy_from_slice(&w[k][..len]);
         }
-        for (d, &f) in self.diverged[range].iter_mut().zip(&frozen) {
+        for (d, &f) in self.diverged[range].iter_mut().zip(frozen.iter()) {
             *d = f != 0;
         }
     }
@@ -443,8 +523,7 @@ fn update_body(
         let mut out = c.learn([w1[i], w2[i], w3[i], w4[i]], x[i], u[i], r[i], xn);
         let g = &mut streams[i][STREAM_NORMALIZE];
         for _ in 0..norms {
-            let xs = rng::uniform(g, -1.0, 1.0);
-            let us = rng::uniform(g, -1.0, 1.0);
+            let (xs, us) = rng::pair(g);
             out = c.normalize(out, xs, us);
         }
         if within(c.bound, &out) {
@@ -493,56 +572,224 @@ lanes::multiversion!(
     (c: &Consts, t: [&[f64]; 2], w: [&mut [f64]; 4], diverged: &mut [bool])
 );
 
+/// One block's state while it runs: weights, frozen flags and generators in lane layout.
+pub(crate) struct Block {
+    w: [Col<f64>; 4],
+    frozen: Col<u64>,
+    gp: Words,
+    gn: Words,
+    noise: Col<f64>,
+    scratch: Scratch,
+}
+
+/// What stays fixed while a block runs.
+pub(crate) struct RunParams {
+    c: Consts,
+    exploration: Exploration,
+    norms: u32,
+    /// The block's systems, and that number rounded up to whole vectors (padding).
+    len: usize,
+    lanes: usize,
+    noise_std: f64,
+    k1: f64,
+}
+
+/// Runs `steps` protocol time steps of one block, adding to `watch` if given. The whole
+/// loop over steps is compiled per instruction-set level, so the constants are set up once
+/// per block rather than once per step.
+#[inline(always)]
+fn run_steps_body<const NORMS: u8, const NOISY: bool>(
+    p: &RunParams,
+    b: &mut Block,
+    streams: &mut [[Generator; N_STREAMS]],
+    steps: usize,
+    mut watch: Option<&mut Watch>,
+) {
+    let (c, len) = (&p.c, p.len);
+    let Block {
+        w,
+        frozen,
+        gp,
+        gn,
+        noise,
+        scratch,
+    } = b;
+    for s in 0..steps {
+        if NOISY {
+            for j in 0..len {
+                if frozen[j] == 0 {
+                    noise[j] = p.noise_std * rng::normal(&mut streams[j][STREAM_NOISE]);
+                }
+            }
+        }
+        // Only the criterion needs to know which systems diverged during the step.
+        let before = watch.is_some().then_some(*frozen);
+        // Until a system of the block diverges, the kernel need not mask anything.
+        // (A branch-free fold: an early-exit `any` costs a branch per system.)
+        let any_frozen = frozen[..len].iter().fold(0, |a, &f| a | f) != 0;
+        let e = &p.exploration;
+        if any_frozen {
+            step_block_body::<NORMS, true, NOISY>(
+                c, e, p.norms, p.lanes, w, frozen, gp, gn, noise, scratch,
+            );
+        } else {
+            step_block_body::<NORMS, false, NOISY>(
+                c, e, p.norms, p.lanes, w, frozen, gp, gn, noise, scratch,
+            );
+        }
+        if let (Some(wt), Some(before)) = (watch.as_deref_mut(), before) {
+            for j in 0..len {
+                if (frozen[j] != 0) != (before[j] != 0) {
+                    watch_diverged(&mut Some(&mut *wt), s);
+                } else if frozen[j] == 0 {
+                    watch_add(&mut Some(&mut *wt), s, w[2][j], w[3][j], p.k1);
+                }
+            }
+        }
+    }
+}
+
+lanes::multiversion!(
+    run_steps,
+    run_steps_body,
+    [const NORMS: u8, const NOISY: bool],
+    (
+        p: &RunParams,
+        b: &mut Block,
+        streams: &mut [[Generator; N_STREAMS]],
+        steps: usize,
+        watch: Option<&mut Watch>,
+    )
+);
+
+/// The kernel's intermediate columns (see [`step_block_body`]), made once per run of a
+/// block rather than zeroed on every step.
+#[derive(Clone, Copy)]
+pub(crate) struct Scratch {
+    x: Col<f64>,
+    explore: Col<u64>,
+    u: Col<f64>,
+    slope: Col<f64>,
+    aref_old: Col<f64>,
+    a: [Col<f64>; 3],
+    xs: Col<f64>,
+    us: Col<f64>,
+    /// Where the learning update leaves the weights when more normalizations follow.
+    nw: [Col<f64>; 4],
+}
+
+impl Scratch {
+    fn new() -> Self {
+        let z = Col::splat(0.0);
+        Self {
+            x: z,
+            explore: Col::splat(0),
+            u: z,
+            slope: z,
+            aref_old: z,
+            a: [z; 3],
+            xs: z,
+            us: z,
+            nw: [z; 4],
+        }
+    }
+}
+
 /// One protocol time step for the first `lanes` systems of a block (a multiple of LANES),
-/// written as one loop over the systems without data-dependent control flow, so that it
-/// vectorizes across systems with everything of a system in registers: draws, learning
-/// update, normalizing update and divergence check. Frozen (diverged) systems
-/// compute too, but neither their weights nor their generators change.
+/// written as loops over the systems without data-dependent control flow, so that they
+/// vectorize across systems: draws, learning update, normalizing update and divergence
+/// check. Frozen (diverged) systems compute too, but neither their weights nor their
+/// generators change.
+///
+/// The step is cut into three loops over the block, each a short chain of arithmetic whose
+/// results wait in L1 for the next: (1) every draw of the step and the division in the old
+/// maximizer, (2) the greedy action, update 11 (or 14, in the protocol's form, see
+/// [`TdForm`]) and the division in the new maximizer, (3) update 12, update 13 and the
+/// check. In one loop, a system's chain (two divisions deep) was too long for the processor
+/// to overlap enough systems. Each system's numbers are computed by the same operations in
+/// the same order either way ([`Consts::learn_protocol`] writes them plainly for the tests).
 ///
 /// The branches that are the same for every system are const parameters, so each case is
-/// its own loop: CONTINUOUS (update 14 instead of 11) and NORMS, the normalizing updates
-/// per step: 0, 1 (fused into the loop), or 2 meaning `norms` >= 2 (the first fused, the
-/// others in passes of their own, then the check); and FROZEN, whether some system of the
-/// block may be frozen: without, no system's generators or weights need masking, only the
-/// divergence check's.
+/// its own loop: NORMS, the normalizing updates per step: 0, 1 (fused into the loops), or 2
+/// meaning `norms` >= 2 (the first fused, the others in passes of their own, then the
+/// check); FROZEN, whether some system of the block may be frozen: without, no system's
+/// generators or weights need masking, only the divergence check's; and NOISY, whether the
+/// reinforcement has noise.
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
-fn step_block_body<const CONTINUOUS: bool, const NORMS: u8, const FROZEN: bool>(
+fn step_block_body<const NORMS: u8, const FROZEN: bool, const NOISY: bool>(
     c: &Consts,
-    coin: u64,
+    exploration: &Exploration,
     norms: u32,
     lanes: usize,
-    w: &mut [[f64; BLOCK]; 4],
-    frozen: &mut [u64; BLOCK],
+    w: &mut [Col<f64>; 4],
+    frozen: &mut Col<u64>,
     gp: &mut Words,
     gn: &mut Words,
-    noise: &[f64; BLOCK],
+    noise: &Col<f64>,
+    scratch: &mut Scratch,
 ) {
     let lanes = lanes.min(BLOCK);
-    // Where the learning update leaves the weights when more normalizations follow.
-    let mut nw = [[0.0; BLOCK]; 4];
+    let Scratch {
+        x,
+        explore,
+        u,
+        slope,
+        aref_old,
+        a,
+        xs,
+        us,
+        nw,
+    } = scratch;
+    // (1) Every draw of the step: the protocol's state, coin and exploratory action (one
+    // output), and the normalizing update's state and action (another); the old
+    // maximizer's division.
     for j in 0..lanes {
         let f = FROZEN && frozen[j] != 0;
         let mut st = gp.get(j);
-        let x = lanes::symmetric(lanes::next(&mut st));
-        let explore = lanes::below(lanes::next(&mut st), coin);
-        let u_explore = lanes::symmetric(lanes::next(&mut st));
+        // The state from the output's high half, the coin and action from its low half.
+        let r = lanes::next(&mut st);
+        let (e, u_explore) = exploration.draw(r);
+        (x[j], explore[j], u[j]) = (rng::symmetric_pair(r).0, frozen_mask(e), u_explore);
         gp.set_unless(j, f, st);
-        let wj = [w[0][j], w[1][j], w[2][j], w[3][j]];
-        let (u_greedy, aref_old) = Maximizer::new(wj[1], wj[2], wj[3]).at(x);
-        let u = if explore { u_explore } else { u_greedy };
-        let (x_next, r) = if CONTINUOUS {
-            (x, Lqr::reward_rate(x, u))
-        } else {
-            c.transition.step(x, u, u * u)
-        };
-        let (mut out, new) = c.learn_from::<CONTINUOUS>(wj, aref_old, x, u, r + noise[j], x_next);
         if NORMS >= 1 {
             let mut st = gn.get(j);
-            let xs = lanes::symmetric(lanes::next(&mut st));
-            let us = lanes::symmetric(lanes::next(&mut st));
+            (xs[j], us[j]) = rng::symmetric_pair(lanes::next(&mut st));
             gn.set_unless(j, f, st);
-            out = c.normalize_with(out, &new, xs, us);
+        }
+        slope[j] = Maximizer::slope(w[3][j]);
+    }
+    // Keeps the compiler from fusing the loops back into one (see above).
+    std::hint::black_box((
+        &mut *x,
+        &mut *explore,
+        &mut *u,
+        &mut *slope,
+        &mut *xs,
+        &mut *us,
+    ));
+    // (2) The greedy action, the learning update of A and the new maximizer's division.
+    for j in 0..lanes {
+        let wj = [w[0][j], w[1][j], w[2][j], w[3][j]];
+        let (u_greedy, aref) = Maximizer::with_slope(wj[1], wj[2], wj[3], slope[j]).at(x[j]);
+        let uj = if explore[j] != 0 { u[j] } else { u_greedy };
+        let a_xu = quadratic(wj[1], wj[2], wj[3], x[j], uj);
+        let out = c.learn_advantage_protocol::<NOISY>(wj, aref, a_xu, x[j], uj, noise[j]);
+        for k in 0..3 {
+            a[k][j] = out[k];
+        }
+        aref_old[j] = aref;
+        slope[j] = Maximizer::slope(out[2]);
+    }
+    std::hint::black_box((&mut *aref_old, &mut *a, &mut *slope));
+    // (3) The value update, the first normalizing update and the check.
+    for j in 0..lanes {
+        let new = Maximizer::with_slope(a[0][j], a[1][j], a[2][j], slope[j]);
+        let w1 = c.learn_value(w[0][j], aref_old[j], new.at(x[j]).1, x[j] * x[j]);
+        let mut out = [w1, a[0][j], a[1][j], a[2][j]];
+        if NORMS >= 1 {
+            let (xs, us) = (xs[j], us[j]);
+            out = c.normalize_from(out, new.at(xs).1, (xs * xs, xs * us, us * us));
         }
         if NORMS >= 2 {
             for k in 0..4 {
@@ -556,8 +803,7 @@ fn step_block_body<const CONTINUOUS: bool, const NORMS: u8, const FROZEN: bool>(
         for _ in 1..norms {
             for j in 0..lanes {
                 let mut st = gn.get(j);
-                let xs = lanes::symmetric(lanes::next(&mut st));
-                let us = lanes::symmetric(lanes::next(&mut st));
+                let (xs, us) = rng::symmetric_pair(lanes::next(&mut st));
                 gn.set_unless(j, FROZEN && frozen[j] != 0, st);
                 let out = c.normalize([nw[0][j], nw[1][j], nw[2][j], nw[3][j]], xs, us);
                 for k in 0..4 {
@@ -585,8 +831,8 @@ fn commit<const FROZEN: bool>(
     bound: f64,
     j: usize,
     out: [f64; 4],
-    w: &mut [[f64; BLOCK]; 4],
-    frozen: &mut [u64; BLOCK],
+    w: &mut [Col<f64>; 4],
+    frozen: &mut Col<u64>,
 ) {
     let keep = (FROZEN && frozen[j] != 0) | !within(bound, &out);
     for k in 0..4 {
@@ -594,23 +840,6 @@ fn commit<const FROZEN: bool>(
     }
     frozen[j] = frozen_mask(keep);
 }
-
-lanes::multiversion!(
-    step_block,
-    step_block_body,
-    [const CONTINUOUS: bool, const NORMS: u8, const FROZEN: bool],
-    (
-        c: &Consts,
-        coin: u64,
-        norms: u32,
-        lanes: usize,
-        w: &mut [[f64; BLOCK]; 4],
-        frozen: &mut [u64; BLOCK],
-        gp: &mut Words,
-        gn: &mut Words,
-        noise: &[f64; BLOCK],
-    )
-);
 
 #[cfg(test)]
 mod tests {
@@ -702,11 +931,22 @@ mod tests {
     /// against the vectorized kernel at every instruction-set level this CPU has.
     #[test]
     fn the_kernel_is_the_plain_protocol_bit_for_bit() {
-        let mut c = config(0.3);
-        c.n_systems = 70; // a full block and a partial one
-        c.reward_noise_std = 0.05;
-        c.normalizations_per_step = 2;
-        (c.alpha, c.beta, c.omega) = (0.1, 0.1, 0.1); // no divergence: the reference has none
+        for (dt, norms, noise) in [
+            (0.3, 2, 0.05),
+            (0.3, 1, 0.0),
+            (0.3, 0, 0.05),
+            (0.0, 1, 0.05),
+        ] {
+            let mut c = config(dt);
+            c.n_systems = 70; // a full block and a partial one
+            c.reward_noise_std = noise;
+            c.normalizations_per_step = norms;
+            (c.alpha, c.beta, c.omega) = (0.1, 0.1, 0.1); // no divergence: the reference has none
+            kernel_matches_plain_protocol(c);
+        }
+    }
+
+    fn kernel_matches_plain_protocol(c: AdvantageConfig) {
         let mut levels = vec![Level::Baseline];
         if lanes::level() != Level::Baseline {
             levels.push(lanes::level());
@@ -726,21 +966,25 @@ mod tests {
                 for i in (0..c.n_systems).filter(|&i| i != frozen) {
                     let st = &mut l.streams[i];
                     let g = &mut st[STREAM_PROTOCOL];
-                    let x = rng::uniform(g, -1.0, 1.0);
-                    let explore = rng::unit(g) < c.explore_prob;
-                    let ue = rng::uniform(g, -1.0, 1.0);
-                    let noise = c.reward_noise_std * rng::normal(&mut st[STREAM_NOISE]);
+                    let r = rng::next(g);
+                    let x = rng::symmetric_pair(r).0;
+                    let (explore, ue) = Exploration::new(c.explore_prob).draw(r);
+                    // The kernel leaves the noise stream alone when there is no noise.
+                    let noise = if c.reward_noise_std > 0.0 {
+                        c.reward_noise_std * rng::normal(&mut st[STREAM_NOISE])
+                    } else {
+                        0.0
+                    };
                     let w = [l.w1[i], l.w2[i], l.w3[i], l.w4[i]];
                     let u = if explore {
                         ue
                     } else {
                         greedy(w[1], w[2], w[3], x).0
                     };
-                    let (xn, r) = k.transition.step(x, u, u * u);
-                    let mut w = k.learn(w, x, u, r + noise, xn);
-                    for _ in 0..2 {
+                    let mut w = k.learn_protocol(w, x, u, noise);
+                    for _ in 0..c.normalizations_per_step {
                         let g = &mut st[STREAM_NORMALIZE];
-                        let (xs, us) = (rng::uniform(g, -1.0, 1.0), rng::uniform(g, -1.0, 1.0));
+                        let (xs, us) = rng::pair(g);
                         w = k.normalize(w, xs, us);
                     }
                     [l.w1[i], l.w2[i], l.w3[i], l.w4[i]] = w;
@@ -754,10 +998,43 @@ mod tests {
             l.diverged[frozen] = true;
             l.learn(300, None);
             assert_eq!(l.diverged.iter().filter(|&&d| d).count(), 1);
-            assert_eq!(l.w1, reference.w1, "{level:?}");
-            assert_eq!(l.w3, reference.w3, "{level:?}");
-            assert_eq!(l.w4, reference.w4, "{level:?}");
-            assert_eq!(l.streams_bytes(), reference.streams_bytes(), "{level:?}");
+            let what = format!("{level:?} {c:?}");
+            assert_eq!(l.w1, reference.w1, "{what}");
+            assert_eq!(l.w2, reference.w2, "{what}");
+            assert_eq!(l.w3, reference.w3, "{what}");
+            assert_eq!(l.w4, reference.w4, "{what}");
+            assert_eq!(l.streams_bytes(), reference.streams_bytes(), "{what}");
+        }
+    }
+
+    /// The kernel's temporal difference (a quadratic form, [`TdForm`]) against the general
+    /// form of update 11 (or 14) on the protocol's own transition.
+    #[test]
+    fn the_protocol_form_is_update_11_on_the_exact_transition() {
+        let mut g = rng::generator(5);
+        for dt in [0.0, 1e-3, 0.03, 0.3, 1.0] {
+            let l = AdvantageUpdating::new(config(dt)).unwrap();
+            let (k, model) = (l.consts, Lqr::new(dt, 0.9).unwrap());
+            for _ in 0..2000 {
+                let w: [f64; 4] = std::array::from_fn(|_| rng::uniform(&mut g, -3.0, 3.0));
+                let (x, u) = rng::pair(&mut g);
+                let noise = rng::uniform(&mut g, -0.5, 0.5);
+                let general = if dt == 0.0 {
+                    k.learn(w, x, u, Lqr::reward_rate(x, u) + noise, x)
+                } else {
+                    let (x_next, r) = model.step(x, u);
+                    k.learn(w, x, u, r + noise, x_next)
+                };
+                let protocol = k.learn_protocol(w, x, u, noise);
+                // The general form loses about eps / dt to gamma^dt x'^2 - x^2.
+                let tol = 1e-12 * (1.0 + if dt > 0.0 { 1e-3 / dt } else { 0.0 });
+                for (a, b) in general.iter().zip(&protocol) {
+                    assert!(
+                        (a - b).abs() <= tol * (1.0 + a.abs()),
+                        "dt={dt}: {a} vs {b}"
+                    );
+                }
+            }
         }
     }
 

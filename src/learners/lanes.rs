@@ -14,6 +14,34 @@ pub(crate) const BLOCK: usize = 64;
 /// no system takes a scalar remainder loop.
 pub(crate) const LANES: usize = 8;
 
+/// One value per system of a block, aligned to a cache line: a vector of LANES values then
+/// never straddles two lines (which made every vector load and store of a misaligned stack
+/// array a split access).
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+pub(crate) struct Col<T: Copy>(pub [T; BLOCK]);
+
+impl<T: Copy> Col<T> {
+    pub const fn splat(v: T) -> Self {
+        Self([v; BLOCK])
+    }
+}
+
+impl<T: Copy> std::ops::Deref for Col<T> {
+    type Target = [T; BLOCK];
+    #[inline(always)]
+    fn deref(&self) -> &[T; BLOCK] {
+        &self.0
+    }
+}
+
+impl<T: Copy> std::ops::DerefMut for Col<T> {
+    #[inline(always)]
+    fn deref_mut(&mut self) -> &mut [T; BLOCK] {
+        &mut self.0
+    }
+}
+
 /// A system's frozen flag as the kernels keep it: all ones or zero (a vector comparison's
 /// own mask, stored in one instruction), tested with `!= 0`.
 #[inline(always)]
@@ -24,12 +52,12 @@ pub(crate) fn frozen_mask(frozen: bool) -> u64 {
 /// The states of one stream of up to BLOCK systems, word k of system j in `s[k][j]`.
 #[derive(Clone, Copy)]
 pub(crate) struct Words {
-    pub s: [[u64; BLOCK]; 4],
+    pub s: [Col<u64>; 4],
 }
 
 impl Words {
     pub fn load(streams: &[[Generator; N_STREAMS]], k: usize) -> Self {
-        let mut s = [[0u64; BLOCK]; 4];
+        let mut s = [Col::splat(0u64); 4];
         for (j, g) in streams.iter().enumerate() {
             let st = rng::state(&g[k]);
             for (w, words) in s.iter_mut().enumerate() {
@@ -93,26 +121,6 @@ pub(crate) fn next(s: &mut [u64; 4]) -> u64 {
 #[inline(always)]
 pub(crate) fn unit(r: u64) -> f64 {
     ((r >> 11) as i64) as f64 * (1.0 / (1u64 << 53) as f64)
-}
-
-/// `rng::uniform(-1, 1)` of one output, -1 + 2 unit(r), as k 2^-52 - 1 in one fused
-/// multiply-add: scaling by a power of two is exact, so this is the same number.
-#[inline(always)]
-pub(crate) fn symmetric(r: u64) -> f64 {
-    (((r >> 11) as i64) as f64).mul_add(1.0 / (1u64 << 52) as f64, -1.0)
-}
-
-/// The integer threshold t with `unit(r) < p` exactly when `r >> 11 < t` ([`below`]):
-/// unit(r) = k 2^-53 with k = r >> 11 an integer, and k 2^-53 < p iff k < ceil(p 2^53)
-/// (p 2^53 is exact). An integer comparison replaces a conversion and a multiplication.
-pub(crate) fn coin_threshold(p: f64) -> u64 {
-    (p.clamp(0.0, 1.0) * (1u64 << 53) as f64).ceil() as u64
-}
-
-/// Whether `unit(r) < p` for `t = coin_threshold(p)`.
-#[inline(always)]
-pub(crate) fn below(r: u64, t: u64) -> bool {
-    (r >> 11) < t
 }
 
 /// Which instruction set the kernels were compiled for at run time.
@@ -209,15 +217,7 @@ mod tests {
                 let g = &mut sys[2];
                 let mut copy = g.clone();
                 assert_eq!(unit(r), rng::unit(&mut copy));
-                assert_eq!(symmetric(r), rng::uniform(g, -1.0, 1.0));
-            }
-        }
-        for p in [0.0, 1e-300, 0.3, 0.5, 0.7, 1.0 - 1e-16, 1.0] {
-            let t = coin_threshold(p);
-            let mut g = rng::generator(11);
-            let edges = [0, 2047, 2048, u64::MAX, t.saturating_sub(1) << 11, t << 11];
-            for r in (0..1000).map(|_| rand::Rng::next_u64(&mut g)).chain(edges) {
-                assert_eq!(below(r, t), unit(r) < p, "p={p} r={r}");
+                assert_eq!(rng::symmetric_pair(r), rng::pair(g));
             }
         }
         let mut again = streams.clone();

@@ -9,8 +9,10 @@
 //! System `i` owns streams that are non-overlapping pieces of one Xoshiro256++ sequence:
 //! stream `k` of system `i` starts `i` long jumps (2^192 draws) and then `k` jumps (2^128
 //! draws) after `rng::generator(seed)`. Stream 0 draws the initial weights, stream 1 the
-//! protocol's states, exploration coins and exploratory actions, stream 2 the states and
-//! actions of the normalizing updates, stream 3 the reinforcement noise, stream 4 `act`'s
+//! protocol's states, exploration coins and exploratory actions (one output per time step:
+//! the state from its high 32 bits, [`rng::symmetric_pair`], the coin and action from its
+//! low 32 bits, `Exploration`), stream 2 the states and actions of the normalizing updates
+//! (one output each, both halves), stream 3 the reinforcement noise, stream 4 `act`'s
 //! exploration. Each system's numbers therefore depend on the seed and its index only, never
 //! on the number of systems, the chunking or the thread count; and a Q-learner and an
 //! advantage learner with the same seed start from the same A/Q weights (drawn first, in the
@@ -84,7 +86,20 @@ pub struct Maximizer {
 impl Maximizer {
     #[inline(always)]
     pub fn new(w2: f64, w3: f64, w4: f64) -> Self {
-        let slope = if w4 < 0.0 { -0.5 / w4 } else { f64::INFINITY };
+        Self::with_slope(w2, w3, w4, Self::slope(w4))
+    }
+
+    /// The one division of a maximizer: -1 / (2 w4) for w4 < 0, else +inf (see `slope`).
+    /// The kernels compute it in a loop of its own, away from the long chain of arithmetic
+    /// that needs it, so that the division's latency overlaps with other systems' work.
+    #[inline(always)]
+    pub fn slope(w4: f64) -> f64 {
+        if w4 < 0.0 { -0.5 / w4 } else { f64::INFINITY }
+    }
+
+    /// The maximizer of w2 x^2 + w3 x u + w4 u^2 given `slope` = [`Self::slope`]`(w4)`.
+    #[inline(always)]
+    pub fn with_slope(w2: f64, w3: f64, w4: f64, slope: f64) -> Self {
         Self { w2, w3, w4, slope }
     }
 
@@ -135,6 +150,60 @@ impl Transition {
     pub fn step(&self, x: f64, u: f64, u2: f64) -> (f64, f64) {
         let y = self.shift.mul_add(u, x);
         (self.dt.mul_add(u, x), self.c0.mul_add(y * y, self.c1 * u2))
+    }
+}
+
+/// The protocol's exploration, from the low 32 bits k of one generator output (the high
+/// half gives the state, [`rng::symmetric_pair`]): with probability `p` the action is
+/// exploratory and uniform in [-1, 1], otherwise greedy.
+///
+/// The coin is k < t with t = ceil(p 2^32), so it explores with probability t 2^-32 (p to
+/// within 2.4e-10, exactly for p = 0.5 or 1). Given that it explores, k is uniform on
+/// 0..t, so the action 2 k / t - 1 is uniform on [-1, 1) over t points (2^31 at p = 0.5);
+/// k (2 / t) < 2 however 2 / t rounds, so it never leaves [-1, 1]. One draw serves both,
+/// where a coin and then an action would take two: the kernels are bound by their
+/// arithmetic, and the generator is most of it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Exploration {
+    /// The bits of 1 + t 2^-32: k < t exactly when the bits of 1 + k 2^-32 are below them.
+    threshold: u64,
+    /// 2^33 / t: (1 + k 2^-32 - 1) times this is 2 k / t.
+    scale: f64,
+}
+
+/// The bits of 1.0, and the top 32 bits of the mantissa.
+const ONE_BITS: u64 = 0x3ff0_0000_0000_0000;
+const MANTISSA_TOP: u64 = 0x000f_ffff_fff0_0000;
+
+impl Exploration {
+    pub fn new(p: f64) -> Self {
+        let t = (p.clamp(0.0, 1.0) * (1u64 << 32) as f64).ceil() as u64;
+        let scale = if t > 0 {
+            (1u64 << 33) as f64 / t as f64
+        } else {
+            0.0
+        };
+        Self {
+            threshold: ONE_BITS + (t << 20),
+            scale,
+        }
+    }
+
+    /// Whether output `r` explores, and the exploratory action it gives if it does.
+    #[inline(always)]
+    pub fn draw(&self, r: u64) -> (bool, f64) {
+        // 1 + k 2^-32, exactly: k as the top of the mantissa.
+        let b = ((r << 20) & MANTISSA_TOP) | ONE_BITS;
+        (
+            b < self.threshold,
+            (f64::from_bits(b) - 1.0).mul_add(self.scale, -1.0),
+        )
+    }
+
+    /// [`Self::draw`] from the next output of `g`.
+    #[inline]
+    pub fn sample(&self, g: &mut Generator) -> (bool, f64) {
+        self.draw(rng::next(g))
     }
 }
 
@@ -381,18 +450,19 @@ pub(crate) fn act(
         None => (0..x.len())
             .map(|i| greedy(w2[i], w3[i], w4[i], x[i]).0)
             .collect(),
-        Some((p, streams)) => (0..x.len())
-            .map(|i| {
-                let g = &mut streams[i][STREAM_ACT];
-                let coin = rng::unit(g) < p;
-                let ue = rng::uniform(g, -1.0, 1.0);
-                if coin {
-                    ue
-                } else {
-                    greedy(w2[i], w3[i], w4[i], x[i]).0
-                }
-            })
-            .collect(),
+        Some((p, streams)) => {
+            let exploration = Exploration::new(p);
+            (0..x.len())
+                .map(|i| {
+                    let (coin, ue) = exploration.sample(&mut streams[i][STREAM_ACT]);
+                    if coin {
+                        ue
+                    } else {
+                        greedy(w2[i], w3[i], w4[i], x[i]).0
+                    }
+                })
+                .collect()
+        }
     }
 }
 
@@ -482,5 +552,57 @@ mod tests {
         assert_eq!(e, 0.0);
         assert_eq!(policy_error(&[0.0], &[0.0], &[false], k1), f64::INFINITY);
         assert_eq!(policy_error(&[1.0], &[1.0], &[true], k1), f64::INFINITY);
+    }
+
+    #[test]
+    fn one_draw_explores_with_probability_p_and_a_uniform_action() {
+        let mut g = rng::generator(3);
+        for p in [0.0, 1e-3, 0.3, 0.5, 0.9, 1.0] {
+            let e = Exploration::new(p);
+            let t = (p * 2f64.powi(32)).ceil();
+            let n = 400_000;
+            let (mut explored, mut s, mut s2) = (0usize, 0.0, 0.0);
+            for _ in 0..n {
+                let r = rng::next(&mut g);
+                let k = (r & 0xffff_ffff) as f64;
+                let (coin, u) = e.draw(r);
+                assert_eq!(coin, k < t, "p={p}");
+                if coin {
+                    assert!((-1.0..=1.0).contains(&u), "p={p}: {u}");
+                    // 2 k / t - 1 up to the rounding of 2^33 / t and of the fused step.
+                    assert!(
+                        (u - (2.0 * k / t - 1.0)).abs() <= 4.0 * f64::EPSILON,
+                        "p={p}"
+                    );
+                    explored += 1;
+                    s += u;
+                    s2 += u * u;
+                }
+            }
+            let freq = explored as f64 / n as f64;
+            assert!((freq - p).abs() < 5.0 * (p * (1.0 - p) / n as f64).sqrt() + 1e-9);
+            if explored > 10_000 {
+                let m = explored as f64;
+                // Uniform on [-1, 1]: mean 0, E[u^2] = 1/3, within 5 standard errors.
+                assert!((s / m).abs() < 5.0 * (1.0 / (3.0 * m)).sqrt(), "p={p}");
+                assert!((s2 / m - 1.0 / 3.0).abs() < 5.0 * (4.0 / (45.0 * m)).sqrt());
+            }
+        }
+        // At p = 0.5 the action is k 2^-30 - 1, exactly.
+        let e = Exploration::new(0.5);
+        for _ in 0..1000 {
+            let r = rng::next(&mut g);
+            if let (true, u) = e.draw(r) {
+                assert_eq!(u, (r & 0xffff_ffff) as f64 * 2f64.powi(-30) - 1.0);
+            }
+        }
+        // The largest value that explores stays in [-1, 1] for awkward p; p = 1 always does.
+        for p in [1.0 / 3.0, 0.7, 1.0 - 1e-9, 1e-9, 1.0] {
+            let k_max = (p * 2f64.powi(32)).ceil() as u64 - 1;
+            let (coin, u) = Exploration::new(p).draw(0xdead_beef_0000_0000 | k_max);
+            assert!(coin && u <= 1.0, "p={p}: {u}");
+        }
+        assert!(Exploration::new(1.0).draw(u64::MAX).0);
+        assert!(!Exploration::new(0.0).draw(0).0);
     }
 }

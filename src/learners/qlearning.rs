@@ -3,10 +3,10 @@
 
 use std::ops::Range;
 
-use super::lanes::{self, BLOCK, LANES, Level, Words, frozen_mask};
+use super::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use super::{
-    Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_PROTOCOL, Stop, Transition, Watch,
-    check_explore_prob, check_n_systems, check_noise, check_rate, greedy, initial_weights,
+    Exploration, Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_PROTOCOL, Stop, Transition,
+    Watch, check_explore_prob, check_n_systems, check_noise, check_rate, greedy, initial_weights,
     quadratic, system_streams, watch_add, watch_diverged, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
@@ -73,9 +73,20 @@ impl Consts {
         r: f64,
         x_next: f64,
     ) -> [f64; 3] {
+        self.step_toward(w, x, u, self.target(m, r, x_next))
+    }
+
+    /// Eq. 7's target, R + gamma^dt max_u' Q(x', u'), with `m` the maximizer of Q.
+    #[inline(always)]
+    fn target(&self, m: &Maximizer, r: f64, x_next: f64) -> f64 {
+        self.step_discount.mul_add(m.at(x_next).1, r)
+    }
+
+    /// One gradient step of Q(x, u) toward `target` with rate alpha.
+    #[inline(always)]
+    fn step_toward(&self, w: [f64; 3], x: f64, u: f64, target: f64) -> [f64; 3] {
         let [w2, w3, w4] = w;
-        let (_, q_next) = m.at(x_next);
-        let a = self.alpha * (self.step_discount.mul_add(q_next, r) - quadratic(w2, w3, w4, x, u));
+        let a = self.alpha * (target - quadratic(w2, w3, w4, x, u));
         [
             a.mul_add(x * x, w2),
             a.mul_add(x * u, w3),
@@ -239,21 +250,18 @@ impl Kernel for QLearning {
         self.steps_taken += steps;
     }
 
-    fn run_block(&mut self, range: Range<usize>, steps: usize, mut watch: Option<&mut Watch>) {
+    fn run_block(&mut self, range: Range<usize>, steps: usize, watch: Option<&mut Watch>) {
         let c = self.consts;
-        let k1 = self.solution.k1;
-        let coin = lanes::coin_threshold(self.config.explore_prob);
-        let noise_std = self.config.reward_noise_std;
         let len = range.len();
         debug_assert!(len <= BLOCK);
         let lanes = len.next_multiple_of(LANES).min(BLOCK);
         let streams = &mut self.streams[range.clone()];
         let mut gp = Words::load(streams, STREAM_PROTOCOL);
-        let mut w = [[0.0; BLOCK]; 3];
+        let mut w = [Col::splat(0.0); 3];
         for (k, src) in [&self.w2, &self.w3, &self.w4].into_iter().enumerate() {
             w[k][..len].copy_from_slice(&src[range.clone()]);
         }
-        let mut frozen = [0u64; BLOCK];
+        let mut frozen = Col::splat(0u64);
         for (f, &d) in frozen.iter_mut().zip(&self.diverged[range.clone()]) {
             *f = frozen_mask(d);
         }
@@ -266,45 +274,33 @@ impl Kernel for QLearning {
             frozen[j] = frozen[len - 1];
         }
         gp.pad(len, lanes);
-        let mut noise = [0.0; BLOCK];
-        for s in 0..steps {
-            if noise_std > 0.0 {
-                for j in 0..len {
-                    if frozen[j] == 0 {
-                        noise[j] = noise_std * rng::normal(&mut streams[j][STREAM_NOISE]);
-                    }
-                }
-            }
-            // Only the criterion needs to know which systems diverged during the step.
-            let before = if watch.is_some() { frozen } else { [0; BLOCK] };
-            // Until a system of the block diverges, the kernel need not mask anything.
-            // (A branch-free fold: an early-exit `any` costs a branch per system.)
-            let any_frozen = frozen[..len].iter().fold(0, |a, &f| a | f) != 0;
-            let step = if any_frozen {
-                step_block::<true>
-            } else {
-                step_block::<false>
-            };
-            step(
-                self.level,
-                &c,
-                coin,
-                lanes,
-                &mut w,
-                &mut frozen,
-                &mut gp,
-                &noise,
-            );
-            if let Some(wt) = watch.as_deref_mut() {
-                for j in 0..len {
-                    if (frozen[j] != 0) != (before[j] != 0) {
-                        watch_diverged(&mut Some(&mut *wt), s);
-                    } else if frozen[j] == 0 {
-                        watch_add(&mut Some(&mut *wt), s, w[1][j], w[2][j], k1);
-                    }
-                }
-            }
-        }
+        let mut b = Box::new(Block {
+            w,
+            frozen,
+            gp,
+            noise: Col::splat(0.0),
+            scratch: Scratch {
+                x: Col::splat(0.0),
+                explore: Col::splat(0),
+                u: Col::splat(0.0),
+                slope: Col::splat(0.0),
+            },
+        });
+        let p = RunParams {
+            c,
+            exploration: Exploration::new(self.config.explore_prob),
+            len,
+            lanes,
+            noise_std: self.config.reward_noise_std,
+            k1: self.solution.k1,
+        };
+        let run = if p.noise_std > 0.0 {
+            run_steps::<true>
+        } else {
+            run_steps::<false>
+        };
+        run(self.level, &p, &mut b, streams, steps, watch);
+        let Block { w, frozen, gp, .. } = *b;
         gp.store(streams, STREAM_PROTOCOL);
         for (k, dst) in [&mut self.w2, &mut self.w3, &mut self.w4]
             .into_iter()
@@ -312,7 +308,7 @@ impl Kernel for QLearning {
         {
             dst[range.clone()].copy_from_slice(&w[k][..len]);
         }
-        for (d, &f) in self.diverged[range].iter_mut().zip(&frozen) {
+        for (d, &f) in self.diverged[range].iter_mut().zip(frozen.iter()) {
             *d = f != 0;
         }
     }
@@ -344,56 +340,150 @@ lanes::multiversion!(
     (c: &Consts, t: [&[f64]; 4], w: [&mut [f64]; 3], diverged: &mut [bool])
 );
 
+/// One block's state while it runs: weights, frozen flags and generator in lane layout.
+pub(crate) struct Block {
+    w: [Col<f64>; 3],
+    frozen: Col<u64>,
+    gp: Words,
+    noise: Col<f64>,
+    scratch: Scratch,
+}
+
+/// What stays fixed while a block runs.
+pub(crate) struct RunParams {
+    c: Consts,
+    exploration: Exploration,
+    /// The block's systems, and that number rounded up to whole vectors (padding).
+    len: usize,
+    lanes: usize,
+    noise_std: f64,
+    k1: f64,
+}
+
+/// Runs `steps` protocol time steps of one block, adding to `watch` if given: the whole
+/// loop over steps compiled per instruction-set level (as advantage updating's).
+#[inline(always)]
+fn run_steps_body<const NOISY: bool>(
+    p: &RunParams,
+    b: &mut Block,
+    streams: &mut [[Generator; N_STREAMS]],
+    steps: usize,
+    mut watch: Option<&mut Watch>,
+) {
+    let (c, len) = (&p.c, p.len);
+    let Block {
+        w,
+        frozen,
+        gp,
+        noise,
+        scratch,
+    } = b;
+    for s in 0..steps {
+        if NOISY {
+            for j in 0..len {
+                if frozen[j] == 0 {
+                    noise[j] = p.noise_std * rng::normal(&mut streams[j][STREAM_NOISE]);
+                }
+            }
+        }
+        // Only the criterion needs to know which systems diverged during the step.
+        let before = watch.is_some().then_some(*frozen);
+        // Until a system of the block diverges, the kernel need not mask anything.
+        // (A branch-free fold: an early-exit `any` costs a branch per system.)
+        let any_frozen = frozen[..len].iter().fold(0, |a, &f| a | f) != 0;
+        let e = &p.exploration;
+        if any_frozen {
+            step_block_body::<true>(c, e, p.lanes, w, frozen, gp, noise, scratch);
+        } else {
+            step_block_body::<false>(c, e, p.lanes, w, frozen, gp, noise, scratch);
+        }
+        if let (Some(wt), Some(before)) = (watch.as_deref_mut(), before) {
+            for j in 0..len {
+                if (frozen[j] != 0) != (before[j] != 0) {
+                    watch_diverged(&mut Some(&mut *wt), s);
+                } else if frozen[j] == 0 {
+                    watch_add(&mut Some(&mut *wt), s, w[1][j], w[2][j], p.k1);
+                }
+            }
+        }
+    }
+}
+
+lanes::multiversion!(
+    run_steps,
+    run_steps_body,
+    [const NOISY: bool],
+    (
+        p: &RunParams,
+        b: &mut Block,
+        streams: &mut [[Generator; N_STREAMS]],
+        steps: usize,
+        watch: Option<&mut Watch>,
+    )
+);
+
+/// The kernel's intermediate columns (see [`step_block_body`]), made once per run of a
+/// block rather than zeroed on every step.
+#[derive(Clone, Copy)]
+pub(crate) struct Scratch {
+    x: Col<f64>,
+    explore: Col<u64>,
+    u: Col<f64>,
+    slope: Col<f64>,
+}
+
 /// One protocol time step for the first `lanes` systems of a block (a multiple of LANES),
-/// branch-free across systems so that it vectorizes with a system's whole update in
-/// registers; frozen (diverged) systems keep their weights and generators. Without FROZEN,
-/// no system of the block was frozen before this step, and nothing needs masking but the
-/// divergence check's.
+/// branch-free across systems so that it vectorizes; frozen (diverged) systems keep their
+/// weights and generators. Two loops, as advantage updating's three: (1) the draw and the
+/// maximizer's division, (2) the rest, so that the division's latency overlaps other
+/// systems' work. Without FROZEN, no system of the block was frozen before this step, and
+/// nothing needs masking but the divergence check's.
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn step_block_body<const FROZEN: bool>(
     c: &Consts,
-    coin: u64,
+    exploration: &Exploration,
     lanes: usize,
-    w: &mut [[f64; BLOCK]; 3],
-    frozen: &mut [u64; BLOCK],
+    w: &mut [Col<f64>; 3],
+    frozen: &mut Col<u64>,
     gp: &mut Words,
-    noise: &[f64; BLOCK],
+    noise: &Col<f64>,
+    scratch: &mut Scratch,
 ) {
-    for j in 0..lanes.min(BLOCK) {
-        let f = FROZEN && frozen[j] != 0;
+    let lanes = lanes.min(BLOCK);
+    let Scratch {
+        x,
+        explore,
+        u,
+        slope,
+    } = scratch;
+    // (1) The protocol's state, coin and exploratory action (one output); the maximizer's
+    // division.
+    for j in 0..lanes {
         let mut st = gp.get(j);
-        let x = lanes::symmetric(lanes::next(&mut st));
-        let explore = lanes::below(lanes::next(&mut st), coin);
-        let u_explore = lanes::symmetric(lanes::next(&mut st));
-        gp.set_unless(j, f, st);
+        // One output: the state from its high half, the coin and action from its low half.
+        let r = lanes::next(&mut st);
+        let (e, u_explore) = exploration.draw(r);
+        (x[j], explore[j], u[j]) = (rng::symmetric_pair(r).0, frozen_mask(e), u_explore);
+        gp.set_unless(j, FROZEN && frozen[j] != 0, st);
+        slope[j] = Maximizer::slope(w[2][j]);
+    }
+    // Keeps the compiler from fusing the loops back into one (it did, and lost the overlap).
+    std::hint::black_box((&mut *x, &mut *explore, &mut *u, &mut *slope));
+    // (2) The greedy action, the transition, update 7 and the check.
+    for j in 0..lanes {
         let wj = [w[0][j], w[1][j], w[2][j]];
-        let m = Maximizer::new(wj[0], wj[1], wj[2]);
-        let u = if explore { u_explore } else { m.at(x).0 };
-        let (x_next, r) = c.transition.step(x, u, u * u);
-        let nw = c.learn_with(wj, &m, x, u, r + noise[j], x_next);
-        let keep = f | !within(c.bound, &nw);
+        let m = Maximizer::with_slope(wj[0], wj[1], wj[2], slope[j]);
+        let uj = if explore[j] != 0 { u[j] } else { m.at(x[j]).0 };
+        let (x_next, r) = c.transition.step(x[j], uj, uj * uj);
+        let nw = c.learn_with(wj, &m, x[j], uj, r + noise[j], x_next);
+        let keep = (FROZEN && frozen[j] != 0) | !within(c.bound, &nw);
         for k in 0..3 {
             w[k][j] = if keep { wj[k] } else { nw[k] };
         }
         frozen[j] = frozen_mask(keep);
     }
 }
-
-lanes::multiversion!(
-    step_block,
-    step_block_body,
-    [const FROZEN: bool],
-    (
-        c: &Consts,
-        coin: u64,
-        lanes: usize,
-        w: &mut [[f64; BLOCK]; 3],
-        frozen: &mut [u64; BLOCK],
-        gp: &mut Words,
-        noise: &[f64; BLOCK],
-    )
-);
 
 #[cfg(test)]
 mod tests {
@@ -471,9 +561,9 @@ mod tests {
                 for i in (0..c.n_systems).filter(|&i| i != frozen) {
                     let st = &mut l.streams[i];
                     let g = &mut st[STREAM_PROTOCOL];
-                    let x = rng::uniform(g, -1.0, 1.0);
-                    let explore = rng::unit(g) < c.explore_prob;
-                    let ue = rng::uniform(g, -1.0, 1.0);
+                    let r = rng::next(g);
+                    let x = rng::symmetric_pair(r).0;
+                    let (explore, ue) = Exploration::new(c.explore_prob).draw(r);
                     let noise = c.reward_noise_std * rng::normal(&mut st[STREAM_NOISE]);
                     let w = [l.w2[i], l.w3[i], l.w4[i]];
                     let u = if explore {
