@@ -5,9 +5,9 @@ use std::ops::Range;
 
 use super::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use super::{
-    Exploration, Kernel, Maximizer, N_STREAMS, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL,
-    Stop, Watch, check_explore_prob, check_n_systems, check_noise, check_rate, greedy,
-    initial_weights, quadratic, system_streams, watch_add, watch_diverged, within,
+    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, STREAM_NORMALIZE, STREAM_PROTOCOL, Stop,
+    Watch, check_explore_prob, check_n_systems, check_noise, check_rate, drive_block, greedy,
+    initial_weights, quadratic, system_streams, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
 use crate::rng::{self, Generator};
@@ -603,49 +603,52 @@ fn run_steps_body<const NORMS: u8, const NOISY: bool>(
     b: &mut Block,
     streams: &mut [[Generator; N_STREAMS]],
     steps: usize,
-    mut watch: Option<&mut Watch>,
+    watch: Option<&mut Watch>,
 ) {
-    let (c, len) = (&p.c, p.len);
-    let Block {
-        w,
-        frozen,
-        gp,
-        gn,
-        noise,
-        scratch,
-    } = b;
-    for s in 0..steps {
-        if NOISY {
-            for j in 0..len {
-                if frozen[j] == 0 {
-                    noise[j] = p.noise_std * rng::normal(&mut streams[j][STREAM_NOISE]);
-                }
+    let (c, e) = (&p.c, &p.exploration);
+    let (norms, lanes) = (p.norms, p.lanes);
+    drive_block::<_, NOISY>(
+        b,
+        p.len,
+        p.noise_std,
+        p.k1,
+        streams,
+        steps,
+        watch,
+        #[inline(always)]
+        |b, any| {
+            let Block {
+                w,
+                frozen,
+                gp,
+                gn,
+                noise,
+                scratch,
+            } = b;
+            if any {
+                step_block_body::<NORMS, true, NOISY>(
+                    c, e, norms, lanes, w, frozen, gp, gn, noise, scratch,
+                );
+            } else {
+                step_block_body::<NORMS, false, NOISY>(
+                    c, e, norms, lanes, w, frozen, gp, gn, noise, scratch,
+                );
             }
-        }
-        // Only the criterion needs to know which systems diverged during the step.
-        let before = watch.is_some().then_some(*frozen);
-        // Until a system of the block diverges, the kernel need not mask anything.
-        // (A branch-free fold: an early-exit `any` costs a branch per system.)
-        let any_frozen = frozen[..len].iter().fold(0, |a, &f| a | f) != 0;
-        let e = &p.exploration;
-        if any_frozen {
-            step_block_body::<NORMS, true, NOISY>(
-                c, e, p.norms, p.lanes, w, frozen, gp, gn, noise, scratch,
-            );
-        } else {
-            step_block_body::<NORMS, false, NOISY>(
-                c, e, p.norms, p.lanes, w, frozen, gp, gn, noise, scratch,
-            );
-        }
-        if let (Some(wt), Some(before)) = (watch.as_deref_mut(), before) {
-            for j in 0..len {
-                if (frozen[j] != 0) != (before[j] != 0) {
-                    watch_diverged(&mut Some(&mut *wt), s);
-                } else if frozen[j] == 0 {
-                    watch_add(&mut Some(&mut *wt), s, w[2][j], w[3][j], p.k1);
-                }
-            }
-        }
+        },
+    );
+}
+
+impl BlockState for Block {
+    fn frozen(&self) -> &Col<u64> {
+        &self.frozen
+    }
+
+    fn noise_mut(&mut self) -> &mut Col<f64> {
+        &mut self.noise
+    }
+
+    fn gain_weights(&self, j: usize) -> (f64, f64) {
+        (self.w[2][j], self.w[3][j])
     }
 }
 
@@ -844,6 +847,7 @@ fn commit<const FROZEN: bool>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::learners::STREAM_NOISE;
 
     pub(crate) fn config(dt: f64) -> AdvantageConfig {
         AdvantageConfig {

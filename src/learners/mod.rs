@@ -438,6 +438,60 @@ pub(crate) fn watch_diverged(watch: &mut Option<&mut Watch>, s: usize) {
     }
 }
 
+/// A block of systems in lane layout, as [`drive_block`] sees it.
+pub(crate) trait BlockState {
+    fn frozen(&self) -> &lanes::Col<u64>;
+    fn noise_mut(&mut self) -> &mut lanes::Col<f64>;
+    /// System j's (w3, w4), the weights of its policy gain.
+    fn gain_weights(&self, j: usize) -> (f64, f64);
+}
+
+/// Runs `steps` protocol time steps of a block's first `len` systems with `step` (given
+/// whether some system of the block is frozen), drawing the reinforcement noise first when
+/// NOISY and adding to `watch` after each step if given. Both learners' kernels run their
+/// blocks through this, inlined into their per-instruction-set step loops; `step` must be
+/// an `#[inline(always)]` closure, or its body is compiled apart from the caller's target
+/// features (for the baseline instruction set, 20 times slower).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn drive_block<B: BlockState, const NOISY: bool>(
+    b: &mut B,
+    len: usize,
+    noise_std: f64,
+    k1: f64,
+    streams: &mut [[Generator; N_STREAMS]],
+    steps: usize,
+    mut watch: Option<&mut Watch>,
+    mut step: impl FnMut(&mut B, bool),
+) {
+    for s in 0..steps {
+        if NOISY {
+            for (j, g) in streams[..len].iter_mut().enumerate() {
+                if b.frozen()[j] == 0 {
+                    b.noise_mut()[j] = noise_std * rng::normal(&mut g[STREAM_NOISE]);
+                }
+            }
+        }
+        // Only the criterion needs to know which systems diverged during the step.
+        let before = watch.is_some().then(|| *b.frozen());
+        // Until a system of the block diverges, the kernel need not mask anything.
+        // (A branch-free fold: an early-exit `any` costs a branch per system.)
+        let any_frozen = b.frozen()[..len].iter().fold(0, |a, &f| a | f) != 0;
+        step(b, any_frozen);
+        if let (Some(wt), Some(before)) = (watch.as_deref_mut(), before) {
+            for j in 0..len {
+                let f = b.frozen()[j];
+                if (f != 0) != (before[j] != 0) {
+                    watch_diverged(&mut Some(&mut *wt), s);
+                } else if f == 0 {
+                    let (w3, w4) = b.gain_weights(j);
+                    watch_add(&mut Some(&mut *wt), s, w3, w4, k1);
+                }
+            }
+        }
+    }
+}
+
 /// Greedy actions for `x`, with exploration (probability `explore_prob`, uniform action)
 /// drawn from each system's `act` stream when `explore` is set.
 pub(crate) fn act(
