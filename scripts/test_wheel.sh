@@ -9,12 +9,17 @@ rm -rf target/wheels
 .venv/bin/maturin build --release --quiet --interpreter .venv/bin/python
 wheel=$(ls target/wheels/advantage_updating-*-abi3-*.whl)
 echo "built $wheel"
-venv=$(mktemp -d)/venv
+# One temporary directory for the venv (torch makes it ~6 GB) and the test copy, removed
+# on exit however the run ends.
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+venv=$tmp/venv
 python3 -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --upgrade pip
 "$venv/bin/python" -m pip install --quiet "$wheel[test]"
 # Run the tests from a copy, so that nothing but the installed wheel can be imported.
-work=$(mktemp -d)
+work=$tmp/work
+mkdir "$work"
 cp -r tests pyproject.toml "$work/"
 paths=(tests)
 if compgen -G "notebooks/*.ipynb" >/dev/null; then cp -r notebooks "$work/"; paths+=(notebooks); fi
