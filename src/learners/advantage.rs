@@ -5,9 +5,9 @@ use std::ops::Range;
 
 use super::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use super::{
-    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, STREAM_NORMALIZE, STREAM_PROTOCOL, Stop,
-    Watch, check_explore_prob, check_n_systems, check_noise, check_rate, drive_block, greedy,
-    initial_weights, quadratic, system_streams, within,
+    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, STREAM_NORMALIZE, STREAM_PROTOCOL,
+    SavedState, Stop, Watch, check_explore_prob, check_n_systems, check_noise, check_rate,
+    drive_block, greedy, initial_weights, quadratic, system_streams, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
 use crate::rng::{self, Generator};
@@ -133,51 +133,17 @@ impl Consts {
     /// Each `<-` is one gradient step on the squared error with the target held fixed.
     #[inline(always)]
     fn learn(&self, w: [f64; 4], x: f64, u: f64, r: f64, x_next: f64) -> [f64; 4] {
-        let aref_old = greedy(w[1], w[2], w[3], x).1;
-        let a_xu = quadratic(w[1], w[2], w[3], x, u);
-        let s = (x, x * x, u);
-        let [w2, w3, w4] = if self.continuous {
-            self.learn_advantage::<true>(w, aref_old, a_xu, s, r, x_next)
-        } else {
-            self.learn_advantage::<false>(w, aref_old, a_xu, s, r, x_next)
-        };
-        let aref_new = greedy(w2, w3, w4, x).1;
-        [
-            self.learn_value(w[0], aref_old, aref_new, x * x),
-            w2,
-            w3,
-            w4,
-        ]
-    }
-
-    /// Update 11 (or 14): the new A weights [w2, w3, w4], given A_ref_old(x) and A(x, u)
-    /// (the kernel has both from choosing the action) and `s` = (x, x x, u). CONTINUOUS is
-    /// `self.continuous`, a const so that the kernel's loop has no branch.
-    #[inline(always)]
-    fn learn_advantage<const CONTINUOUS: bool>(
-        &self,
-        w: [f64; 4],
-        aref_old: f64,
-        a_xu: f64,
-        s: (f64, f64, f64),
-        r: f64,
-        x_next: f64,
-    ) -> [f64; 3] {
-        let [w1, w2, w3, w4] = w;
-        let (x, xx, u) = s;
-        let target = if CONTINUOUS {
-            aref_old + r + self.ln_gamma * (w1 * xx) + 2.0 * w1 * x * u
-        } else {
-            // gamma^dt V(x') - V(x) = w1 (gamma^dt x'^2 - x^2): one multiplication by w1.
-            let dv = self.step_discount.mul_add(x_next * x_next, -xx);
-            w1.mul_add(dv, r).mul_add(self.inv_dt, aref_old)
-        };
-        let a = self.alpha * (target - a_xu);
-        [
-            a.mul_add(xx, w2),
-            a.mul_add(x * u, w3),
-            a.mul_add(u * u, w4),
-        ]
+        let w1 = w[0];
+        self.learn_from(w, x, u, |aref_old, a_xu| {
+            let target = if self.continuous {
+                aref_old + r + self.ln_gamma * (w1 * (x * x)) + 2.0 * w1 * x * u
+            } else {
+                // gamma^dt V(x') - V(x) = w1 (gamma^dt x'^2 - x^2): one multiplication by w1.
+                let dv = self.step_discount.mul_add(x_next * x_next, -(x * x));
+                w1.mul_add(dv, r).mul_add(self.inv_dt, aref_old)
+            };
+            target - a_xu
+        })
     }
 
     /// [`Self::learn`] on the protocol's transition from `x` with action `u` (its own x'
@@ -185,16 +151,28 @@ impl Consts {
     /// written plainly for the tests.
     #[cfg(test)]
     fn learn_protocol(&self, w: [f64; 4], x: f64, u: f64, noise: f64) -> [f64; 4] {
+        self.learn_from(w, x, u, |aref_old, a_xu| {
+            self.td
+                .at::<true>(w[0], (x * x, x * u, u * u), noise, aref_old - a_xu)
+        })
+    }
+
+    /// Updates 11 (or 14) and 12 given `error`, the error of update 11 (its target minus
+    /// A(x, u)) as a function of A_ref_old(x) and A(x, u).
+    #[inline(always)]
+    fn learn_from(
+        &self,
+        w: [f64; 4],
+        x: f64,
+        u: f64,
+        error: impl FnOnce(f64, f64) -> f64,
+    ) -> [f64; 4] {
         let aref_old = greedy(w[1], w[2], w[3], x).1;
         let a_xu = quadratic(w[1], w[2], w[3], x, u);
-        let [w2, w3, w4] = self.learn_advantage_protocol::<true>(w, aref_old, a_xu, x, u, noise);
+        let p = (x * x, x * u, u * u);
+        let [w2, w3, w4] = self.step_advantage(w, p, error(aref_old, a_xu));
         let aref_new = greedy(w2, w3, w4, x).1;
-        [
-            self.learn_value(w[0], aref_old, aref_new, x * x),
-            w2,
-            w3,
-            w4,
-        ]
+        [self.learn_value(w[0], aref_old, aref_new, p.0), w2, w3, w4]
     }
 
     /// Update 11 (or 14) on the protocol's transition: the new [w2, w3, w4] given A_ref_old(x)
@@ -209,11 +187,21 @@ impl Consts {
         u: f64,
         noise: f64,
     ) -> [f64; 3] {
-        let [w1, w2, w3, w4] = w;
         let p = (x * x, x * u, u * u);
         // target - A(x, u) = [A_ref_old(x) - A(x, u)] + the temporal difference.
-        let a = self.alpha * self.td.at::<NOISY>(w1, p, noise, aref_old - a_xu);
-        [a.mul_add(p.0, w2), a.mul_add(p.1, w3), a.mul_add(p.2, w4)]
+        self.step_advantage(w, p, self.td.at::<NOISY>(w[0], p, noise, aref_old - a_xu))
+    }
+
+    /// The gradient step of update 11 (or 14) with error `error` at the products
+    /// `p` = (x x, x u, u u): the new [w2, w3, w4].
+    #[inline(always)]
+    fn step_advantage(&self, w: [f64; 4], p: (f64, f64, f64), error: f64) -> [f64; 3] {
+        let a = self.alpha * error;
+        [
+            a.mul_add(p.0, w[1]),
+            a.mul_add(p.1, w[2]),
+            a.mul_add(p.2, w[3]),
+        ]
     }
 
     /// Update 12: the new w1, given A_ref(x) before and after update 11 (or 14), and x x.
@@ -326,10 +314,6 @@ impl AdvantageUpdating {
         self.steps_taken
     }
 
-    pub fn set_steps_taken(&mut self, steps: u64) {
-        self.steps_taken = steps;
-    }
-
     /// k_hat = w3 / (2 w4) for every system.
     pub fn policy_gains(&self) -> Vec<f64> {
         super::policy_gains(&self.w3, &self.w4)
@@ -404,19 +388,26 @@ impl AdvantageUpdating {
             .collect()
     }
 
-    pub fn streams_bytes(&self) -> Vec<u8> {
-        super::streams_to_bytes(&self.streams)
+    /// The mutable state (weights, diverged flags, generators, step count), for pickling.
+    pub fn save(&self) -> SavedState {
+        super::save_state(
+            &[&self.w1, &self.w2, &self.w3, &self.w4],
+            &self.diverged,
+            &self.streams,
+            self.steps_taken,
+        )
     }
 
-    /// Restores the generators saved by [`Self::streams_bytes`]; false if the length is wrong.
-    pub fn set_streams_bytes(&mut self, bytes: &[u8]) -> bool {
-        match super::streams_from_bytes(bytes, self.config.n_systems) {
-            Some(s) => {
-                self.streams = s;
-                true
-            }
-            None => false,
-        }
+    /// Restores what [`Self::save`] gave; false, with nothing changed, if it does not fit
+    /// this batch's number of systems.
+    pub fn restore(&mut self, saved: &SavedState) -> bool {
+        super::restore_state(
+            saved,
+            &mut [&mut self.w1, &mut self.w2, &mut self.w3, &mut self.w4],
+            &mut self.diverged,
+            &mut self.streams,
+            &mut self.steps_taken,
+        )
     }
 }
 
@@ -1007,7 +998,7 @@ mod tests {
             assert_eq!(l.w2, reference.w2, "{what}");
             assert_eq!(l.w3, reference.w3, "{what}");
             assert_eq!(l.w4, reference.w4, "{what}");
-            assert_eq!(l.streams_bytes(), reference.streams_bytes(), "{what}");
+            assert_eq!(l.save().streams, reference.save().streams, "{what}");
         }
     }
 

@@ -520,6 +520,67 @@ pub(crate) fn act(
     }
 }
 
+/// A batch of learners' mutable state as bytes, for pickling (each learner's `save` and
+/// `restore`): its weights one after another as little-endian f64, its diverged flags one
+/// byte each, its generators ([`streams_to_bytes`]) and its step count.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SavedState {
+    pub weights: Vec<u8>,
+    pub diverged: Vec<u8>,
+    pub streams: Vec<u8>,
+    pub steps_taken: u64,
+}
+
+/// The [`SavedState`] of a batch's parts.
+pub(crate) fn save_state(
+    weights: &[&Vec<f64>],
+    diverged: &[bool],
+    streams: &[[Generator; N_STREAMS]],
+    steps_taken: u64,
+) -> SavedState {
+    SavedState {
+        weights: weights
+            .iter()
+            .flat_map(|w| w.iter().flat_map(|v| v.to_le_bytes()))
+            .collect(),
+        diverged: diverged.iter().map(|&d| d as u8).collect(),
+        streams: streams_to_bytes(streams),
+        steps_taken,
+    }
+}
+
+/// Restores a batch's parts from `saved`, all or nothing: false, with nothing changed, if
+/// its lengths do not fit the batch's `diverged.len()` systems and `weights.len()` weights.
+pub(crate) fn restore_state(
+    saved: &SavedState,
+    weights: &mut [&mut Vec<f64>],
+    diverged: &mut Vec<bool>,
+    streams: &mut Vec<[Generator; N_STREAMS]>,
+    steps_taken: &mut u64,
+) -> bool {
+    let n = diverged.len();
+    let Some(restored) = streams_from_bytes(&saved.streams, n) else {
+        return false;
+    };
+    if saved.weights.len() != weights.len() * 8 * n || saved.diverged.len() != n {
+        return false;
+    }
+    for (w, bytes) in weights.iter_mut().zip(saved.weights.chunks_exact(8 * n)) {
+        **w = bytes
+            .chunks_exact(8)
+            .map(|c| {
+                let mut b = [0u8; 8];
+                b.copy_from_slice(c);
+                f64::from_le_bytes(b)
+            })
+            .collect();
+    }
+    *diverged = saved.diverged.iter().map(|&b| b != 0).collect();
+    *streams = restored;
+    *steps_taken = saved.steps_taken;
+    true
+}
+
 /// The generators of every system as bytes (N_STREAMS x 32 per system), for pickling.
 pub(crate) fn streams_to_bytes(streams: &[[Generator; N_STREAMS]]) -> Vec<u8> {
     streams
@@ -658,5 +719,36 @@ mod tests {
         }
         assert!(Exploration::new(1.0).draw(u64::MAX).0);
         assert!(!Exploration::new(0.0).draw(0).0);
+    }
+
+    #[test]
+    fn a_saved_state_restores_all_or_nothing() {
+        let config = |n| QLearningConfig {
+            n_systems: n,
+            dt: 0.1,
+            gamma: 0.9,
+            alpha: 0.5,
+            reward_noise_std: 0.1,
+            explore_prob: 0.5,
+            seed: 4,
+        };
+        let mut a = QLearning::new(config(10)).unwrap();
+        a.learn(50, None);
+        let saved = a.save();
+        let mut b = QLearning::new(config(10)).unwrap();
+        assert!(b.restore(&saved));
+        assert_eq!(b.save(), saved);
+        a.learn(50, None);
+        b.learn(50, None);
+        assert_eq!(a.save(), b.save());
+        // Another number of systems: refused, and nothing changed.
+        let mut c = QLearning::new(config(11)).unwrap();
+        let before = c.save();
+        assert!(!c.restore(&saved));
+        assert_eq!(c.save(), before);
+        let mut bad = saved.clone();
+        bad.diverged.pop();
+        assert!(!b.restore(&bad));
+        assert_eq!(b.save(), a.save());
     }
 }

@@ -5,9 +5,9 @@ use std::ops::Range;
 
 use super::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use super::{
-    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, STREAM_PROTOCOL, Stop, Transition,
-    Watch, check_explore_prob, check_n_systems, check_noise, check_rate, drive_block, greedy,
-    initial_weights, quadratic, system_streams, within,
+    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, STREAM_PROTOCOL, SavedState, Stop,
+    Transition, Watch, check_explore_prob, check_n_systems, check_noise, check_rate, drive_block,
+    greedy, initial_weights, quadratic, system_streams, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
 use crate::rng::{self, Generator};
@@ -168,10 +168,6 @@ impl QLearning {
         self.steps_taken
     }
 
-    pub fn set_steps_taken(&mut self, steps: u64) {
-        self.steps_taken = steps;
-    }
-
     pub fn policy_gains(&self) -> Vec<f64> {
         super::policy_gains(&self.w3, &self.w4)
     }
@@ -222,18 +218,26 @@ impl QLearning {
             .collect()
     }
 
-    pub fn streams_bytes(&self) -> Vec<u8> {
-        super::streams_to_bytes(&self.streams)
+    /// The mutable state (weights, diverged flags, generators, step count), for pickling.
+    pub fn save(&self) -> SavedState {
+        super::save_state(
+            &[&self.w2, &self.w3, &self.w4],
+            &self.diverged,
+            &self.streams,
+            self.steps_taken,
+        )
     }
 
-    pub fn set_streams_bytes(&mut self, bytes: &[u8]) -> bool {
-        match super::streams_from_bytes(bytes, self.config.n_systems) {
-            Some(s) => {
-                self.streams = s;
-                true
-            }
-            None => false,
-        }
+    /// Restores what [`Self::save`] gave; false, with nothing changed, if it does not fit
+    /// this batch's number of systems.
+    pub fn restore(&mut self, saved: &SavedState) -> bool {
+        super::restore_state(
+            saved,
+            &mut [&mut self.w2, &mut self.w3, &mut self.w4],
+            &mut self.diverged,
+            &mut self.streams,
+            &mut self.steps_taken,
+        )
     }
 }
 
@@ -589,7 +593,7 @@ mod tests {
                 (&l.w2, &l.w3, &l.w4),
                 (&reference.w2, &reference.w3, &reference.w4)
             );
-            assert_eq!(l.streams_bytes(), reference.streams_bytes(), "{level:?}");
+            assert_eq!(l.save().streams, reference.save().streams, "{level:?}");
         }
     }
 

@@ -6,7 +6,9 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple};
 
 use super::value_error;
-use crate::learners::{self, AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, Stop};
+use crate::learners::{
+    self, AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, SavedState, Stop,
+};
 
 /// System-updates per chunk of `learn`: between chunks the GIL is re-acquired to check for
 /// Ctrl-C, so a chunk should take well under a second (70 to 150 ms here). Each chunk
@@ -83,18 +85,6 @@ fn weights_arg(name: &str, v: &Bound<'_, PyAny>, n: usize, bound: f64) -> PyResu
 
 fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
     v.into_pyarray(py)
-}
-
-fn f64_bytes(ws: &[&Vec<f64>]) -> Vec<u8> {
-    ws.iter()
-        .flat_map(|w| w.iter().flat_map(|v| v.to_le_bytes()))
-        .collect()
-}
-
-fn f64s_from_bytes(b: &[u8]) -> Vec<f64> {
-    b.chunks_exact(8)
-        .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
-        .collect()
 }
 
 fn tol_arg(tol: Option<f64>) -> PyResult<Option<f64>> {
@@ -386,38 +376,6 @@ impl PyAdvantageUpdating {
         )
     }
 
-    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let l = &self.0;
-        let w = f64_bytes(&[&l.w1, &l.w2, &l.w3, &l.w4]);
-        let d: Vec<u8> = l.diverged.iter().map(|&d| d as u8).collect();
-        (
-            PyBytes::new(py, &w),
-            PyBytes::new(py, &d),
-            PyBytes::new(py, &l.streams_bytes()),
-            l.steps_taken(),
-        )
-            .into_pyobject(py)
-    }
-
-    fn __setstate__(&mut self, state: (Vec<u8>, Vec<u8>, Vec<u8>, u64)) -> PyResult<()> {
-        let (w, d, streams, steps) = state;
-        let n = self.0.n_systems();
-        if w.len() != 4 * 8 * n || d.len() != n || !self.0.set_streams_bytes(&streams) {
-            return Err(PyValueError::new_err(format!(
-                "AdvantageUpdating state does not fit n_systems = {n}"
-            )));
-        }
-        let w = f64s_from_bytes(&w);
-        let l = &mut self.0;
-        l.w1 = w[..n].to_vec();
-        l.w2 = w[n..2 * n].to_vec();
-        l.w3 = w[2 * n..3 * n].to_vec();
-        l.w4 = w[3 * n..].to_vec();
-        l.diverged = d.iter().map(|&b| b != 0).collect();
-        l.set_steps_taken(steps);
-        Ok(())
-    }
-
     fn __repr__(&self) -> String {
         let c = self.0.config();
         format!(
@@ -537,37 +495,6 @@ impl PyQLearning {
         )
     }
 
-    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let l = &self.0;
-        let w = f64_bytes(&[&l.w2, &l.w3, &l.w4]);
-        let d: Vec<u8> = l.diverged.iter().map(|&d| d as u8).collect();
-        (
-            PyBytes::new(py, &w),
-            PyBytes::new(py, &d),
-            PyBytes::new(py, &l.streams_bytes()),
-            l.steps_taken(),
-        )
-            .into_pyobject(py)
-    }
-
-    fn __setstate__(&mut self, state: (Vec<u8>, Vec<u8>, Vec<u8>, u64)) -> PyResult<()> {
-        let (w, d, streams, steps) = state;
-        let n = self.0.n_systems();
-        if w.len() != 3 * 8 * n || d.len() != n || !self.0.set_streams_bytes(&streams) {
-            return Err(PyValueError::new_err(format!(
-                "QLearning state does not fit n_systems = {n}"
-            )));
-        }
-        let w = f64s_from_bytes(&w);
-        let l = &mut self.0;
-        l.w2 = w[..n].to_vec();
-        l.w3 = w[n..2 * n].to_vec();
-        l.w4 = w[2 * n..].to_vec();
-        l.diverged = d.iter().map(|&b| b != 0).collect();
-        l.set_steps_taken(steps);
-        Ok(())
-    }
-
     fn __repr__(&self) -> String {
         let c = self.0.config();
         format!(
@@ -597,9 +524,36 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 /// on their cores (`AdvantageUpdating`, `QLearning`); each class adds its own in its main
 /// `#[pymethods]` block.
 macro_rules! shared_learner_methods {
-    ($class:ty) => {
+    ($class:ty, $name:literal) => {
         #[pymethods]
         impl $class {
+            fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+                let s = self.0.save();
+                (
+                    PyBytes::new(py, &s.weights),
+                    PyBytes::new(py, &s.diverged),
+                    PyBytes::new(py, &s.streams),
+                    s.steps_taken,
+                )
+                    .into_pyobject(py)
+            }
+            fn __setstate__(&mut self, state: (Vec<u8>, Vec<u8>, Vec<u8>, u64)) -> PyResult<()> {
+                let (weights, diverged, streams, steps_taken) = state;
+                let saved = SavedState {
+                    weights,
+                    diverged,
+                    streams,
+                    steps_taken,
+                };
+                if self.0.restore(&saved) {
+                    Ok(())
+                } else {
+                    Err(PyValueError::new_err(format!(
+                        concat!($name, " state does not fit n_systems = {}"),
+                        self.0.n_systems()
+                    )))
+                }
+            }
             #[pyo3(signature = (x, explore=false))]
             fn act<'py>(
                 &mut self,
@@ -693,5 +647,5 @@ macro_rules! shared_learner_methods {
     };
 }
 
-shared_learner_methods!(PyAdvantageUpdating);
-shared_learner_methods!(PyQLearning);
+shared_learner_methods!(PyAdvantageUpdating, "AdvantageUpdating");
+shared_learner_methods!(PyQLearning, "QLearning");
