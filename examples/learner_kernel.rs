@@ -3,14 +3,17 @@
 //! the kernels in isolation, e.g. with `valgrind --tool=callgrind` for instruction counts
 //! (valgrind hides AVX-512, so that measures the AVX2 build) or `perf record`.
 //!
-//! cargo run --release --example learner_kernel -- [au|q] [n_systems] [steps] [chunk]
+//! cargo run --release --example learner_kernel -- [au|q][-linear] [n_systems] [steps] [chunk]
+//!
+//! `au-linear` and `q-linear` run the linear reading of the greedy action, `au` and `q` the
+//! box reading.
 //!
 //! `chunk` (default: all steps at once) splits the steps into `learn` calls of that many,
 //! as the Python binding does (2^22 system-updates per call).
 
 use std::time::Instant;
 
-use _core::learners::{AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig};
+use _core::learners::{AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, Reading};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -21,7 +24,11 @@ fn main() {
     let steps: u64 = args.get(3).map_or(100, |s| s.parse().expect("steps"));
     let chunk: u64 = args.get(4).map_or(steps, |s| s.parse().expect("chunk"));
     let (dt, gamma, rate, p) = (0.03, 0.9, 0.3, 0.5);
-    let mut run: Box<dyn FnMut(u64)> = match which.as_str() {
+    let (learner, maximizer) = match which.strip_suffix("-linear") {
+        Some(l) => (l, Reading::Linear),
+        None => (which.as_str(), Reading::Box),
+    };
+    let mut run: Box<dyn FnMut(u64)> = match learner {
         "au" => {
             let mut l = AdvantageUpdating::new(AdvantageConfig {
                 n_systems: n,
@@ -34,6 +41,8 @@ fn main() {
                 explore_prob: p,
                 normalizations_per_step: 1,
                 seed: 0,
+                maximizer,
+                divergence_bound: None,
             })
             .expect("config");
             Box::new(move |s| {
@@ -52,6 +61,8 @@ fn main() {
                 reward_noise_std: 0.0,
                 explore_prob: p,
                 seed: 0,
+                maximizer,
+                divergence_bound: None,
             })
             .expect("config");
             Box::new(move |s| {
@@ -61,7 +72,7 @@ fn main() {
                 std::hint::black_box(&l.w3);
             })
         }
-        other => panic!("unknown learner {other}: use au or q"),
+        other => panic!("unknown learner {other}: use au, q, au-linear or q-linear"),
     };
     let (mut best, mut best_cpu) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..5 {

@@ -35,38 +35,55 @@ def max_over_actions(w2, w3, w4, x):
     return np.where(inside, np.maximum(best, at_vertex), best)
 
 
-def eq11_12(w, x, u, r, xn, dt, gamma, alpha, beta):
+def linear_action(w2, w3, w4, x):
+    """The linear reading's greedy action: u = clip(-w3 x / (2 w4), -1, 1), with the gain
+    k_hat = w3 / (2 w4) infinite at w4 = 0 (signed zero), and u = 0 where -k_hat x is
+    undefined."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = -(w3 / (2.0 * w4)) * x
+    return np.where(np.isnan(v), 0.0, np.clip(v, -1.0, 1.0))
+
+
+def linear_max(w2, w3, w4, x):
+    """The linear reading's "maximum": the quadratic at the linear policy's action."""
+    return quad(w2, w3, w4, x, linear_action(w2, w3, w4, x))
+
+
+MAXIMUM = {"box": max_over_actions, "linear": linear_max}
+
+
+def eq11_12(w, x, u, r, xn, dt, gamma, alpha, beta, maximum=max_over_actions):
     w1, w2, w3, w4 = w
-    a_ref_old = max_over_actions(w2, w3, w4, x)
+    a_ref_old = maximum(w2, w3, w4, x)
     target = a_ref_old + (r + gamma**dt * w1 * xn**2 - w1 * x**2) / dt
     err = target - quad(w2, w3, w4, x, u)
     w2n, w3n, w4n = w2 + alpha * err * x**2, w3 + alpha * err * x * u, w4 + alpha * err * u**2
-    a_ref_new = max_over_actions(w2n, w3n, w4n, x)
+    a_ref_new = maximum(w2n, w3n, w4n, x)
     w1n = w1 + beta * ((w1 * x**2 + (a_ref_new - a_ref_old) / alpha) - w1 * x**2) * x**2
     return w1n, w2n, w3n, w4n
 
 
-def eq14_12(w, x, u, r, gamma, alpha, beta):
+def eq14_12(w, x, u, r, gamma, alpha, beta, maximum=max_over_actions):
     w1, w2, w3, w4 = w
-    a_ref_old = max_over_actions(w2, w3, w4, x)
+    a_ref_old = maximum(w2, w3, w4, x)
     dv_dt = 2.0 * w1 * x * u  # V'(x) dx/dt with dx/dt = u
     target = a_ref_old + r + math.log(gamma) * w1 * x**2 + dv_dt
     err = target - quad(w2, w3, w4, x, u)
     w2n, w3n, w4n = w2 + alpha * err * x**2, w3 + alpha * err * x * u, w4 + alpha * err * u**2
-    a_ref_new = max_over_actions(w2n, w3n, w4n, x)
+    a_ref_new = maximum(w2n, w3n, w4n, x)
     w1n = w1 + beta * (a_ref_new - a_ref_old) / alpha * x**2
     return w1n, w2n, w3n, w4n
 
 
-def eq13(w, x, u, omega):
+def eq13(w, x, u, omega, maximum=max_over_actions):
     w1, w2, w3, w4 = w
-    err = (quad(w2, w3, w4, x, u) - max_over_actions(w2, w3, w4, x)) - quad(w2, w3, w4, x, u)
+    err = (quad(w2, w3, w4, x, u) - maximum(w2, w3, w4, x)) - quad(w2, w3, w4, x, u)
     return w1, w2 + omega * err * x**2, w3 + omega * err * x * u, w4 + omega * err * u**2
 
 
-def eq7(w, x, u, r, xn, dt, gamma, alpha):
+def eq7(w, x, u, r, xn, dt, gamma, alpha, maximum=max_over_actions):
     w2, w3, w4 = w
-    err = r + gamma**dt * max_over_actions(w2, w3, w4, xn) - quad(w2, w3, w4, x, u)
+    err = r + gamma**dt * maximum(w2, w3, w4, xn) - quad(w2, w3, w4, x, u)
     return w2 + alpha * err * x**2, w3 + alpha * err * x * u, w4 + alpha * err * u**2
 
 
@@ -108,59 +125,69 @@ def bits(learner, names):
 # --- Every update against its NumPy version ---
 
 
+@pytest.mark.parametrize("maximizer", ["box", "linear"])
 @pytest.mark.parametrize("dt", [0.3, 0.03, 1e-3])
-def test_updates_11_and_12(dt):
+def test_updates_11_and_12(dt, maximizer):
     rng = np.random.default_rng(1)
     n, alpha, beta = 200, 0.3, 0.7
-    au = AdvantageUpdating(n, dt, GAMMA, alpha, beta, 0.5, normalizations_per_step=0)
+    au = AdvantageUpdating(
+        n, dt, GAMMA, alpha, beta, 0.5, normalizations_per_step=0, maximizer=maximizer
+    )
     for _ in range(5):
         w = random_weights(rng, n, 4)
         set_weights(au, w, AU_W)
         x, u, r, xn = random_transitions(rng, n)
         au.update(x, u, r, xn)
-        expected = eq11_12(w, x, u, r, xn, dt, GAMMA, alpha, beta)
+        expected = eq11_12(w, x, u, r, xn, dt, GAMMA, alpha, beta, MAXIMUM[maximizer])
         for got, want in zip(weights(au, AU_W), expected, strict=True):
             np.testing.assert_allclose(got, want, rtol=TOL, atol=TOL)
 
 
-def test_update_14():
+@pytest.mark.parametrize("maximizer", ["box", "linear"])
+def test_update_14(maximizer):
     rng = np.random.default_rng(2)
     n, alpha, beta = 200, 0.4, 0.2
-    au = AdvantageUpdating(n, 0.0, GAMMA, alpha, beta, 0.5, normalizations_per_step=0)
+    au = AdvantageUpdating(
+        n, 0.0, GAMMA, alpha, beta, 0.5, normalizations_per_step=0, maximizer=maximizer
+    )
     for _ in range(5):
         w = random_weights(rng, n, 4)
         set_weights(au, w, AU_W)
         x, u, r, _ = random_transitions(rng, n)
         au.update(x, u, r)
-        expected = eq14_12(w, x, u, r, GAMMA, alpha, beta)
+        expected = eq14_12(w, x, u, r, GAMMA, alpha, beta, MAXIMUM[maximizer])
         for got, want in zip(weights(au, AU_W), expected, strict=True):
             np.testing.assert_allclose(got, want, rtol=TOL, atol=TOL)
 
 
-def test_update_13():
+@pytest.mark.parametrize("maximizer", ["box", "linear"])
+def test_update_13(maximizer):
     rng = np.random.default_rng(3)
     n, omega = 200, 0.6
-    au = AdvantageUpdating(n, 0.03, GAMMA, 0.1, 0.1, omega)
+    au = AdvantageUpdating(n, 0.03, GAMMA, 0.1, 0.1, omega, maximizer=maximizer)
     for _ in range(5):
         w = random_weights(rng, n, 4)
         set_weights(au, w, AU_W)
         x, u, _, _ = random_transitions(rng, n)
         au.normalize(x, u)
-        for got, want in zip(weights(au, AU_W), eq13(w, x, u, omega), strict=True):
+        expected = eq13(w, x, u, omega, MAXIMUM[maximizer])
+        for got, want in zip(weights(au, AU_W), expected, strict=True):
             np.testing.assert_allclose(got, want, rtol=TOL, atol=TOL)
 
 
+@pytest.mark.parametrize("maximizer", ["box", "linear"])
 @pytest.mark.parametrize("dt", [0.3, 0.03])
-def test_update_7(dt):
+def test_update_7(dt, maximizer):
     rng = np.random.default_rng(4)
     n, alpha = 200, 0.45
-    q = QLearning(n, dt, GAMMA, alpha)
+    q = QLearning(n, dt, GAMMA, alpha, maximizer=maximizer)
     for _ in range(5):
         w = random_weights(rng, n, 3)
         set_weights(q, w, Q_W)
         x, u, r, xn = random_transitions(rng, n)
         q.update(x, u, r, xn)
-        for got, want in zip(weights(q, Q_W), eq7(w, x, u, r, xn, dt, GAMMA, alpha), strict=True):
+        expected = eq7(w, x, u, r, xn, dt, GAMMA, alpha, MAXIMUM[maximizer])
+        for got, want in zip(weights(q, Q_W), expected, strict=True):
             np.testing.assert_allclose(got, want, rtol=TOL, atol=TOL)
     assert q.steps_taken == 5
 
@@ -322,14 +349,18 @@ def test_q_learner_starts_from_the_advantage_learners_weights():
         assert np.all(np.abs(w) <= 1e-4) and np.unique(w).size == 100
 
 
-@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+@pytest.mark.parametrize("how", ["deepcopy", *(f"pickle{p}" for p in range(6))])
 @pytest.mark.parametrize("cls", [AdvantageUpdating, QLearning])
 def test_saved_mid_run_continues_bit_identically(cls, how):
     names = AU_W if cls is AdvantageUpdating else Q_W
-    a = cls(40, 0.1, GAMMA, reward_noise_std=0.2, seed=8)
+    a = cls(40, 0.1, GAMMA, reward_noise_std=0.2, seed=8, maximizer="linear")
     a.learn(137)
     a.act(np.zeros(40), explore=True)
-    b = pickle.loads(pickle.dumps(a)) if how == "pickle" else copy.deepcopy(a)
+    if how == "deepcopy":
+        b = copy.deepcopy(a)
+    else:
+        b = pickle.loads(pickle.dumps(a, protocol=int(how.removeprefix("pickle"))))
+    assert b.maximizer == "linear" and b.divergence_bound is None
     assert b.steps_taken == a.steps_taken == 137
     ra, rb = a.learn(300, tol=1e-9), b.learn(300, tol=1e-9)
     assert ra == rb
@@ -362,20 +393,46 @@ def test_act_explores_with_the_given_probability():
 # --- Divergence ---
 
 
+@pytest.mark.parametrize("bound", [None, 1e3])
 @pytest.mark.parametrize("cls", [AdvantageUpdating, QLearning])
-def test_a_huge_rate_is_reported_as_diverged_without_nan(cls):
-    kw = {"alpha": 50.0}
+def test_a_huge_rate_is_reported_as_diverged_without_nan(cls, bound):
+    kw = {"alpha": 50.0, "divergence_bound": bound}
     if cls is AdvantageUpdating:
         kw.update(beta=50.0, omega=50.0)
     learner = cls(30, 0.1, GAMMA, seed=1, **kw)
-    res = learner.learn(2000, tol=0.01)
+    res = learner.learn(5000, tol=0.01)
     assert res.diverged and not res.learned and res.n_diverged >= 1
-    assert res.steps < 2000  # it stops: the criterion can no longer be met
-    res = learner.learn(2000)
+    assert res.steps < 5000  # it stops: the criterion can no longer be met
+    assert res.policy_error == math.inf  # a diverged system counts as +inf
+    res = learner.learn(5000)
     assert res.diverged and res.n_diverged == 30 and learner.diverged.all()
-    assert not math.isnan(res.policy_error) and not math.isnan(learner.policy_error)
+    assert learner.policy_error == math.inf
+    # The update that diverged was undone: every weight is one the system may hold.
     for w in weights(learner, AU_W if cls is AdvantageUpdating else Q_W):
-        assert np.all(np.isfinite(w)) and np.all(np.abs(w) <= learner.divergence_bound)
+        assert np.all(np.isfinite(w)) and (bound is None or np.all(np.abs(w) <= bound))
+
+
+def test_a_large_excursion_that_returns_is_not_divergence():
+    # The paper has no divergence rule: Q-learning at alpha = 2, dt = 0.03 makes excursions
+    # to |w| ~ 1e16 and more that come back. By default nothing freezes such a system and
+    # it learns; the old rule (a bound at 1e6 (1 + max |w*|)) stopped the same run.
+    s = LQRSolution(0.03, GAMMA)
+    w_star = max(s.k2 + 0.03 * s.k1**2 * s.k3, 2 * 0.03 * s.k1 * s.k3, 0.03 * s.k3)
+    old_bound = 1e6 * (1 + w_star)
+    q = QLearning(100, 0.03, GAMMA, alpha=2.0, seed=1)
+    largest, steps = 0.0, 0
+    while steps < 20_000:
+        res = q.learn(25, tol=0.01)
+        steps += res.steps
+        largest = max(largest, float(np.max(np.abs(weights(q, Q_W)))))
+        if res.learned or res.diverged:
+            break
+    assert res.learned and not q.diverged.any(), res
+    assert largest > 1e3 * old_bound  # the excursion, far beyond the old bound
+    bounded = QLearning(100, 0.03, GAMMA, alpha=2.0, seed=1, divergence_bound=old_bound)
+    res = bounded.learn(20_000, tol=0.01)
+    assert res.diverged and not res.learned and res.steps < steps
+    assert bounded.divergence_bound == old_bound and q.divergence_bound is None
 
 
 def test_one_diverging_system_leaves_the_others_alone():
@@ -383,14 +440,107 @@ def test_one_diverging_system_leaves_the_others_alone():
     au.learn(300)
     before = au.w1
     x = np.zeros(10)
-    x[3] = 1e6  # drives system 3's weights beyond the bound
+    x[3] = 1e100  # x^2 x^2 overflows: system 3's weights would be non-finite
     au.update(x, np.zeros(10), np.zeros(10), x)
     assert au.diverged.tolist() == [i == 3 for i in range(10)]
     assert au.w1[3] == before[3]  # the diverging update was undone
-    err = np.mean(np.abs(np.delete(au.policy_gains, 3) - au.k1))
-    assert au.policy_error == pytest.approx(err, rel=1e-14)
+    assert au.policy_error == math.inf  # the criterion over all systems can no longer hold
+    others = np.delete(np.arange(10), 3)
+    w = au.w3.copy()
     res = au.learn(100)
-    assert res.n_diverged == 1 and np.isfinite(res.policy_error)
+    assert res.n_diverged == 1 and res.policy_error == math.inf
+    assert au.w3[3] == w[3] and np.all(au.w3[others] != w[others])
+
+
+# --- The two readings of the greedy action ---
+
+
+def edge_weights(rng, n):
+    """Weights of every sign, with w4 = +0 and -0, w3 = 0, and states with x = 0."""
+    w = rng.uniform(-2.0, 2.0, size=(3, n))
+    w[2, 0::7] = 0.0
+    w[2, 1::7] = -0.0
+    w[2, 2::7] = np.abs(w[2, 2::7]) * 1e-3  # w4 > 0 and small: the vertex far outside
+    w[1, 3::7] = 0.0
+    x = rng.uniform(-1.5, 1.5, n)
+    x[4::7] = 0.0
+    x[5::14] = -0.0
+    return w, x
+
+
+@pytest.mark.parametrize("cls", [AdvantageUpdating, QLearning])
+def test_the_linear_reading_acts_with_the_clipped_linear_policy(cls):
+    rng = np.random.default_rng(12)
+    n = 7000
+    w, x = edge_weights(rng, n)
+    learner = cls(n, maximizer="linear")
+    assert learner.maximizer == "linear" and cls(3).maximizer == "box"
+    set_weights(learner, w, Q_W)
+    u = learner.act(x)
+    ref = learner.advantage_ref(x) if cls is AdvantageUpdating else learner.max_q_value(x)
+    value = learner.advantage(x, u) if cls is AdvantageUpdating else learner.q_value(x, u)
+    # The action is -k_hat x clipped, k_hat = policy_gains; (w3 x) (-1 / (2 w4)) and
+    # -(w3 / (2 w4)) x may differ in the last bit.
+    np.testing.assert_allclose(u, linear_action(*w, x), rtol=4e-16, atol=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        by_gain = -learner.policy_gains * x
+    np.testing.assert_allclose(u, np.where(np.isnan(by_gain), 0, np.clip(by_gain, -1, 1)))
+    # The "maximum" is the quadratic at that action, bit for bit with the evaluation.
+    np.testing.assert_array_equal(ref, value)
+    np.testing.assert_allclose(ref, quad(*w, x, u), rtol=1e-14, atol=1e-15)
+    # The edge cases exactly: w4 = +0 gives k_hat = sign(w3) inf and u = -sign(w3 x);
+    # w4 = -0 the opposite; an undefined product (x = 0 or w3 = 0 at w4 = 0) gives u = 0.
+    zero4 = w[2] == 0
+    undefined = zero4 & ((w[1] * x) == 0)
+    assert np.all(u[undefined] == 0.0)
+    plus = zero4 & ~undefined & ~np.signbit(w[2])
+    np.testing.assert_array_equal(u[plus], -np.sign(w[1][plus] * x[plus]))
+    minus = zero4 & ~undefined & np.signbit(w[2])
+    np.testing.assert_array_equal(u[minus], np.sign(w[1][minus] * x[minus]))
+    # Where A (or Q) is concave, the readings agree bit for bit; elsewhere they differ.
+    box = cls(n)
+    set_weights(box, w, Q_W)
+    concave = w[2] < 0
+    np.testing.assert_array_equal(box.act(x)[concave], u[concave])
+    convex = (w[2] > 0) & (w[1] * x != 0)
+    assert np.all(np.abs(box.act(x)[convex]) == 1.0) and np.any(np.abs(u[convex]) < 1.0)
+
+
+@pytest.mark.parametrize("dt", [1e-4, 1e-5, 1e-6])
+def test_q_learning_under_the_linear_reading_learns_at_small_dt(dt):
+    # The box reading stops learning below dt ~ 1e-5 (a w4 > 0 puts the maximum on an end
+    # point, which feeds w4 back into its target); the linear one keeps learning in a
+    # number of steps that grows like 1/dt (about 5.7/dt at alpha = 2).
+    res = QLearning(100, dt, GAMMA, alpha=2.0, maximizer="linear").learn(int(15 / dt), tol=0.01)
+    assert res.learned and not res.diverged, res
+    assert 4.0 < res.steps * dt < 7.4, res  # steps * dt within 30% of 5.7 at every dt
+    if dt <= 1e-5:
+        box = QLearning(100, dt, GAMMA, alpha=2.0).learn(int(15 / dt), tol=0.01)
+        assert not box.learned, box
+
+
+@pytest.mark.parametrize("cls", [AdvantageUpdating, QLearning])
+def test_bad_maximizer_and_divergence_bound(cls):
+    with pytest.raises(ValueError, match="maximizer must be 'box' or 'linear'"):
+        cls(3, maximizer="max")
+    with pytest.raises(TypeError, match="maximizer"):
+        cls(3, maximizer=1)
+    for bad in (0.0, -1.0, math.inf, math.nan):
+        with pytest.raises(ValueError, match="divergence_bound"):
+            cls(3, divergence_bound=bad)
+    with pytest.raises(TypeError, match="divergence_bound"):
+        cls(3, divergence_bound="big")
+
+
+def test_rates_whose_ratio_overflows_are_refused():
+    # Update 12 multiplies by beta / alpha: it must be a number, not inf.
+    with pytest.raises(ValueError, match="beta / alpha"):
+        AdvantageUpdating(3, alpha=1e-310)
+    tiny = AdvantageUpdating(100, alpha=1e-310, beta=1e-310, omega=1e-310)
+    res = tiny.learn(300, tol=0.01)
+    assert not res.diverged and not res.learned  # learns (far too) slowly, no divergence
+    res = QLearning(100, alpha=1e-310).learn(300, tol=0.01)
+    assert not res.diverged and not res.learned
 
 
 # --- Continuous time ---
@@ -492,7 +642,7 @@ def test_bad_weights_are_refused_and_leave_the_learner_unchanged():
     for bad, err, match in [
         (np.zeros(3), ValueError, "w2 must have shape"),
         (np.full(4, np.nan), ValueError, "w2 must be finite"),
-        (np.full(4, 1e300), ValueError, "divergence bound"),
+        (np.full(4, np.inf), ValueError, "w2 must be finite"),
         (np.array(["x"] * 4), TypeError, "w2"),
     ]:
         with pytest.raises(err, match=match):
@@ -500,13 +650,45 @@ def test_bad_weights_are_refused_and_leave_the_learner_unchanged():
     np.testing.assert_array_equal(au.w2, before)
     au.w2 = [1, 2, 3, 4]
     assert au.w2.dtype == np.float64 and au.w2.tolist() == [1.0, 2.0, 3.0, 4.0]
+    au.w2 = np.full(4, 1e300)  # no bound: any finite weight
+    bounded = QLearning(4, divergence_bound=10.0)
+    with pytest.raises(ValueError, match="divergence_bound"):
+        bounded.w3 = np.full(4, 11.0)
 
 
-def test_bad_state_is_refused():
-    au = AdvantageUpdating(4)
-    state = AdvantageUpdating(5).__getstate__()
-    with pytest.raises(ValueError, match="n_systems"):
-        au.__setstate__(state)
+@pytest.mark.parametrize("cls", [AdvantageUpdating, QLearning])
+def test_bad_state_is_refused_and_changes_nothing(cls):
+    learner = cls(4, seed=3)
+    learner.learn(10)
+    weights_, flags, streams, steps = learner.__getstate__()
+    before = learner.__getstate__()
+    n_weights = 4 if cls is AdvantageUpdating else 3
+    nan = bytearray(weights_)
+    nan[8:16] = np.float64(np.nan).tobytes()
+    big = bytearray(weights_)
+    big[0:8] = np.float64(1e3).tobytes()
+    zero = bytearray(streams)
+    zero[32:64] = bytes(32)
+    for state, match in [
+        (cls(5).__getstate__(), "n_systems = 4"),
+        ((bytes(nan), flags, streams, steps), "non-finite"),
+        ((weights_, b"\x00\xff\x00\x00", streams, steps), "flag"),
+        ((weights_, flags, bytes(zero), steps), "all-zero generator"),
+        ((weights_[:-1], flags, streams, steps), "does not fit"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            learner.__setstate__(state)
+        assert learner.__getstate__() == before
+    bounded = cls(4, divergence_bound=1.0)
+    with pytest.raises(ValueError, match="divergence_bound"):
+        bounded.__setstate__((bytes(big), flags, streams, steps))
+    assert len(weights_) == 8 * 4 * n_weights
+    # A step count that more steps would wrap is refused before running.
+    learner.__setstate__((weights_, flags, streams, 2**64 - 5))
+    with pytest.raises(ValueError, match="overflow"):
+        learner.learn(10)
+    learner.learn(4)
+    assert learner.steps_taken == 2**64 - 1
 
 
 # --- Ctrl-C ---

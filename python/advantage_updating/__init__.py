@@ -5,7 +5,6 @@ the gymnasium environment, experiments, plotting and the command line.
 """
 
 from advantage_updating._core import (
-    DIVERGENCE_FACTOR,
     DT_MAX,
     AdvantageUpdating,
     LearnResult,
@@ -19,7 +18,6 @@ from advantage_updating.env import LQREnv
 from advantage_updating.vector import LQRVectorEnv
 
 __all__ = [
-    "DIVERGENCE_FACTOR",
     "DT_MAX",
     "AdvantageUpdating",
     "LQREnv",

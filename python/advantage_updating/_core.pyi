@@ -1,12 +1,11 @@
 """Type stubs for the Rust extension (checked with ``python -m mypy.stubtest``)."""
 
-from typing import Final, final, overload
+from typing import Any, Final, Literal, final, overload
 
 import numpy as np
 import numpy.typing as npt
 
 __all__ = [
-    "DIVERGENCE_FACTOR",
     "DT_MAX",
     "AdvantageUpdating",
     "LQREnvCore",
@@ -25,6 +24,7 @@ DT_MAX: Final[float]
 _Float = float | np.floating
 _ArrayLike = npt.ArrayLike
 _F64Array = npt.NDArray[np.float64]
+_Maximizer = Literal["box", "linear"]
 
 def discount_integrals(dt: float, gamma: float) -> tuple[float, float, float]:
     """I_k = Int_0^dt tau^k gamma^tau dtau for k = 0, 1, 2 (the integrals of eq. 18).
@@ -122,8 +122,6 @@ class LQREnvCore:
     def __getstate__(self) -> tuple[float, int, bytes]: ...
     def __setstate__(self, state: tuple[float, int, bytes]) -> None: ...
 
-DIVERGENCE_FACTOR: Final[float]
-
 @final
 class LearnResult:
     """What one call of ``learn`` did."""
@@ -136,10 +134,11 @@ class LearnResult:
         """Time steps run in this call; when the criterion was met, the step at which it was."""
     @property
     def learned(self) -> bool:
-        """Whether ``tol`` was given and met: no system diverged and mean |k_hat - k1| < tol."""
+        """Whether ``tol`` was given and met: mean |k_hat - k1| over all systems < tol."""
     @property
     def policy_error(self) -> float:
-        """Mean |k_hat - k1| over the systems that have not diverged, at the end (never NaN)."""
+        """Mean |k_hat - k1| over all systems at the end; +inf once a system has diverged
+        (never NaN)."""
     @property
     def diverged(self) -> bool:
         """Whether any system has diverged."""
@@ -162,7 +161,18 @@ class AdvantageUpdating:
     dt = 0) to the exact transition and reinforcement (plus Gaussian noise of std
     ``reward_noise_std``, added to R_dt, or to the rate r at dt = 0), then
     ``normalizations_per_step`` normalizing updates (13), each at a fresh uniform state with a
-    uniform action. Every maximum over actions considers only u in [-1, 1].
+    uniform action.
+
+    ``maximizer`` is the reading of the paper's greedy action (it says both "when
+    calculating the maximum A or Q value in a given state, only actions in this range were
+    considered" and "the policy of each system was a linear function"): ``"box"``, the true
+    maximum of the quadratic over u in [-1, 1] (for w4 >= 0 an end point, bang-bang, with
+    the tie w3 x = 0 going to u = +1); ``"linear"``, the linear policy's action
+    u = clip(-w3 x / (2 w4), -1, 1) = clip(-k_hat x) for every sign of w4 (at w4 = 0 the
+    end point -sign(k_hat x), and u = 0 where k_hat x is undefined), with the "maximum" of
+    eq. 10 and 12-13 (A_ref) the quadratic there. The greedy half of the behaviour, ``act``,
+    A_ref and ``advantage_ref`` all follow it. The readings agree wherever w4 < 0 and the
+    vertex lies in [-1, 1].
 
     ``dt = 0`` is continuous time: update 14 replaces 11, with dV/dt = V'(x) u.
 
@@ -172,9 +182,12 @@ class AdvantageUpdating:
     below the smallest rate that diverged. 0.3 learned in ~265 steps (also at dt = 0, 0.1,
     0.3), 0.5 in ~190, and 0.7 diverged.
 
-    Divergence: after each time step, a system whose weights are non-finite or exceed
-    ``divergence_bound`` (``DIVERGENCE_FACTOR`` times 1 + the largest optimal weight) has that
-    step undone and is frozen and marked in ``diverged``; it is left out of ``policy_error``.
+    Divergence: the paper has no divergence rule, and by default (``divergence_bound=None``)
+    a system diverges only when an update leaves a weight non-finite, which cannot come back;
+    large excursions that return are left alone. A ``divergence_bound`` > 0 also marks a
+    weight beyond it in magnitude. The update that diverged is undone, and the system is
+    frozen and marked in ``diverged``; it counts as +inf in ``policy_error``, the mean over
+    all systems, so ``learn(tol=...)`` then stops: the criterion can no longer be met.
 
     Randomness: system i's numbers depend on ``seed`` and i only (separate Xoshiro256++
     streams), so results are the same bit for bit whatever the thread count or chunking.
@@ -197,6 +210,8 @@ class AdvantageUpdating:
         explore_prob: float = 0.5,
         normalizations_per_step: int = 1,
         seed: int = 0,
+        maximizer: _Maximizer = "box",
+        divergence_bound: float | None = None,
     ) -> AdvantageUpdating: ...
     def learn(self, max_steps: int, tol: float | None = None) -> LearnResult:
         """Runs up to ``max_steps`` time steps of the protocol for every system.
@@ -204,7 +219,8 @@ class AdvantageUpdating:
         With ``tol``, stops right after the first time step after which mean |k_hat - k1| <
         ``tol`` (learned), or at which a system diverged (the criterion can then never be
         met). Releases the GIL; Ctrl-C raises KeyboardInterrupt within a chunk of work, and
-        the learner then holds the state after the last completed chunk.
+        the learner then holds the state after the last completed chunk. ValueError if
+        ``max_steps`` more steps would overflow ``steps_taken``.
         """
     def update(
         self,
@@ -223,27 +239,34 @@ class AdvantageUpdating:
     def normalize(self, x: _ArrayLike, u: _ArrayLike) -> None:
         """One normalizing update (13) for every system at the given states and actions."""
     def act(self, x: _ArrayLike, explore: bool = False) -> _F64Array:
-        """Each system's greedy action (argmax of A over [-1, 1]) at its ``x``; with
-        ``explore``, a uniform action with probability ``explore_prob`` instead."""
+        """Each system's greedy action at its ``x`` under ``maximizer`` (argmax of A over
+        [-1, 1], or the linear policy's clipped action); with ``explore``, a uniform action
+        with probability ``explore_prob`` instead."""
     def value(self, x: _ArrayLike) -> _F64Array:
         """V(x) = w1 x^2 for every system."""
     def advantage(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array:
         """A(x, u) for every system."""
     def advantage_ref(self, x: _ArrayLike) -> _F64Array:
-        """A_ref(x) = max over u in [-1, 1] of A(x, u) (eq. 10) for every system."""
+        """A_ref(x) (eq. 10) for every system: A at the greedy action under ``maximizer``
+        (the max over u in [-1, 1] for ``"box"``)."""
     @property
     def policy_gains(self) -> _F64Array:
         """k_hat = w3 / (2 w4) for every system (the policy u = -k_hat x)."""
     @property
     def policy_error(self) -> float:
-        """Mean |k_hat - k1| over the non-diverged systems; +inf if every system diverged or
-        some k_hat is infinite or undefined (w4 = 0); never NaN."""
+        """Mean |k_hat - k1| over all systems (the paper's criterion); +inf if a system has
+        diverged or some k_hat is infinite or undefined (w4 = 0); never NaN."""
     @property
     def steps_taken(self) -> int: ...
     @property
     def diverged(self) -> npt.NDArray[np.bool_]: ...
     @property
-    def divergence_bound(self) -> float: ...
+    def divergence_bound(self) -> float | None:
+        """The explicit bound on |w| that marks divergence, or None (the paper's rule:
+        only non-finite weights)."""
+    @property
+    def maximizer(self) -> _Maximizer:
+        """The reading of the greedy action: "box" or "linear"."""
     @property
     def k1(self) -> float:
         """The exact optimal gain for (dt, gamma)."""
@@ -283,11 +306,12 @@ class AdvantageUpdating:
     def w4(self) -> _F64Array: ...
     @w4.setter
     def w4(self, value: _ArrayLike) -> None: ...
-    def __getnewargs__(
-        self,
-    ) -> tuple[int, float, float, float, float, float, float, float, int, int]: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int]]: ...
     def __getstate__(self) -> tuple[bytes, bytes, bytes, int]: ...
-    def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None: ...
+    def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None:
+        """Restores a pickled state, all or nothing, with the checks the constructor and the
+        weight setters make (finite weights within any divergence bound, flags 0 or 1, no
+        all-zero generator state); ValueError naming what is wrong otherwise."""
 
 @final
 class QLearning:
@@ -313,18 +337,21 @@ class QLearning:
         reward_noise_std: float = 0.0,
         explore_prob: float = 0.5,
         seed: int = 0,
+        maximizer: _Maximizer = "box",
+        divergence_bound: float | None = None,
     ) -> QLearning: ...
     def learn(self, max_steps: int, tol: float | None = None) -> LearnResult:
         """Runs up to ``max_steps`` time steps of the protocol (see ``AdvantageUpdating``)."""
     def update(self, x: _ArrayLike, u: _ArrayLike, reward: _ArrayLike, x_next: _ArrayLike) -> None:
         """One Q-learning update (eq. 7) for every system; ``reward`` is R_dt."""
     def act(self, x: _ArrayLike, explore: bool = False) -> _F64Array:
-        """Each system's greedy action (argmax of Q over [-1, 1]), or with ``explore`` a
-        uniform action with probability ``explore_prob``."""
+        """Each system's greedy action under ``maximizer``, or with ``explore`` a uniform
+        action with probability ``explore_prob``."""
     def q_value(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array:
         """Q(x, u) for every system."""
     def max_q_value(self, x: _ArrayLike) -> _F64Array:
-        """max over u in [-1, 1] of Q(x, u) for every system."""
+        """Q at the greedy action under ``maximizer`` for every system (the max over u in
+        [-1, 1] for ``"box"``): the max of eq. 7."""
     @property
     def policy_gains(self) -> _F64Array: ...
     @property
@@ -334,7 +361,9 @@ class QLearning:
     @property
     def diverged(self) -> npt.NDArray[np.bool_]: ...
     @property
-    def divergence_bound(self) -> float: ...
+    def divergence_bound(self) -> float | None: ...
+    @property
+    def maximizer(self) -> _Maximizer: ...
     @property
     def k1(self) -> float: ...
     @property
@@ -363,7 +392,7 @@ class QLearning:
     def w4(self) -> _F64Array: ...
     @w4.setter
     def w4(self, value: _ArrayLike) -> None: ...
-    def __getnewargs__(self) -> tuple[int, float, float, float, float, float, int]: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int]]: ...
     def __getstate__(self) -> tuple[bytes, bytes, bytes, int]: ...
     def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None: ...
 

@@ -6,7 +6,13 @@ falls below ``tol`` is the *steps to learn*. Each configuration uses the learnin
 learns fastest, found by :func:`search_learning_rate` (two significant digits for Q-learning,
 one for advantage updating with alpha = beta = omega, as in the paper).
 
-Sweeps are lists of independent configurations and run on any
+Every function that builds learners takes ``maximizer``, the reading of the paper's greedy
+action (``"box"``: the true maximum over [-1, 1]; ``"linear"``: the linear policy's clipped
+action, see ``AdvantageUpdating``), and ``divergence_bound`` (None, the paper's: only
+non-finite weights diverge).
+
+Sweeps are lists of independent configurations, or of *chains* (configurations run one
+after another, each rate search bracketed from the previous one's optimum), and run on any
 :class:`concurrent.futures.Executor`: all local cores by default, or, for instance, the
 executor of a ``dask.distributed`` client. Results are tidy tables (lists of dicts, or
 pandas-free CSV files) with the columns of :data:`COLUMNS`.
@@ -20,7 +26,7 @@ import os
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +36,7 @@ __all__ = [
     "ALGORITHMS",
     "COARSE_RATES",
     "COLUMNS",
+    "MAXIMIZERS",
     "Case",
     "RateSearch",
     "Rates",
@@ -47,6 +54,8 @@ __all__ = [
 ]
 
 ALGORITHMS = ("advantage_updating", "q_learning")
+#: The paper's two readings of its greedy action (notes section 5).
+MAXIMIZERS = ("box", "linear")
 _ALIASES = {
     "advantage_updating": "advantage_updating",
     "advantage": "advantage_updating",
@@ -60,6 +69,7 @@ _ALIASES = {
 COLUMNS = (
     "figure",
     "algorithm",
+    "maximizer",
     "dt",
     "reward_noise_std",
     "learning_rate",
@@ -71,9 +81,26 @@ COLUMNS = (
     "tol",
     "n_systems",
     "max_steps",
+    "divergence_bound",
+    "search",
     "candidates_tried",
     "seconds",
 )
+
+
+def _maximizers(maximizer: str | Sequence[str]) -> tuple[str, ...]:
+    """One reading, "both", or a sequence of readings, as a tuple of readings."""
+    names = (
+        MAXIMIZERS
+        if maximizer == "both"
+        else ((maximizer,) if isinstance(maximizer, str) else tuple(maximizer))
+    )
+    for m in names:
+        if m not in MAXIMIZERS:
+            raise ValueError(f"maximizer must be one of {MAXIMIZERS} or 'both', got {m!r}")
+    if not names:
+        raise ValueError("maximizer must name at least one reading")
+    return names
 
 
 def _algorithm(name: str) -> str:
@@ -124,6 +151,8 @@ def make_learner(
     reward_noise_std: float = 0.0,
     n_systems: int = 100,
     seed: int = 0,
+    maximizer: str = "box",
+    divergence_bound: float | None = None,
 ) -> AdvantageUpdating | QLearning:
     """A batch of ``n_systems`` learners with the given learning ``rates``.
 
@@ -137,33 +166,41 @@ def make_learner(
         gamma=gamma,
         reward_noise_std=reward_noise_std,
         seed=seed,
+        maximizer=maximizer,
+        divergence_bound=divergence_bound,
         **_rates(algorithm, rates),
     )
 
 
-def _measure(
-    algorithm: str,
-    dt: float,
-    gamma: float,
-    reward_noise_std: float,
-    rates: Rates,
-    n_systems: int,
-    tol: float,
-    max_steps: int,
-    seed: int,
-) -> tuple[int | None, bool]:
-    """(steps to learn or None, whether a system diverged)."""
-    learner = make_learner(
-        algorithm,
-        dt,
-        rates,
-        gamma=gamma,
-        reward_noise_std=reward_noise_std,
-        n_systems=n_systems,
-        seed=seed,
-    )
-    result = learner.learn(max_steps, tol=tol)
-    return (int(result.steps) if result.learned else None), bool(result.diverged)
+@dataclass(frozen=True)
+class _Setting:
+    """Everything but the rate and the step budget that one measurement depends on."""
+
+    algorithm: str
+    dt: float
+    gamma: float = 0.9
+    reward_noise_std: float = 0.0
+    n_systems: int = 100
+    tol: float = 0.01
+    seed: int = 0
+    maximizer: str = "box"
+    divergence_bound: float | None = None
+
+    def measure(self, rates: Rates, max_steps: int) -> tuple[int | None, bool]:
+        """(steps to learn or None, whether a system diverged)."""
+        learner = make_learner(
+            self.algorithm,
+            self.dt,
+            rates,
+            gamma=self.gamma,
+            reward_noise_std=self.reward_noise_std,
+            n_systems=self.n_systems,
+            seed=self.seed,
+            maximizer=self.maximizer,
+            divergence_bound=self.divergence_bound,
+        )
+        result = learner.learn(max_steps, tol=self.tol)
+        return (int(result.steps) if result.learned else None), bool(result.diverged)
 
 
 def steps_to_learn(
@@ -176,6 +213,8 @@ def steps_to_learn(
     tol: float = 0.01,
     max_steps: int | None = None,
     seed: int = 0,
+    maximizer: str = "box",
+    divergence_bound: float | None = None,
 ) -> int | None:
     """Time steps until the mean |k_hat - k1| of ``n_systems`` learners falls below ``tol``.
 
@@ -186,10 +225,18 @@ def steps_to_learn(
     """
     if max_steps is None:
         max_steps = default_max_steps(algorithm, dt)
-    steps, _ = _measure(
-        algorithm, dt, gamma, reward_noise_std, rates, n_systems, tol, max_steps, seed
+    setting = _Setting(
+        _algorithm(algorithm),
+        dt,
+        gamma,
+        reward_noise_std,
+        n_systems,
+        tol,
+        seed,
+        maximizer,
+        divergence_bound,
     )
-    return steps
+    return setting.measure(rates, max_steps)[0]
 
 
 @dataclass
@@ -202,6 +249,8 @@ class RateSearch:
     trials: list[tuple[float, int | None]] = field(default_factory=list)
     #: The candidates at which some system diverged.
     diverged: list[float] = field(default_factory=list)
+    #: "grid" (the whole search) or "around R" (bracketed from the rate R, see ``around``).
+    method: str = "grid"
 
     @property
     def failure(self) -> str | None:
@@ -238,6 +287,8 @@ def _between(lo: float, hi: float, digits: int) -> list[float]:
 
 #: The default coarse grid of :func:`search_learning_rate`: 1 and 3 per decade, 1e-4 to 30.
 COARSE_RATES = tuple(sorted(m * 10.0**k for k in range(-4, 2) for m in (1, 3)))
+#: A bracketed search (``around``) first scans the rates within this factor of its start.
+AROUND_WINDOW = 1.25
 
 
 def search_learning_rate(
@@ -251,6 +302,9 @@ def search_learning_rate(
     seed: int = 0,
     digits: int | None = None,
     coarse: Sequence[float] = COARSE_RATES,
+    maximizer: str = "box",
+    divergence_bound: float | None = None,
+    around: float | None = None,
 ) -> RateSearch:
     """The learning rate that learns fastest, to ``digits`` significant digits.
 
@@ -266,6 +320,12 @@ def search_learning_rate(
        bracket, not a hill climb: the step counts are integers with long plateaus, on
        which a hill climb stops short of the optimum.
 
+    With ``around`` (for instance the optimum at a neighbouring dt, where the optimum barely
+    moves), the search is bracketed instead: every rate with ``digits`` digits within a
+    factor :data:`AROUND_WINDOW` of ``around`` is tried, nearest first, and the window grows
+    by that factor on a side as long as the best rate is one of the two outermost tried
+    there. If ``around`` itself does not learn, the whole search above runs instead.
+
     Every candidate runs with the best step count so far as its budget: it cannot win once it
     has run longer, so a losing candidate costs at most one winning run. Ties keep the rate
     found first. The search is deterministic: every candidate uses the same ``seed``.
@@ -275,6 +335,19 @@ def search_learning_rate(
         digits = 2 if algorithm == "q_learning" else 1
     if digits < 1:
         raise ValueError(f"digits must be >= 1, got {digits}")
+    if around is not None and not (math.isfinite(around) and around > 0):
+        raise ValueError(f"around must be a finite rate > 0 or None, got {around!r}")
+    setting = _Setting(
+        algorithm,
+        dt,
+        gamma,
+        reward_noise_std,
+        n_systems,
+        tol,
+        seed,
+        maximizer,
+        divergence_bound,
+    )
     budget = default_max_steps(algorithm, dt) if max_steps is None else max_steps
     seen: dict[float, int | None] = {}
     search = RateSearch(None, None)
@@ -284,9 +357,7 @@ def search_learning_rate(
         if rate in seen:
             return seen[rate]
         limit = budget if search.steps is None else search.steps
-        steps, diverged = _measure(
-            algorithm, dt, gamma, reward_noise_std, rate, n_systems, tol, limit, seed
-        )
+        steps, diverged = setting.measure(rate, limit)
         seen[rate] = steps
         search.trials.append((rate, steps))
         if diverged:
@@ -295,6 +366,12 @@ def search_learning_rate(
             search.rate, search.steps = rate, steps
         return steps
 
+    if around is not None:
+        start = _round_sig(around, digits)
+        if evaluate(start, digits) is not None:
+            search.method = f"around {start:g}"
+            _bracket(evaluate, start, digits, search)
+            return search
     for rate in sorted(coarse, reverse=True):
         if evaluate(rate, digits) is None and search.rate is not None:
             break
@@ -312,6 +389,30 @@ def search_learning_rate(
         for rate in _between(lo, hi, sig):
             evaluate(rate, sig)
     return search
+
+
+def _bracket(
+    evaluate: Callable[[float, int], int | None], start: float, digits: int, search: RateSearch
+) -> None:
+    """The bracketed scan of :func:`search_learning_rate` (``around``), from ``start``."""
+    lo, hi = start / AROUND_WINDOW, start * AROUND_WINDOW
+    tried: set[float] = {start}
+    # At most 1e-4 to 100: the coarse grid's span, and a bound on the window's growth.
+    for _ in range(64):
+        window = [r for r in _between(lo, hi, digits) if r not in tried]
+        for rate in sorted(window, key=lambda r: abs(math.log(r / start))):
+            evaluate(rate, digits)
+            tried.add(rate)
+        ordered = sorted(tried)
+        best = search.rate
+        grow_low = best in ordered[:2] and lo > 1e-4
+        grow_high = best in ordered[-2:] and hi < 100
+        if not (grow_low or grow_high):
+            return
+        if grow_low:
+            lo /= AROUND_WINDOW
+        if grow_high:
+            hi *= AROUND_WINDOW
 
 
 # -- sweeps ----------------------------------------------------------------------------------
@@ -332,11 +433,26 @@ class Case:
     seed: int = 0
     #: A fixed learning rate skips the search.
     rate: float | None = None
+    maximizer: str = "box"
+    divergence_bound: float | None = None
+    #: A rate to bracket the search around (``search_learning_rate``'s ``around``).
+    around: float | None = None
 
 
 def _run_case(case: Case) -> dict[str, Any]:
     start = time.perf_counter()
     max_steps = case.max_steps or default_max_steps(case.algorithm, case.dt)
+    setting = _Setting(
+        _algorithm(case.algorithm),
+        case.dt,
+        case.gamma,
+        case.reward_noise_std,
+        case.n_systems,
+        case.tol,
+        case.seed,
+        case.maximizer,
+        case.divergence_bound,
+    )
     if case.rate is None:
         found = search_learning_rate(
             case.algorithm,
@@ -347,25 +463,20 @@ def _run_case(case: Case) -> dict[str, Any]:
             case.tol,
             max_steps,
             case.seed,
+            maximizer=case.maximizer,
+            divergence_bound=case.divergence_bound,
+            around=case.around,
         )
         rate, steps, tried, failure = found.rate, found.steps, len(found.trials), found.failure
+        method = found.method
     else:
-        rate, tried = case.rate, 1
-        steps, diverged = _measure(
-            case.algorithm,
-            case.dt,
-            case.gamma,
-            case.reward_noise_std,
-            case.rate,
-            case.n_systems,
-            case.tol,
-            max_steps,
-            case.seed,
-        )
+        rate, tried, method = case.rate, 1, "fixed"
+        steps, diverged = setting.measure(case.rate, max_steps)
         failure = None if steps is not None else ("diverged" if diverged else "max_steps")
     return {
         "figure": case.figure,
-        "algorithm": _algorithm(case.algorithm),
+        "algorithm": setting.algorithm,
+        "maximizer": case.maximizer,
         "dt": case.dt,
         "reward_noise_std": case.reward_noise_std,
         "learning_rate": rate,
@@ -377,46 +488,66 @@ def _run_case(case: Case) -> dict[str, Any]:
         "tol": case.tol,
         "n_systems": case.n_systems,
         "max_steps": max_steps,
+        "divergence_bound": case.divergence_bound,
+        "search": method,
         "candidates_tried": tried,
         "seconds": round(time.perf_counter() - start, 3),
     }
 
 
+def _run_chain(chain: Sequence[Case]) -> list[dict[str, Any]]:
+    """Runs cases one after another; each with ``around=None`` and no fixed rate after the
+    first is bracketed from the optimum of the case before it, when that one learned."""
+    rows: list[dict[str, Any]] = []
+    for i, case in enumerate(chain):
+        if i > 0 and case.rate is None and case.around is None:
+            previous = rows[-1]["learning_rate"]
+            if rows[-1]["learned"] and previous is not None:
+                case = replace(case, around=previous)
+        rows.append(_run_case(case))
+    return rows
+
+
 def run_cases(
-    cases: Iterable[Case],
+    cases: Iterable[Case | Sequence[Case]],
     executor: Executor | None = None,
     jobs: int | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Runs every case, in parallel, and returns the rows in the order of ``cases``.
 
-    ``executor``: any :class:`concurrent.futures.Executor`; by default a process pool over
-    ``jobs`` local cores (all of them). ``progress`` is called with each finished row.
+    An item may also be a *chain*, a sequence of cases run one after another in one worker,
+    each searched around the optimum of the one before (see ``_run_chain``); its rows come
+    in its order. ``executor``: any :class:`concurrent.futures.Executor`; by default a
+    process pool over ``jobs`` local cores (all of them, and never more than the items).
+    ``progress`` is called with each finished row.
     """
-    cases = list(cases)
+    chains = [(c,) if isinstance(c, Case) else tuple(c) for c in cases]
     own = executor is None
     if own:
-        jobs = jobs or os.cpu_count() or 1
-        if jobs == 1 or len(cases) == 1:
+        jobs = min(jobs or os.cpu_count() or 1, max(len(chains), 1))
+        if jobs == 1:
             rows = []
-            for c in cases:
-                rows.append(_run_case(c))
-                if progress:
-                    progress(rows[-1])
+            for chain in chains:
+                for row in _run_chain(chain):
+                    rows.append(row)
+                    if progress:
+                        progress(row)
             return rows
         executor = ProcessPoolExecutor(max_workers=jobs)
     assert executor is not None
     try:
-        futures = [executor.submit(_run_case, c) for c in cases]
+        futures = [executor.submit(_run_chain, c) for c in chains]
         rows = []
         for f in futures:
-            rows.append(f.result())
-            if progress:
-                progress(rows[-1])
+            for row in f.result():
+                rows.append(row)
+                if progress:
+                    progress(row)
         return rows
     finally:
         if own:
-            executor.shutdown(cancel_futures=True)
+            executor.shutdown(wait=False, cancel_futures=True)
 
 
 #: Figure 1's defaults: a large time step, noise std from none to ~30% of a typical |R_dt|
@@ -425,8 +556,7 @@ def run_cases(
 FIGURE1_DT = 0.1
 FIGURE1_NOISE = (0.0, 0.001, 0.003, 0.01, 0.03)
 FIGURE1_MAX_STEPS = 2_000_000
-#: Figure 2's defaults: dt from 1 down to 1e-5 in half decades (plus dt = 0). Q-learning
-#: needs ~8/dt steps and, from the paper's initial weights, diverges below dt ~ 1e-5.
+#: Figure 2's defaults: dt from 1 down to 1e-5 in half decades (plus dt = 0).
 FIGURE2_DTS = (1.0, 0.3, 0.1, 0.03, 0.01, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5)
 
 
@@ -434,12 +564,15 @@ def figure1_cases(
     dt: float = FIGURE1_DT,
     noise_levels: Sequence[float] = FIGURE1_NOISE,
     seed: int = 0,
+    maximizer: str | Sequence[str] = "box",
     **kwargs: Any,
 ) -> list[Case]:
-    """Figure 1: steps to learn against reward noise at a large dt, both algorithms."""
+    """Figure 1: steps to learn against reward noise at a large dt, both algorithms, under
+    each reading in ``maximizer`` ("box", "linear", "both" or a sequence)."""
     kwargs.setdefault("max_steps", FIGURE1_MAX_STEPS)
     return [
-        Case("1", alg, dt, float(noise), seed=seed, **kwargs)
+        Case("1", alg, dt, float(noise), seed=seed, maximizer=m, **kwargs)
+        for m in _maximizers(maximizer)
         for noise in noise_levels
         for alg in ALGORITHMS
     ]
@@ -449,12 +582,20 @@ def figure2_cases(
     dts: Sequence[float] = FIGURE2_DTS,
     seed: int = 0,
     continuous: bool = True,
+    maximizer: str | Sequence[str] = "box",
     **kwargs: Any,
 ) -> list[Case]:
-    """Figure 2: steps to learn against dt, both algorithms, and dt = 0 for advantage updating."""
-    cases = [Case("2", alg, float(dt), seed=seed, **kwargs) for dt in dts for alg in ALGORITHMS]
-    if continuous:
-        cases.append(Case("2", "advantage_updating", 0.0, seed=seed, **kwargs))
+    """Figure 2: steps to learn against dt, both algorithms, and dt = 0 for advantage
+    updating, under each reading in ``maximizer``."""
+    cases = []
+    for m in _maximizers(maximizer):
+        cases += [
+            Case("2", alg, float(dt), seed=seed, maximizer=m, **kwargs)
+            for dt in dts
+            for alg in ALGORITHMS
+        ]
+        if continuous:
+            cases.append(Case("2", "advantage_updating", 0.0, seed=seed, maximizer=m, **kwargs))
     return cases
 
 
@@ -465,10 +606,13 @@ def figure1(
     executor: Executor | None = None,
     jobs: int | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    maximizer: str | Sequence[str] = "box",
     **kwargs: Any,
 ) -> list[dict[str, Any]]:
-    """Figure 1's table: one row per (noise level, algorithm), each at its best rate."""
-    return run_cases(figure1_cases(dt, noise_levels, seed, **kwargs), executor, jobs, progress)
+    """Figure 1's table: one row per (reading, noise level, algorithm), each at its best
+    rate."""
+    cases = figure1_cases(dt, noise_levels, seed, maximizer, **kwargs)
+    return run_cases(cases, executor, jobs, progress)
 
 
 def figure2(
@@ -478,10 +622,13 @@ def figure2(
     executor: Executor | None = None,
     jobs: int | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    maximizer: str | Sequence[str] = "box",
     **kwargs: Any,
 ) -> list[dict[str, Any]]:
-    """Figure 2's table: one row per (dt, algorithm), plus dt = 0 for advantage updating."""
-    return run_cases(figure2_cases(dts, seed, continuous, **kwargs), executor, jobs, progress)
+    """Figure 2's table: one row per (reading, dt, algorithm), plus dt = 0 for advantage
+    updating."""
+    cases = figure2_cases(dts, seed, continuous, maximizer, **kwargs)
+    return run_cases(cases, executor, jobs, progress)
 
 
 # -- tables ----------------------------------------------------------------------------------
@@ -499,24 +646,87 @@ def write_csv(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str]) -> P
     return path
 
 
+_INT_COLUMNS = frozenset({"steps_to_learn", "seed", "n_systems", "max_steps", "candidates_tried"})
+_FLOAT_COLUMNS = frozenset(
+    {"dt", "reward_noise_std", "learning_rate", "gamma", "tol", "divergence_bound", "seconds"}
+)
+#: The columns that are empty where a value does not apply (None).
+_OPTIONAL_COLUMNS = frozenset(
+    {"learning_rate", "steps_to_learn", "failure", "max_steps", "divergence_bound", "search"}
+)
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "algorithm": ALGORITHMS,
+    "maximizer": MAXIMIZERS,
+    "learned": ("True", "False"),
+    "failure": ("diverged", "max_steps"),
+}
+
+
+def _cell(column: str, text: str) -> Any:
+    """One cell of a results table as its value; ValueError says what is wrong with it."""
+    if text == "":
+        if column in _OPTIONAL_COLUMNS:
+            return None
+        raise ValueError("is empty")
+    if column in _CHOICES and text not in _CHOICES[column]:
+        raise ValueError(f"must be one of {_CHOICES[column]}, got {text!r}")
+    if column == "learned":
+        return text == "True"
+    if column in _INT_COLUMNS:
+        try:
+            return int(text)
+        except ValueError:
+            raise ValueError(f"must be an integer, got {text!r}") from None
+    if column in _FLOAT_COLUMNS:
+        try:
+            v = float(text)
+        except ValueError:
+            raise ValueError(f"must be a number, got {text!r}") from None
+        if not math.isfinite(v):
+            raise ValueError(f"must be finite, got {text!r}")
+        return v
+    return text
+
+
 def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """Reads a table written by :func:`write_csv`, with numbers and booleans restored."""
-    ints = {"steps_to_learn", "seed", "n_systems", "max_steps", "candidates_tried"}
-    floats = {"dt", "reward_noise_std", "learning_rate", "gamma", "tol", "seconds"}
+    """Reads a table written by :func:`write_csv`, with numbers and booleans restored.
+
+    Every row is checked: the header must hold exactly the columns of :data:`COLUMNS`, each
+    row one field per column, each cell a value of its column's type (a ValueError names
+    the file, the line and the column). A leading byte-order mark is allowed.
+    """
+    path = Path(path)
     rows = []
-    with Path(path).open(newline="") as f:
-        for raw in csv.DictReader(f):
-            row: dict[str, Any] = {}
-            for k, v in raw.items():
-                if v == "":
-                    row[k] = None
-                elif k in ints:
-                    row[k] = int(v)
-                elif k in floats:
-                    row[k] = float(v)
-                elif k == "learned":
-                    row[k] = v == "True"
-                else:
-                    row[k] = v
-            rows.append(row)
+    with path.open(newline="", encoding="utf-8-sig") as f:
+        reader = csv.reader(f)
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise ValueError(f"{path}: empty file, expected the header {COLUMNS}") from None
+        except csv.Error as e:
+            raise ValueError(f"{path}, line 1: {e}") from None
+        if tuple(header) != COLUMNS:
+            missing = [c for c in COLUMNS if c not in header]
+            extra = [c for c in header if c not in COLUMNS]
+            raise ValueError(
+                f"{path}, line 1: the header must be the columns {COLUMNS} in order"
+                + (f"; missing {missing}" if missing else "")
+                + (f"; unknown {extra}" if extra else "")
+            )
+        try:
+            for fields in reader:
+                line = reader.line_num
+                if len(fields) != len(COLUMNS):
+                    raise ValueError(
+                        f"{path}, line {line}: {len(fields)} fields, expected {len(COLUMNS)}"
+                    )
+                row: dict[str, Any] = {}
+                for column, text in zip(COLUMNS, fields, strict=True):
+                    try:
+                        row[column] = _cell(column, text)
+                    except ValueError as e:
+                        raise ValueError(f"{path}, line {line}, column {column!r}: {e}") from None
+                rows.append(row)
+        except csv.Error as e:
+            raise ValueError(f"{path}, line {reader.line_num}: {e}") from None
     return rows

@@ -5,9 +5,10 @@ use std::ops::Range;
 
 use super::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use super::{
-    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, STREAM_NORMALIZE, STREAM_PROTOCOL,
-    SavedState, Stop, Watch, check_explore_prob, check_n_systems, check_noise, check_rate,
-    drive_block, greedy, initial_weights, quadratic, system_streams, within,
+    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, Reading, STREAM_NORMALIZE,
+    STREAM_PROTOCOL, SavedState, Stop, Watch, check_divergence_bound, check_explore_prob,
+    check_n_systems, check_noise, check_rate, drive_block, greedy, initial_weights, quadratic,
+    system_streams, weight_bound, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
 use crate::rng::{self, Generator};
@@ -32,6 +33,10 @@ pub struct AdvantageConfig {
     /// Normalizing updates per learning update (0: learning only).
     pub normalizations_per_step: u32,
     pub seed: u64,
+    /// The reading of the greedy action and maximum (see the module docs of `learners`).
+    pub maximizer: Reading,
+    /// None (the paper's: only non-finite weights diverge) or a bound on |w|.
+    pub divergence_bound: Option<f64>,
 }
 
 impl AdvantageConfig {
@@ -44,6 +49,19 @@ impl AdvantageConfig {
         check_rate("omega", self.omega)?;
         check_noise(self.reward_noise_std)?;
         check_explore_prob(self.explore_prob)?;
+        check_divergence_bound(self.divergence_bound)?;
+        // Update 12 multiplies by beta / alpha: a pair of valid rates whose ratio overflows
+        // would turn every value update into inf and report a slow learner as diverged.
+        if !(self.beta / self.alpha).is_finite() {
+            return Err(ParamError::new(
+                "alpha",
+                format!(
+                    "beta / alpha must be finite (update 12 divides by alpha), got beta = {} \
+                     and alpha = {}",
+                    self.beta, self.alpha
+                ),
+            ));
+        }
         Ok(self)
     }
 }
@@ -132,9 +150,16 @@ impl Consts {
     /// (12) V(x)   <-beta-  V(x) + [A_ref_new(x) - A_ref_old(x)] / alpha
     /// Each `<-` is one gradient step on the squared error with the target held fixed.
     #[inline(always)]
-    fn learn(&self, w: [f64; 4], x: f64, u: f64, r: f64, x_next: f64) -> [f64; 4] {
+    fn learn<const LINEAR: bool>(
+        &self,
+        w: [f64; 4],
+        x: f64,
+        u: f64,
+        r: f64,
+        x_next: f64,
+    ) -> [f64; 4] {
         let w1 = w[0];
-        self.learn_from(w, x, u, |aref_old, a_xu| {
+        self.learn_from::<LINEAR>(w, x, u, |aref_old, a_xu| {
             let target = if self.continuous {
                 aref_old + r + self.ln_gamma * (w1 * (x * x)) + 2.0 * w1 * x * u
             } else {
@@ -150,8 +175,14 @@ impl Consts {
     /// and R_dt, see [`TdForm`]) and reinforcement noise `noise`: what the kernel computes,
     /// written plainly for the tests.
     #[cfg(test)]
-    fn learn_protocol(&self, w: [f64; 4], x: f64, u: f64, noise: f64) -> [f64; 4] {
-        self.learn_from(w, x, u, |aref_old, a_xu| {
+    fn learn_protocol<const LINEAR: bool>(
+        &self,
+        w: [f64; 4],
+        x: f64,
+        u: f64,
+        noise: f64,
+    ) -> [f64; 4] {
+        self.learn_from::<LINEAR>(w, x, u, |aref_old, a_xu| {
             self.td
                 .at::<true>(w[0], (x * x, x * u, u * u), noise, aref_old - a_xu)
         })
@@ -160,18 +191,18 @@ impl Consts {
     /// Updates 11 (or 14) and 12 given `error`, the error of update 11 (its target minus
     /// A(x, u)) as a function of A_ref_old(x) and A(x, u).
     #[inline(always)]
-    fn learn_from(
+    fn learn_from<const LINEAR: bool>(
         &self,
         w: [f64; 4],
         x: f64,
         u: f64,
         error: impl FnOnce(f64, f64) -> f64,
     ) -> [f64; 4] {
-        let aref_old = greedy(w[1], w[2], w[3], x).1;
+        let aref_old = Maximizer::<LINEAR>::new(w[1], w[2], w[3]).at(x).1;
         let a_xu = quadratic(w[1], w[2], w[3], x, u);
         let p = (x * x, x * u, u * u);
         let [w2, w3, w4] = self.step_advantage(w, p, error(aref_old, a_xu));
-        let aref_new = greedy(w2, w3, w4, x).1;
+        let aref_new = Maximizer::<LINEAR>::new(w2, w3, w4).at(x).1;
         [self.learn_value(w[0], aref_old, aref_new, p.0), w2, w3, w4]
     }
 
@@ -213,8 +244,8 @@ impl Consts {
     /// Update 13 in state `x` with action `u`: A(x,u) <-omega- A(x,u) - A_ref(x), whose
     /// error is -A_ref(x).
     #[inline(always)]
-    fn normalize(&self, w: [f64; 4], x: f64, u: f64) -> [f64; 4] {
-        let aref = greedy(w[1], w[2], w[3], x).1;
+    fn normalize<const LINEAR: bool>(&self, w: [f64; 4], x: f64, u: f64) -> [f64; 4] {
+        let aref = Maximizer::<LINEAR>::new(w[1], w[2], w[3]).at(x).1;
         self.normalize_from(w, aref, (x * x, x * u, u * u))
     }
 
@@ -255,9 +286,6 @@ impl AdvantageUpdating {
         let c = config.validate()?;
         let model = Lqr::new(c.dt, c.gamma)?;
         let solution = OptimalSolution::new(c.dt, c.gamma)?;
-        let (k1, k2, k3) = (solution.k1, solution.k2, solution.k3);
-        // The optimal weights: w1 = -k2, (w2, w3, w4) = -k3 (k1^2, 2 k1, 1).
-        let largest = k2.max(k3 * k1 * k1).max(2.0 * k3 * k1).max(k3);
         let consts = Consts {
             continuous: c.dt == 0.0,
             step_discount: model.step_discount(),
@@ -266,7 +294,7 @@ impl AdvantageUpdating {
             alpha: c.alpha,
             beta_over_alpha: c.beta / c.alpha,
             omega: c.omega,
-            bound: super::DIVERGENCE_FACTOR * (1.0 + largest),
+            bound: weight_bound(c.divergence_bound),
             td: TdForm::new(&model, c.gamma),
         };
         let mut streams = system_streams(c.seed, c.n_systems);
@@ -305,9 +333,14 @@ impl AdvantageUpdating {
         self.config.n_systems
     }
 
-    /// The divergence bound on |w| (see the module documentation of `learners`).
-    pub fn divergence_bound(&self) -> f64 {
-        self.consts.bound
+    /// The explicit divergence bound on |w|, if any (see the module docs of `learners`).
+    pub fn divergence_bound(&self) -> Option<f64> {
+        self.config.divergence_bound
+    }
+
+    /// Whether `w` is a weight a system may hold: finite and within any divergence bound.
+    pub fn admits(&self, w: f64) -> bool {
+        within(self.consts.bound, &[w])
     }
 
     pub fn steps_taken(&self) -> u64 {
@@ -335,7 +368,11 @@ impl AdvantageUpdating {
     /// R_dt for dt > 0 and the rate r(x, u) at dt = 0, where `x_next` is not used.
     /// Slices have length n_systems; diverged systems are left alone.
     pub fn update(&mut self, x: &[f64], u: &[f64], r: &[f64], x_next: &[f64]) {
-        update_systems(
+        let run = match self.config.maximizer {
+            Reading::Box => update_systems::<false>,
+            Reading::Linear => update_systems::<true>,
+        };
+        run(
             self.level,
             &self.consts,
             self.config.normalizations_per_step,
@@ -349,7 +386,11 @@ impl AdvantageUpdating {
 
     /// One normalizing update (13) for every system at the given states and actions.
     pub fn normalize(&mut self, x: &[f64], u: &[f64]) {
-        normalize_systems(
+        let run = match self.config.maximizer {
+            Reading::Box => normalize_systems::<false>,
+            Reading::Linear => normalize_systems::<true>,
+        };
+        run(
             self.level,
             &self.consts,
             [x, u],
@@ -358,11 +399,12 @@ impl AdvantageUpdating {
         );
     }
 
-    /// Each system's greedy action at its `x` (argmax of A over [-1, 1]), or, with
+    /// Each system's greedy action at its `x` (under the learner's reading), or, with
     /// `explore`, a uniform action with probability `explore_prob` instead.
     pub fn act(&mut self, x: &[f64], explore: bool) -> Vec<f64> {
         let p = self.config.explore_prob;
         super::act(
+            self.config.maximizer,
             (&self.w2, &self.w3, &self.w4),
             x,
             explore.then_some((p, self.streams.as_mut_slice())),
@@ -381,10 +423,12 @@ impl AdvantageUpdating {
             .collect()
     }
 
-    /// A_ref(x) = max over u in [-1, 1] of A(x, u) (eq. 10) for every system.
+    /// A_ref(x) (eq. 10) for every system: max over u in [-1, 1] of A(x, u), or A at the
+    /// linear policy's action under the linear reading.
     pub fn advantage_ref(&self, x: &[f64]) -> Vec<f64> {
+        let r = self.config.maximizer;
         (0..x.len())
-            .map(|i| greedy(self.w2[i], self.w3[i], self.w4[i], x[i]).1)
+            .map(|i| greedy(r, self.w2[i], self.w3[i], self.w4[i], x[i]).1)
             .collect()
     }
 
@@ -398,15 +442,15 @@ impl AdvantageUpdating {
         )
     }
 
-    /// Restores what [`Self::save`] gave; false, with nothing changed, if it does not fit
-    /// this batch's number of systems.
-    pub fn restore(&mut self, saved: &SavedState) -> bool {
+    /// Restores what [`Self::save`] gave, all or nothing (see [`super::restore_state`]).
+    pub fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
         super::restore_state(
             saved,
             &mut [&mut self.w1, &mut self.w2, &mut self.w3, &mut self.w4],
             &mut self.diverged,
             &mut self.streams,
             &mut self.steps_taken,
+            self.consts.bound,
         )
     }
 }
@@ -467,13 +511,10 @@ impl Kernel for AdvantageUpdating {
             noise_std: self.config.reward_noise_std,
             k1: self.solution.k1,
         };
-        let run = match (norms, p.noise_std > 0.0) {
-            (0, false) => run_steps::<0, false>,
-            (1, false) => run_steps::<1, false>,
-            (_, false) => run_steps::<2, false>,
-            (0, true) => run_steps::<0, true>,
-            (1, true) => run_steps::<1, true>,
-            (_, true) => run_steps::<2, true>,
+        let noisy = p.noise_std > 0.0;
+        let run = match self.config.maximizer {
+            Reading::Box => runner::<false>(norms, noisy),
+            Reading::Linear => runner::<true>(norms, noisy),
         };
         run(self.level, &p, &mut b, streams, steps, watch);
         let Block {
@@ -493,10 +534,25 @@ impl Kernel for AdvantageUpdating {
     }
 }
 
+/// The kernel for a block: [`run_steps`] for the given reading, normalizations and noise.
+type Runner =
+    fn(Level, &RunParams, &mut Block, &mut [[Generator; N_STREAMS]], usize, Option<&mut Watch>);
+
+fn runner<const LINEAR: bool>(norms: u32, noisy: bool) -> Runner {
+    match (norms, noisy) {
+        (0, false) => run_steps::<0, false, LINEAR>,
+        (1, false) => run_steps::<1, false, LINEAR>,
+        (_, false) => run_steps::<2, false, LINEAR>,
+        (0, true) => run_steps::<0, true, LINEAR>,
+        (1, true) => run_steps::<1, true, LINEAR>,
+        (_, true) => run_steps::<2, true, LINEAR>,
+    }
+}
+
 /// [`AdvantageUpdating::update`] over the systems, compiled per instruction-set level like
 /// the kernels (for its fused multiply-adds); `t` = [x, u, r, x_next].
 #[inline(always)]
-fn update_body(
+fn update_body<const LINEAR: bool>(
     c: &Consts,
     norms: u32,
     t: [&[f64]; 4],
@@ -511,11 +567,11 @@ fn update_body(
             continue;
         }
         let xn = if c.continuous { x[i] } else { x_next[i] };
-        let mut out = c.learn([w1[i], w2[i], w3[i], w4[i]], x[i], u[i], r[i], xn);
+        let mut out = c.learn::<LINEAR>([w1[i], w2[i], w3[i], w4[i]], x[i], u[i], r[i], xn);
         let g = &mut streams[i][STREAM_NORMALIZE];
         for _ in 0..norms {
             let (xs, us) = rng::pair(g);
-            out = c.normalize(out, xs, us);
+            out = c.normalize::<LINEAR>(out, xs, us);
         }
         if within(c.bound, &out) {
             [w1[i], w2[i], w3[i], w4[i]] = out;
@@ -528,7 +584,7 @@ fn update_body(
 lanes::multiversion!(
     update_systems,
     update_body,
-    [],
+    [const LINEAR: bool],
     (
         c: &Consts,
         norms: u32,
@@ -541,12 +597,17 @@ lanes::multiversion!(
 
 /// [`AdvantageUpdating::normalize`] over the systems, per instruction-set level.
 #[inline(always)]
-fn normalize_body(c: &Consts, t: [&[f64]; 2], w: [&mut [f64]; 4], diverged: &mut [bool]) {
+fn normalize_body<const LINEAR: bool>(
+    c: &Consts,
+    t: [&[f64]; 2],
+    w: [&mut [f64]; 4],
+    diverged: &mut [bool],
+) {
     let [x, u] = t;
     let [w1, w2, w3, w4] = w;
     for i in 0..diverged.len() {
         if !diverged[i] {
-            let out = c.normalize([w1[i], w2[i], w3[i], w4[i]], x[i], u[i]);
+            let out = c.normalize::<LINEAR>([w1[i], w2[i], w3[i], w4[i]], x[i], u[i]);
             if within(c.bound, &out) {
                 [w1[i], w2[i], w3[i], w4[i]] = out;
             } else {
@@ -559,7 +620,7 @@ fn normalize_body(c: &Consts, t: [&[f64]; 2], w: [&mut [f64]; 4], diverged: &mut
 lanes::multiversion!(
     normalize_systems,
     normalize_body,
-    [],
+    [const LINEAR: bool],
     (c: &Consts, t: [&[f64]; 2], w: [&mut [f64]; 4], diverged: &mut [bool])
 );
 
@@ -589,7 +650,7 @@ pub(crate) struct RunParams {
 /// loop over steps is compiled per instruction-set level, so the constants are set up once
 /// per block rather than once per step.
 #[inline(always)]
-fn run_steps_body<const NORMS: u8, const NOISY: bool>(
+fn run_steps_body<const NORMS: u8, const NOISY: bool, const LINEAR: bool>(
     p: &RunParams,
     b: &mut Block,
     streams: &mut [[Generator; N_STREAMS]],
@@ -617,11 +678,11 @@ fn run_steps_body<const NORMS: u8, const NOISY: bool>(
                 scratch,
             } = b;
             if any {
-                step_block_body::<NORMS, true, NOISY>(
+                step_block_body::<NORMS, true, NOISY, LINEAR>(
                     c, e, norms, lanes, w, frozen, gp, gn, noise, scratch,
                 );
             } else {
-                step_block_body::<NORMS, false, NOISY>(
+                step_block_body::<NORMS, false, NOISY, LINEAR>(
                     c, e, norms, lanes, w, frozen, gp, gn, noise, scratch,
                 );
             }
@@ -646,7 +707,7 @@ impl BlockState for Block {
 lanes::multiversion!(
     run_steps,
     run_steps_body,
-    [const NORMS: u8, const NOISY: bool],
+    [const NORMS: u8, const NOISY: bool, const LINEAR: bool],
     (
         p: &RunParams,
         b: &mut Block,
@@ -704,14 +765,14 @@ impl Scratch {
 /// the same order either way ([`Consts::learn_protocol`] writes them plainly for the tests).
 ///
 /// The branches that are the same for every system are const parameters, so each case is
-/// its own loop: NORMS, the normalizing updates per step: 0, 1 (fused into the loops), or 2
+/// its own loop: LINEAR, the reading of the greedy action ([`Maximizer`]); NORMS, the normalizing updates per step: 0, 1 (fused into the loops), or 2
 /// meaning `norms` >= 2 (the first fused, the others in passes of their own, then the
 /// check); FROZEN, whether some system of the block may be frozen: without, no system's
 /// generators or weights need masking, only the divergence check's; and NOISY, whether the
 /// reinforcement has noise.
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
-fn step_block_body<const NORMS: u8, const FROZEN: bool, const NOISY: bool>(
+fn step_block_body<const NORMS: u8, const FROZEN: bool, const NOISY: bool, const LINEAR: bool>(
     c: &Consts,
     exploration: &Exploration,
     norms: u32,
@@ -751,7 +812,7 @@ fn step_block_body<const NORMS: u8, const FROZEN: bool, const NOISY: bool>(
             (xs[j], us[j]) = rng::symmetric_pair(lanes::next(&mut st));
             gn.set_unless(j, f, st);
         }
-        slope[j] = Maximizer::slope(w[3][j]);
+        slope[j] = Maximizer::<LINEAR>::slope(w[3][j]);
     }
     // Keeps the compiler from fusing the loops back into one (see above).
     std::hint::black_box((
@@ -765,7 +826,8 @@ fn step_block_body<const NORMS: u8, const FROZEN: bool, const NOISY: bool>(
     // (2) The greedy action, the learning update of A and the new maximizer's division.
     for j in 0..lanes {
         let wj = [w[0][j], w[1][j], w[2][j], w[3][j]];
-        let (u_greedy, aref) = Maximizer::with_slope(wj[1], wj[2], wj[3], slope[j]).at(x[j]);
+        let (u_greedy, aref) =
+            Maximizer::<LINEAR>::with_slope(wj[1], wj[2], wj[3], slope[j]).at(x[j]);
         let uj = if explore[j] != 0 { u[j] } else { u_greedy };
         let a_xu = quadratic(wj[1], wj[2], wj[3], x[j], uj);
         let out = c.learn_advantage_protocol::<NOISY>(wj, aref, a_xu, x[j], uj, noise[j]);
@@ -773,12 +835,12 @@ fn step_block_body<const NORMS: u8, const FROZEN: bool, const NOISY: bool>(
             a[k][j] = out[k];
         }
         aref_old[j] = aref;
-        slope[j] = Maximizer::slope(out[2]);
+        slope[j] = Maximizer::<LINEAR>::slope(out[2]);
     }
     std::hint::black_box((&mut *aref_old, &mut *a, &mut *slope));
     // (3) The value update, the first normalizing update and the check.
     for j in 0..lanes {
-        let new = Maximizer::with_slope(a[0][j], a[1][j], a[2][j], slope[j]);
+        let new = Maximizer::<LINEAR>::with_slope(a[0][j], a[1][j], a[2][j], slope[j]);
         let w1 = c.learn_value(w[0][j], aref_old[j], new.at(x[j]).1, x[j] * x[j]);
         let mut out = [w1, a[0][j], a[1][j], a[2][j]];
         if NORMS >= 1 {
@@ -799,7 +861,7 @@ fn step_block_body<const NORMS: u8, const FROZEN: bool, const NOISY: bool>(
                 let mut st = gn.get(j);
                 let (xs, us) = rng::symmetric_pair(lanes::next(&mut st));
                 gn.set_unless(j, FROZEN && frozen[j] != 0, st);
-                let out = c.normalize([nw[0][j], nw[1][j], nw[2][j], nw[3][j]], xs, us);
+                let out = c.normalize::<LINEAR>([nw[0][j], nw[1][j], nw[2][j], nw[3][j]], xs, us);
                 for k in 0..4 {
                     nw[k][j] = out[k];
                 }
@@ -852,6 +914,8 @@ mod tests {
             explore_prob: 0.5,
             normalizations_per_step: 1,
             seed: 1,
+            maximizer: Reading::Box,
+            divergence_bound: None,
         }
     }
 
@@ -909,30 +973,38 @@ mod tests {
 
     #[test]
     fn a_huge_rate_diverges_without_nan() {
-        let mut c = config(0.03);
-        c.alpha = 1e4;
-        let mut l = AdvantageUpdating::new(c).unwrap();
-        let (_, stop) = l.learn(1000, Some(0.01));
-        assert_eq!(stop, Some(Stop::Diverged));
-        l.learn(1000, None);
-        assert!(l.diverged.iter().all(|&d| d));
-        for w in [&l.w1, &l.w2, &l.w3, &l.w4] {
-            assert!(w.iter().all(|v| v.abs() <= l.divergence_bound()));
+        for bound in [None, Some(1e3)] {
+            let mut c = config(0.03);
+            c.alpha = 1e4;
+            c.divergence_bound = bound;
+            let mut l = AdvantageUpdating::new(c).unwrap();
+            let (_, stop) = l.learn(1000, Some(0.01));
+            assert_eq!(stop, Some(Stop::Diverged));
+            l.learn(1000, None);
+            assert!(l.diverged.iter().all(|&d| d));
+            for w in [&l.w1, &l.w2, &l.w3, &l.w4] {
+                assert!(w.iter().all(|&v| l.admits(v)), "{bound:?}");
+            }
+            assert_eq!(l.policy_error(), f64::INFINITY);
         }
-        assert!(!l.policy_error().is_nan());
     }
 
     /// The protocol written plainly, one system after another with the project's generator,
     /// against the vectorized kernel at every instruction-set level this CPU has.
     #[test]
     fn the_kernel_is_the_plain_protocol_bit_for_bit() {
-        for (dt, norms, noise) in [
-            (0.3, 2, 0.05),
-            (0.3, 1, 0.0),
-            (0.3, 0, 0.05),
-            (0.0, 1, 0.05),
+        for (dt, norms, noise, maximizer) in [
+            (0.3, 2, 0.05, Reading::Box),
+            (0.3, 1, 0.0, Reading::Box),
+            (0.3, 0, 0.05, Reading::Box),
+            (0.0, 1, 0.05, Reading::Box),
+            (0.3, 2, 0.05, Reading::Linear),
+            (0.3, 1, 0.0, Reading::Linear),
+            (0.3, 0, 0.05, Reading::Linear),
+            (0.0, 1, 0.05, Reading::Linear),
         ] {
             let mut c = config(dt);
+            c.maximizer = maximizer;
             c.n_systems = 70; // a full block and a partial one
             c.reward_noise_std = noise;
             c.normalizations_per_step = norms;
@@ -974,13 +1046,22 @@ mod tests {
                     let u = if explore {
                         ue
                     } else {
-                        greedy(w[1], w[2], w[3], x).0
+                        greedy(c.maximizer, w[1], w[2], w[3], x).0
                     };
-                    let mut w = k.learn_protocol(w, x, u, noise);
+                    let linear = c.maximizer == Reading::Linear;
+                    let mut w = if linear {
+                        k.learn_protocol::<true>(w, x, u, noise)
+                    } else {
+                        k.learn_protocol::<false>(w, x, u, noise)
+                    };
                     for _ in 0..c.normalizations_per_step {
                         let g = &mut st[STREAM_NORMALIZE];
                         let (xs, us) = rng::pair(g);
-                        w = k.normalize(w, xs, us);
+                        w = if linear {
+                            k.normalize::<true>(w, xs, us)
+                        } else {
+                            k.normalize::<false>(w, xs, us)
+                        };
                     }
                     [l.w1[i], l.w2[i], l.w3[i], l.w4[i]] = w;
                 }
@@ -1015,12 +1096,12 @@ mod tests {
                 let (x, u) = rng::pair(&mut g);
                 let noise = rng::uniform(&mut g, -0.5, 0.5);
                 let general = if dt == 0.0 {
-                    k.learn(w, x, u, Lqr::reward_rate(x, u) + noise, x)
+                    k.learn::<false>(w, x, u, Lqr::reward_rate(x, u) + noise, x)
                 } else {
                     let (x_next, r) = model.step(x, u);
-                    k.learn(w, x, u, r + noise, x_next)
+                    k.learn::<false>(w, x, u, r + noise, x_next)
                 };
-                let protocol = k.learn_protocol(w, x, u, noise);
+                let protocol = k.learn_protocol::<false>(w, x, u, noise);
                 // The general form loses about eps / dt to gamma^dt x'^2 - x^2.
                 let tol = 1e-12 * (1.0 + if dt > 0.0 { 1e-3 / dt } else { 0.0 });
                 for (a, b) in general.iter().zip(&protocol) {

@@ -2,8 +2,17 @@
 //! independent learners side by side, their weights stored as one `Vec<f64>` per weight.
 //!
 //! Both learners use the paper's quadratic approximators: V(x) = w1 x^2 for advantage
-//! updating's value and A(x, u) (or Q(x, u)) = w2 x^2 + w3 x u + w4 u^2. Every maximum over
-//! actions considers only u in [-1, 1] ([`greedy`]).
+//! updating's value and A(x, u) (or Q(x, u)) = w2 x^2 + w3 x u + w4 u^2.
+//!
+//! # The greedy action: two readings
+//! The paper says both that "when calculating the maximum A or Q value in a given state,
+//! only actions in this range were considered" and that "at any given time, the policy of
+//! each system was a linear function" (notes section 5). [`Reading::Box`] takes the first
+//! literally: the true maximum over u in [-1, 1], which for w4 >= 0 sits on an end point.
+//! [`Reading::Linear`] takes the second: the greedy action is always the linear policy's,
+//! u = clip(-w3 x / (2 w4), -1, 1), and the "maximum" (update 7's max, A_ref in 10-13) is
+//! the quadratic there. Both are exact implementations of a reading; the paper does not say
+//! which its code used, so the project measures both ([`Maximizer`]).
 //!
 //! # Random streams
 //! System `i` owns streams that are non-overlapping pieces of one Xoshiro256++ sequence:
@@ -19,10 +28,13 @@
 //! order w2, w3, w4) and see the same states, coins, exploratory actions and noise.
 //!
 //! # Divergence
-//! A system diverges when, after one of its updates, a weight is non-finite or larger in
-//! magnitude than [`DIVERGENCE_FACTOR`] times (1 + the largest magnitude of the exact optimal
-//! weights). That update is undone, the system is marked in `diverged` and frozen: it is
-//! never updated again. Diverged systems are left out of the policy error ([`policy_error`]).
+//! The paper has no divergence rule, and by default neither do the learners: a system
+//! diverges only when an update leaves one of its weights non-finite, which can never come
+//! back. Large excursions that return are left alone. An explicit `divergence_bound` adds a
+//! rule: a weight larger in magnitude than the bound also marks divergence. Either way, the
+//! update that diverged is undone, the system is marked in `diverged` and frozen (never
+//! updated again), and its policy error counts as +inf, so the paper's criterion (the mean
+//! over all systems, [`policy_error`]) can no longer be met.
 
 pub mod advantage;
 pub(crate) mod lanes;
@@ -36,8 +48,52 @@ use crate::rng::{self, Generator};
 pub use advantage::{AdvantageConfig, AdvantageUpdating};
 pub use qlearning::{QLearning, QLearningConfig};
 
-/// A weight beyond this many times (1 + the largest optimal weight) marks divergence.
-pub const DIVERGENCE_FACTOR: f64 = 1e6;
+/// Which reading of the paper's greedy action a learner uses (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Reading {
+    /// The true maximum of the quadratic over u in [-1, 1] (bang-bang for w4 >= 0).
+    #[default]
+    Box,
+    /// The linear policy's action u = clip(-w3 x / (2 w4), -1, 1) for every sign of w4.
+    Linear,
+}
+
+impl Reading {
+    pub fn name(self) -> &'static str {
+        match self {
+            Reading::Box => "box",
+            Reading::Linear => "linear",
+        }
+    }
+
+    pub fn parse(name: &str) -> Result<Self, ParamError> {
+        match name {
+            "box" => Ok(Reading::Box),
+            "linear" => Ok(Reading::Linear),
+            _ => Err(ParamError::new(
+                "maximizer",
+                format!("maximizer must be 'box' or 'linear', got {name:?}"),
+            )),
+        }
+    }
+}
+
+/// The weight bound of a learner's divergence check: the explicit `divergence_bound`, or
+/// f64::MAX when there is none, so that [`within`] then rejects non-finite weights only.
+pub(crate) fn weight_bound(divergence_bound: Option<f64>) -> f64 {
+    divergence_bound.unwrap_or(f64::MAX)
+}
+
+/// Checks an explicit divergence bound: finite and > 0 (None: the paper's, no bound).
+pub fn check_divergence_bound(v: Option<f64>) -> Result<Option<f64>, ParamError> {
+    match v {
+        Some(b) if !(b.is_finite() && b > 0.0) => Err(ParamError::new(
+            "divergence_bound",
+            format!("divergence_bound must be None or a finite number > 0, got {b}"),
+        )),
+        _ => Ok(v),
+    }
+}
 
 /// The number of random streams each system owns (see the module documentation).
 pub(crate) const N_STREAMS: usize = 5;
@@ -50,7 +106,7 @@ pub(crate) const STREAM_ACT: usize = 4;
 /// Initial weights are uniform in [-INIT_RANGE, INIT_RANGE] (paper, section 5 of the notes).
 pub const INIT_RANGE: f64 = 1e-4;
 
-use lanes::BLOCK;
+use lanes::{BLOCK, LANES};
 
 /// w2 x^2 + w3 x u + w4 u^2, the paper's A(x, u) or Q(x, u), grouped as
 /// w2 (x x) + (w3 x) u + w4 (u u) so that the kernels share x x, w3 x and u u between the
@@ -61,40 +117,52 @@ pub fn quadratic(w2: f64, w3: f64, w4: f64, x: f64, u: f64) -> f64 {
     w4.mul_add(u * u, (w3 * x).mul_add(u, w2 * (x * x)))
 }
 
-/// The maximum over u in [-1, 1] of w2 x^2 + w3 x u + w4 u^2 for fixed weights, at any x
-/// (A_ref(x) of eq. 10 for advantage updating, max_u Q(x, u) for Q-learning).
+/// The greedy action and "maximum" of w2 x^2 + w3 x u + w4 u^2 at any x, under the box
+/// reading (LINEAR = false) or the linear one (LINEAR = true): A_ref(x) of eq. 10 for
+/// advantage updating, max_u Q(x, u) for Q-learning.
 ///
-/// For w4 < 0 the quadratic is concave and the maximum is at the vertex -w3 x / (2 w4),
-/// clipped to [-1, 1]. For w4 >= 0 (convex or, at w4 = 0, linear) it is at an end point:
-/// u = sign(w3 x), with the tie w3 x = 0 going to u = +1, where both ends are equal.
+/// Box: for w4 < 0 the quadratic is concave and the maximum is at the vertex
+/// -w3 x / (2 w4), clipped to [-1, 1]. For w4 >= 0 (convex or, at w4 = 0, linear) it is at
+/// an end point: u = sign(w3 x), with the tie w3 x = 0 going to u = +1, where both ends
+/// are equal.
+///
+/// Linear: u = clip(-w3 x / (2 w4), -1, 1) for every sign of w4, the linear policy
+/// u = -k_hat x with k_hat = w3 / (2 w4) clipped to the box. At w4 = 0, k_hat = w3 / (2 w4)
+/// is infinite and u = clip(-k_hat x) the end point -sign(k_hat x) (IEEE signed zero and
+/// infinity give exactly that); where -k_hat x is undefined (w4 = 0 and w3 x = 0), u = 0,
+/// the linear policy's action at a zero product.
 ///
 /// The one division, -1 / (2 w4), depends on the weights only: it is done once here and
 /// serves every state the same weights are maximized at (division is the slowest
 /// arithmetic in the kernels).
 #[derive(Debug, Clone, Copy)]
-pub struct Maximizer {
+pub struct Maximizer<const LINEAR: bool> {
     w2: f64,
     w3: f64,
     w4: f64,
-    /// -1 / (2 w4) for w4 < 0; +inf for w4 >= 0, which sends w3 x != 0 to the end point
-    /// sign(w3 x) through the clipping, and w3 x = 0 to NaN, clipped to +1 (the tie rule).
-    /// (-1 / (2 w4) overflows to +inf only for subnormal w4 < 0, where the quadratic is
-    /// flat in u to 1e-308 and the same tie rule applies.)
+    /// -1 / (2 w4), except under the box reading for w4 >= 0: +inf, which sends w3 x != 0
+    /// to the end point sign(w3 x) through the clipping, and w3 x = 0 to NaN, clipped to +1
+    /// (the tie rule). (-1 / (2 w4) overflows to +inf only for subnormal w4 < 0, where the
+    /// quadratic is flat in u to 1e-308 and the same rules apply.)
     slope: f64,
 }
 
-impl Maximizer {
+impl<const LINEAR: bool> Maximizer<LINEAR> {
     #[inline(always)]
     pub fn new(w2: f64, w3: f64, w4: f64) -> Self {
         Self::with_slope(w2, w3, w4, Self::slope(w4))
     }
 
-    /// The one division of a maximizer: -1 / (2 w4) for w4 < 0, else +inf (see `slope`).
-    /// The kernels compute it in a loop of its own, away from the long chain of arithmetic
-    /// that needs it, so that the division's latency overlaps with other systems' work.
+    /// The one division of a maximizer (see `slope`). The kernels compute it in a loop of
+    /// its own, away from the long chain of arithmetic that needs it, so that the
+    /// division's latency overlaps with other systems' work.
     #[inline(always)]
     pub fn slope(w4: f64) -> f64 {
-        if w4 < 0.0 { -0.5 / w4 } else { f64::INFINITY }
+        if LINEAR || w4 < 0.0 {
+            -0.5 / w4
+        } else {
+            f64::INFINITY
+        }
     }
 
     /// The maximizer of w2 x^2 + w3 x u + w4 u^2 given `slope` = [`Self::slope`]`(w4)`.
@@ -107,19 +175,25 @@ impl Maximizer {
     #[inline(always)]
     pub fn at(&self, x: f64) -> (f64, f64) {
         let v = (self.w3 * x) * self.slope;
-        // Written as comparisons rather than `clamp` so that NaN (only from 0 * inf, the
-        // tie of a convex or linear quadratic) goes to +1, in single min/max instructions.
+        // NaN comes only from 0 * inf: the undefined product of the linear reading (-> 0),
+        // or the box reading's tie (-> +1, through the first comparison below).
+        #[allow(clippy::eq_op)]
+        let v = if LINEAR && v != v { 0.0 } else { v };
+        // Comparisons rather than `clamp`, in single min/max instructions.
         let v = if v < 1.0 { v } else { 1.0 };
         let u = if v > -1.0 { v } else { -1.0 };
         (u, quadratic(self.w2, self.w3, self.w4, x, u))
     }
 }
 
-/// The greedy action and the maximum of w2 x^2 + w3 x u + w4 u^2 over u in [-1, 1]
+/// The greedy action and the maximum of w2 x^2 + w3 x u + w4 u^2 under `reading`
 /// ([`Maximizer`]).
 #[inline(always)]
-pub fn greedy(w2: f64, w3: f64, w4: f64, x: f64) -> (f64, f64) {
-    Maximizer::new(w2, w3, w4).at(x)
+pub fn greedy(reading: Reading, w2: f64, w3: f64, w4: f64, x: f64) -> (f64, f64) {
+    match reading {
+        Reading::Box => Maximizer::<false>::new(w2, w3, w4).at(x),
+        Reading::Linear => Maximizer::<true>::new(w2, w3, w4).at(x),
+    }
 }
 
 /// The exact transition of the LQR (eq. 17, 18) in the kernels' form: x' = x + dt u and
@@ -220,27 +294,28 @@ fn gain_error(w3: f64, w4: f64, k1: f64) -> f64 {
     if e.is_nan() { f64::INFINITY } else { e }
 }
 
-/// The paper's criterion: mean |k_hat - k1| over the systems that have not diverged, summed
-/// in system order. +inf where some k_hat is infinite (w4 = 0) or undefined, and when every
 /// k_hat = w3 / (2 w4) for every system.
 pub fn policy_gains(w3: &[f64], w4: &[f64]) -> Vec<f64> {
     w3.iter().zip(w4).map(|(&a, &b)| gain(a, b)).collect()
 }
 
-/// system diverged; never NaN.
+/// The paper's criterion: mean |k_hat - k1| over all the systems, summed block by block in
+/// the kernels' order ([`block_error_sum`]), so that it is the number `learn` stopped on.
+/// A diverged system counts as +inf (it can never learn), and so does one whose k_hat is
+/// infinite (w4 = 0) or undefined; never NaN.
 pub fn policy_error(w3: &[f64], w4: &[f64], diverged: &[bool], k1: f64) -> f64 {
-    let (mut sum, mut count) = (0.0, 0usize);
-    for ((&a, &b), &d) in w3.iter().zip(w4).zip(diverged) {
-        if !d {
-            sum += gain_error(a, b, k1);
-            count += 1;
+    if diverged.iter().any(|&d| d) {
+        return f64::INFINITY;
+    }
+    let mut sum = 0.0;
+    for (a, b) in w3.chunks(BLOCK).zip(w4.chunks(BLOCK)) {
+        let mut e = [0.0; BLOCK];
+        for (j, (&a, &b)) in a.iter().zip(b).enumerate() {
+            e[j] = gain_error(a, b, k1);
         }
+        sum += block_error_sum(&e);
     }
-    if count == 0 {
-        f64::INFINITY
-    } else {
-        sum / count as f64
-    }
+    sum / diverged.len().max(1) as f64
 }
 
 /// Checks a learning rate: finite and > 0.
@@ -332,8 +407,8 @@ pub(crate) fn initial_weights(
 
 /// What a kernel reports about one chunk when a stopping criterion is watched.
 pub(crate) struct Watch {
-    /// err[s]: the sum over non-diverged systems, in system order, of |k_hat - k1| after
-    /// step s of the chunk.
+    /// err[s]: the sum over non-diverged systems of |k_hat - k1| after step s of the chunk,
+    /// block by block in system order ([`block_error_sum`]).
     pub err: Vec<f64>,
     /// The first step of the chunk at which some system diverged.
     pub first_divergence: usize,
@@ -424,18 +499,21 @@ pub(crate) fn within(bound: f64, w: &[f64]) -> bool {
     w.iter().map(magnitude).fold(0, u64::max) <= bound.to_bits()
 }
 
+/// The sum of one block's per-system errors `e` (0 for the systems not counted, and for
+/// padding), in the criterion's fixed order: LANES running sums, system j into sum j mod
+/// LANES, then the sums added pairwise. The order depends on the system indices only
+/// (blocks always start at multiples of BLOCK), never on chunking or threads; and it
+/// vectorizes, where one running sum in system order was a chain of dependent additions as
+/// long as the kernel's whole step.
 #[inline(always)]
-pub(crate) fn watch_add(watch: &mut Option<&mut Watch>, s: usize, w3: f64, w4: f64, k1: f64) {
-    if let Some(w) = watch {
-        w.err[s] += gain_error(w3, w4, k1);
+pub(crate) fn block_error_sum(e: &[f64; BLOCK]) -> f64 {
+    let mut acc = [0.0; LANES];
+    for chunk in e.chunks_exact(LANES) {
+        for l in 0..LANES {
+            acc[l] += chunk[l];
+        }
     }
-}
-
-#[inline(always)]
-pub(crate) fn watch_diverged(watch: &mut Option<&mut Watch>, s: usize) {
-    if let Some(w) = watch {
-        w.first_divergence = w.first_divergence.min(s);
-    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
 }
 
 /// A block of systems in lane layout, as [`drive_block`] sees it.
@@ -479,15 +557,19 @@ pub(crate) fn drive_block<B: BlockState, const NOISY: bool>(
         let any_frozen = b.frozen()[..len].iter().fold(0, |a, &f| a | f) != 0;
         step(b, any_frozen);
         if let (Some(wt), Some(before)) = (watch.as_deref_mut(), before) {
+            let mut e = [0.0; BLOCK];
+            let mut newly = 0;
             for j in 0..len {
                 let f = b.frozen()[j];
-                if (f != 0) != (before[j] != 0) {
-                    watch_diverged(&mut Some(&mut *wt), s);
-                } else if f == 0 {
-                    let (w3, w4) = b.gain_weights(j);
-                    watch_add(&mut Some(&mut *wt), s, w3, w4, k1);
-                }
+                newly |= f & !before[j];
+                let (w3, w4) = b.gain_weights(j);
+                let v = gain_error(w3, w4, k1);
+                e[j] = if f == 0 { v } else { 0.0 };
             }
+            if newly != 0 {
+                wt.first_divergence = wt.first_divergence.min(s);
+            }
+            wt.err[s] += block_error_sum(&e);
         }
     }
 }
@@ -495,6 +577,7 @@ pub(crate) fn drive_block<B: BlockState, const NOISY: bool>(
 /// Greedy actions for `x`, with exploration (probability `explore_prob`, uniform action)
 /// drawn from each system's `act` stream when `explore` is set.
 pub(crate) fn act(
+    reading: Reading,
     w: (&[f64], &[f64], &[f64]),
     x: &[f64],
     explore: Option<(f64, &mut [[Generator; N_STREAMS]])>,
@@ -502,7 +585,7 @@ pub(crate) fn act(
     let (w2, w3, w4) = w;
     match explore {
         None => (0..x.len())
-            .map(|i| greedy(w2[i], w3[i], w4[i], x[i]).0)
+            .map(|i| greedy(reading, w2[i], w3[i], w4[i], x[i]).0)
             .collect(),
         Some((p, streams)) => {
             let exploration = Exploration::new(p);
@@ -512,7 +595,7 @@ pub(crate) fn act(
                     if coin {
                         ue
                     } else {
-                        greedy(w2[i], w3[i], w4[i], x[i]).0
+                        greedy(reading, w2[i], w3[i], w4[i], x[i]).0
                     }
                 })
                 .collect()
@@ -549,36 +632,67 @@ pub(crate) fn save_state(
     }
 }
 
-/// Restores a batch's parts from `saved`, all or nothing: false, with nothing changed, if
-/// its lengths do not fit the batch's `diverged.len()` systems and `weights.len()` weights.
+/// Restores a batch's parts from `saved`, all or nothing, with the checks construction and
+/// the weight setters make: its lengths fit the batch's `diverged.len()` systems and
+/// `weights.len()` weights, every weight is finite and within `bound` (the learner's
+/// [`weight_bound`]), every diverged flag is 0 or 1, and no generator state is all zeros
+/// (a Xoshiro256++ state that is never reached, and that `from_seed` would silently
+/// replace). On error, nothing is changed and the message says what is wrong.
 pub(crate) fn restore_state(
     saved: &SavedState,
     weights: &mut [&mut Vec<f64>],
     diverged: &mut Vec<bool>,
     streams: &mut Vec<[Generator; N_STREAMS]>,
     steps_taken: &mut u64,
-) -> bool {
+    bound: f64,
+) -> Result<(), String> {
     let n = diverged.len();
-    let Some(restored) = streams_from_bytes(&saved.streams, n) else {
-        return false;
-    };
-    if saved.weights.len() != weights.len() * 8 * n || saved.diverged.len() != n {
-        return false;
+    let (want_w, want_s) = (weights.len() * 8 * n, n * N_STREAMS * 32);
+    if saved.weights.len() != want_w || saved.diverged.len() != n || saved.streams.len() != want_s {
+        return Err(format!(
+            "the state does not fit n_systems = {n}: expected {want_w} bytes of weights, {n} \
+             of flags and {want_s} of generators, got {}, {} and {}",
+            saved.weights.len(),
+            saved.diverged.len(),
+            saved.streams.len()
+        ));
     }
-    for (w, bytes) in weights.iter_mut().zip(saved.weights.chunks_exact(8 * n)) {
-        **w = bytes
-            .chunks_exact(8)
-            .map(|c| {
-                let mut b = [0u8; 8];
-                b.copy_from_slice(c);
-                f64::from_le_bytes(b)
-            })
-            .collect();
+    let values: Vec<f64> = saved
+        .weights
+        .chunks_exact(8)
+        .map(|c| {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(c);
+            f64::from_le_bytes(b)
+        })
+        .collect();
+    if let Some(v) = values.iter().find(|&&v| !within(bound, &[v])) {
+        return Err(if v.is_finite() {
+            format!("the state holds a weight {v:e} beyond divergence_bound = {bound:e}")
+        } else {
+            format!("the state holds a non-finite weight ({v})")
+        });
+    }
+    if let Some(b) = saved.diverged.iter().find(|&&b| b > 1) {
+        return Err(format!("the state holds a diverged flag {b}, not 0 or 1"));
+    }
+    if saved
+        .streams
+        .chunks_exact(32)
+        .any(|c| c.iter().all(|&b| b == 0))
+    {
+        return Err("the state holds an all-zero generator state, which no stream reaches".into());
+    }
+    let Some(restored) = streams_from_bytes(&saved.streams, n) else {
+        return Err("the state's generators do not fit".into());
+    };
+    for (w, vals) in weights.iter_mut().zip(values.chunks_exact(n)) {
+        **w = vals.to_vec();
     }
     *diverged = saved.diverged.iter().map(|&b| b != 0).collect();
     *streams = restored;
     *steps_taken = saved.steps_taken;
-    true
+    Ok(())
 }
 
 /// The generators of every system as bytes (N_STREAMS x 32 per system), for pickling.
@@ -625,7 +739,7 @@ mod tests {
                 w[2] = 0.0;
             }
             let x = rng::uniform(&mut g, -1.5, 1.5);
-            let (u, m) = greedy(w[0], w[1], w[2], x);
+            let (u, m) = greedy(Reading::Box, w[0], w[1], w[2], x);
             assert!((-1.0..=1.0).contains(&u));
             assert_eq!(m, quadratic(w[0], w[1], w[2], x, u));
             let best = grid
@@ -654,19 +768,61 @@ mod tests {
     }
 
     #[test]
-    fn policy_error_skips_diverged_systems_and_is_never_nan() {
+    fn policy_error_is_the_mean_over_all_systems_and_never_nan() {
         let k1 = 0.5;
-        let e = policy_error(
-            &[1.0, f64::NAN, 3.0],
-            &[1.0, 1.0, 0.0],
-            &[false, true, false],
-            k1,
+        assert_eq!(
+            policy_error(&[1.0, 3.0], &[1.0, 1.0], &[false, false], k1),
+            0.5
         );
+        // A diverged system can never learn: it counts as +inf.
+        let e = policy_error(&[1.0, 1.0], &[1.0, 1.0], &[false, true], k1);
         assert_eq!(e, f64::INFINITY);
-        let e = policy_error(&[1.0, f64::NAN], &[1.0, 1.0], &[false, true], k1);
-        assert_eq!(e, 0.0);
         assert_eq!(policy_error(&[0.0], &[0.0], &[false], k1), f64::INFINITY);
-        assert_eq!(policy_error(&[1.0], &[1.0], &[true], k1), f64::INFINITY);
+        assert_eq!(policy_error(&[1.0], &[0.0], &[false], k1), f64::INFINITY);
+    }
+
+    /// The linear reading against its definition, u = clip(-w3 x / (2 w4), -1, 1) written
+    /// with the gain, for every sign of w4, w4 = 0 (both zeros) and the undefined ties.
+    #[test]
+    fn the_linear_reading_is_the_clipped_linear_policy() {
+        let mut g = rng::generator(8);
+        let mut cases: Vec<[f64; 4]> = Vec::new();
+        for case in 0..20_000 {
+            let mut c: [f64; 4] = std::array::from_fn(|_| rng::uniform(&mut g, -2.0, 2.0));
+            match case % 7 {
+                0 => c[2] = 0.0,
+                1 => c[2] = -0.0,
+                2 => c[3] = 0.0,
+                3 => c[1] = 0.0,
+                4 => c[2] = c[2].abs() * 1e-3, // w4 > 0, small: the vertex far outside
+                _ => {}
+            }
+            cases.push(c);
+        }
+        for [w2, w3, w4, x] in cases {
+            let (u, m) = greedy(Reading::Linear, w2, w3, w4, x);
+            let v = -gain(w3, w4) * x;
+            let expected = if v.is_nan() { 0.0 } else { v.clamp(-1.0, 1.0) };
+            // -(w3 / (2 w4)) x and (w3 x) (-1 / (2 w4)) may differ in the last bits.
+            assert!(
+                (u - expected).abs() <= 4.0 * f64::EPSILON,
+                "{w2} {w3} {w4} {x}: {u} vs {expected}"
+            );
+            assert_eq!(m, quadratic(w2, w3, w4, x, u));
+            // Where A is concave and the vertex is in range, both readings agree exactly.
+            if w4 < 0.0 {
+                assert_eq!((u, m), greedy(Reading::Box, w2, w3, w4, x));
+            }
+        }
+        // The edge cases, exactly.
+        assert_eq!(greedy(Reading::Linear, 0.0, 1.0, 0.0, 0.5).0, -1.0);
+        assert_eq!(greedy(Reading::Linear, 0.0, 1.0, -0.0, 0.5).0, 1.0);
+        assert_eq!(greedy(Reading::Linear, 0.0, 1.0, 0.0, 0.0).0, 0.0);
+        assert_eq!(greedy(Reading::Linear, 0.0, 0.0, 0.0, 0.5).0, 0.0);
+        assert_eq!(greedy(Reading::Linear, 0.0, 1.0, 1.0, 0.5).0, -0.25);
+        // The box reading at the same w4 > 0 takes the end point that maximizes.
+        assert_eq!(greedy(Reading::Box, 0.0, 1.0, 1.0, 0.5).0, 1.0);
+        assert_eq!(greedy(Reading::Box, 0.0, 1.0, 0.0, 0.0).0, 1.0);
     }
 
     #[test]
@@ -731,12 +887,14 @@ mod tests {
             reward_noise_std: 0.1,
             explore_prob: 0.5,
             seed: 4,
+            maximizer: Reading::Box,
+            divergence_bound: None,
         };
         let mut a = QLearning::new(config(10)).unwrap();
         a.learn(50, None);
         let saved = a.save();
         let mut b = QLearning::new(config(10)).unwrap();
-        assert!(b.restore(&saved));
+        assert!(b.restore(&saved).is_ok());
         assert_eq!(b.save(), saved);
         a.learn(50, None);
         b.learn(50, None);
@@ -744,11 +902,28 @@ mod tests {
         // Another number of systems: refused, and nothing changed.
         let mut c = QLearning::new(config(11)).unwrap();
         let before = c.save();
-        assert!(!c.restore(&saved));
+        assert!(c.restore(&saved).is_err());
         assert_eq!(c.save(), before);
+        let state = b.save();
         let mut bad = saved.clone();
         bad.diverged.pop();
-        assert!(!b.restore(&bad));
-        assert_eq!(b.save(), a.save());
+        // Each kind of bad content: refused, and nothing changed.
+        let mut nan = saved.clone();
+        nan.weights[8..16].copy_from_slice(&f64::NAN.to_le_bytes());
+        let mut flag = saved.clone();
+        flag.diverged[2] = 0xff;
+        let mut zero = saved.clone();
+        zero.streams[32..64].fill(0);
+        for bad in [bad, nan, flag, zero] {
+            assert!(b.restore(&bad).is_err());
+            assert_eq!(b.save(), state);
+        }
+        // A weight beyond an explicit bound is refused too.
+        let mut bounded = config(10);
+        bounded.divergence_bound = Some(1e-6);
+        let mut d = QLearning::new(bounded).unwrap();
+        let mut big = d.save();
+        big.weights[0..8].copy_from_slice(&1.0f64.to_le_bytes());
+        assert!(d.restore(&big).unwrap_err().contains("divergence_bound"));
     }
 }

@@ -5,9 +5,10 @@ use std::ops::Range;
 
 use super::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use super::{
-    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, STREAM_PROTOCOL, SavedState, Stop,
-    Transition, Watch, check_explore_prob, check_n_systems, check_noise, check_rate, drive_block,
-    greedy, initial_weights, quadratic, system_streams, within,
+    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, Reading, STREAM_PROTOCOL, SavedState,
+    Stop, Transition, Watch, check_divergence_bound, check_explore_prob, check_n_systems,
+    check_noise, check_rate, drive_block, greedy, initial_weights, quadratic, system_streams,
+    weight_bound, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
 use crate::rng::{self, Generator};
@@ -23,6 +24,10 @@ pub struct QLearningConfig {
     pub reward_noise_std: f64,
     pub explore_prob: f64,
     pub seed: u64,
+    /// The reading of the greedy action and maximum (see the module docs of `learners`).
+    pub maximizer: Reading,
+    /// None (the paper's: only non-finite weights diverge) or a bound on |w|.
+    pub divergence_bound: Option<f64>,
 }
 
 impl QLearningConfig {
@@ -41,6 +46,7 @@ impl QLearningConfig {
         check_rate("alpha", self.alpha)?;
         check_noise(self.reward_noise_std)?;
         check_explore_prob(self.explore_prob)?;
+        check_divergence_bound(self.divergence_bound)?;
         Ok(self)
     }
 }
@@ -55,19 +61,33 @@ pub(crate) struct Consts {
 
 impl Consts {
     /// Eq. 7, Q(x,u) <-alpha- R + gamma^dt max_u' Q(x', u'), as one gradient step with the
-    /// target held fixed; `w` = [w2, w3, w4], the max over u' in [-1, 1].
+    /// target held fixed; `w` = [w2, w3, w4], the max under the LINEAR reading or not.
     #[inline(always)]
-    fn learn(&self, w: [f64; 3], x: f64, u: f64, r: f64, x_next: f64) -> [f64; 3] {
-        self.learn_with(w, &Maximizer::new(w[0], w[1], w[2]), x, u, r, x_next)
+    fn learn<const LINEAR: bool>(
+        &self,
+        w: [f64; 3],
+        x: f64,
+        u: f64,
+        r: f64,
+        x_next: f64,
+    ) -> [f64; 3] {
+        self.learn_with(
+            w,
+            &Maximizer::<LINEAR>::new(w[0], w[1], w[2]),
+            x,
+            u,
+            r,
+            x_next,
+        )
     }
 
     /// [`Self::learn`] with `m`, the maximizer of w's Q, which the kernel also used to choose
     /// the greedy action (one reciprocal of w4 for both maxima).
     #[inline(always)]
-    fn learn_with(
+    fn learn_with<const LINEAR: bool>(
         &self,
         w: [f64; 3],
-        m: &Maximizer,
+        m: &Maximizer<LINEAR>,
         x: f64,
         u: f64,
         r: f64,
@@ -78,7 +98,7 @@ impl Consts {
 
     /// Eq. 7's target, R + gamma^dt max_u' Q(x', u'), with `m` the maximizer of Q.
     #[inline(always)]
-    fn target(&self, m: &Maximizer, r: f64, x_next: f64) -> f64 {
+    fn target<const LINEAR: bool>(&self, m: &Maximizer<LINEAR>, r: f64, x_next: f64) -> f64 {
         self.step_discount.mul_add(m.at(x_next).1, r)
     }
 
@@ -116,16 +136,11 @@ impl QLearning {
         let c = config.validate()?;
         let model = Lqr::new(c.dt, c.gamma)?;
         let solution = OptimalSolution::new(c.dt, c.gamma)?;
-        let (k1, k2, k3, dt) = (solution.k1, solution.k2, solution.k3, c.dt);
-        // Q* = -(k2 + dt k1^2 k3) x^2 - 2 dt k1 k3 x u - dt k3 u^2.
-        let largest = (k2 + dt * k1 * k1 * k3)
-            .max(2.0 * dt * k1 * k3)
-            .max(dt * k3);
         let consts = Consts {
             transition: Transition::new(&model),
             step_discount: model.step_discount(),
             alpha: c.alpha,
-            bound: super::DIVERGENCE_FACTOR * (1.0 + largest),
+            bound: weight_bound(c.divergence_bound),
         };
         let mut streams = system_streams(c.seed, c.n_systems);
         let mut w = initial_weights(&mut streams, 3).into_iter();
@@ -160,8 +175,14 @@ impl QLearning {
         self.config.n_systems
     }
 
-    pub fn divergence_bound(&self) -> f64 {
-        self.consts.bound
+    /// The explicit divergence bound on |w|, if any (see the module docs of `learners`).
+    pub fn divergence_bound(&self) -> Option<f64> {
+        self.config.divergence_bound
+    }
+
+    /// Whether `w` is a weight a system may hold: finite and within any divergence bound.
+    pub fn admits(&self, w: f64) -> bool {
+        within(self.consts.bound, &[w])
     }
 
     pub fn steps_taken(&self) -> u64 {
@@ -183,7 +204,11 @@ impl QLearning {
     /// One Q-learning update (eq. 7) for every system from the given transitions; `r` is
     /// R_dt. Diverged systems are left alone.
     pub fn update(&mut self, x: &[f64], u: &[f64], r: &[f64], x_next: &[f64]) {
-        update_systems(
+        let run = match self.config.maximizer {
+            Reading::Box => update_systems::<false>,
+            Reading::Linear => update_systems::<true>,
+        };
+        run(
             self.level,
             &self.consts,
             [x, u, r, x_next],
@@ -193,11 +218,12 @@ impl QLearning {
         self.steps_taken += 1;
     }
 
-    /// Each system's greedy action at its `x` (argmax of Q over [-1, 1]), or, with
+    /// Each system's greedy action at its `x` (under the learner's reading), or, with
     /// `explore`, a uniform action with probability `explore_prob` instead.
     pub fn act(&mut self, x: &[f64], explore: bool) -> Vec<f64> {
         let p = self.config.explore_prob;
         super::act(
+            self.config.maximizer,
             (&self.w2, &self.w3, &self.w4),
             x,
             explore.then_some((p, self.streams.as_mut_slice())),
@@ -211,10 +237,12 @@ impl QLearning {
             .collect()
     }
 
-    /// max over u in [-1, 1] of Q(x, u) for every system.
+    /// max over u in [-1, 1] of Q(x, u) for every system, or Q at the linear policy's
+    /// action under the linear reading.
     pub fn max_q_value(&self, x: &[f64]) -> Vec<f64> {
+        let r = self.config.maximizer;
         (0..x.len())
-            .map(|i| greedy(self.w2[i], self.w3[i], self.w4[i], x[i]).1)
+            .map(|i| greedy(r, self.w2[i], self.w3[i], self.w4[i], x[i]).1)
             .collect()
     }
 
@@ -228,15 +256,15 @@ impl QLearning {
         )
     }
 
-    /// Restores what [`Self::save`] gave; false, with nothing changed, if it does not fit
-    /// this batch's number of systems.
-    pub fn restore(&mut self, saved: &SavedState) -> bool {
+    /// Restores what [`Self::save`] gave, all or nothing (see [`super::restore_state`]).
+    pub fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
         super::restore_state(
             saved,
             &mut [&mut self.w2, &mut self.w3, &mut self.w4],
             &mut self.diverged,
             &mut self.streams,
             &mut self.steps_taken,
+            self.consts.bound,
         )
     }
 }
@@ -298,10 +326,11 @@ impl Kernel for QLearning {
             noise_std: self.config.reward_noise_std,
             k1: self.solution.k1,
         };
-        let run = if p.noise_std > 0.0 {
-            run_steps::<true>
-        } else {
-            run_steps::<false>
+        let run = match (p.noise_std > 0.0, self.config.maximizer) {
+            (true, Reading::Box) => run_steps::<true, false>,
+            (false, Reading::Box) => run_steps::<false, false>,
+            (true, Reading::Linear) => run_steps::<true, true>,
+            (false, Reading::Linear) => run_steps::<false, true>,
         };
         run(self.level, &p, &mut b, streams, steps, watch);
         let Block { w, frozen, gp, .. } = *b;
@@ -321,14 +350,19 @@ impl Kernel for QLearning {
 /// [`QLearning::update`] over the systems, compiled per instruction-set level like the
 /// kernel (for its fused multiply-adds); `t` = [x, u, r, x_next].
 #[inline(always)]
-fn update_body(c: &Consts, t: [&[f64]; 4], w: [&mut [f64]; 3], diverged: &mut [bool]) {
+fn update_body<const LINEAR: bool>(
+    c: &Consts,
+    t: [&[f64]; 4],
+    w: [&mut [f64]; 3],
+    diverged: &mut [bool],
+) {
     let [x, u, r, x_next] = t;
     let [w2, w3, w4] = w;
     for i in 0..diverged.len() {
         if diverged[i] {
             continue;
         }
-        let out = c.learn([w2[i], w3[i], w4[i]], x[i], u[i], r[i], x_next[i]);
+        let out = c.learn::<LINEAR>([w2[i], w3[i], w4[i]], x[i], u[i], r[i], x_next[i]);
         if within(c.bound, &out) {
             [w2[i], w3[i], w4[i]] = out;
         } else {
@@ -340,7 +374,7 @@ fn update_body(c: &Consts, t: [&[f64]; 4], w: [&mut [f64]; 3], diverged: &mut [b
 lanes::multiversion!(
     update_systems,
     update_body,
-    [],
+    [const LINEAR: bool],
     (c: &Consts, t: [&[f64]; 4], w: [&mut [f64]; 3], diverged: &mut [bool])
 );
 
@@ -367,7 +401,7 @@ pub(crate) struct RunParams {
 /// Runs `steps` protocol time steps of one block, adding to `watch` if given: the whole
 /// loop over steps compiled per instruction-set level (as advantage updating's).
 #[inline(always)]
-fn run_steps_body<const NOISY: bool>(
+fn run_steps_body<const NOISY: bool, const LINEAR: bool>(
     p: &RunParams,
     b: &mut Block,
     streams: &mut [[Generator; N_STREAMS]],
@@ -393,9 +427,9 @@ fn run_steps_body<const NOISY: bool>(
                 scratch,
             } = b;
             if any {
-                step_block_body::<true>(c, e, lanes, w, frozen, gp, noise, scratch);
+                step_block_body::<true, LINEAR>(c, e, lanes, w, frozen, gp, noise, scratch);
             } else {
-                step_block_body::<false>(c, e, lanes, w, frozen, gp, noise, scratch);
+                step_block_body::<false, LINEAR>(c, e, lanes, w, frozen, gp, noise, scratch);
             }
         },
     );
@@ -418,7 +452,7 @@ impl BlockState for Block {
 lanes::multiversion!(
     run_steps,
     run_steps_body,
-    [const NOISY: bool],
+    [const NOISY: bool, const LINEAR: bool],
     (
         p: &RunParams,
         b: &mut Block,
@@ -446,7 +480,7 @@ pub(crate) struct Scratch {
 /// nothing needs masking but the divergence check's.
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
-fn step_block_body<const FROZEN: bool>(
+fn step_block_body<const FROZEN: bool, const LINEAR: bool>(
     c: &Consts,
     exploration: &Exploration,
     lanes: usize,
@@ -472,14 +506,14 @@ fn step_block_body<const FROZEN: bool>(
         let (e, u_explore) = exploration.draw(r);
         (x[j], explore[j], u[j]) = (rng::symmetric_pair(r).0, frozen_mask(e), u_explore);
         gp.set_unless(j, FROZEN && frozen[j] != 0, st);
-        slope[j] = Maximizer::slope(w[2][j]);
+        slope[j] = Maximizer::<LINEAR>::slope(w[2][j]);
     }
     // Keeps the compiler from fusing the loops back into one (it did, and lost the overlap).
     std::hint::black_box((&mut *x, &mut *explore, &mut *u, &mut *slope));
     // (2) The greedy action, the transition, update 7 and the check.
     for j in 0..lanes {
         let wj = [w[0][j], w[1][j], w[2][j]];
-        let m = Maximizer::with_slope(wj[0], wj[1], wj[2], slope[j]);
+        let m = Maximizer::<LINEAR>::with_slope(wj[0], wj[1], wj[2], slope[j]);
         let uj = if explore[j] != 0 { u[j] } else { m.at(x[j]).0 };
         let (x_next, r) = c.transition.step(x[j], uj, uj * uj);
         let nw = c.learn_with(wj, &m, x[j], uj, r + noise[j], x_next);
@@ -505,6 +539,8 @@ mod tests {
             reward_noise_std: 0.0,
             explore_prob: 0.5,
             seed: 1,
+            maximizer: Reading::Box,
+            divergence_bound: None,
         }
     }
 
@@ -522,6 +558,8 @@ mod tests {
             explore_prob: 0.5,
             normalizations_per_step: 1,
             seed: 1,
+            maximizer: Reading::Box,
+            divergence_bound: None,
         })
         .unwrap();
         assert_eq!((&q.w2, &q.w3, &q.w4), (&a.w2, &a.w3, &a.w4));
@@ -552,7 +590,14 @@ mod tests {
 
     #[test]
     fn the_kernel_is_the_plain_protocol_bit_for_bit() {
+        for maximizer in [Reading::Box, Reading::Linear] {
+            kernel_matches_plain_protocol(maximizer);
+        }
+    }
+
+    fn kernel_matches_plain_protocol(maximizer: Reading) {
         let mut c = config(0.1);
+        c.maximizer = maximizer;
         c.n_systems = 70;
         c.reward_noise_std = 0.3;
         c.alpha = 0.1; // no divergence: the reference has none
@@ -575,10 +620,13 @@ mod tests {
                     let u = if explore {
                         ue
                     } else {
-                        greedy(w[0], w[1], w[2], x).0
+                        greedy(maximizer, w[0], w[1], w[2], x).0
                     };
                     let (xn, r) = k.transition.step(x, u, u * u);
-                    [l.w2[i], l.w3[i], l.w4[i]] = k.learn(w, x, u, r + noise, xn);
+                    [l.w2[i], l.w3[i], l.w4[i]] = match maximizer {
+                        Reading::Box => k.learn::<false>(w, x, u, r + noise, xn),
+                        Reading::Linear => k.learn::<true>(w, x, u, r + noise, xn),
+                    };
                 }
             }
             l
@@ -593,7 +641,11 @@ mod tests {
                 (&l.w2, &l.w3, &l.w4),
                 (&reference.w2, &reference.w3, &reference.w4)
             );
-            assert_eq!(l.save().streams, reference.save().streams, "{level:?}");
+            assert_eq!(
+                l.save().streams,
+                reference.save().streams,
+                "{level:?} {maximizer:?}"
+            );
         }
     }
 

@@ -7,7 +7,7 @@ use pyo3::types::{PyBytes, PyTuple};
 
 use super::value_error;
 use crate::learners::{
-    self, AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, SavedState, Stop,
+    self, AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, Reading, SavedState, Stop,
 };
 
 /// System-updates per chunk of `learn`: between chunks the GIL is re-acquired to check for
@@ -72,13 +72,49 @@ fn check_actions(name: &str, u: &[f64]) -> PyResult<()> {
     }
 }
 
-fn weights_arg(name: &str, v: &Bound<'_, PyAny>, n: usize, bound: f64) -> PyResult<Vec<f64>> {
+/// New weights for a setter: finite (`array_arg`) and within the learner's explicit
+/// divergence bound, if it has one.
+fn weights_arg(
+    name: &str,
+    v: &Bound<'_, PyAny>,
+    n: usize,
+    bound: Option<f64>,
+) -> PyResult<Vec<f64>> {
     let w = array_arg(name, v, n)?;
-    if w.iter().all(|w| w.abs() <= bound) {
-        Ok(w)
+    match bound {
+        Some(b) if !w.iter().all(|w| w.abs() <= b) => Err(PyValueError::new_err(format!(
+            "{name} must be within divergence_bound: |w| <= {b:e}"
+        ))),
+        _ => Ok(w),
+    }
+}
+
+/// The `maximizer` argument: "box" or "linear" (the paper's two readings of its maximum).
+fn maximizer_arg(ob: &Bound<'_, PyAny>) -> PyResult<Reading> {
+    let name: String = ob.extract().map_err(|_| {
+        PyTypeError::new_err(format!(
+            "maximizer must be 'box' or 'linear', got an object of type {}",
+            ob.get_type()
+                .name()
+                .map(|n| n.to_string())
+                .unwrap_or_else(|_| "?".into())
+        ))
+    })?;
+    Reading::parse(&name).map_err(value_error)
+}
+
+fn divergence_bound_arg(ob: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    super::opt_real_arg("divergence_bound", ob)
+}
+
+/// `max_steps` more time steps must not wrap the learner's step count.
+fn check_step_count(steps_taken: u64, more: u64, name: &str) -> PyResult<()> {
+    if steps_taken.checked_add(more).is_some() {
+        Ok(())
     } else {
         Err(PyValueError::new_err(format!(
-            "{name} must be within the divergence bound |w| <= {bound:e}"
+            "{name}: the learner has taken {steps_taken} steps, and {more} more would overflow \
+             its 64-bit step count"
         )))
     }
 }
@@ -105,9 +141,9 @@ fn tol_arg(tol: Option<f64>) -> PyResult<Option<f64>> {
 struct PyLearnResult {
     /// Time steps run in this call (when the criterion was met, the step at which it was).
     steps: u64,
-    /// Whether the criterion (no system diverged and mean |k_hat - k1| < tol) was met.
+    /// Whether the criterion (mean |k_hat - k1| over all systems < tol) was met.
     learned: bool,
-    /// Mean |k_hat - k1| over the systems that have not diverged, at the end.
+    /// Mean |k_hat - k1| over all systems at the end (+inf if one has diverged).
     policy_error: f64,
     /// Whether any system has diverged.
     diverged: bool,
@@ -212,8 +248,14 @@ impl PyAdvantageUpdating {
     #[new]
     #[pyo3(signature = (
         n_systems=100, dt=0.03, gamma=0.9, alpha=0.3, beta=0.3, omega=0.3,
-        reward_noise_std=0.0, explore_prob=0.5, normalizations_per_step=1, seed=0
+        reward_noise_std=0.0, explore_prob=0.5, normalizations_per_step=1, seed=0,
+        maximizer=Reading::Box, divergence_bound=None
     ))]
+    #[pyo3(
+        text_signature = "(n_systems=100, dt=0.03, gamma=0.9, alpha=0.3, beta=0.3, \
+        omega=0.3, reward_noise_std=0.0, explore_prob=0.5, normalizations_per_step=1, seed=0, \
+        maximizer='box', divergence_bound=None)"
+    )]
     #[allow(clippy::too_many_arguments)]
     fn new(
         #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
@@ -226,6 +268,8 @@ impl PyAdvantageUpdating {
         #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
         #[pyo3(from_py_with = super::args::normalizations_per_step)] normalizations_per_step: i128,
         #[pyo3(from_py_with = super::args::seed)] seed: i128,
+        #[pyo3(from_py_with = maximizer_arg)] maximizer: Reading,
+        #[pyo3(from_py_with = divergence_bound_arg)] divergence_bound: Option<f64>,
     ) -> PyResult<Self> {
         let config = AdvantageConfig {
             n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
@@ -243,6 +287,8 @@ impl PyAdvantageUpdating {
                 1000,
             )? as u32,
             seed: int_arg("seed", seed, 0, u64::MAX)?,
+            maximizer,
+            divergence_bound,
         };
         AdvantageUpdating::new(config)
             .map(Self)
@@ -259,6 +305,7 @@ impl PyAdvantageUpdating {
         let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
         let tol = tol_arg(tol)?;
         let l = &mut self.0;
+        check_step_count(l.steps_taken(), max_steps, "max_steps")?;
         let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, tol.is_some(), |py, s| {
             py.detach(|| l.learn(s, tol))
         })?;
@@ -274,6 +321,7 @@ impl PyAdvantageUpdating {
         x_next: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
         let n = self.0.n_systems();
+        check_step_count(self.0.steps_taken(), 1, "update")?;
         let x = array_arg("x", x, n)?;
         let u = array_arg("u", u, n)?;
         check_actions("u", &u)?;
@@ -359,8 +407,32 @@ impl PyAdvantageUpdating {
         Ok(())
     }
 
-    #[allow(clippy::type_complexity)]
-    fn __getnewargs__(&self) -> (usize, f64, f64, f64, f64, f64, f64, f64, u32, u64) {
+    fn __repr__(&self) -> String {
+        let c = self.0.config();
+        format!(
+            "AdvantageUpdating(n_systems={}, dt={}, gamma={}, alpha={}, beta={}, omega={}, \
+             reward_noise_std={}, explore_prob={}, normalizations_per_step={}, seed={}, \
+             maximizer='{}', divergence_bound={}) after {} steps",
+            c.n_systems,
+            c.dt,
+            c.gamma,
+            c.alpha,
+            c.beta,
+            c.omega,
+            c.reward_noise_std,
+            c.explore_prob,
+            c.normalizations_per_step,
+            c.seed,
+            c.maximizer.name(),
+            bound_repr(c.divergence_bound),
+            self.0.steps_taken()
+        )
+    }
+}
+
+impl PyAdvantageUpdating {
+    /// The constructor's arguments, for `__reduce__`.
+    fn constructor_args<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         let c = self.0.config();
         (
             c.n_systems,
@@ -373,27 +445,10 @@ impl PyAdvantageUpdating {
             c.explore_prob,
             c.normalizations_per_step,
             c.seed,
+            c.maximizer.name(),
+            c.divergence_bound,
         )
-    }
-
-    fn __repr__(&self) -> String {
-        let c = self.0.config();
-        format!(
-            "AdvantageUpdating(n_systems={}, dt={}, gamma={}, alpha={}, beta={}, omega={}, \
-             reward_noise_std={}, explore_prob={}, normalizations_per_step={}, seed={}) \
-             after {} steps",
-            c.n_systems,
-            c.dt,
-            c.gamma,
-            c.alpha,
-            c.beta,
-            c.omega,
-            c.reward_noise_std,
-            c.explore_prob,
-            c.normalizations_per_step,
-            c.seed,
-            self.0.steps_taken()
-        )
+            .into_pyobject(py)
     }
 }
 
@@ -406,8 +461,11 @@ impl PyQLearning {
     #[new]
     #[pyo3(signature = (
         n_systems=100, dt=0.03, gamma=0.9, alpha=1.0, reward_noise_std=0.0,
-        explore_prob=0.5, seed=0
+        explore_prob=0.5, seed=0, maximizer=Reading::Box, divergence_bound=None
     ))]
+    #[pyo3(text_signature = "(n_systems=100, dt=0.03, gamma=0.9, alpha=1.0, \
+        reward_noise_std=0.0, explore_prob=0.5, seed=0, maximizer='box', divergence_bound=None)")]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
         #[pyo3(from_py_with = super::args::dt)] dt: f64,
@@ -416,6 +474,8 @@ impl PyQLearning {
         #[pyo3(from_py_with = super::args::reward_noise_std)] reward_noise_std: f64,
         #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
         #[pyo3(from_py_with = super::args::seed)] seed: i128,
+        #[pyo3(from_py_with = maximizer_arg)] maximizer: Reading,
+        #[pyo3(from_py_with = divergence_bound_arg)] divergence_bound: Option<f64>,
     ) -> PyResult<Self> {
         let config = QLearningConfig {
             n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
@@ -425,6 +485,8 @@ impl PyQLearning {
             reward_noise_std,
             explore_prob,
             seed: int_arg("seed", seed, 0, u64::MAX)?,
+            maximizer,
+            divergence_bound,
         };
         QLearning::new(config).map(Self).map_err(value_error)
     }
@@ -439,6 +501,7 @@ impl PyQLearning {
         let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
         let tol = tol_arg(tol)?;
         let l = &mut self.0;
+        check_step_count(l.steps_taken(), max_steps, "max_steps")?;
         let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, tol.is_some(), |py, s| {
             py.detach(|| l.learn(s, tol))
         })?;
@@ -453,6 +516,7 @@ impl PyQLearning {
         x_next: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
         let n = self.0.n_systems();
+        check_step_count(self.0.steps_taken(), 1, "update")?;
         let x = array_arg("x", x, n)?;
         let u = array_arg("u", u, n)?;
         check_actions("u", &u)?;
@@ -482,7 +546,28 @@ impl PyQLearning {
         Ok(array(py, self.0.max_q_value(&x)))
     }
 
-    fn __getnewargs__(&self) -> (usize, f64, f64, f64, f64, f64, u64) {
+    fn __repr__(&self) -> String {
+        let c = self.0.config();
+        format!(
+            "QLearning(n_systems={}, dt={}, gamma={}, alpha={}, reward_noise_std={}, \
+             explore_prob={}, seed={}, maximizer='{}', divergence_bound={}) after {} steps",
+            c.n_systems,
+            c.dt,
+            c.gamma,
+            c.alpha,
+            c.reward_noise_std,
+            c.explore_prob,
+            c.seed,
+            c.maximizer.name(),
+            bound_repr(c.divergence_bound),
+            self.0.steps_taken()
+        )
+    }
+}
+
+impl PyQLearning {
+    /// The constructor's arguments, for `__reduce__`.
+    fn constructor_args<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         let c = self.0.config();
         (
             c.n_systems,
@@ -492,23 +577,10 @@ impl PyQLearning {
             c.reward_noise_std,
             c.explore_prob,
             c.seed,
+            c.maximizer.name(),
+            c.divergence_bound,
         )
-    }
-
-    fn __repr__(&self) -> String {
-        let c = self.0.config();
-        format!(
-            "QLearning(n_systems={}, dt={}, gamma={}, alpha={}, reward_noise_std={}, \
-             explore_prob={}, seed={}) after {} steps",
-            c.n_systems,
-            c.dt,
-            c.gamma,
-            c.alpha,
-            c.reward_noise_std,
-            c.explore_prob,
-            c.seed,
-            self.0.steps_taken()
-        )
+            .into_pyobject(py)
     }
 }
 
@@ -516,8 +588,11 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyLearnResult>()?;
     m.add_class::<PyAdvantageUpdating>()?;
     m.add_class::<PyQLearning>()?;
-    m.add("DIVERGENCE_FACTOR", learners::DIVERGENCE_FACTOR)?;
     Ok(())
+}
+
+fn bound_repr(b: Option<f64>) -> String {
+    b.map_or_else(|| "None".into(), |b| b.to_string())
 }
 
 /// The methods both learner classes share, read from fields and methods of the same names
@@ -537,6 +612,18 @@ macro_rules! shared_learner_methods {
                 )
                     .into_pyobject(py)
             }
+            /// Pickling by constructor arguments and state, for every pickle protocol.
+            fn __reduce__<'py>(
+                slf: &Bound<'py, Self>,
+            ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>, Bound<'py, PyTuple>)> {
+                let py = slf.py();
+                let this = slf.borrow();
+                Ok((
+                    slf.get_type().into_any(),
+                    this.constructor_args(py)?,
+                    this.__getstate__(py)?,
+                ))
+            }
             fn __setstate__(&mut self, state: (Vec<u8>, Vec<u8>, Vec<u8>, u64)) -> PyResult<()> {
                 let (weights, diverged, streams, steps_taken) = state;
                 let saved = SavedState {
@@ -545,14 +632,9 @@ macro_rules! shared_learner_methods {
                     streams,
                     steps_taken,
                 };
-                if self.0.restore(&saved) {
-                    Ok(())
-                } else {
-                    Err(PyValueError::new_err(format!(
-                        concat!($name, " state does not fit n_systems = {}"),
-                        self.0.n_systems()
-                    )))
-                }
+                self.0
+                    .restore(&saved)
+                    .map_err(|e| PyValueError::new_err(format!(concat!($name, ": {}"), e)))
             }
             #[pyo3(signature = (x, explore=false))]
             fn act<'py>(
@@ -581,8 +663,12 @@ macro_rules! shared_learner_methods {
                 self.0.diverged.clone().into_pyarray(py)
             }
             #[getter]
-            fn divergence_bound(&self) -> f64 {
+            fn divergence_bound(&self) -> Option<f64> {
                 self.0.divergence_bound()
+            }
+            #[getter]
+            fn maximizer(&self) -> &'static str {
+                self.0.config().maximizer.name()
             }
             #[getter]
             fn k1(&self) -> f64 {
