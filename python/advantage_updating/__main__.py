@@ -1,9 +1,14 @@
-"""The command line: ``advantage-updating`` (or ``python -m advantage_updating``)."""
+"""The command line: ``advantage-updating`` (or ``python -m advantage_updating``).
+
+User mistakes (bad options, an output folder that cannot be written) print one line and
+exit with status 2; Ctrl-C exits with status 130; neither prints a traceback.
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -11,7 +16,35 @@ from pathlib import Path
 
 import numpy as np
 
-from advantage_updating import LQRSolution, lqr_step
+from advantage_updating import LQRSolution, discount_integrals
+
+
+class _UserError(Exception):
+    """A mistake in the command's arguments, reported by its own parser."""
+
+
+def _discounted_return(k1: float, dt: float, gamma: float, x0: float) -> tuple[float, int]:
+    """The discounted return of following pi* = -k1 x from x0 with the exact step, until the
+    remaining terms are below 1e-17 of the first, and the number of steps summed.
+
+    The trajectory is x_i = x0 (1 - dt k1)^i exactly (each step is x' = x + dt u), and the
+    terms are summed with math.fsum, so the only error is each term's rounding: the sum is
+    accurate to ~1e-15 relative for any number of steps (a running sum of 10^7 terms was not).
+    """
+    i0, i1, i2 = discount_integrals(dt, gamma)
+    shrink, g = 1.0 - dt * k1, gamma**dt
+    # Each step multiplies the term by g shrink^2; sum until it is below 1e-17.
+    per_step = g * shrink * shrink
+    n = math.ceil(math.log(1e-17) / math.log(per_step)) + 1 if per_step < 1 else 10**7
+    total, steps, chunk = [], 0, 1 << 20
+    while steps < n:
+        i = np.arange(steps, min(n, steps + chunk), dtype=np.float64)
+        x = x0 * shrink**i
+        u = -k1 * x
+        r = -(i0 * x * x + 2 * i1 * x * u + (i0 + i2) * u * u)
+        total.append(math.fsum(r * g**i))
+        steps += len(i)
+    return math.fsum(total), steps
 
 
 def _solve(args: argparse.Namespace) -> int:
@@ -27,12 +60,7 @@ def _solve(args: argparse.Namespace) -> int:
         return 0
     # The check: follow pi* with the exact step; the discounted return must be V*(x0).
     x0 = 0.5
-    x, ret, disc, steps = np.array(x0), 0.0, 1.0, 0
-    while disc * float(x) ** 2 > 1e-20 and steps < 10_000_000:
-        x, r = lqr_step(x, -s.k1 * x, dt, gamma)
-        ret += disc * r
-        disc *= gamma**dt
-        steps += 1
+    ret, steps = _discounted_return(s.k1, dt, gamma, x0)
     err = abs(ret - s.value(x0)) / abs(s.value(x0))
     ok = err < 1e-12
     print(
@@ -50,10 +78,33 @@ def _reproduce(args: argparse.Namespace) -> int:
     from advantage_updating.reproduce import reproduce
 
     if args.jobs is not None and args.jobs < 1:
-        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+        raise _UserError(f"--jobs must be >= 1, got {args.jobs}")
+    cores = os.cpu_count() or 1
+    if args.jobs is not None and args.jobs > cores:
+        print(
+            f"note: --jobs {args.jobs} is more than this machine's {cores} cores; the runs "
+            "will share them (never more workers than cases are started)",
+            file=sys.stderr,
+        )
     figures = ("1", "2") if args.figure == "all" else (args.figure,)
     start = time.perf_counter()
-    reproduce(figures, args.preset, args.out, jobs=args.jobs, seed=args.seed)
+    print(
+        f"reproduce: preset {args.preset}, figures {', '.join(figures)}, readings "
+        f"{args.maximizer}; writing to {args.out}/ when done",
+        file=sys.stderr,
+    )
+    try:
+        reproduce(
+            figures,
+            args.preset,
+            args.out,
+            jobs=args.jobs,
+            seed=args.seed,
+            maximizers=args.maximizer,
+            dt_min=args.dt_min,
+        )
+    except ValueError as e:
+        raise _UserError(str(e)) from None
     out = Path(args.out)
     print(f"wrote {out / 'report.md'} and", end=" ")
     print(", ".join(f"figure{f}.csv/.png" for f in figures), f"in {out}/", end=" ")
@@ -62,7 +113,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
     parser = argparse.ArgumentParser(
         prog="advantage-updating",
         description="Baird's advantage updating (1994) on the paper's exact LQR benchmark.",
@@ -71,38 +122,87 @@ def main(argv: Sequence[str] | None = None) -> int:
     rep = sub.add_parser(
         "reproduce",
         help="reproduce the paper's Figures 1 and 2 (CSV tables, PNG plots, report.md)",
-        description="Reproduce the paper's Figures 1 and 2: learning-rate search for every "
-        "configuration, CSV tables, PNG figures and a markdown report comparing each of the "
-        "paper's claims with the measurement.",
+        description="Reproduce the paper's Figures 1 and 2 under both readings of its greedy "
+        "action: learning-rate search for every configuration, CSV tables, PNG figures and a "
+        "markdown report comparing each of the paper's claims with the measurement.",
     )
-    rep.add_argument("--figure", choices=["1", "2", "all"], default="all")
+    rep.add_argument(
+        "--figure",
+        choices=["1", "2", "all"],
+        default="all",
+        help="Figure 1 (steps to learn against reward noise), Figure 2 (against dt) or all "
+        "(default)",
+    )
     size = rep.add_mutually_exclusive_group()
     size.add_argument(
-        "--quick", dest="preset", action="store_const", const="quick", help="about a minute"
+        "--quick",
+        dest="preset",
+        action="store_const",
+        const="quick",
+        help="a reduced run for a first look (about 20 s on 2 cores)",
     )
     size.add_argument(
         "--full",
         dest="preset",
         action="store_const",
         const="full",
-        help="five seeds, ten noise levels, dt down to 1e-7 (about 15 minutes on 2 cores)",
+        help="five seeds, ten noise levels, dt down to 1e-7 (see the README for its wall time)",
     )
     rep.set_defaults(preset="default")
+    rep.add_argument(
+        "--maximizer",
+        choices=["box", "linear", "both"],
+        default="both",
+        help="the reading of the paper's greedy action: the true maximum over [-1, 1] (box), "
+        "the linear policy's clipped action (linear), or both (default)",
+    )
+    rep.add_argument(
+        "--dt-min",
+        type=float,
+        default=None,
+        metavar="DT",
+        help="extend Figure 2 by half decades down to DT (e.g. 3e-8, toward a measured "
+        "speed-up of 1,000,000; Q-learning's runs there take minutes each)",
+    )
     rep.add_argument("--out", default="results", help="output directory (default: results)")
     rep.add_argument(
-        "--jobs", type=int, default=None, help="parallel processes (default: all cores)"
+        "--jobs",
+        type=int,
+        default=None,
+        help="parallel processes (default: all cores; never more than the cases)",
     )
     rep.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     rep.set_defaults(run=_reproduce)
-    solve = sub.add_parser("solve", help="print the exact optimal solution and check it")
+    solve = sub.add_parser(
+        "solve",
+        help="print the exact optimal solution and check it",
+        description="Print the exact optimal solution k1, k2, k3 for (dt, gamma) and check "
+        "it: the discounted return of following pi* equals V*.",
+    )
     solve.add_argument("--dt", type=float, default=0.03, help="time step (default 0.03)")
     solve.add_argument("--gamma", type=float, default=0.9, help="discount (default 0.9)")
     solve.set_defaults(run=_solve)
+    return parser, {"reproduce": rep, "solve": solve}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser, commands = _parser()
     args = parser.parse_args(argv)
+    own = commands[args.command]
     try:
         return int(args.run(args))
-    except ValueError as e:
-        parser.error(str(e))
+    except _UserError as e:
+        own.error(str(e))
+    except ValueError as e:  # bad numbers for the solution (dt, gamma)
+        own.error(str(e))
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # The reader went away (`... | head`): stop quietly, as Unix tools do.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     return 2
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import signal
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
@@ -77,6 +78,7 @@ COLUMNS = (
     "learned",
     "seed",
     "failure",
+    "n_diverged",
     "gamma",
     "tol",
     "n_systems",
@@ -186,8 +188,8 @@ class _Setting:
     maximizer: str = "box"
     divergence_bound: float | None = None
 
-    def measure(self, rates: Rates, max_steps: int) -> tuple[int | None, bool]:
-        """(steps to learn or None, whether a system diverged)."""
+    def measure(self, rates: Rates, max_steps: int) -> tuple[int | None, int]:
+        """(steps to learn or None, how many systems diverged)."""
         learner = make_learner(
             self.algorithm,
             self.dt,
@@ -200,7 +202,7 @@ class _Setting:
             divergence_bound=self.divergence_bound,
         )
         result = learner.learn(max_steps, tol=self.tol)
-        return (int(result.steps) if result.learned else None), bool(result.diverged)
+        return (int(result.steps) if result.learned else None), int(result.n_diverged)
 
 
 def steps_to_learn(
@@ -249,6 +251,8 @@ class RateSearch:
     trials: list[tuple[float, int | None]] = field(default_factory=list)
     #: The candidates at which some system diverged.
     diverged: list[float] = field(default_factory=list)
+    #: How many systems diverged at each candidate, in the order of ``trials``.
+    n_diverged: list[int] = field(default_factory=list)
     #: "grid" (the whole search) or "around R" (bracketed from the rate R, see ``around``).
     method: str = "grid"
 
@@ -258,6 +262,11 @@ class RateSearch:
         if self.rate is not None:
             return None
         return "diverged" if len(self.diverged) == len(self.trials) else "max_steps"
+
+    @property
+    def least_diverged(self) -> int:
+        """The fewest systems that diverged at any candidate (0 if one kept them all)."""
+        return min(self.n_diverged, default=0)
 
 
 def _round_sig(x: float, digits: int) -> float:
@@ -360,6 +369,7 @@ def search_learning_rate(
         steps, diverged = setting.measure(rate, limit)
         seen[rate] = steps
         search.trials.append((rate, steps))
+        search.n_diverged.append(diverged)
         if diverged:
             search.diverged.append(rate)
         if steps is not None and (search.steps is None or steps < search.steps):
@@ -469,10 +479,12 @@ def _run_case(case: Case) -> dict[str, Any]:
         )
         rate, steps, tried, failure = found.rate, found.steps, len(found.trials), found.failure
         method = found.method
+        # A learned row's run kept every system; a failed one reports the best any rate did.
+        n_diverged = 0 if steps is not None else found.least_diverged
     else:
         rate, tried, method = case.rate, 1, "fixed"
-        steps, diverged = setting.measure(case.rate, max_steps)
-        failure = None if steps is not None else ("diverged" if diverged else "max_steps")
+        steps, n_diverged = setting.measure(case.rate, max_steps)
+        failure = None if steps is not None else ("diverged" if n_diverged else "max_steps")
     return {
         "figure": case.figure,
         "algorithm": setting.algorithm,
@@ -484,6 +496,7 @@ def _run_case(case: Case) -> dict[str, Any]:
         "learned": steps is not None,
         "seed": case.seed,
         "failure": failure,
+        "n_diverged": n_diverged,
         "gamma": case.gamma,
         "tol": case.tol,
         "n_systems": case.n_systems,
@@ -534,7 +547,7 @@ def run_cases(
                     if progress:
                         progress(row)
             return rows
-        executor = ProcessPoolExecutor(max_workers=jobs)
+        executor = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint)
     assert executor is not None
     try:
         futures = [executor.submit(_run_chain, c) for c in chains]
@@ -545,9 +558,29 @@ def run_cases(
                 if progress:
                     progress(row)
         return rows
+    except BaseException:
+        if own:
+            # Ctrl-C or a failure: the workers may be minutes into a case; stop them now
+            # rather than waiting for them at exit.
+            _kill_workers(executor)
+        raise
     finally:
         if own:
-            executor.shutdown(wait=False, cancel_futures=True)
+            executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _ignore_sigint() -> None:
+    """In a worker: Ctrl-C is the parent's to handle (it stops the workers itself)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _kill_workers(executor: Executor) -> None:
+    kill = getattr(executor, "kill_workers", None)  # Python >= 3.14
+    if callable(kill):
+        kill()
+        return
+    for process in list((getattr(executor, "_processes", None) or {}).values()):
+        process.kill()
 
 
 #: Figure 1's defaults: a large time step, noise std from none to ~30% of a typical |R_dt|
@@ -646,7 +679,9 @@ def write_csv(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str]) -> P
     return path
 
 
-_INT_COLUMNS = frozenset({"steps_to_learn", "seed", "n_systems", "max_steps", "candidates_tried"})
+_INT_COLUMNS = frozenset(
+    {"steps_to_learn", "seed", "n_systems", "max_steps", "candidates_tried", "n_diverged"}
+)
 _FLOAT_COLUMNS = frozenset(
     {"dt", "reward_noise_std", "learning_rate", "gamma", "tol", "divergence_bound", "seconds"}
 )

@@ -22,14 +22,28 @@ _STYLE = {
 }
 
 
-def _figure() -> tuple[Figure, Any]:
+def _figure(panels: int = 1) -> tuple[Figure, list[Any]]:
     import matplotlib
 
     if os.environ.get("MPLBACKEND") is None and not _in_notebook():
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    return plt.subplots(figsize=(6.0, 4.2), layout="constrained")
+    fig, axes = plt.subplots(
+        1, panels, figsize=(6.0 * panels, 4.4), layout="constrained", sharey=True, squeeze=False
+    )
+    return fig, list(axes[0])
+
+
+def _readings(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The readings of the greedy action in ``rows``, box first (rows without the column:
+    the box reading, the only one before the column existed)."""
+    found = {r.get("maximizer") or "box" for r in rows}
+    return sorted(found, key=lambda m: (m != "box", m))
+
+
+def _of(rows: Sequence[dict[str, Any]], reading: str) -> list[dict[str, Any]]:
+    return [r for r in rows if (r.get("maximizer") or "box") == reading]
 
 
 def _in_notebook() -> bool:
@@ -78,9 +92,10 @@ def _plot(ax: Any, rows: Sequence[dict[str, Any]], x: str) -> None:
             )
 
 
-def _finish(fig: Figure, ax: Any, path: str | os.PathLike[str] | None) -> Figure:
-    ax.grid(True, which="major", alpha=0.3)
-    ax.legend()
+def _finish(fig: Figure, axes: list[Any], path: str | os.PathLike[str] | None) -> Figure:
+    for ax in axes:
+        ax.grid(True, which="major", alpha=0.3)
+        ax.legend(fontsize="small")
     if path is not None:
         fig.savefig(path, dpi=150)
     return fig
@@ -91,25 +106,29 @@ def plot_figure1(
 ) -> Figure:
     """Figure 1: time steps to learn against the std of the noise added to the reward.
 
-    Medians over the seeds in ``rows``; a cross on the top edge marks a noise level at which
-    an algorithm did not learn. The noise axis is linear near 0 (symlog), log beyond.
+    One panel per reading of the greedy action in ``rows``. Medians over the seeds; a cross
+    on the top edge marks a noise level at which an algorithm did not learn. The noise axis
+    is linear near 0 (symlog), log beyond, with a tick at every level measured.
     """
-    fig, ax = _figure()
     rows = [r for r in rows if r["figure"] in ("1", 1)]
-    _plot(ax, rows, "reward_noise_std")
-    if any(r["reward_noise_std"] == 0 for r in rows):
-        ax.set_xscale(
-            "symlog",
-            linthresh=min(
-                [r["reward_noise_std"] for r in rows if r["reward_noise_std"] > 0] or [1.0]
-            ),
-        )
-    ax.set_yscale("log")
-    ax.set_xlabel("std of the noise added to each reward")
-    ax.set_ylabel("time steps to learn")
+    readings = _readings(rows)
+    fig, axes = _figure(len(readings))
+    levels = sorted({r["reward_noise_std"] for r in rows})
+    for ax, reading in zip(axes, readings, strict=True):
+        _plot(ax, _of(rows, reading), "reward_noise_std")
+        if 0 in levels:
+            ax.set_xscale("symlog", linthresh=min([v for v in levels if v > 0] or [1.0]))
+        else:
+            ax.set_xscale("log")
+        ax.set_xticks(levels, [f"{v:g}" for v in levels], rotation=45, fontsize="small")
+        ax.minorticks_off()
+        ax.set_yscale("log")
+        ax.set_xlabel("std of the noise added to each reward")
+        ax.set_title(f"{reading} reading")
+    axes[0].set_ylabel("time steps to learn")
     dt = sorted({r["dt"] for r in rows})
-    ax.set_title(f"Figure 1: learning with noisy reinforcement (dt = {', '.join(map(str, dt))})")
-    return _finish(fig, ax, path)
+    fig.suptitle(f"Figure 1: learning with noisy reinforcement (dt = {', '.join(map(str, dt))})")
+    return _finish(fig, axes, path)
 
 
 def plot_figure2(
@@ -117,26 +136,31 @@ def plot_figure2(
 ) -> Figure:
     """Figure 2: time steps to learn against dt (log-log, dt shrinking to the right).
 
-    Medians over seeds; dt = 0 (continuous time) as a dashed line; a cross on the top edge
-    marks a dt at which an algorithm did not learn at any rate.
+    One panel per reading of the greedy action in ``rows``. Medians over seeds; dt = 0
+    (continuous time) as a dashed line; a cross on the top edge marks a dt at which an
+    algorithm did not learn at any rate.
     """
-    fig, ax = _figure()
     rows = [r for r in rows if r["figure"] in ("2", 2)]
-    _plot(ax, [r for r in rows if r["dt"] > 0], "dt")
-    for alg, style in _STYLE.items():
-        _, ys, _ = _series([r for r in rows if r["dt"] == 0], alg, "dt")
-        if ys:
-            ax.axhline(
-                ys[0],
-                color=style["color"],
-                linestyle="--",
-                linewidth=1,
-                label=f"{style['label']}, dt = 0 (continuous time)",
-            )
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.invert_xaxis()
-    ax.set_xlabel("time step dt (seconds)")
-    ax.set_ylabel("time steps to learn")
-    ax.set_title("Figure 2: learning speed as the time step shrinks")
-    return _finish(fig, ax, path)
+    readings = _readings(rows)
+    fig, axes = _figure(len(readings))
+    for ax, reading in zip(axes, readings, strict=True):
+        these = _of(rows, reading)
+        _plot(ax, [r for r in these if r["dt"] > 0], "dt")
+        for alg, style in _STYLE.items():
+            _, ys, _ = _series([r for r in these if r["dt"] == 0], alg, "dt")
+            if ys:
+                ax.axhline(
+                    ys[0],
+                    color=style["color"],
+                    linestyle="--",
+                    linewidth=1,
+                    label=f"{style['label']}, dt = 0 (continuous time)",
+                )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.invert_xaxis()
+        ax.set_xlabel("time step dt (seconds)")
+        ax.set_title(f"{reading} reading")
+    axes[0].set_ylabel("time steps to learn")
+    fig.suptitle("Figure 2: learning speed as the time step shrinks")
+    return _finish(fig, axes, path)

@@ -1,25 +1,38 @@
 """``advantage-updating reproduce``: the paper's Figures 1 and 2, their tables and a report.
 
-Three presets trade reach for time: ``quick`` (about a minute, for tests and a first look),
-``default`` (within 10 minutes on 2 cores; both figures' shapes) and ``full`` (Figure 2 down
-to the dt where the measured speed-up passes the paper's 160,000).
+Three presets trade reach for time (wall times on this project's 2-core machine are in the
+README): ``quick`` (seconds: a reduced run for tests and a first look, at another dt than the
+paper's for Figure 1), ``default`` (a few minutes: both figures' shapes, three seeds) and
+``full`` (five seeds, ten noise levels, Figure 2 down to dt = 1e-7, where the linear
+reading's measured speed-up passes the paper's 160,000). ``dt_min`` extends Figure 2 further.
+
+Every figure is measured under each reading of the paper's greedy action that ``maximizers``
+names (both by default, see ``AdvantageUpdating``), and every number in the report comes
+from the rows of the run that writes it. The results are written into a staging folder and
+moved into ``out`` together once complete, so ``out`` holds the previous complete results
+or the new ones, never a mix.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import platform
+import shutil
+import signal
 import sys
+import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from advantage_updating import experiments as ex
 
-__all__ = ["PRESETS", "Preset", "report", "reproduce"]
+__all__ = ["PRESETS", "Preset", "figure2_dts", "prepare_output", "report", "reproduce"]
 
 
 @dataclass(frozen=True)
@@ -31,47 +44,130 @@ class Preset:
     figure1_max_steps: int
     figure2_dts: tuple[float, ...]
     seeds: tuple[int, ...] = (0,)
+    #: Q-learning's rate searches at dt below this run as one chain per seed and reading,
+    #: each bracketed from the optimum at the dt before it (``experiments.run_cases``).
+    chain_below: float = 1e-5
+    #: Why the preset is not the paper's experiment, if it is not (said beside every claim).
+    reduced: str | None = None
+
+
+def _half_decades(smallest: float) -> tuple[float, ...]:
+    """1, 0.3, 0.1, 0.03, ... down to ``smallest`` (included if it is on that grid)."""
+    out = []
+    k = 0
+    while True:
+        for m in (1.0, 0.3):
+            v = float(f"{m * 10.0**-k:.1e}")
+            if v < smallest * (1 - 1e-9):
+                return tuple(out)
+            out.append(v)
+        k += 1
 
 
 PRESETS = {
-    # About a minute on 2 cores: both shapes, coarsely.
-    "quick": Preset(0.3, (0.0, 0.01, 0.03), 200_000, (1.0, 0.1, 0.01, 1e-3, 1e-4)),
-    # A few minutes on 2 cores: three seeds, medians.
+    "quick": Preset(
+        0.3,
+        (0.0, 0.01, 0.03),
+        200_000,
+        (1.0, 0.1, 0.01, 1e-3, 1e-4),
+        reduced="reduced run (--quick): one seed, Figure 1 at dt = 0.3 instead of 0.1, five dt "
+        "for Figure 2; the default and --full presets measure the paper's experiment",
+    ),
     "default": Preset(
         ex.FIGURE1_DT, ex.FIGURE1_NOISE, ex.FIGURE1_MAX_STEPS, ex.FIGURE2_DTS, seeds=(0, 1, 2)
     ),
-    # Five seeds, more noise levels, and dt down to 1e-7, past where the paper's speed-up
-    # of 160,000 would be (Q-learning diverges there; the report says so).
     "full": Preset(
         ex.FIGURE1_DT,
         (0.0, 0.001, 0.002, 0.003, 0.005, 0.01, 0.02, 0.03, 0.05, 0.1),
         5_000_000,
-        tuple(m * 10.0**-k for k in range(0, 8) for m in (1.0, 0.3))[:-1],
+        _half_decades(1e-7),
         seeds=(0, 1, 2, 3, 4),
     ),
 }
 
 
+def figure2_dts(preset: Preset, dt_min: float | None = None) -> tuple[float, ...]:
+    """The preset's Figure 2 time steps, extended by half decades down to ``dt_min``
+    (and ``dt_min`` itself when it is not on that grid)."""
+    dts = preset.figure2_dts
+    if dt_min is None or dt_min >= min(dts):
+        return dts
+    extra = [d for d in _half_decades(dt_min) if d < min(dts)]
+    if not extra or extra[-1] > dt_min * (1 + 1e-9):
+        extra.append(dt_min)
+    return dts + tuple(extra)
+
+
+#: The files a run writes into ``out``; only these are ever replaced or removed there.
+OUTPUTS = ("figure1.csv", "figure1.png", "figure2.csv", "figure2.png", "report.md")
+
+
+def prepare_output(out: str | os.PathLike[str]) -> Path:
+    """Checks that results can be written to ``out`` before any computing: creates it if
+    needed and returns a fresh staging folder inside it. ValueError says what is wrong."""
+    if str(out) == "":
+        raise ValueError("--out must name a folder, got an empty string")
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"--out {str(out)!r} is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=".reproduce-", dir=path))
+        (staging / "probe").write_bytes(b"")
+        (staging / "probe").unlink()
+    except OSError as e:
+        raise ValueError(f"--out {str(out)!r} cannot be written: {e.strerror or e}") from None
+    return staging
+
+
+@contextmanager
+def _no_interrupt() -> Iterator[None]:
+    """Holds Ctrl-C (SIGINT) back while the block runs, delivering it afterwards."""
+    main = hasattr(signal, "pthread_sigmask")
+    if main:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        if main:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _commit(staging: Path, out: Path) -> None:
+    """Moves every file of ``staging`` into ``out`` and removes the run's other outputs
+    left from an earlier run, as one step that Ctrl-C cannot cut."""
+    written = {p.name for p in staging.iterdir()}
+    with _no_interrupt():
+        for name in OUTPUTS:
+            if name in written:
+                os.replace(staging / name, out / name)
+            else:
+                (out / name).unlink(missing_ok=True)
+    shutil.rmtree(staging, ignore_errors=True)
+
+
 class _Progress:
-    """A tqdm bar when tqdm is there and the stream is a terminal, else one line per row."""
+    """A tqdm bar when stderr is a terminal, else one plain line per finished row."""
 
     def __init__(self, total: int, desc: str) -> None:
         self.bar = None
-        try:
-            from tqdm.auto import tqdm
+        if sys.stderr.isatty():
+            try:
+                from tqdm.auto import tqdm
 
-            self.bar = tqdm(total=total, desc=desc, unit="case", file=sys.stderr)
-        except ImportError:
-            pass
+                self.bar = tqdm(total=total, desc=desc, unit="case", file=sys.stderr)
+            except ImportError:
+                pass
         self.desc, self.total, self.done = desc, total, 0
 
     def __call__(self, row: dict[str, Any]) -> None:
         self.done += 1
         steps = row["steps_to_learn"]
         msg = (
-            f"{row['algorithm']} dt={row['dt']:g} noise={row['reward_noise_std']:g}: "
+            f"{row['algorithm']} ({row['maximizer']}) dt={row['dt']:g} "
+            f"noise={row['reward_noise_std']:g}: "
             f"{'did not learn' if steps is None else f'{steps} steps'} "
-            f"(rate {row['learning_rate']})"
+            f"(rate {row['learning_rate']}, {row['seconds']:.1f} s)"
         )
         if self.bar is not None:
             self.bar.set_postfix_str(msg, refresh=False)
@@ -84,48 +180,98 @@ class _Progress:
             self.bar.close()
 
 
+def _cases(
+    fig: str,
+    p: Preset,
+    seeds: Sequence[int],
+    maximizers: Sequence[str],
+    dts: Sequence[float],
+) -> list[ex.Case | tuple[ex.Case, ...]]:
+    """The items of one figure: cases, and for Figure 2 one chain per (reading, seed) of
+    Q-learning's cases below ``chain_below``, the slowest items, submitted first."""
+    items: list[ex.Case | tuple[ex.Case, ...]] = []
+    chains: list[tuple[ex.Case, ...]] = []
+    for m in maximizers:
+        for s in seeds:
+            if fig == "1":
+                items += ex.figure1_cases(
+                    p.figure1_dt, p.figure1_noise, s, maximizer=m, max_steps=p.figure1_max_steps
+                )
+                continue
+            cases = ex.figure2_cases(dts, s, maximizer=m)
+            chained = [c for c in cases if c.algorithm == "q_learning" and 0 < c.dt < p.chain_below]
+            items += [c for c in cases if c not in chained]
+            if chained:
+                chains.append(tuple(sorted(chained, key=lambda c: -c.dt)))
+    return [*chains, *items]
+
+
+def _sort_key(row: dict[str, Any]) -> tuple[Any, ...]:
+    return (
+        row["maximizer"] != "box",
+        row["seed"],
+        -row["dt"] if row["figure"] == "2" else row["reward_noise_std"],
+        row["algorithm"],
+    )
+
+
 def reproduce(
     figures: Sequence[str] = ("1", "2"),
     preset: str = "default",
-    out: str | Path = "results",
+    out: str | os.PathLike[str] = "results",
     jobs: int | None = None,
     executor: Executor | None = None,
     seed: int = 0,
     plot: bool = True,
+    maximizers: str | Sequence[str] = "both",
+    dt_min: float | None = None,
+    progress: bool = True,
 ) -> dict[str, list[dict[str, Any]]]:
-    """Runs the figures, writes ``figure{N}.csv``, ``figure{N}.png`` and ``report.md``."""
+    """Runs the figures, writes ``figure{N}.csv``, ``figure{N}.png`` and ``report.md``.
+
+    ``out`` is checked before any computing (``prepare_output``), and written only once
+    every result is there. ``maximizers``: "box", "linear", "both" or a sequence of them.
+    ``dt_min`` extends Figure 2 below the preset's smallest dt (see ``figure2_dts``).
+    """
     if preset not in PRESETS:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
-    p = PRESETS[preset]
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    tables: dict[str, list[dict[str, Any]]] = {}
-    start = time.perf_counter()
     for fig in figures:
-        cases: list[ex.Case] = []
-        for s in p.seeds:
-            if fig == "1":
-                cases += ex.figure1_cases(
-                    p.figure1_dt, p.figure1_noise, seed + s, max_steps=p.figure1_max_steps
-                )
-            elif fig == "2":
-                cases += ex.figure2_cases(p.figure2_dts, seed + s)
-            else:
-                raise ValueError(f"figure must be '1' or '2', got {fig!r}")
-        bar = _Progress(len(cases), f"figure {fig}")
-        try:
-            rows = ex.run_cases(cases, executor=executor, jobs=jobs, progress=bar)
-        finally:
-            bar.close()
-        tables[fig] = rows
-        ex.write_csv(rows, out / f"figure{fig}.csv")
-        if plot:
-            from advantage_updating import plotting
+        if fig not in ("1", "2"):
+            raise ValueError(f"figure must be '1' or '2', got {fig!r}")
+    if dt_min is not None and not (math.isfinite(dt_min) and 0 < dt_min <= 1):
+        raise ValueError(f"--dt-min must be a time step in (0, 1], got {dt_min!r}")
+    readings = ex._maximizers(maximizers)
+    p = PRESETS[preset]
+    dts = figure2_dts(p, dt_min)
+    seeds = [seed + s for s in p.seeds]
+    staging = prepare_output(out)
+    try:
+        tables: dict[str, list[dict[str, Any]]] = {}
+        start = time.perf_counter()
+        for fig in figures:
+            items = _cases(fig, p, seeds, readings, dts)
+            total = sum(1 if isinstance(i, ex.Case) else len(i) for i in items)
+            bar: Callable[[dict[str, Any]], None] | None = None
+            if progress:
+                bar = _Progress(total, f"figure {fig}")
+            try:
+                rows = ex.run_cases(items, executor=executor, jobs=jobs, progress=bar)
+            finally:
+                if isinstance(bar, _Progress):
+                    bar.close()
+            rows.sort(key=_sort_key)
+            tables[fig] = rows
+            ex.write_csv(rows, staging / f"figure{fig}.csv")
+            if plot:
+                from advantage_updating import plotting
 
-            draw = plotting.plot_figure1 if fig == "1" else plotting.plot_figure2
-            draw(rows, out / f"figure{fig}.png")
-    seconds = time.perf_counter() - start
-    (out / "report.md").write_text(report(tables, preset, seconds))
+                draw = plotting.plot_figure1 if fig == "1" else plotting.plot_figure2
+                draw(rows, staging / f"figure{fig}.png")
+        seconds = time.perf_counter() - start
+        (staging / "report.md").write_text(report(tables, preset, seconds, jobs=jobs))
+        _commit(staging, Path(out))
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     return tables
 
 
@@ -139,6 +285,9 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine()
+
+
+# -- the report ------------------------------------------------------------------------------
 
 
 def _median(values: Sequence[float]) -> float:
@@ -171,112 +320,175 @@ def _speedups(rows: Sequence[dict[str, Any]], x: str) -> list[tuple[float, float
     return out
 
 
-def report(tables: dict[str, list[dict[str, Any]]], preset: str, seconds: float) -> str:
-    """A markdown report: each of the paper's claims beside the number measured here."""
+def _span(values: Sequence[float], fmt: str = ".0f") -> str:
+    lo, hi = min(values), max(values)
+    return f"{lo:{fmt}}" if f"{lo:{fmt}}" == f"{hi:{fmt}}" else f"{lo:{fmt}} to {hi:{fmt}}"
+
+
+def _failures(rows: Sequence[dict[str, Any]], algorithm: str, dt: float) -> str:
+    """What the failed rows at ``dt`` show: why, and how many systems diverged."""
+    failed = [r for r in rows if r["algorithm"] == algorithm and r["dt"] == dt and not r["learned"]]
+    reasons = sorted({r["failure"] for r in failed if r["failure"]})
+    counts = sorted(r["n_diverged"] for r in failed if r["n_diverged"] is not None)
+    n = failed[0]["n_systems"] if failed else 0
+    out = f"{len(failed)} of {len({r['seed'] for r in rows if r['dt'] == dt})} seeds failed"
+    if reasons:
+        out += f" ({', '.join(reasons)})"
+    if counts and counts[-1] > 0:
+        out += (
+            f"; at every rate tried, at least {_span(counts)} of the {n} systems' weights "
+            "became non-finite"
+        )
+    return out
+
+
+def _claims(rows1: list[dict[str, Any]], rows2: list[dict[str, Any]]) -> list[tuple[str, str]]:
+    """(claim, what these rows give) for each of the paper's claims, for one reading."""
+    out: list[tuple[str, str]] = []
+    if rows2:
+        au = _steps(rows2, "advantage_updating", "dt")
+        q = _steps(rows2, "q_learning", "dt")
+        small = [s for d, s in au.items() if 0 < d <= 0.01 and s is not None]
+        cell = f"{_span(small)} steps at every dt <= 0.01" if small else "did not learn"
+        failed_au = [d for d, s in au.items() if s is None]
+        if au.get(0.0) is not None:
+            cell += f", {au[0.0]:.0f} at dt = 0 (continuous time)"
+        if failed_au:
+            cell += "; did not learn at dt = " + ", ".join(f"{d:g}" for d in failed_au)
+        out.append(("as dt -> 0, advantage updating learns in a constant ~216 steps", cell))
+        per = [(d, s * d) for d, s in q.items() if s is not None and d <= 0.01]
+        if per:
+            cell = (
+                f"{_span([c for _, c in per], '.1f')}/dt steps for "
+                f"{min(d for d, _ in per):g} <= dt <= {max(d for d, _ in per):g}"
+            )
+        else:
+            cell = "did not learn at any dt <= 0.01"
+        out.append(("Q-learning needs ~10/dt time steps", cell))
+        sp = _speedups(rows2, "dt")
+        sp = [s for s in sp if s[0] > 0]
+        failed = sorted((d for d, s in q.items() if s is None and d > 0), reverse=True)
+        if sp:
+            d, _, _, ratio = min(sp)
+            best = max(sp, key=lambda s: s[3])
+            smallest = min(x for x in q if x > 0)
+            cell = f"{best[3]:,.0f}x ({best[2]:,.0f} vs {best[1]:.0f} steps) at dt = {best[0]:g}"
+            if best[0] == smallest:
+                cell += ", the smallest dt simulated"
+            elif best[0] != d:
+                cell += f"; {ratio:,.0f}x at dt = {d:g}, the smallest dt at which both learned"
+            below = [f for f in failed if f < d]
+            if below:
+                cell += (
+                    f"; Q-learning learned at dt = {d:g} and not at dt = {below[0]:g}: "
+                    + _failures(rows2, "q_learning", below[0])
+                )
+                if len(below) > 1:
+                    cell += f"; nor at any smaller dt ({', '.join(f'{x:g}' for x in below[1:])})"
+        else:
+            cell = "Q-learning learned at no dt where advantage updating did"
+        out.append(("a speed-up of over 160,000 at the smallest dt simulated", cell))
+        at = [s for s in sp if abs(s[0] - 0.03) < 1e-12]
+        if at:
+            out.append(
+                (
+                    "at dt = 0.03 advantage updating learned about twice as fast",
+                    f"{at[0][3]:.2f}x ({at[0][1]:.0f} vs {at[0][2]:.0f} steps)",
+                )
+            )
+    if rows1:
+        sp1 = [s for s in _speedups(rows1, "reward_noise_std") if s[0] > 0]
+        dt1 = sorted({r["dt"] for r in rows1})
+        if sp1:
+            best = max(sp1, key=lambda s: s[3])
+            cell = f"up to {best[3]:.1f}x (noise std {best[0]:g}, dt = {dt1[0]:g}); " + ", ".join(
+                f"{r:.1f}x at {n:g}" for n, _, _, r in sp1
+            )
+        else:
+            cell = "no noise level where both learned"
+        out.append(("with noise in the reinforcement, up to 7 times faster", cell))
+    every = [("dt", s) for s in _speedups(rows2, "dt")] + [
+        ("noise std", s) for s in _speedups(rows1, "reward_noise_std")
+    ]
+    if every:
+        slower = [(k, s) for k, s in every if s[3] < 1]
+        cell = (
+            f"never slower in these runs ({len(every)} configurations)"
+            if not slower
+            else f"slower in {len(slower)} of {len(every)} configurations: "
+            + ", ".join(
+                f"{s[3]:.2f}x at {k} = {s[0]:g} ({s[1]:.0f} vs {s[2]:.0f} steps)" for k, s in slower
+            )
+        )
+        out.append(("advantage updating was never slower than Q-learning", cell))
+    return out
+
+
+def report(
+    tables: dict[str, list[dict[str, Any]]],
+    preset: str,
+    seconds: float,
+    jobs: int | None = None,
+) -> str:
+    """A markdown report: each of the paper's claims beside the numbers measured under each
+    reading of its greedy action. Every number comes from ``tables`` (and the run's time)."""
     f1, f2 = tables.get("1", []), tables.get("2", [])
-    seeds = sorted({r["seed"] for rows in tables.values() for r in rows})
+    rows = f1 + f2
+    seeds = sorted({r["seed"] for r in rows})
+    readings = sorted({r["maximizer"] for r in rows}, key=lambda m: (m != "box", m))
+    reduced = PRESETS[preset].reduced if preset in PRESETS else None
+    workers = jobs or os.cpu_count()
     lines = [
         "# Baird (1994), advantage updating: the paper's claims, measured",
         "",
-        f"Preset `{preset}`: {seconds:.0f} s wall time on {cpu_model()} "
-        f"({os.cpu_count()} cores), Python {platform.python_version()}, seeds {seeds}.",
-        "",
-        "*Steps to learn*: time steps until the mean |k_hat - k1| of 100 learners falls below "
-        "0.01 (gamma = 0.9), each configuration at its fastest learning rate (Q-learning to "
-        "two significant digits, advantage updating to one, alpha = beta = omega), medians "
-        "over seeds. The tables below give every row; `figure*.csv` hold them with their "
-        "seeds and rates, so any row can be rerun with `steps_to_learn`.",
-        "",
-        "| the paper | measured here |",
-        "|---|---|",
     ]
-    if f2:
-        au = _steps(f2, "advantage_updating", "dt")
-        q = _steps(f2, "q_learning", "dt")
-        small = [s for d, s in au.items() if 0 < d <= 0.01 and s is not None]
-        span = (
-            (
-                f"{min(small):.0f}"
-                if min(small) == max(small)
-                else f"{min(small):.0f} to {max(small):.0f}"
-            )
-            if small
-            else ""
-        )
-        cell = f"{span} steps at every dt <= 0.01" if small else "n/a"
-        if au.get(0.0) is not None:
-            cell += f", {au[0.0]:.0f} at dt = 0 (continuous time)"
-        lines.append(f"| as dt -> 0, advantage updating learns in a constant ~216 steps | {cell} |")
-        q_learned = [(d, s) for d, s in q.items() if s is not None]
-        small_q = [(d, s * d) for d, s in q_learned if d <= 0.01]
-        if small_q:
-            lo, hi = min(c for _, c in small_q), max(c for _, c in small_q)
-            cell = (
-                f"{lo:.1f}/dt to {hi:.1f}/dt steps for {min(d for d, _ in small_q):g} <= dt <= 0.01"
-            )
-        else:
-            cell = "n/a"
-        lines.append(f"| Q-learning needs ~10/dt time steps | {cell} |")
-        sp = _speedups(f2, "dt")
-        failed = sorted(d for d, s in q.items() if s is None)
-        if sp:
-            d, a, b, ratio = min(sp)
-            cell = (
-                f"{ratio:,.0f}x ({b:,.0f} vs {a:.0f} steps) at dt = {d:g}, the smallest dt "
-                "at which Q-learning learned"
-            )
-            if failed:
-                c = _median([per for _, per in small_q]) if small_q else None
-                reasons = {r["failure"] for r in f2 if r["algorithm"] == "q_learning"} - {None}
-                cell += (
-                    f"; below, at dt = {', '.join(f'{x:g}' for x in failed)}, Q-learning did "
-                    f"not learn at any rate ({', '.join(sorted(reasons))}): from weights "
-                    "uniform in [-1e-4, 1e-4], a positive u^2 weight w4 puts the maximum over "
-                    "[-1, 1] on an end point and feeds w4 back into its own target faster "
-                    "than the O(dt) reward pulls it down, once dt < ~1e-4 / 12"
-                )
-                if c is not None and au.get(0.0):
-                    dt_needed = c / (au[0.0] * 160_000)
-                    cell += (
-                        f". Extrapolating steps = {c:.1f}/dt, the speed-up would pass "
-                        f"160,000 at dt ~ {dt_needed:.1g}"
-                    )
-            lines.append(f"| a speed-up of over 160,000 at the smallest dt simulated | {cell} |")
-        at = [s for s in sp if abs(s[0] - 0.03) < 1e-12]
-        if at:
-            lines.append(
-                f"| at dt = 0.03 advantage updating learned about twice as fast | "
-                f"{at[0][3]:.2f}x ({at[0][1]:.0f} vs {at[0][2]:.0f} steps) |"
-            )
-    if f1:
-        sp1 = _speedups(f1, "reward_noise_std")
-        noisy = [s for s in sp1 if s[0] > 0]
-        if noisy:
-            best = max(noisy, key=lambda s: s[3])
-            dt1 = sorted({r["dt"] for r in f1})
-            lines.append(
-                "| with noise in the reinforcement, up to 7 times faster | "
-                f"up to {best[3]:.1f}x (noise std {best[0]:g}, dt = {dt1[0]:g}); "
-                + ", ".join(f"{r:.1f}x at {n:g}" for n, _, _, r in noisy)
-                + " |"
-            )
-    every = _speedups(f2, "dt") + _speedups(f1, "reward_noise_std")
-    if every:
-        slower = [s for s in every if s[3] < 1]
-        cell = (
-            "never slower in these runs"
-            if not slower
-            else f"slower in {len(slower)} of {len(every)} configurations: "
-            + ", ".join(f"{s[3]:.2f}x" for s in slower)
-        )
-        lines.append(f"| advantage updating was never slower than Q-learning | {cell} |")
-    for fig, rows in tables.items():
-        lines += ["", f"## Figure {fig}", "", _markdown_table(rows)]
+    if reduced:
+        lines += [f"**This is a {reduced}.**", ""]
+    lines += [
+        f"Preset `{preset}`: {seconds:.0f} s wall time on {cpu_model()} "
+        f"({os.cpu_count()} cores, {workers} worker processes), Python "
+        f"{platform.python_version()}, seeds {seeds}, readings {readings}.",
+        "",
+        "*Steps to learn*: time steps until the mean |k_hat - k1| of the learners falls below "
+        "the tolerance (the rows give n_systems, tol and gamma), each configuration at its "
+        "fastest learning rate (Q-learning to two significant digits, advantage updating to "
+        "one, alpha = beta = omega), medians over seeds. Nothing stops a learner but "
+        "non-finite weights (the paper has no divergence rule). *Readings* of the paper's "
+        "greedy action: `box`, the true maximum over [-1, 1]; `linear`, the linear policy's "
+        "action clip(-w3 x / (2 w4)). The tables below give every row; `figure*.csv` hold "
+        "them with their seeds, rates and searches, so any row can be rerun with "
+        "`steps_to_learn`.",
+        "",
+    ]
+    per = {m: dict(_claims(_of(f1, m), _of(f2, m))) for m in readings}
+    claims = list(dict.fromkeys(c for m in readings for c in per[m]))
+    note = ", reduced run" if reduced else ""
+    lines.append("| the paper | " + " | ".join(f"{m} reading{note}" for m in readings) + " |")
+    lines.append("|---|" + "---|" * len(readings))
+    for c in claims:
+        lines.append(f"| {c} | " + " | ".join(per[m].get(c, "n/a") for m in readings) + " |")
+    chained = sorted({r["dt"] for r in f2 if (r["search"] or "").startswith("around")})
+    if chained:
+        lines += [
+            "",
+            "Q-learning's rate searches at dt = "
+            + ", ".join(f"{d:g}" for d in chained)
+            + " were bracketed from the optimum at the dt before (column `search`): every "
+            "two-significant-digit rate within a factor 1.25 of it, the window growing while "
+            "the best rate lies at its edge; the others searched the whole grid.",
+        ]
+    for fig, rows_ in tables.items():
+        lines += ["", f"## Figure {fig}", "", _markdown_table(rows_)]
     return "\n".join(lines) + "\n"
+
+
+def _of(rows: Sequence[dict[str, Any]], reading: str) -> list[dict[str, Any]]:
+    return [r for r in rows if r["maximizer"] == reading]
 
 
 def _markdown_table(rows: Sequence[dict[str, Any]]) -> str:
     cols = [
+        "maximizer",
         "algorithm",
         "dt",
         "reward_noise_std",
@@ -284,6 +496,7 @@ def _markdown_table(rows: Sequence[dict[str, Any]]) -> str:
         "learning_rate",
         "steps_to_learn",
         "failure",
+        "n_diverged",
         "seconds",
     ]
     out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
