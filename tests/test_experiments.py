@@ -42,8 +42,9 @@ def test_search_finds_the_exhaustive_optimum(algorithm: str, digits: int) -> Non
     best = min((s, r) for r, s in exhaustive.items() if s is not None)
     assert found.steps == best[0]
     assert found.steps == exhaustive[min(window, key=lambda r: abs(r - found.rate))]
-    # The search paid for far fewer full runs than the exhaustive scan.
-    assert len(found.trials) < len(window)
+    # Every candidate that cannot learn stopped within a few times the best step count: the
+    # whole search ran fewer steps than one candidate running out of max_steps would.
+    assert found.steps_run < ex.default_max_steps(algorithm, dt)
 
 
 def test_search_reports_failure_honestly() -> None:

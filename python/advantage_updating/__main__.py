@@ -14,8 +14,6 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 from advantage_updating import LQRSolution, discount_integrals
 
 
@@ -23,28 +21,26 @@ class _UserError(Exception):
     """A mistake in the command's arguments, reported by its own parser."""
 
 
-def _discounted_return(k1: float, dt: float, gamma: float, x0: float) -> tuple[float, int]:
-    """The discounted return of following pi* = -k1 x from x0 with the exact step, until the
-    remaining terms are below 1e-17 of the first, and the number of steps summed.
+def _discounted_return(k1: float, dt: float, gamma: float, x0: float) -> float:
+    """The discounted return of following pi*(x) = -k1 x from x0 with the exact step.
 
-    The trajectory is x_i = x0 (1 - dt k1)^i exactly (each step is x' = x + dt u), and the
-    terms are summed with math.fsum, so the only error is each term's rounding: the sum is
-    accurate to ~1e-15 relative for any number of steps (a running sum of 10^7 terms was not).
+    Each step is x' = x + dt u = (1 - dt k1) x and earns R_dt(x, -k1 x) = -c x^2 (eq. 18,
+    with the integrals I0, I1, I2 of ``discount_integrals``), so the return
+    Sum_i gamma^(i dt) R_i is the geometric series -c x0^2 / (1 - gamma^dt (1 - dt k1)^2).
+    It is summed in 50-digit decimal arithmetic: in float64, 1 - gamma^dt (1 - dt k1)^2
+    cancels to ~dt and a step-by-step sum of its ~1/dt terms loses ~1e-16 / dt.
     """
-    i0, i1, i2 = discount_integrals(dt, gamma)
-    shrink, g = 1.0 - dt * k1, gamma**dt
-    # Each step multiplies the term by g shrink^2; sum until it is below 1e-17.
-    per_step = g * shrink * shrink
-    n = math.ceil(math.log(1e-17) / math.log(per_step)) + 1 if per_step < 1 else 10**7
-    total, steps, chunk = [], 0, 1 << 20
-    while steps < n:
-        i = np.arange(steps, min(n, steps + chunk), dtype=np.float64)
-        x = x0 * shrink**i
-        u = -k1 * x
-        r = -(i0 * x * x + 2 * i1 * x * u + (i0 + i2) * u * u)
-        total.append(math.fsum(r * g**i))
-        steps += len(i)
-    return math.fsum(total), steps
+    import decimal
+
+    with decimal.localcontext() as ctx:
+        ctx.prec = 50
+        d = decimal.Decimal
+        i0, i1, i2 = (d(v) for v in discount_integrals(dt, gamma))
+        k, h = d(k1), d(dt)
+        c = i0 - 2 * i1 * k + (i0 + i2) * k * k
+        g = (d(gamma).ln() * h).exp()
+        s = 1 - h * k
+        return float(-c * d(x0) ** 2 / (1 - g * s * s))
 
 
 def _solve(args: argparse.Namespace) -> int:
@@ -60,12 +56,13 @@ def _solve(args: argparse.Namespace) -> int:
         return 0
     # The check: follow pi* with the exact step; the discounted return must be V*(x0).
     x0 = 0.5
-    ret, steps = _discounted_return(s.k1, dt, gamma, x0)
+    ret = _discounted_return(s.k1, dt, gamma, x0)
     err = abs(ret - s.value(x0)) / abs(s.value(x0))
     ok = err < 1e-12
     print(
-        f"check: following pi* from x0 = {x0} for {steps} steps returns {ret:.15g}, "
-        f"V*(x0) = {s.value(x0):.15g}, relative error {err:.1e}: {'OK' if ok else 'FAILED'}"
+        f"check: following pi* from x0 = {x0} with the exact step returns {ret:.15g} "
+        f"(its geometric series in 50-digit arithmetic), V*(x0) = {s.value(x0):.15g}, "
+        f"relative error {err:.1e}: {'OK' if ok else 'FAILED'}"
     )
     shrink = 1.0 - dt * s.k1
     if 0.0 < shrink < 1.0:

@@ -190,6 +190,10 @@ class _Setting:
 
     def measure(self, rates: Rates, max_steps: int) -> tuple[int | None, int]:
         """(steps to learn or None, how many systems diverged)."""
+        return self.run(rates, max_steps)[:2]
+
+    def run(self, rates: Rates, max_steps: int) -> tuple[int | None, int, int]:
+        """(steps to learn or None, how many systems diverged, time steps run)."""
         learner = make_learner(
             self.algorithm,
             self.dt,
@@ -202,7 +206,8 @@ class _Setting:
             divergence_bound=self.divergence_bound,
         )
         result = learner.learn(max_steps, tol=self.tol)
-        return (int(result.steps) if result.learned else None), int(result.n_diverged)
+        learned = int(result.steps) if result.learned else None
+        return learned, int(result.n_diverged), int(result.steps)
 
 
 def steps_to_learn(
@@ -255,6 +260,8 @@ class RateSearch:
     n_diverged: list[int] = field(default_factory=list)
     #: "grid" (the whole search) or "around R" (bracketed from the rate R, see ``around``).
     method: str = "grid"
+    #: Time steps run over every candidate (reruns with larger budgets included): the cost.
+    steps_run: int = 0
 
     @property
     def failure(self) -> str | None:
@@ -298,6 +305,8 @@ def _between(lo: float, hi: float, digits: int) -> list[float]:
 COARSE_RATES = tuple(sorted(m * 10.0**k for k in range(-4, 2) for m in (1, 3)))
 #: A bracketed search (``around``) first scans the rates within this factor of its start.
 AROUND_WINDOW = 1.25
+#: The first step budget of the coarse stage (see ``search_learning_rate``).
+FIRST_BUDGET = 1024
 
 
 def search_learning_rate(
@@ -320,9 +329,10 @@ def search_learning_rate(
     The paper's tuning: two significant digits for Q-learning, one for advantage updating
     with alpha = beta = omega (the defaults of ``digits``).
 
-    1. The coarse log grid ``coarse`` is walked from the largest rate down. Too large a rate
-       diverges, which ends its run at once; the walk stops at the first rate below a
-       success that cannot beat it, since smaller rates only learn more slowly.
+    1. Every rate of the coarse log grid ``coarse`` is tried, from the largest down, with
+       step budgets growing fourfold from :data:`FIRST_BUDGET` until one learns: a rate
+       that diverges ends its run at once, and one that cannot learn (too small, or too
+       large under noise) costs about as much as the best rate, not all of ``max_steps``.
     2. For 1, then 2, ... up to ``digits`` significant digits: every rate with that many
        digits strictly between the best rate's neighbours at the previous precision (on
        the coarse grid, then with one digit fewer) is tried. An exhaustive scan of the
@@ -358,47 +368,70 @@ def search_learning_rate(
         divergence_bound,
     )
     budget = default_max_steps(algorithm, dt) if max_steps is None else max_steps
-    seen: dict[float, int | None] = {}
+    # rate -> (steps to learn or None, systems diverged, the step budget it ran with)
+    seen: dict[float, tuple[int | None, int, int]] = {}
     search = RateSearch(None, None)
 
-    def evaluate(rate: float, sig: int) -> int | None:
+    def evaluate(rate: float, sig: int, cap: int | None = None) -> int | None:
         rate = _round_sig(rate, sig)
+        limit = min(budget, cap or budget, search.steps or budget)
         if rate in seen:
-            return seen[rate]
-        limit = budget if search.steps is None else search.steps
-        steps, diverged = setting.measure(rate, limit)
-        seen[rate] = steps
-        search.trials.append((rate, steps))
-        search.n_diverged.append(diverged)
-        if diverged:
-            search.diverged.append(rate)
+            steps, diverged, ran = seen[rate]
+            # Rerun only a candidate that ran out of a smaller budget than this one.
+            if steps is not None or diverged or ran >= limit:
+                return steps
+        steps, diverged, ran = setting.run(rate, limit)
+        search.steps_run += ran
+        seen[rate] = (steps, diverged, limit)
         if steps is not None and (search.steps is None or steps < search.steps):
             search.rate, search.steps = rate, steps
         return steps
 
-    if around is not None:
-        start = _round_sig(around, digits)
-        if evaluate(start, digits) is not None:
-            search.method = f"around {start:g}"
-            _bracket(evaluate, start, digits, search)
+    def deepen(rates: Sequence[float], sig: int) -> None:
+        """Every rate, in order, with budgets growing fourfold from FIRST_BUDGET until one
+        learns: a rate that never learns (too small, or too large under noise) then costs
+        about as much as the best one, not the whole ``max_steps``. The first round in
+        which one learns is final: the others ran out of at least its step count."""
+        cap = FIRST_BUDGET
+        pending = list(rates)
+        while pending:
+            cap = min(cap, budget)
+            for rate in pending:
+                evaluate(rate, sig, cap)
+            if search.rate is not None or cap >= budget:
+                return
+            pending = [r for r in pending if seen[_round_sig(r, sig)][1] == 0]
+            cap *= 4
+
+    try:
+        if around is not None:
+            start = _round_sig(around, digits)
+            deepen([start], digits)
+            if search.rate is not None:
+                search.method = f"around {start:g}"
+                _bracket(evaluate, start, digits, search)
+                return search
+        deepen(sorted(coarse, reverse=True), digits)
+        if search.rate is None:
             return search
-    for rate in sorted(coarse, reverse=True):
-        if evaluate(rate, digits) is None and search.rate is not None:
-            break
-    if search.rate is None:
+        grid = sorted(_round_sig(r, digits) for r in coarse)
+        for sig in range(1, digits + 1):
+            best = search.rate
+            if sig == 1:
+                i = grid.index(best)
+                lo = grid[i - 1] if i > 0 else best / 3
+                hi = grid[i + 1] if i + 1 < len(grid) else best * 3
+            else:
+                lo, hi = _neighbours(_round_sig(best, sig - 1), sig - 1)
+            for rate in _between(lo, hi, sig):
+                evaluate(rate, sig)
         return search
-    grid = sorted(_round_sig(r, digits) for r in coarse)
-    for sig in range(1, digits + 1):
-        best = search.rate
-        if sig == 1:
-            i = grid.index(best)
-            lo = grid[i - 1] if i > 0 else best / 3
-            hi = grid[i + 1] if i + 1 < len(grid) else best * 3
-        else:
-            lo, hi = _neighbours(_round_sig(best, sig - 1), sig - 1)
-        for rate in _between(lo, hi, sig):
-            evaluate(rate, sig)
-    return search
+    finally:
+        for rate, (steps, diverged, _) in seen.items():
+            search.trials.append((rate, steps))
+            search.n_diverged.append(diverged)
+            if diverged:
+                search.diverged.append(rate)
 
 
 def _bracket(
