@@ -846,6 +846,165 @@ fn first_pass<A: Copy + Into<f64>>(
     }
 }
 
+/// A batch's mutable state as bytes, for pickling ([`VecLqrEnv::save`] and
+/// [`VecLqrEnv::restore`]): per environment its state (little-endian f64), its step count
+/// in the episode (little-endian u64), its [`Status`] (one byte: 0 never reset, 1 running,
+/// 2 done) and its generator (32 bytes, [`rng::state`]); and the thread count. The
+/// configuration and the autoreset mode are the constructor's arguments, not state.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct VecEnvState {
+    pub x: Vec<u8>,
+    pub steps: Vec<u8>,
+    pub status: Vec<u8>,
+    pub rng: Vec<u8>,
+    pub num_threads: usize,
+}
+
+impl Status {
+    fn from_byte(b: u8) -> Option<Self> {
+        match b {
+            0 => Some(Self::NeedsReset),
+            1 => Some(Self::Running),
+            2 => Some(Self::Done),
+            _ => None,
+        }
+    }
+}
+
+fn state_error(message: String) -> ParamError {
+    ParamError::new("state", message)
+}
+
+fn le_words<const N: usize>(bytes: &[u8]) -> impl Iterator<Item = [u8; N]> + '_ {
+    bytes.chunks_exact(N).map(|c| {
+        let mut b = [0u8; N];
+        b.copy_from_slice(c);
+        b
+    })
+}
+
+impl VecLqrEnv {
+    /// Everything that changes as the batch runs, for pickling.
+    pub fn save(&self) -> VecEnvState {
+        let n = self.num_envs();
+        VecEnvState {
+            x: self.x.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            steps: self.steps.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            status: self.status.iter().map(|&s| s as u8).collect(),
+            rng: (0..n)
+                .flat_map(|i| rng::state(&self.generator(i)))
+                .collect(),
+            num_threads: self.num_threads,
+        }
+    }
+
+    /// Restores what [`Self::save`] gave, all or nothing: an error, with nothing changed,
+    /// unless the state fits this batch and is one the batch could have reached: a state
+    /// per environment, finite, and inside [-x_bound, x_bound] while the episode runs; a
+    /// step count of 0 before the first reset, below the step limit while the episode runs,
+    /// and between 1 and the limit once it is done (by the time limit, or with the state
+    /// outside the bound); no finished episode in SameStep mode (it resets in the step that
+    /// ends it); a generator state that is not all zeros (Xoshiro256++ would then only
+    /// return zeros); at least one thread.
+    pub fn restore(&mut self, saved: &VecEnvState) -> Result<(), ParamError> {
+        let n = self.num_envs();
+        for (name, len, per) in [
+            ("x", saved.x.len(), 8),
+            ("steps", saved.steps.len(), 8),
+            ("status", saved.status.len(), 1),
+            ("rng", saved.rng.len(), 32),
+        ] {
+            if len != n * per {
+                return Err(state_error(format!(
+                    "saved state does not fit num_envs = {n}: {name} has {len} bytes, \
+                     expected {} ({per} per sub-environment)",
+                    n * per
+                )));
+            }
+        }
+        if saved.num_threads == 0 {
+            return Err(state_error(
+                "saved state: num_threads must be >= 1, got 0".to_string(),
+            ));
+        }
+        let x: Vec<f64> = le_words::<8>(&saved.x).map(f64::from_le_bytes).collect();
+        let steps: Vec<u64> = le_words::<8>(&saved.steps)
+            .map(u64::from_le_bytes)
+            .collect();
+        let mut status = Vec::with_capacity(n);
+        let bound = self.config.x_bound;
+        let limit = self.config.max_episode_steps.unwrap_or(u64::MAX);
+        let mut words: [Vec<u64>; 4] = std::array::from_fn(|_| Vec::with_capacity(n));
+        for i in 0..n {
+            let bad =
+                |what: String| state_error(format!("saved state of sub-environment {i}: {what}"));
+            let s = Status::from_byte(saved.status[i]).ok_or_else(|| {
+                bad(format!(
+                    "status must be 0 (never reset), 1 (running) or 2 (done), got {}",
+                    saved.status[i]
+                ))
+            })?;
+            let (xi, si) = (x[i], steps[i]);
+            if !xi.is_finite() {
+                return Err(bad(format!("x must be finite, got {xi}")));
+            }
+            match s {
+                Status::NeedsReset if si != 0 => {
+                    return Err(bad(format!("never reset, so steps must be 0, got {si}")));
+                }
+                Status::Running if xi.abs() > bound => {
+                    return Err(bad(format!(
+                        "a running episode has |x| <= x_bound = {bound}, got x = {xi}"
+                    )));
+                }
+                Status::Running if si >= limit => {
+                    return Err(bad(format!(
+                        "a running episode has steps < max_episode_steps = {limit}, got {si}"
+                    )));
+                }
+                Status::Done if self.mode == AutoresetMode::SameStep => {
+                    return Err(bad(
+                        "in SameStep mode an episode is reset in the step that ends it, \
+                         so no sub-environment can be done"
+                            .to_string(),
+                    ));
+                }
+                Status::Done if !(1..=limit).contains(&si) => {
+                    return Err(bad(format!(
+                        "a finished episode has 1 <= steps <= max_episode_steps = {limit}, \
+                         got {si}"
+                    )));
+                }
+                Status::Done if xi.abs() <= bound && si < limit => {
+                    return Err(bad(format!(
+                        "a finished episode ended at the time limit ({limit} steps) or left \
+                         [-x_bound, x_bound]; got x = {xi} after {si} steps"
+                    )));
+                }
+                _ => {}
+            }
+            let st: [u8; 32] = saved.rng[32 * i..32 * (i + 1)]
+                .try_into()
+                .expect("32 bytes");
+            if st.iter().all(|&b| b == 0) {
+                return Err(bad(
+                    "the generator state is all zeros, which Xoshiro256++ cannot leave".to_string(),
+                ));
+            }
+            for (k, w) in words_of(&rng::from_state(st)).into_iter().enumerate() {
+                words[k].push(w);
+            }
+            status.push(s);
+        }
+        self.x = x;
+        self.steps = steps;
+        self.status = status;
+        self.words = words;
+        self.num_threads = saved.num_threads;
+        Ok(())
+    }
+}
+
 fn check_len(name: &'static str, expected: usize, got: Option<usize>) -> Result<(), VecEnvError> {
     match got {
         Some(got) if got != expected => Err(VecEnvError::Length {
@@ -1170,5 +1329,123 @@ mod tests {
         let v = VecLqrEnv::new(config(), 1, AutoresetMode::NextStep, 0).unwrap();
         assert_eq!(v.observation(5.0), v.obs_bound());
         assert_eq!(v.observation(-0.3), -0.3f32);
+    }
+
+    #[test]
+    fn a_restored_batch_continues_bit_for_bit() {
+        for mode in [
+            AutoresetMode::NextStep,
+            AutoresetMode::SameStep,
+            AutoresetMode::Disabled,
+        ] {
+            let n = 7;
+            let mut a = VecLqrEnv::new(config(), n, mode, 21).unwrap();
+            let mut x = vec![0.0; n];
+            a.reset(None, None, &mut x).unwrap();
+            for t in 0..5 {
+                step(&mut a, &actions(t, n));
+            }
+            let saved = a.save();
+            let mut b = VecLqrEnv::new(config(), n, mode, 999).unwrap();
+            b.restore(&saved).unwrap();
+            assert_eq!(b.save(), saved);
+            for t in 5..30 {
+                if mode == AutoresetMode::Disabled {
+                    let done: Vec<bool> = a.status().iter().map(|&s| s == Status::Done).collect();
+                    if done.iter().any(|&d| d) {
+                        let (mut xa, mut xb) = (vec![0.0; n], vec![0.0; n]);
+                        a.reset(Some(&done), None, &mut xa).unwrap();
+                        b.reset(Some(&done), None, &mut xb).unwrap();
+                        assert_eq!(xa, xb);
+                    }
+                }
+                let (oa, ob) = (step(&mut a, &actions(t, n)), step(&mut b, &actions(t, n)));
+                let bits = |o: &Out| {
+                    let mut v: Vec<u64> =
+                        o.x.iter().chain(&o.reward).map(|v| v.to_bits()).collect();
+                    v.extend(o.terminated.iter().chain(&o.truncated).map(|&f| f as u64));
+                    v
+                };
+                assert_eq!(bits(&oa), bits(&ob), "{mode:?} t={t}");
+            }
+        }
+    }
+
+    #[test]
+    fn restoring_a_state_the_batch_cannot_reach_is_refused_and_changes_nothing() {
+        let n = 3;
+        let mut v = VecLqrEnv::new(config(), n, AutoresetMode::NextStep, 4).unwrap();
+        let mut x = vec![0.0; n];
+        v.reset(None, None, &mut x).unwrap();
+        step(&mut v, &[0.1, 0.2, 0.3]);
+        let good = v.save();
+        let bytes_x = |xs: [f64; 3]| xs.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
+        let bytes_steps = |s: [u64; 3]| s.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
+        let mut cases: Vec<(VecEnvState, &str)> = vec![];
+        let mut c = good.clone();
+        c.x.pop();
+        cases.push((c, "x has 23 bytes"));
+        let mut c = good.clone();
+        c.rng.extend([1u8; 32]);
+        cases.push((c, "rng has 128 bytes"));
+        let mut c = good.clone();
+        c.status = vec![1, 1];
+        cases.push((c, "status has 2 bytes"));
+        let mut c = good.clone();
+        c.x = bytes_x([0.0, f64::NAN, 0.0]);
+        cases.push((c, "sub-environment 1: x must be finite"));
+        let mut c = good.clone();
+        c.x = bytes_x([0.0, 0.0, f64::INFINITY]);
+        cases.push((c, "sub-environment 2: x must be finite"));
+        let mut c = good.clone();
+        c.x = bytes_x([0.0, 0.0, 1.7]);
+        cases.push((c, "|x| <= x_bound"));
+        let mut c = good.clone();
+        c.rng[64..96].fill(0);
+        cases.push((c, "sub-environment 2: the generator state is all zeros"));
+        let mut c = good.clone();
+        c.status[0] = 3;
+        cases.push((c, "status must be 0"));
+        let mut c = good.clone();
+        c.status[1] = 0;
+        cases.push((c, "never reset, so steps must be 0"));
+        let mut c = good.clone();
+        c.steps = bytes_steps([1, 8, 1]);
+        cases.push((c, "steps < max_episode_steps = 8"));
+        let mut c = good.clone();
+        c.status[2] = 2;
+        cases.push((c, "ended at the time limit"));
+        let mut c = good.clone();
+        c.status[2] = 2;
+        c.steps = bytes_steps([1, 1, 9]);
+        cases.push((c, "1 <= steps <= max_episode_steps = 8"));
+        let mut c = good.clone();
+        c.num_threads = 0;
+        cases.push((c, "num_threads must be >= 1"));
+        for (bad, want) in cases {
+            let mut w = VecLqrEnv::new(config(), n, AutoresetMode::NextStep, 77).unwrap();
+            let before = w.save();
+            let err = w.restore(&bad).unwrap_err();
+            assert!(
+                err.message.contains(want),
+                "{:?} lacks {want:?}",
+                err.message
+            );
+            assert_eq!(err.name, "state");
+            assert_eq!(w.save(), before, "a refused restore must change nothing");
+        }
+        // A finished episode cannot be restored in SameStep mode, where none persists.
+        let mut done = good.clone();
+        done.x = bytes_x([0.0, 0.0, 1.7]);
+        done.status[2] = 2;
+        VecLqrEnv::new(config(), n, AutoresetMode::NextStep, 0)
+            .unwrap()
+            .restore(&done)
+            .unwrap();
+        let err = VecLqrEnv::new(config(), n, AutoresetMode::SameStep, 0)
+            .unwrap()
+            .restore(&done)
+            .unwrap_err();
+        assert!(err.message.contains("SameStep"), "{}", err.message);
     }
 }

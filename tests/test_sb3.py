@@ -150,12 +150,13 @@ def test_vec_env_methods() -> None:
     assert venv.get_attr("state") == list(state)
     assert venv.get_attr("state", indices=2) == [state[2]]
     assert venv.env_is_wrapped(VecMonitor) == [False] * 3
-    assert venv.env_method("render", indices=[0, 1]) == [(None,) * 3] * 2
+    assert venv.env_method("render", indices=[0, 1]) == [None, None]  # one per index
     assert venv.has_attr("step_discount")
-    with pytest.raises(ValueError, match="share their attributes"):
+    with pytest.raises(ValueError, match="render_mode is shared"):
         venv.set_attr("render_mode", "rgb_array", indices=[0])
     with pytest.raises(IndexError, match="out of range"):
         venv.get_attr("dt", indices=[3])
+    assert venv.get_attr("state", indices=[-1]) == [state[2]]
     with pytest.raises(TypeError, match="LQRVectorEnv"):
         LQRVecEnv(LQREnv())  # type: ignore[arg-type]
     venv.set_options({"bogus": 1})

@@ -291,9 +291,17 @@ def test_stepping_without_reset_is_refused() -> None:
     env = LQRVectorEnv(2, **KW)
     with pytest.raises(ResetNeeded, match="never been reset"):
         env.step(np.zeros(2))
-    env.reset(seed=0, options={"reset_mask": np.array([True, False])})
+    # A first reset must reset every sub-environment: refused at the reset, not one call
+    # later (gymnasium's SyncVectorEnv accepts it and returns zeros for the others).
+    with pytest.raises(ValueError, match=r"\[1\] have never been reset"):
+        env.reset(seed=0, options={"reset_mask": np.array([True, False])})
+    # Resetting sub-environment 0 alone (its LQREnv.reset) leaves 1 to be reset.
+    reset_0 = env.get_attr("reset")[0]
+    reset_0(seed=0)
     with pytest.raises(ResetNeeded, match=r"\[1\]"):
         env.step(np.zeros(2))
+    env.reset(seed=0, options={"reset_mask": np.array([False, True])})
+    env.step(np.zeros(2))
 
 
 def test_disabled_autoreset_refuses_finished_envs() -> None:

@@ -36,13 +36,16 @@ __all__ = [
 def _register() -> None:
     import gymnasium
 
-    if "advantage_updating/LQR-v0" not in gymnasium.registry:
+    from advantage_updating.env import ENV_ID
+
+    if ENV_ID not in gymnasium.registry:
         gymnasium.register(
-            id="advantage_updating/LQR-v0",
+            id=ENV_ID,
             entry_point="advantage_updating.env:LQREnv",
             vector_entry_point="advantage_updating.vector:LQRVectorEnv",
             # The env truncates its own episodes after a fixed physical time, whose number
-            # of steps depends on dt; a step-count TimeLimit would not.
+            # of steps depends on dt; a step-count TimeLimit would not. Each env gives its
+            # number of steps in its own spec (LQREnv.spec).
             max_episode_steps=None,
         )
 

@@ -7,18 +7,21 @@ seeding, input checks and rendering.
 
 from __future__ import annotations
 
+import dataclasses
 import numbers
 from typing import Any, ClassVar, SupportsFloat
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 from gymnasium.error import ResetNeeded
 
 from advantage_updating._core import LQREnvCore, LQRSolution, LQRVectorEnvCore
 
 __all__ = ["LQREnv"]
 
+ENV_ID = "advantage_updating/LQR-v0"
 _RENDER_SIZE = (64, 256)  # (height, width) of an rgb_array frame
 _SEED_LIMIT = 2**64
 
@@ -157,6 +160,16 @@ class LQREnv(_Problem, gymnasium.Env[np.ndarray, np.ndarray]):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self._seeded = False
         self._needs_reset = True
+        self._spec: EnvSpec | None = None
+        self._kwargs: dict[str, Any] = {
+            "dt": self._core.dt,
+            "gamma": self._core.gamma,
+            "reward_noise_std": self._core.reward_noise_std,
+            "init_range": self._core.init_range,
+            "episode_time": self._core.episode_time,
+            "x_bound": None if x_bound is None else self._core.x_bound,
+            "render_mode": render_mode,
+        }
 
     # -- what the paper calls the problem ------------------------------------------------
 
@@ -164,6 +177,32 @@ class LQREnv(_Problem, gymnasium.Env[np.ndarray, np.ndarray]):
     def state(self) -> float:
         """The current state x in float64 (observations are float32)."""
         return self._core.x
+
+    @property
+    def spec(self) -> EnvSpec:  # type: ignore[override]
+        """How to make this env again, with its step limit in ``max_episode_steps``.
+
+        The time limit is physical (``episode_time`` seconds), so the registration cannot
+        give its number of steps; once ``dt`` is known, the env fills it in here, where
+        gymnasium's wrappers that need it (``TimeAwareObservation``) look. ``gymnasium.make``
+        sets the spec it made the env from; a directly constructed env has the registered
+        env's spec with its own arguments.
+        """
+        spec = self._spec
+        if spec is None:
+            spec = EnvSpec(
+                id=ENV_ID,
+                entry_point="advantage_updating.env:LQREnv",
+                vector_entry_point="advantage_updating.vector:LQRVectorEnv",
+                kwargs=dict(self._kwargs),
+            )
+        if spec.max_episode_steps is None and self._core.max_episode_steps is not None:
+            spec = dataclasses.replace(spec, max_episode_steps=self._core.max_episode_steps)
+        return spec
+
+    @spec.setter
+    def spec(self, spec: EnvSpec | None) -> None:
+        self._spec = spec
 
     # -- gymnasium API -------------------------------------------------------------------
 

@@ -23,7 +23,8 @@ not with the per-second ``gamma``.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+import numbers
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium
@@ -40,10 +41,6 @@ from advantage_updating.vector import LQRVectorEnv
 
 __all__ = ["LQRVecEnv", "make_vec_env"]
 
-# Attributes that hold one value per sub-environment; every other attribute of the vector
-# env is shared by all of them.
-_PER_ENV_ATTRS = frozenset({"state"})
-
 
 class LQRVecEnv(VecEnv):
     """An :class:`~advantage_updating.LQRVectorEnv` as a stable-baselines3 ``VecEnv``.
@@ -53,11 +50,14 @@ class LQRVecEnv(VecEnv):
     that ends episodes). ``seed(s)`` seeds sub-environment i with s + i at the next
     ``reset()``, as SB3's ``DummyVecEnv`` does; ``set_options`` accepts ``{"x0": x}``.
 
-    The sub-environments share one configuration, so ``get_attr`` returns the vector env's
-    attribute once per index (``"state"`` gives each sub-environment's own state),
-    ``env_method`` calls a method of the vector env once and returns its result for each
-    index, and ``set_attr`` refuses to change a subset. No gymnasium wrapper is applied to
-    the sub-environments: ``env_is_wrapped`` is False for each.
+    ``get_attr``, ``set_attr`` and ``env_method`` act on exactly the sub-environments
+    addressed, as ``DummyVecEnv``'s do on its ``LQREnv`` objects, with one result per index
+    (see :meth:`LQRVectorEnv.get_attr <advantage_updating.LQRVectorEnv.get_attr>` for which
+    attributes are each sub-environment's own and which are shared: a shared one, such as
+    ``render_mode``, can only be set for all). ``env_method("reset", ...)`` resets only the
+    addressed sub-environments; ``env_method("step", ...)`` is refused, since the
+    sub-environments step together. No gymnasium wrapper is applied to the
+    sub-environments: ``env_is_wrapped`` is False for each.
     """
 
     def __init__(self, env: LQRVectorEnv) -> None:
@@ -155,20 +155,11 @@ class LQRVecEnv(VecEnv):
         return list(self.env.render())
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        idx = list(self._get_indices(indices))
-        value = getattr(self.env, attr_name)
-        if attr_name in _PER_ENV_ATTRS:
-            return [value[i] for i in idx]
-        return [value for _ in idx]
+        return self.env._get_attr_at(self._get_indices(indices), attr_name)
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        idx = set(self._get_indices(indices))
-        if idx != set(range(self.num_envs)):
-            raise ValueError(
-                "the sub-environments of an LQRVectorEnv share their attributes: "
-                f"set_attr({attr_name!r}) must address all {self.num_envs} of them"
-            )
-        setattr(self.env, attr_name, value)
+        idx = self._get_indices(indices)
+        self.env._set_attr_at(idx, attr_name, [value] * len(idx))
 
     def env_method(
         self,
@@ -177,20 +168,30 @@ class LQRVecEnv(VecEnv):
         indices: VecEnvIndices = None,
         **method_kwargs: Any,
     ) -> list[Any]:
-        idx = list(self._get_indices(indices))
-        result = getattr(self.env, method_name)(*method_args, **method_kwargs)
-        return [result for _ in idx]
+        return self.env._call_at(
+            self._get_indices(indices), method_name, method_args, method_kwargs, methods_only=True
+        )
 
     def env_is_wrapped(
         self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None
     ) -> list[bool]:
+        # No gymnasium wrapper stands between a sub-environment and the adapter.
         return [False for _ in self._get_indices(indices)]
 
-    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
-        idx = list(super()._get_indices(indices))
-        for i in idx:
-            if not 0 <= i < self.num_envs:
-                raise IndexError(f"sub-environment index {i} out of range [0, {self.num_envs})")
+    def _get_indices(self, indices: VecEnvIndices) -> list[int]:
+        """The addressed sub-environments, negative indices counted from the end (as
+        DummyVecEnv's list of envs counts them)."""
+        n = self.num_envs
+        if indices is None:
+            return list(range(n))
+        items = [indices] if isinstance(indices, numbers.Integral) else list(indices)
+        idx = []
+        for i in items:
+            if isinstance(i, bool) or not isinstance(i, numbers.Integral):
+                raise TypeError(f"sub-environment indices must be ints, got {type(i).__name__}")
+            if not -n <= i < n:
+                raise IndexError(f"sub-environment index {i} out of range [-{n}, {n})")
+            idx.append(int(i) % n)
         return idx
 
 

@@ -4,10 +4,11 @@
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyTuple};
 
 use super::value_error;
 use crate::env::EnvConfig;
-use crate::vector_env::{AutoresetMode, StepOutput, VecEnvError, VecLqrEnv};
+use crate::vector_env::{AutoresetMode, StepOutput, VecEnvError, VecEnvState, VecLqrEnv};
 
 /// From this many sub-environments on, a step runs with the GIL released. A step costs
 /// ~5 ns per sub-environment, so below this the release would cost more than it frees.
@@ -312,6 +313,68 @@ impl PyLqrVectorEnvCore {
     #[getter]
     fn step_discount(&self) -> f64 {
         self.env.model().step_discount()
+    }
+}
+
+/// Pickling and copying: the constructor's arguments, then the state the core checks as it
+/// checks constructed state (`crate::vector_env::VecLqrEnv::restore`, all or nothing).
+#[pymethods]
+impl PyLqrVectorEnvCore {
+    #[allow(clippy::type_complexity)]
+    fn __getnewargs__(
+        &self,
+    ) -> (
+        usize,
+        f64,
+        f64,
+        f64,
+        f64,
+        f64,
+        Option<f64>,
+        f64,
+        Option<u64>,
+        &'static str,
+        u64,
+    ) {
+        let c = self.env.config();
+        (
+            self.env.num_envs(),
+            c.dt,
+            c.gamma,
+            c.reward_noise_std,
+            c.init_low,
+            c.init_high,
+            self.episode_time,
+            c.x_bound,
+            c.max_episode_steps,
+            self.env.mode().name(),
+            0,
+        )
+    }
+
+    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let s = self.env.save();
+        (
+            PyBytes::new(py, &s.x),
+            PyBytes::new(py, &s.steps),
+            PyBytes::new(py, &s.status),
+            PyBytes::new(py, &s.rng),
+            s.num_threads,
+        )
+            .into_pyobject(py)
+    }
+
+    fn __setstate__(&mut self, state: (Vec<u8>, Vec<u8>, Vec<u8>, Vec<u8>, usize)) -> PyResult<()> {
+        let (x, steps, status, rng, num_threads) = state;
+        self.env
+            .restore(&VecEnvState {
+                x,
+                steps,
+                status,
+                rng,
+                num_threads,
+            })
+            .map_err(value_error)
     }
 }
 
