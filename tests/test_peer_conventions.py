@@ -128,6 +128,31 @@ def test_a_partial_first_reset_is_refused_with_a_clear_error() -> None:
 
 
 @gym_side
+def test_random_seeding_basics(make: Callable[..., Any]) -> None:
+    """test_vector_env.py::test_random_seeding_basics: reset(seed=s) seeds sub-environment i
+    with s + i, as ``np_random_seed`` reports, and an unseeded reset keeps the seeds."""
+    env = make()
+    env.reset(seed=42)
+    assert env.np_random_seed == (42, 43, 44)
+    env.reset(seed=None)
+    assert env.np_random_seed == (42, 43, 44)
+    env.reset(seed=[7, None, 9])
+    assert env.np_random_seed == (7, 43, 9)
+    assert env.get_attr("np_random_seed") == (7, 43, 9)
+
+
+def test_an_unseeded_first_reset_reports_a_seed_that_replays_it() -> None:
+    """An LQREnv's np_random_seed after an unseeded first reset is the entropy seed of its
+    numpy generator, from which it draws its stream's seed: reset(seed=it) does not replay
+    the episode. LQRVectorEnv reports the stream's own seed, which does."""
+    env = fast_env()
+    first, _ = env.reset()
+    seeds = env.np_random_seed
+    assert min(seeds) >= 0 and len(set(seeds)) == N
+    np.testing.assert_array_equal(fast_env().reset(seed=list(seeds))[0], first)
+
+
+@gym_side
 def test_call_get_attr_and_set_attr(make: Callable[..., Any]) -> None:
     """test_sync_vector_env.py::test_call_sync_vector_env and ::test_set_attr_sync_vector_env:
     ``call``, ``get_attr`` and ``set_attr`` give one result per sub-environment, set one
@@ -251,6 +276,22 @@ def test_time_aware_observation_counts_steps_of_fixed_physical_time(dt: float) -
     limited = gymnasium.make("advantage_updating/LQR-v0", max_episode_steps=5, **KW)
     assert isinstance(limited, TimeLimit)
     assert TimeAwareObservation(limited).max_timesteps == 5
+
+
+def test_the_readme_example_of_time_aware_observation() -> None:
+    import gymnasium as gym
+
+    # As README.md ("Wrappers that read the step limit") writes it.
+    # fmt: off
+    from gymnasium.wrappers import TimeAwareObservation
+
+    env = TimeAwareObservation(gym.make("advantage_updating/LQR-v0", dt=0.1))  # max_timesteps 100
+    vec = gym.make_vec("advantage_updating/LQR-v0", num_envs=4, vectorization_mode="sync",
+                       wrappers=[TimeAwareObservation], dt=0.1)
+    # fmt: on
+    assert env.max_timesteps == 100
+    assert vec.get_attr("max_timesteps") == (100,) * 4
+    assert vec.reset(seed=0)[0].shape == (4, 2)
 
 
 def test_make_vec_with_time_aware_observation_matches_the_wrapped_envs() -> None:

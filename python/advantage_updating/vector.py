@@ -218,6 +218,8 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._seeded = np.zeros(self.num_envs, dtype=np.bool_)
+        # The seed each sub-environment's stream last started from (given or drawn).
+        self._stream_seeds = np.zeros(self.num_envs, dtype=np.uint64)
         # Attributes given to sub-environments with set_attr: name -> {index: value}.
         self._sub_env_attrs: dict[str, dict[int, Any]] = {}
 
@@ -227,6 +229,16 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     def state(self) -> np.ndarray:
         """The current states of all sub-environments in float64 (a new array)."""
         return self._core.x
+
+    @property
+    def np_random_seed(self) -> tuple[int, ...]:  # type: ignore[override]
+        """The seed each sub-environment's stream started from, as
+        ``SyncVectorEnv.np_random_seed`` gives each sub-environment's: ``reset(seed=s)`` gives
+        s + i, an unseeded reset keeps it, and a first unseeded reset gives the seed drawn
+        from entropy (``reset(seed=...)`` with it replays the stream). -1 before the first
+        reset."""
+        seeds = self._stream_seeds.tolist()
+        return tuple(int(s) if r else -1 for s, r in zip(seeds, self._seeded.tolist(), strict=True))
 
     # -- gymnasium API -------------------------------------------------------------------
 
@@ -296,6 +308,7 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._core.seed(seed_values, given)
         obs, x = self._core.reset(mask, x0)
         self._seeded |= selected
+        self._stream_seeds[given] = seed_values[given]
         return obs, x
 
     def step(
@@ -352,12 +365,12 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     def get_attr(self, name: str) -> tuple[Any, ...]:
         """Attribute ``name`` of every sub-environment, as ``SyncVectorEnv.get_attr``.
 
-        ``state`` is each sub-environment's own float64 state, and attributes given with
-        :meth:`set_attr` are each sub-environment's own; ``dt``, ``gamma``,
-        ``reward_noise_std``, ``step_discount``, ``max_episode_steps``, ``x_bound``,
-        ``solution``, ``render_mode``, ``observation_space`` and ``action_space`` (the
-        single sub-environment's spaces) and ``metadata`` are shared by all. Any other name
-        raises AttributeError.
+        ``state`` (the float64 state) and ``np_random_seed`` (see :attr:`np_random_seed`)
+        are each sub-environment's own, and so are attributes given with :meth:`set_attr`;
+        ``dt``, ``gamma``, ``reward_noise_std``, ``step_discount``, ``max_episode_steps``,
+        ``x_bound``, ``solution``, ``render_mode``, ``observation_space`` and
+        ``action_space`` (the single sub-environment's spaces) and ``metadata`` are shared
+        by all. Any other name raises AttributeError.
         """
         return tuple(self._get_attr_at(range(self.num_envs), name))
 
@@ -411,6 +424,9 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         if name == "state":
             x = self._core.x
             return [float(x[i]) for i in indices]
+        if name == "np_random_seed":
+            seeds = self.np_random_seed
+            return [seeds[i] for i in indices]
         if name in _SHARED_ATTRS:
             value = (
                 {k: v for k, v in self.metadata.items() if k != "autoreset_mode"}
@@ -445,8 +461,9 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                 )
             self.render_mode = mode
             return
-        if name == "state" or name in _SHARED_ATTRS or name in _SUB_ENV_METHODS:
-            kind = "per sub-environment" if name == "state" else "shared by all of them"
+        per_env = name in ("state", "np_random_seed")
+        if per_env or name in _SHARED_ATTRS or name in _SUB_ENV_METHODS:
+            kind = "per sub-environment" if per_env else "shared by all of them"
             raise AttributeError(
                 f"{name!r} of the sub-environments of an LQRVectorEnv ({kind}) is read-only"
             )
