@@ -197,6 +197,31 @@ def test_calling_reset_resets_each_sub_environment_alone(make: Callable[..., Any
     assert_same(list(seeded), [LQREnv(**KW).reset(seed=11)] * N)
 
 
+def test_a_called_reset_after_an_episode_ends_is_the_one_the_next_step_continues() -> None:
+    """In NEXT_STEP mode a sub-environment whose episode just ended is reset by the next
+    step. After call("reset", ...) SyncVectorEnv still does that autoreset, and so throws
+    away the reset asked for (the step returns a fresh random state and reward 0).
+    LQRVectorEnv steps on from the reset asked for, as each LQREnv alone would."""
+    kw = {"reward_noise_std": 0.0, "x_bound": None}  # every episode ends at step 8
+    a = np.ones((N, 1), dtype=np.float32)
+    results = []
+    for make in GYM_SIDES.values():
+        env = make(**kw)
+        env.reset(seed=0)
+        for _ in range(8):
+            *_, truncated, _ = env.step(np.zeros((N, 1), dtype=np.float32))
+        assert truncated.all()
+        env.call("reset", options={"x0": 0.5})
+        results.append(env.step(a))
+    single = LQREnv(**{**KW, **kw})
+    single.reset(seed=0, options={"x0": 0.5})
+    obs, reward, *_ = single.step(a[0])
+    sync_out, fast_out = results
+    assert (sync_out[1] == 0.0).all() and (sync_out[0] != obs).all()  # the reset discarded
+    np.testing.assert_array_equal(fast_out[0], np.tile(obs, (N, 1)))
+    np.testing.assert_array_equal(fast_out[1], np.full(N, reward))
+
+
 def test_call_and_attributes_differ_from_the_reference_where_the_batch_is_one_object() -> None:
     """Deliberate differences of LQRVectorEnv's sub-environments from LQREnv objects: they
     step together (call("step") is refused), ``render_mode`` is one for all (set it for all
