@@ -265,8 +265,8 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             if options.get("x0") is not None:
                 x0 = self._x0(options["x0"])
         if mask is not None and not self._seeded[~mask].all():
-            # SyncVectorEnv accepts this and returns zeros for the rows it did not reset; the
-            # error would only come at the next step, as ResetNeeded.
+            # Refused before anything is reset: the other rows would hold no observation
+            # (gymnasium's SyncVectorEnv fails inside numpy on this).
             never = np.flatnonzero(~mask & ~self._seeded).tolist()
             raise ValueError(
                 f"sub-environments {never[:10]}{', ...' if len(never) > 10 else ''} have never "
@@ -338,10 +338,7 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     def render(self) -> tuple[np.ndarray | None, ...]:
         """One frame per sub-environment (``None`` each without ``render_mode``)."""
-        if self.render_mode != "rgb_array":
-            return (None,) * self.num_envs
-        b = self._core.x_bound
-        return tuple(_frame(float(x), b) for x in self._core.x)
+        return tuple(self._frames(range(self.num_envs)))
 
     # -- the sub-environments, one at a time ----------------------------------------------
     #
@@ -407,8 +404,7 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         if name == "reset":
             return self._reset_each(indices, *args, **kwargs)
         if name == "render" and not args and not kwargs:
-            frames = self._frames(indices)
-            return frames
+            return self._frames(indices)
         values = self._get_attr_at(indices, name)
         if not all(callable(v) for v in values):
             if methods_only:
