@@ -307,13 +307,16 @@ def test_the_readme_example_of_time_aware_observation() -> None:
     import gymnasium as gym
 
     # As README.md ("Wrappers that read the step limit") writes it.
-    # fmt: off
     from gymnasium.wrappers import TimeAwareObservation
 
     env = TimeAwareObservation(gym.make("advantage_updating/LQR-v0", dt=0.1))  # max_timesteps 100
-    vec = gym.make_vec("advantage_updating/LQR-v0", num_envs=4, vectorization_mode="sync",
-                       wrappers=[TimeAwareObservation], dt=0.1)
-    # fmt: on
+    vec = gym.make_vec(
+        "advantage_updating/LQR-v0",
+        num_envs=4,
+        vectorization_mode="sync",
+        wrappers=[TimeAwareObservation],
+        dt=0.1,
+    )
     assert env.max_timesteps == 100
     assert vec.get_attr("max_timesteps") == (100,) * 4
     assert vec.reset(seed=0)[0].shape == (4, 2)
