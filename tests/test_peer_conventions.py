@@ -515,12 +515,20 @@ def test_vec_frame_stack_and_normalize_agree() -> None:
 def test_a_copied_vec_env_continues_bit_for_bit(
     make: Callable[..., Any], clone: Callable[[Any], Any]
 ) -> None:
+    """A VecEnv copied mid-run continues exactly as the original, and a copy made with a
+    seed and options pending for the next reset() applies them as the original does."""
     venv = make()
     venv.seed(1)
     venv.reset()
     sb3_steps(venv, 6)
     twin = clone(venv)
     assert_same(sb3_steps(twin, 20, t0=6), sb3_steps(venv, 20, t0=6))
+    venv.seed(5)
+    venv.set_options([{"x0": 0.25}, {}, {}])
+    twin = clone(venv)
+    assert_same(twin.reset(), venv.reset())
+    assert twin.reset_infos[0] == {"x": 0.25}
+    assert_same(sb3_steps(twin, 10), sb3_steps(venv, 10))
 
 
 def test_env_method_differs_from_the_reference_where_the_batch_is_one_object() -> None:
