@@ -5,8 +5,9 @@ one process, single thread, timed in turns: per time step and system, a uniform 
 exploration coin and exploratory action (from one uniform draw), the greedy action, the
 exact transition and reinforcement, the learning update (eq. 11 and 12 for advantage
 updating, eq. 7 for Q-learning), one normalizing update (eq. 13, advantage updating) and the
-divergence check. Prints system-updates per second and the ratio, at 100 and 100,000
-systems.
+divergence check (weights still finite, the learners' default). Both readings of the greedy
+action are timed (``box``: the maximum over [-1, 1]; ``linear``: the linear policy's clipped
+action). Prints system-updates per second and the ratio, at 100 and 100,000 systems.
 
 Run: .venv/bin/python benches/bench_learners.py  (after a release build: scripts/setup.sh)
 """
@@ -32,8 +33,9 @@ DT, GAMMA, RATE, P = 0.03, 0.9, 0.3, 0.5
 class NumpyLearner:
     """The protocol for n systems at once with NumPy arrays; `advantage` picks the learner."""
 
-    def __init__(self, n, advantage, seed=0, bound=1e6):
-        self.n, self.advantage, self.bound = n, advantage, bound
+    def __init__(self, n, advantage, linear=False, seed=0):
+        self.n, self.advantage = n, advantage
+        self.greedy = self.linear_greedy if linear else self.box_greedy
         self.rng = np.random.default_rng(seed)
         self.w = self.rng.uniform(-1e-4, 1e-4, size=(4, n))
         i0, i1, i2 = discount_integrals(DT, GAMMA)
@@ -42,7 +44,15 @@ class NumpyLearner:
         self.diverged = np.zeros(n, dtype=bool)
 
     @staticmethod
-    def greedy(w2, w3, w4, x):
+    def linear_greedy(w2, w3, w4, x):
+        b = w3 * x
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v = b * (-0.5 / w4)
+        u = np.clip(np.where(np.isnan(v), 0.0, v), -1.0, 1.0)
+        return u, w2 * x * x + b * u + w4 * u * u
+
+    @staticmethod
+    def box_greedy(w2, w3, w4, x):
         b = w3 * x
         concave = w4 < 0
         vertex = np.clip(-b / (2 * np.where(concave, w4, -1.0)), -1.0, 1.0)
@@ -77,7 +87,7 @@ class NumpyLearner:
             a = -RATE * self.greedy(n2, n3, n4, xs)[1]
             n2, n3, n4 = n2 + a * xs * xs, n3 + a * xs * us, n4 + a * us * us
         new = np.stack([n1, n2, n3, n4])
-        ok = np.all(np.abs(new) <= self.bound, axis=0) & ~self.diverged
+        ok = np.all(np.isfinite(new), axis=0) & ~self.diverged
         self.diverged |= ~ok
         self.w = np.where(ok, new, self.w)
 
@@ -118,27 +128,32 @@ def main():
     print(f"CPU: {cpu_model()}, {os.cpu_count()} logical cores, single thread")
     print(f"numpy {np.__version__}, Python {platform.python_version()}")
     print(f"dt = {DT}, gamma = {GAMMA}, rates = {RATE}, explore_prob = {P}\n")
-    header = f"{'learner':<20}{'systems':>9}{'NumPy (upd/s)':>16}{'Rust (upd/s)':>16}{'ratio':>9}"
+    header = (
+        f"{'learner':<20}{'reading':>8}{'systems':>9}{'NumPy (upd/s)':>16}{'Rust (upd/s)':>16}"
+        f"{'ratio':>9}"
+    )
     print(header)
     print("-" * len(header))
     for name, advantage in (("advantage updating", True), ("Q-learning", False)):
-        for n in (100, 100_000):
-            ref = NumpyLearner(n, advantage)
-            np_steps = max(2, int(2e5 // n) if n < 1000 else int(2e6 // n))
-            ref.learn(2)
-            if advantage:
-                learner = AdvantageUpdating(n, DT, GAMMA, RATE, RATE, RATE, explore_prob=P)
-            else:
-                learner = QLearning(n, DT, GAMMA, RATE, explore_prob=P)
-            learner.learn(2)
-            rust_steps = max(2, int(args.updates // n))
-            numpy_rate, rust_rate = rates(
-                [(ref.learn, n, np_steps), (learner.learn, n, rust_steps)], args.repeats
-            )
-            print(
-                f"{name:<20}{n:>9,}{numpy_rate:>16.3g}{rust_rate:>16.3g}"
-                f"{rust_rate / numpy_rate:>8.0f}x"
-            )
+        for reading in ("box", "linear"):
+            for n in (100, 100_000):
+                ref = NumpyLearner(n, advantage, linear=reading == "linear")
+                np_steps = max(2, int(2e5 // n) if n < 1000 else int(2e6 // n))
+                ref.learn(2)
+                kw = {"explore_prob": P, "maximizer": reading}
+                if advantage:
+                    learner = AdvantageUpdating(n, DT, GAMMA, RATE, RATE, RATE, **kw)
+                else:
+                    learner = QLearning(n, DT, GAMMA, RATE, **kw)
+                learner.learn(2)
+                rust_steps = max(2, int(args.updates // n))
+                numpy_rate, rust_rate = rates(
+                    [(ref.learn, n, np_steps), (learner.learn, n, rust_steps)], args.repeats
+                )
+                print(
+                    f"{name:<20}{reading:>8}{n:>9,}{numpy_rate:>16.3g}{rust_rate:>16.3g}"
+                    f"{rust_rate / numpy_rate:>8.0f}x"
+                )
 
 
 if __name__ == "__main__":

@@ -147,7 +147,7 @@ def _allowed_numbers(tables: dict[str, list[dict]]) -> set[float]:
                 alg: rp._steps([r for r in rows if r["maximizer"] == m], alg, x)
                 for alg in ex.ALGORITHMS
             }
-            for alg, by_x in med.items():
+            for by_x in med.values():
                 for k, v in by_x.items():
                     if v is not None:
                         allowed |= {v, v * k}

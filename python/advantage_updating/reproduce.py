@@ -429,14 +429,18 @@ def report(
     preset: str,
     seconds: float,
     jobs: int | None = None,
+    reduced: str | None = None,
 ) -> str:
     """A markdown report: each of the paper's claims beside the numbers measured under each
-    reading of its greedy action. Every number comes from ``tables`` (and the run's time)."""
+    reading of its greedy action. Every number comes from ``tables`` (and the run's time).
+    ``reduced`` says how the run is smaller than the paper's experiment (default: the
+    preset's own note), beside every claim."""
     f1, f2 = tables.get("1", []), tables.get("2", [])
     rows = f1 + f2
     seeds = sorted({r["seed"] for r in rows})
     readings = sorted({r["maximizer"] for r in rows}, key=lambda m: (m != "box", m))
-    reduced = PRESETS[preset].reduced if preset in PRESETS else None
+    if reduced is None and preset in PRESETS:
+        reduced = PRESETS[preset].reduced
     workers = jobs or os.cpu_count()
     lines = [
         "# Baird (1994), advantage updating: the paper's claims, measured",
