@@ -108,19 +108,24 @@ def _synthetic_rows() -> dict[str, list[dict]]:
                     | {"figure": "2", "algorithm": "advantage_updating", "maximizer": m}
                     | {"dt": dt, "reward_noise_std": 0.0, "learning_rate": 0.6, "seed": seed}
                     | {"steps_to_learn": au, "learned": True, "failure": None, "n_diverged": 0}
-                    | {"search": "grid"}
+                    | {"search": "grid", "trials": f"0.6={au}"}
                 )
                 if dt == 0.0:
                     continue
                 fails = m == "box" and dt < 1e-4
                 steps = None if fails else round(q_scale / dt * (1 + 0.013 * seed)) + 3
+                trials = (
+                    f"3=d100;1.7=d{37 + seed * 4};0.3=d{9 + seed};0.0001=-"
+                    if fails
+                    else f"3=d100;1.7={steps};0.3=-"
+                )
                 rows2.append(
                     base
                     | {"figure": "2", "algorithm": "q_learning", "maximizer": m, "dt": dt}
                     | {"reward_noise_std": 0.0, "seed": seed, "steps_to_learn": steps}
                     | {"learning_rate": None if fails else 1.7, "learned": not fails}
-                    | {"failure": "diverged" if fails else None, "n_diverged": 37 + seed * 4}
-                    | {"search": "grid"}
+                    | {"failure": "max_steps" if fails else None, "n_diverged": 0}
+                    | {"search": "grid", "trials": trials}
                 )
             for noise in (0.0, 0.004, 0.021):
                 for alg, steps in (("advantage_updating", 211), ("q_learning", 977 + 13 * seed)):
@@ -130,6 +135,7 @@ def _synthetic_rows() -> dict[str, list[dict]]:
                         | {"reward_noise_std": noise, "learning_rate": 0.4, "seed": seed}
                         | {"steps_to_learn": steps + int(noise * 1e4), "learned": True}
                         | {"failure": None, "n_diverged": 0, "search": "grid"}
+                        | {"trials": f"0.4={steps + int(noise * 1e4)}"}
                     )
     return {"1": rows1, "2": rows2}
 
@@ -141,6 +147,8 @@ def _allowed_numbers(tables: dict[str, list[dict]]) -> set[float]:
     for rows in tables.values():
         for r in rows:
             allowed |= {float(v) for v in r.values() if isinstance(v, int | float)}
+            for rate, steps, k in ex.parse_trials(r["trials"]):
+                allowed |= {rate, float(k)} | ({float(steps)} if steps else set())
         for m in ("box", "linear"):
             x = "dt" if rows[0]["figure"] == "2" else "reward_noise_std"
             med = {
@@ -181,8 +189,11 @@ def test_every_number_in_the_report_comes_from_its_table() -> None:
         measured = " ".join(line.split(" | ")[1:])  # the claim itself quotes the paper
         for value, half in _printed_numbers(measured):
             assert any(abs(value - a) <= half * 1.0001 for a in allowed), (value, line)
-    # The failure is described by what the rows show, not by a formula.
-    assert "37 to 45 of the 100 systems" in text or "37 to 41 of the 100 systems" in text
+    # The failure is described by what the rows show, not by a formula: at dt = 3e-05
+    # (after learning at 0.003) the rate 1.7 blew up 37, 41 and 45 of the 100 systems.
+    assert "Q-learning learned at dt = 0.003 and not at dt = 3e-05: 3 of 3 seeds" in text
+    assert "37 to 45 of the 100 systems' weights became non-finite" in text
+    assert "of all 12 runs there, 9 ended with non-finite weights and 3 ran out" in text
     assert "1e-4 / 12" not in text and "Extrapolating" not in text
     # Both readings side by side, and each configuration where AU is slower named.
     assert "| box reading | linear reading |" in text

@@ -46,7 +46,9 @@ __all__ = [
     "figure1_cases",
     "figure2",
     "figure2_cases",
+    "format_trials",
     "make_learner",
+    "parse_trials",
     "read_csv",
     "run_cases",
     "search_learning_rate",
@@ -86,6 +88,7 @@ COLUMNS = (
     "divergence_bound",
     "search",
     "candidates_tried",
+    "trials",
     "seconds",
 )
 
@@ -514,10 +517,12 @@ def _run_case(case: Case) -> dict[str, Any]:
         method = found.method
         # A learned row's run kept every system; a failed one reports the best any rate did.
         n_diverged = 0 if steps is not None else found.least_diverged
+        trials = format_trials(found.trials, found.n_diverged)
     else:
         rate, tried, method = case.rate, 1, "fixed"
         steps, n_diverged = setting.measure(case.rate, max_steps)
         failure = None if steps is not None else ("diverged" if n_diverged else "max_steps")
+        trials = format_trials([(rate, steps)], [n_diverged])
     return {
         "figure": case.figure,
         "algorithm": setting.algorithm,
@@ -537,8 +542,36 @@ def _run_case(case: Case) -> dict[str, Any]:
         "divergence_bound": case.divergence_bound,
         "search": method,
         "candidates_tried": tried,
+        "trials": trials,
         "seconds": round(time.perf_counter() - start, 3),
     }
+
+
+def format_trials(trials: Sequence[tuple[float, int | None]], n_diverged: Sequence[int]) -> str:
+    """A search's candidates as one table cell, "rate=outcome" joined by ";", in the order
+    tried: the steps to learn, "dK" when K systems diverged (which ends a run), or "-" when
+    the run used up its step budget (the best count so far, or max_steps)."""
+    cells = []
+    for (rate, steps), k in zip(trials, n_diverged, strict=True):
+        outcome = str(steps) if steps is not None else (f"d{k}" if k else "-")
+        cells.append(f"{rate:g}={outcome}")
+    return ";".join(cells)
+
+
+def parse_trials(cell: str | None) -> list[tuple[float, int | None, int]]:
+    """:func:`format_trials`' cell back as (rate, steps to learn or None, systems diverged)."""
+    out: list[tuple[float, int | None, int]] = []
+    for item in (cell or "").split(";"):
+        if not item:
+            continue
+        rate, outcome = item.split("=")
+        if outcome.startswith("d"):
+            out.append((float(rate), None, int(outcome[1:])))
+        elif outcome == "-":
+            out.append((float(rate), None, 0))
+        else:
+            out.append((float(rate), int(outcome), 0))
+    return out
 
 
 def _run_chain(chain: Sequence[Case]) -> list[dict[str, Any]]:
@@ -720,7 +753,15 @@ _FLOAT_COLUMNS = frozenset(
 )
 #: The columns that are empty where a value does not apply (None).
 _OPTIONAL_COLUMNS = frozenset(
-    {"learning_rate", "steps_to_learn", "failure", "max_steps", "divergence_bound", "search"}
+    {
+        "learning_rate",
+        "steps_to_learn",
+        "failure",
+        "max_steps",
+        "divergence_bound",
+        "search",
+        "trials",
+    }
 )
 _CHOICES: dict[str, tuple[str, ...]] = {
     "algorithm": ALGORITHMS,
@@ -745,6 +786,12 @@ def _cell(column: str, text: str) -> Any:
             return int(text)
         except ValueError:
             raise ValueError(f"must be an integer, got {text!r}") from None
+    if column == "trials":
+        try:
+            parse_trials(text)
+        except ValueError:
+            raise ValueError(f"must be rate=outcome items joined by ';', got {text!r}") from None
+        return text
     if column in _FLOAT_COLUMNS:
         try:
             v = float(text)

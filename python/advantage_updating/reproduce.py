@@ -325,20 +325,42 @@ def _span(values: Sequence[float], fmt: str = ".0f") -> str:
     return f"{lo:{fmt}}" if f"{lo:{fmt}}" == f"{hi:{fmt}}" else f"{lo:{fmt}} to {hi:{fmt}}"
 
 
-def _failures(rows: Sequence[dict[str, Any]], algorithm: str, dt: float) -> str:
-    """What the failed rows at ``dt`` show: why, and how many systems diverged."""
-    failed = [r for r in rows if r["algorithm"] == algorithm and r["dt"] == dt and not r["learned"]]
-    reasons = sorted({r["failure"] for r in failed if r["failure"]})
-    counts = sorted(r["n_diverged"] for r in failed if r["n_diverged"] is not None)
-    n = failed[0]["n_systems"] if failed else 0
-    out = f"{len(failed)} of {len({r['seed'] for r in rows if r['dt'] == dt})} seeds failed"
-    if reasons:
-        out += f" ({', '.join(reasons)})"
-    if counts and counts[-1] > 0:
+def _onset(rows: Sequence[dict[str, Any]], algorithm: str, learned: float, failed: float) -> str:
+    """What the runs show where ``algorithm`` stopped learning: at dt = ``failed`` (after
+    learning at dt = ``learned``), how its searches' candidates ended (column ``trials``)."""
+    at = {
+        r["seed"]: r
+        for r in rows
+        if r["algorithm"] == algorithm and r["dt"] == failed and not r["learned"]
+    }
+    before = {r["seed"]: r for r in rows if r["algorithm"] == algorithm and r["dt"] == learned}
+    seeds = {r["seed"] for r in rows if r["algorithm"] == algorithm and r["dt"] == failed}
+    if not at:
+        return ""
+    n = next(iter(at.values()))["n_systems"]
+    out = f"{len(at)} of {len(seeds)} seeds learned at no rate"
+    # The rate that learned fastest at the larger dt, tried again at the smaller one.
+    blown = []
+    for seed, row in at.items():
+        prev = before.get(seed)
+        rate = prev["learning_rate"] if prev and prev["learned"] else None
+        outcome = {r: k for r, s_, k in ex.parse_trials(row["trials"]) if s_ is None}
+        if rate is not None and rate in outcome:
+            blown.append(outcome[rate])
+    if blown:
         out += (
-            f"; at every rate tried, at least {_span(counts)} of the {n} systems' weights "
-            "became non-finite"
+            f"; at the rate that learned fastest at dt = {learned:g}, {_span(blown)} of the "
+            f"{n} systems' weights became non-finite"
         )
+    trials = [t for row in at.values() for t in ex.parse_trials(row["trials"])]
+    diverged = [r for r, _, k in trials if k > 0]
+    ran_out = [r for r, s_, k in trials if s_ is None and k == 0]
+    if trials:
+        out += f"; of all {len(trials)} runs there, {len(diverged)} ended with non-finite weights"
+        if ran_out:
+            out += (
+                f" and {len(ran_out)} ran out of steps (rates {min(ran_out):g} to {max(ran_out):g})"
+            )
     return out
 
 
@@ -381,7 +403,7 @@ def _claims(rows1: list[dict[str, Any]], rows2: list[dict[str, Any]]) -> list[tu
             if below:
                 cell += (
                     f"; Q-learning learned at dt = {d:g} and not at dt = {below[0]:g}: "
-                    + _failures(rows2, "q_learning", below[0])
+                    + _onset(rows2, "q_learning", d, below[0])
                 )
                 if len(below) > 1:
                     cell += f"; nor at any smaller dt ({', '.join(f'{x:g}' for x in below[1:])})"
@@ -501,6 +523,7 @@ def _markdown_table(rows: Sequence[dict[str, Any]]) -> str:
         "steps_to_learn",
         "failure",
         "n_diverged",
+        "candidates_tried",
         "seconds",
     ]
     out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
