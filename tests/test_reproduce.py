@@ -336,3 +336,14 @@ def test_progress_is_one_plain_line_per_row_off_a_terminal(tmp_path) -> None:
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("[figure 2 ")]
     rows = ex.read_csv(tmp_path / "r" / "figure2.csv")
     assert len(lines) == len(rows) and math.isfinite(len(rows))
+
+
+def test_presets_and_dt_min() -> None:
+    full = rp.PRESETS["full"]
+    assert full.figure2_dts[-1] == 1e-7 and len(full.seeds) == 5
+    assert rp.figure2_dts(full, 3e-8) == (*full.figure2_dts, 3e-8)
+    assert rp.figure2_dts(full, 2e-8)[-2:] == (3e-8, 2e-8)
+    assert rp.figure2_dts(full, 1e-3) == full.figure2_dts  # no smaller than the preset's own
+    assert rp.PRESETS["quick"].reduced and rp.PRESETS["default"].reduced is None
+    with pytest.raises(ValueError, match="--dt-min"):
+        rp.reproduce(preset="quick", dt_min=0.0, out="unused")
