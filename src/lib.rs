@@ -4,6 +4,7 @@
 pub mod env;
 pub mod learners;
 pub mod lqr;
+pub mod memory;
 pub mod rng;
 pub mod vector_env;
 pub mod ziggurat;

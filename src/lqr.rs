@@ -22,6 +22,9 @@ pub const DT_MAX: f64 = 1e6;
 pub struct ParamError {
     pub name: &'static str,
     pub message: String,
+    /// Whether the argument is valid but the memory it asks for cannot be allocated
+    /// (`MemoryError` in Python) rather than outside its range (`ValueError`).
+    pub out_of_memory: bool,
 }
 
 impl ParamError {
@@ -29,6 +32,15 @@ impl ParamError {
         Self {
             name,
             message: message.into(),
+            out_of_memory: false,
+        }
+    }
+
+    /// `name`'s value asks for more memory than can be allocated.
+    pub fn out_of_memory(name: &'static str, message: impl Into<String>) -> Self {
+        Self {
+            out_of_memory: true,
+            ..Self::new(name, message)
         }
     }
 }

@@ -19,6 +19,7 @@ use std::fmt;
 use crate::env::EnvConfig;
 use crate::learners::lanes;
 use crate::lqr::{Lqr, ParamError};
+use crate::memory;
 use crate::rng::{self, Generator};
 use crate::ziggurat;
 
@@ -208,6 +209,10 @@ fn generator_of(w: [u64; 4]) -> Generator {
     rng::from_state(st)
 }
 
+/// The most sub-environments a batch holds (as many as `n_systems` for the learners): far
+/// beyond any memory (49 bytes each), but a bound that keeps every size computation exact.
+pub const MAX_ENVS: usize = u32::MAX as usize;
+
 impl VecLqrEnv {
     /// `num_envs` environments; env i's generator starts from `seed + i` (wrapping), until
     /// it is reseeded.
@@ -217,20 +222,22 @@ impl VecLqrEnv {
         mode: AutoresetMode,
         seed: u64,
     ) -> Result<Self, ParamError> {
-        if num_envs == 0 {
+        if !(1..=MAX_ENVS).contains(&num_envs) {
             return Err(ParamError::new(
                 "num_envs",
-                "num_envs must be an integer >= 1, got 0",
+                format!("num_envs must be an integer in [1, {MAX_ENVS}], got {num_envs}"),
             ));
         }
+        let word = || memory::try_filled("num_envs", num_envs, 0u64);
+        let words = [word()?, word()?, word()?, word()?];
         let mut v = Self {
             config,
             model: Lqr::new(config.dt, config.gamma)?,
             mode,
-            x: vec![0.0; num_envs],
-            steps: vec![0; num_envs],
-            status: vec![Status::NeedsReset; num_envs],
-            words: std::array::from_fn(|_| vec![0; num_envs]),
+            x: memory::try_filled("num_envs", num_envs, 0.0)?,
+            steps: memory::try_filled("num_envs", num_envs, 0)?,
+            status: memory::try_filled("num_envs", num_envs, Status::NeedsReset)?,
+            words,
             obs_bound: float32_bound(config.x_bound),
             num_threads: 1,
         };

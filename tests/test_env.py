@@ -262,7 +262,7 @@ def test_bad_reset_arguments_and_order() -> None:
         (lambda: au.lqr_step([0.0, math.nan], 0.0, 0.1, 0.9), ValueError, "x must be finite"),
         (lambda: au.lqr_step(0.0, math.inf, 0.1, 0.9), ValueError, "u must be finite"),
         (lambda: au.lqr_step(np.zeros(2), np.zeros(3), 0.1, 0.9), ValueError, "broadcast"),
-        (lambda: au.LQRSolution(0.1, 0.9).value(["a"]), ValueError, "float"),
+        (lambda: au.LQRSolution(0.1, 0.9).value(["a"]), TypeError, "x must be .* real numbers"),
         (lambda: au.LQRSolution(0.1, 0.9).advantage(0.0, [math.nan]), ValueError, "u must"),
         (lambda: au.discount_integrals(-1.0, 0.9), ValueError, "dt"),
     ],

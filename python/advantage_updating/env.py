@@ -21,13 +21,26 @@ __all__ = ["LQREnv"]
 
 _RENDER_SIZE = (64, 256)  # (height, width) of an rgb_array frame
 _SEED_LIMIT = 2**64
+_MAX_RENDER_FPS = 10**6
 
 
 def _real(name: str, value: object) -> float:
-    """``value`` as a float, or TypeError naming the argument."""
+    """``value`` as a float, or TypeError (ValueError beyond float64) naming the argument."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:
+        raise ValueError(f"{name} is too large for a float64, got {value}") from None
+
+
+def _not_masked(name: str, value: object) -> None:
+    """Refuses a masked array, whose mask numpy's conversions would silently drop."""
+    if isinstance(value, np.ma.MaskedArray):
+        raise TypeError(
+            f"{name} must not be a masked array (its mask would be lost): pass "
+            f"{name}.filled(value) or {name}.compressed()"
+        )
 
 
 def _seed64(seed: object) -> int:
@@ -37,6 +50,13 @@ def _seed64(seed: object) -> int:
     if not 0 <= seed < _SEED_LIMIT:
         raise ValueError(f"seed must be in [0, 2**64), got {seed}")
     return seed
+
+
+def _render_fps(dt: float) -> int:
+    """Frames per second that play an episode in real time (one frame per step), kept an
+    int in [1, 10**6]: a tiny dt's 1 / dt would not be a frame rate (or even finite)."""
+    fps = 1.0 / dt
+    return _MAX_RENDER_FPS if fps >= _MAX_RENDER_FPS else max(1, round(fps))
 
 
 def _float32_bound(bound: float) -> np.float32:
@@ -150,7 +170,7 @@ class LQREnv(_Problem, gymnasium.Env[np.ndarray, np.ndarray]):
             0,
         )
         self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self._core.dt))}
+        self.metadata = {**self.metadata, "render_fps": _render_fps(self._core.dt)}
         bound = _float32_bound(self._core.x_bound)
         self.observation_space = spaces.Box(-bound, bound, shape=(1,), dtype=np.float32)
         self._obs_bound = float(bound)
@@ -233,6 +253,7 @@ def _frame(x: float, x_bound: float) -> np.ndarray:
 
 def _action_value(action: object) -> float:
     """The scalar in ``action`` (shape (1,) or a number), with clear errors otherwise."""
+    _not_masked("action", action)
     if isinstance(action, np.ndarray):
         if action.shape not in ((1,), ()):
             raise ValueError(f"action must have shape (1,), got shape {action.shape}")

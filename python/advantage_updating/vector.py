@@ -19,9 +19,22 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from advantage_updating._core import LQRVectorEnvCore
-from advantage_updating.env import _SEED_LIMIT, _frame, _Problem, _real, _seed64
+from advantage_updating.env import (
+    _SEED_LIMIT,
+    _frame,
+    _not_masked,
+    _Problem,
+    _real,
+    _render_fps,
+    _seed64,
+)
 
 __all__ = ["LQRVectorEnv"]
+
+# The core's limit on sub-environments (49 bytes each: far beyond any memory) and a bound on
+# threads that keeps the argument a machine integer.
+_MAX_ENVS = 2**32 - 1
+_MAX_THREADS = 2**16
 
 
 def _autoreset_mode(mode: object) -> AutoresetMode:
@@ -95,8 +108,8 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral):
             raise TypeError(f"num_envs must be an int, got {type(num_envs).__name__}")
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs}")
+        if not 1 <= num_envs <= _MAX_ENVS:
+            raise ValueError(f"num_envs must be an integer in [1, 2**32 - 1], got {num_envs}")
         if max_episode_steps is not None:
             if isinstance(max_episode_steps, bool) or not isinstance(
                 max_episode_steps, numbers.Integral
@@ -105,9 +118,10 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                     "max_episode_steps must be an int or None, "
                     f"got {type(max_episode_steps).__name__}"
                 )
-            if max_episode_steps < 1:
+            if not 1 <= max_episode_steps < 2**64:
                 raise ValueError(
-                    f"max_episode_steps must be an integer >= 1 or None, got {max_episode_steps}"
+                    "max_episode_steps must be an integer in [1, 2**64 - 1] or None, "
+                    f"got {max_episode_steps}"
                 )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -117,8 +131,10 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         mode = _autoreset_mode(autoreset_mode)
         if isinstance(num_threads, bool) or not isinstance(num_threads, numbers.Integral):
             raise TypeError(f"num_threads must be an int, got {type(num_threads).__name__}")
-        if num_threads < 1:
-            raise ValueError(f"num_threads must be an integer >= 1, got {num_threads}")
+        if not 1 <= num_threads <= _MAX_THREADS:
+            raise ValueError(
+                f"num_threads must be an integer in [1, {_MAX_THREADS}], got {num_threads}"
+            )
         try:
             low, high = init_range
         except (TypeError, ValueError):
@@ -142,7 +158,7 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.autoreset_mode = mode
         self.metadata = {
             **self.metadata,
-            "render_fps": max(1, round(1.0 / self._core.dt)),
+            "render_fps": _render_fps(self._core.dt),
             "autoreset_mode": mode,
         }
         bound = np.float32(self._core.obs_bound)
@@ -246,6 +262,7 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     # -- input checks --------------------------------------------------------------------
 
     def _actions(self, actions: object) -> np.ndarray:
+        _not_masked("actions", actions)
         a = actions if isinstance(actions, np.ndarray) else np.asarray(actions)
         if a.dtype.kind not in "fiu":
             raise TypeError(f"actions must be a real number array, got dtype {a.dtype}")
@@ -298,6 +315,7 @@ class LQRVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     def _x0(self, x0: object) -> np.ndarray:
         n = self.num_envs
+        _not_masked("options['x0']", x0)
         if isinstance(x0, numbers.Real) and not isinstance(x0, bool):
             a = np.full(n, float(x0))
         else:

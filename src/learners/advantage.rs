@@ -10,6 +10,7 @@ use super::{
     drive_block, greedy, initial_weights, quadratic, system_streams, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
+use crate::memory;
 use crate::rng::{self, Generator};
 
 /// What a batch of advantage-updating learners is.
@@ -269,9 +270,9 @@ impl AdvantageUpdating {
             bound: super::DIVERGENCE_FACTOR * (1.0 + largest),
             td: TdForm::new(&model, c.gamma),
         };
-        let mut streams = system_streams(c.seed, c.n_systems);
+        let mut streams = system_streams(c.seed, c.n_systems)?;
         // A first, in the order Q-learning draws its Q weights, then V.
-        let mut w = initial_weights(&mut streams, 4).into_iter();
+        let mut w = initial_weights(&mut streams, 4)?.into_iter();
         let (w2, w3, w4, w1) = (
             w.next().unwrap_or_default(),
             w.next().unwrap_or_default(),
@@ -286,7 +287,7 @@ impl AdvantageUpdating {
             w2,
             w3,
             w4,
-            diverged: vec![false; c.n_systems],
+            diverged: memory::try_filled("n_systems", c.n_systems, false)?,
             streams,
             steps_taken: 0,
             level: lanes::level(),

@@ -205,7 +205,7 @@ mod tests {
 
     #[test]
     fn words_reproduce_the_projects_generator() {
-        let mut streams = super::super::system_streams(5, 10);
+        let mut streams = super::super::system_streams(5, 10).unwrap();
         let mut words = Words::load(&streams, 2);
         for _ in 0..100 {
             for (j, sys) in streams.iter_mut().enumerate() {

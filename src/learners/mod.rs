@@ -31,6 +31,7 @@ pub mod qlearning;
 use std::ops::Range;
 
 use crate::lqr::{Lqr, ParamError};
+use crate::memory;
 use crate::rng::{self, Generator};
 
 pub use advantage::{AdvantageConfig, AdvantageUpdating};
@@ -299,35 +300,43 @@ pub fn check_tol(v: f64) -> Result<f64, ParamError> {
     }
 }
 
-/// The `N_STREAMS` generators of each of `n` systems (see the module documentation).
-pub(crate) fn system_streams(seed: u64, n: usize) -> Vec<[Generator; N_STREAMS]> {
+/// The `N_STREAMS` generators of each of `n` systems (see the module documentation), or an
+/// error naming `n_systems` when they cannot be allocated.
+pub(crate) fn system_streams(
+    seed: u64,
+    n: usize,
+) -> Result<Vec<[Generator; N_STREAMS]>, ParamError> {
+    let mut out = memory::try_with_capacity("n_systems", n)?;
     let mut start = rng::generator(seed);
-    (0..n)
-        .map(|_| {
-            let mut g = start.clone();
-            start.long_jump();
-            std::array::from_fn(|_| {
-                let s = g.clone();
-                g.jump();
-                s
-            })
+    out.extend((0..n).map(|_| {
+        let mut g = start.clone();
+        start.long_jump();
+        std::array::from_fn(|_| {
+            let s = g.clone();
+            g.jump();
+            s
         })
-        .collect()
+    }));
+    Ok(out)
 }
 
 /// Initial weights uniform in [-INIT_RANGE, INIT_RANGE], `count` of them per system, drawn
-/// in order from each system's stream 0: `out[j][i]` is weight j of system i.
+/// in order from each system's stream 0: `out[j][i]` is weight j of system i. An error
+/// naming `n_systems` when they cannot be allocated.
 pub(crate) fn initial_weights(
     streams: &mut [[Generator; N_STREAMS]],
     count: usize,
-) -> Vec<Vec<f64>> {
-    let mut out = vec![Vec::with_capacity(streams.len()); count];
+) -> Result<Vec<Vec<f64>>, ParamError> {
+    let mut out = Vec::with_capacity(count);
+    for _ in 0..count {
+        out.push(memory::try_with_capacity("n_systems", streams.len())?);
+    }
     for s in streams.iter_mut() {
         for w in out.iter_mut() {
             w.push(rng::uniform(&mut s[STREAM_INIT], -INIT_RANGE, INIT_RANGE));
         }
     }
-    out
+    Ok(out)
 }
 
 /// What a kernel reports about one chunk when a stopping criterion is watched.
@@ -642,8 +651,8 @@ mod tests {
 
     #[test]
     fn streams_do_not_depend_on_the_number_of_systems() {
-        let a = system_streams(9, 3);
-        let b = system_streams(9, 7);
+        let a = system_streams(9, 3).unwrap();
+        let b = system_streams(9, 7).unwrap();
         for i in 0..3 {
             for k in 0..N_STREAMS {
                 assert_eq!(rng::state(&a[i][k]), rng::state(&b[i][k]));

@@ -10,6 +10,7 @@ use super::{
     greedy, initial_weights, quadratic, system_streams, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
+use crate::memory;
 use crate::rng::{self, Generator};
 
 /// What a batch of Q-learners is.
@@ -127,8 +128,8 @@ impl QLearning {
             alpha: c.alpha,
             bound: super::DIVERGENCE_FACTOR * (1.0 + largest),
         };
-        let mut streams = system_streams(c.seed, c.n_systems);
-        let mut w = initial_weights(&mut streams, 3).into_iter();
+        let mut streams = system_streams(c.seed, c.n_systems)?;
+        let mut w = initial_weights(&mut streams, 3)?.into_iter();
         let (w2, w3, w4) = (
             w.next().unwrap_or_default(),
             w.next().unwrap_or_default(),
@@ -141,7 +142,7 @@ impl QLearning {
             w2,
             w3,
             w4,
-            diverged: vec![false; c.n_systems],
+            diverged: memory::try_filled("n_systems", c.n_systems, false)?,
             streams,
             steps_taken: 0,
             level: lanes::level(),

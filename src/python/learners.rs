@@ -1,7 +1,7 @@
 //! Bindings of the batched learners (`crate::learners`).
 
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use numpy::{IntoPyArray, PyArray1};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple};
 
@@ -30,35 +30,7 @@ fn int_arg(name: &str, v: i128, min: u64, max: u64) -> PyResult<u64> {
 
 /// A float64 copy of a real array argument of shape (n,), checked to be finite.
 fn array_arg(name: &str, v: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<f64>> {
-    let py = v.py();
-    let np = py.import("numpy")?;
-    let a = np.call_method1("asarray", (v,)).map_err(|e| {
-        PyTypeError::new_err(format!("{name} must be an array of real numbers: {e}"))
-    })?;
-    let dtype = a.getattr("dtype")?;
-    let kind: String = dtype.getattr("kind")?.extract()?;
-    if !matches!(kind.as_str(), "i" | "u" | "f") {
-        return Err(PyTypeError::new_err(format!(
-            "{name} must be an array of real numbers (integer or float dtype), got dtype {}",
-            dtype.str()?
-        )));
-    }
-    let shape: Vec<usize> = a.getattr("shape")?.extract()?;
-    if shape != [n] {
-        return Err(PyValueError::new_err(format!(
-            "{name} must have shape ({n},) (one value per system), got {shape:?}"
-        )));
-    }
-    let a = a.call_method1("astype", ("float64",))?;
-    let a: PyReadonlyArray1<'_, f64> = a.extract()?;
-    let out = a.as_array().to_vec();
-    if out.iter().all(|x| x.is_finite()) {
-        Ok(out)
-    } else {
-        Err(PyValueError::new_err(format!(
-            "{name} must be finite, but it contains NaN or inf"
-        )))
-    }
+    super::convert::real_vector(name, v, n)
 }
 
 /// Actions must lie in the action bounds, where the approximators are evaluated.
@@ -251,14 +223,17 @@ impl PyAdvantageUpdating {
 
     #[pyo3(signature = (max_steps, tol=None))]
     fn learn(
-        &mut self,
+        slf: &Bound<'_, Self>,
         py: Python<'_>,
         #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
         #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
     ) -> PyResult<PyLearnResult> {
         let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
         let tol = tol_arg(tol)?;
-        let l = &mut self.0;
+        let mut this = slf
+            .try_borrow_mut()
+            .map_err(|_| super::busy("AdvantageUpdating"))?;
+        let l = &mut this.0;
         let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, tol.is_some(), |py, s| {
             py.detach(|| l.learn(s, tol))
         })?;
@@ -431,14 +406,15 @@ impl PyQLearning {
 
     #[pyo3(signature = (max_steps, tol=None))]
     fn learn(
-        &mut self,
+        slf: &Bound<'_, Self>,
         py: Python<'_>,
         #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
         #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
     ) -> PyResult<PyLearnResult> {
         let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
         let tol = tol_arg(tol)?;
-        let l = &mut self.0;
+        let mut this = slf.try_borrow_mut().map_err(|_| super::busy("QLearning"))?;
+        let l = &mut this.0;
         let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, tol.is_some(), |py, s| {
             py.detach(|| l.learn(s, tol))
         })?;

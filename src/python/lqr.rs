@@ -2,7 +2,7 @@
 
 use pyo3::prelude::*;
 
-use super::{FloatArray, map1, map2, value_error};
+use super::{map1, map2, value_error};
 use crate::lqr::{self, Lqr, OptimalSolution};
 
 /// I_k = Int_0^dt tau^k gamma^tau dtau for k = 0, 1, 2 (the integrals of eq. 18).
@@ -19,15 +19,17 @@ fn discount_integrals(
 #[pyfunction]
 fn lqr_step<'py>(
     py: Python<'py>,
-    x: FloatArray<'py>,
-    u: FloatArray<'py>,
+    x: &Bound<'py, PyAny>,
+    u: &Bound<'py, PyAny>,
     #[pyo3(from_py_with = super::args::dt)] dt: f64,
     #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     let model = Lqr::new(dt, gamma).map_err(value_error)?;
     Ok((
-        map2(py, &x, &u, |x, u| model.step(x, u).0)?,
-        map2(py, &x, &u, |x, u| model.reward(x, u))?,
+        map2(py, "the next state x + dt u", x, u, |x, u| {
+            model.step(x, u).0
+        })?,
+        map2(py, "the reward R_dt(x, u)", x, u, |x, u| model.reward(x, u))?,
     ))
 }
 
@@ -70,34 +72,38 @@ impl PyLqrSolution {
         self.0.k3
     }
 
-    fn policy<'py>(&self, py: Python<'py>, x: FloatArray<'py>) -> PyResult<Bound<'py, PyAny>> {
+    fn policy<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let s = self.0;
-        map1(py, x, move |x| s.policy(x))
+        map1(py, "the policy -k1 x", x, move |x| s.policy(x))
     }
 
-    fn value<'py>(&self, py: Python<'py>, x: FloatArray<'py>) -> PyResult<Bound<'py, PyAny>> {
+    fn value<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let s = self.0;
-        map1(py, x, move |x| s.value(x))
+        map1(py, "the value V*(x)", x, move |x| s.value(x))
     }
 
     fn advantage<'py>(
         &self,
         py: Python<'py>,
-        x: FloatArray<'py>,
-        u: FloatArray<'py>,
+        x: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let s = self.0;
-        map2(py, &x, &u, move |x, u| s.advantage(x, u))
+        map2(py, "the advantage A*(x, u)", x, u, move |x, u| {
+            s.advantage(x, u)
+        })
     }
 
     fn q_value<'py>(
         &self,
         py: Python<'py>,
-        x: FloatArray<'py>,
-        u: FloatArray<'py>,
+        x: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let s = self.0;
-        map2(py, &x, &u, move |x, u| s.q_value(x, u))
+        map2(py, "the Q value Q*(x, u)", x, u, move |x, u| {
+            s.q_value(x, u)
+        })
     }
 
     fn __getnewargs__(&self) -> (f64, f64) {

@@ -4,9 +4,9 @@
 //! name the argument), hands them to the plain-Rust core, and returns floats for scalar
 //! input and new float64 arrays for array input, as numpy's ufuncs do.
 
-use ndarray::{ArrayD, ArrayViewD, IxDyn, Zip};
-use numpy::{AllowTypeChange, IntoPyArray, PyArrayLikeDyn};
-use pyo3::exceptions::PyValueError;
+use ndarray::{ArrayD, ArrayViewD, IxDyn};
+use numpy::IntoPyArray;
+use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::lqr::ParamError;
@@ -14,11 +14,15 @@ use crate::lqr::ParamError;
 /// Above this many elements a kernel runs with the GIL released.
 const DETACH_MIN_LEN: usize = 1 << 14;
 
+/// A refused argument: `MemoryError` when its value is valid but asks for more memory than
+/// can be allocated, `ValueError` otherwise.
 pub(crate) fn value_error(e: ParamError) -> PyErr {
-    PyValueError::new_err(e.message)
+    if e.out_of_memory {
+        PyMemoryError::new_err(e.message)
+    } else {
+        PyValueError::new_err(e.message)
+    }
 }
-
-pub(crate) type FloatArray<'py> = PyArrayLikeDyn<'py, f64, AllowTypeChange>;
 
 pub(crate) fn check_finite(name: &str, a: &ArrayViewD<'_, f64>) -> PyResult<()> {
     if a.iter().all(|v| v.is_finite()) {
@@ -38,6 +42,16 @@ pub(crate) fn check_finite_scalar(name: &str, v: f64) -> PyResult<f64> {
             "{name} must be a finite number, got {v}"
         )))
     }
+}
+
+/// The error for calling `class` while another thread is inside one of its methods that
+/// run without the GIL (a learner's `learn`, a large vector env step).
+pub(crate) fn busy(class: &str) -> PyErr {
+    pyo3::exceptions::PyRuntimeError::new_err(format!(
+        "this {class} is in use by another thread (a call that runs without the GIL, such \
+         as learn() or a large step(), has not returned yet): use one object from one thread \
+         at a time, or give each thread its own"
+    ))
 }
 
 /// numpy's broadcasting rule for two shapes.
@@ -61,43 +75,112 @@ fn broadcast_shape(a: &[usize], b: &[usize]) -> PyResult<Vec<usize>> {
         .collect()
 }
 
-/// Runs `f` elementwise over one float array, returning a float for 0-d input.
+/// Room for a float64 result of `shape`, or the MemoryError numpy raises for an array that
+/// does not fit (a broadcast result can be far larger than its inputs).
+fn output(shape: &[usize]) -> PyResult<Vec<f64>> {
+    let len = shape
+        .iter()
+        .try_fold(1usize, |n, &d| n.checked_mul(d))
+        .filter(|&n| n <= isize::MAX as usize / size_of::<f64>());
+    let mut v = Vec::new();
+    match len {
+        Some(n) if v.try_reserve_exact(n).is_ok() => Ok(v),
+        _ => Err(PyMemoryError::new_err(format!(
+            "the result, a float64 array of shape {shape:?}, needs more memory than can be \
+             allocated"
+        ))),
+    }
+}
+
+/// A result that overflowed float64 from finite input is refused rather than returned as
+/// inf: `what` names the quantity, `at` describes the first input that overflows.
+fn check_result(what: &str, out: &[f64], at: impl Fn(usize) -> String) -> PyResult<()> {
+    match out.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(PyValueError::new_err(format!(
+            "{what} overflows float64 at {}: the input is too large in magnitude",
+            at(i)
+        ))),
+    }
+}
+
+/// Runs `f` elementwise over the real array `x` (named "x"), returning a float for 0-d
+/// input; `what` names the result in errors.
 pub(crate) fn map1<'py>(
     py: Python<'py>,
-    x: FloatArray<'py>,
+    what: &str,
+    x: &Bound<'py, PyAny>,
     f: impl Fn(f64) -> f64 + Send + Sync,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let x = convert::real_array("x", x)?;
+    let x = convert::readonly("x", &x)?;
     let xv = x.as_array();
+    let mut out = output(xv.shape())?;
     check_finite("x", &xv)?;
-    let run = || xv.mapv(&f);
+    let xr = &xv;
+    let run = move || {
+        match xr.as_slice() {
+            Some(s) => out.extend(s.iter().map(|&a| f(a))),
+            None => out.extend(xr.iter().map(|&a| f(a))),
+        }
+        out
+    };
     let out = if xv.len() >= DETACH_MIN_LEN {
         py.detach(run)
     } else {
         run()
     };
-    into_py(py, out)
+    check_result(what, &out, |i| {
+        format!("x = {:?}", xv.iter().nth(i).unwrap_or(&0.0))
+    })?;
+    into_py(
+        py,
+        ArrayD::from_shape_vec(xv.raw_dim(), out).expect("one value per element"),
+    )
 }
 
-/// Runs `f` elementwise over two float arrays broadcast together.
+/// Runs `f` elementwise over the real arrays `x` and `u` broadcast together; `what` names
+/// the result in errors.
 pub(crate) fn map2<'py>(
     py: Python<'py>,
-    x: &FloatArray<'py>,
-    u: &FloatArray<'py>,
+    what: &str,
+    x: &Bound<'py, PyAny>,
+    u: &Bound<'py, PyAny>,
     f: impl Fn(f64, f64) -> f64 + Send + Sync,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let (x, u) = (convert::real_array("x", x)?, convert::real_array("u", u)?);
+    let (x, u) = (convert::readonly("x", &x)?, convert::readonly("u", &u)?);
     let (xv, uv) = (x.as_array(), u.as_array());
+    // The result's size first: a broadcast result can be far larger than its inputs.
+    let broadcast = broadcast_shape(xv.shape(), uv.shape())?;
+    let mut out = output(&broadcast)?;
     check_finite("x", &xv)?;
     check_finite("u", &uv)?;
-    let shape = IxDyn(&broadcast_shape(xv.shape(), uv.shape())?);
+    let shape = IxDyn(&broadcast);
     let xb = xv.broadcast(shape.clone()).expect("shape is a broadcast");
-    let ub = uv.broadcast(shape).expect("shape is a broadcast");
-    let run = || Zip::from(&xb).and(&ub).map_collect(|&a, &b| f(a, b));
+    let ub = uv.broadcast(shape.clone()).expect("shape is a broadcast");
+    let (xr, ur) = (&xb, &ub);
+    // Row-major order, the order of `out`; slices when neither side is broadcast.
+    let run = move || {
+        match (xr.as_slice(), ur.as_slice()) {
+            (Some(a), Some(b)) => out.extend(a.iter().zip(b).map(|(&a, &b)| f(a, b))),
+            _ => out.extend(xr.iter().zip(ur.iter()).map(|(&a, &b)| f(a, b))),
+        }
+        out
+    };
     let out = if xb.len() >= DETACH_MIN_LEN {
         py.detach(run)
     } else {
         run()
     };
-    into_py(py, out)
+    check_result(what, &out, |i| {
+        let (a, b) = (xb.iter().nth(i), ub.iter().nth(i));
+        format!("x = {:?}, u = {:?}", a.unwrap_or(&0.0), b.unwrap_or(&0.0))
+    })?;
+    into_py(
+        py,
+        ArrayD::from_shape_vec(shape, out).expect("one value per element"),
+    )
 }
 
 pub(crate) fn into_py<'py>(py: Python<'py>, a: ArrayD<f64>) -> PyResult<Bound<'py, PyAny>> {
@@ -112,6 +195,7 @@ pub(crate) fn into_py<'py>(py: Python<'py>, a: ArrayD<f64>) -> PyResult<Bound<'p
     }
 }
 
+mod convert;
 mod env;
 mod learners;
 mod lqr;
@@ -127,43 +211,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
-/// A real-number argument, read with a TypeError that names it: pyo3 names an argument only
-/// in an exception note, which Python 3.10 cannot attach.
-pub(crate) fn real_arg(name: &str, ob: &Bound<'_, PyAny>) -> PyResult<f64> {
-    ob.extract::<f64>().map_err(|_| {
-        pyo3::exceptions::PyTypeError::new_err(format!(
-            "{name} must be a real number, got {}",
-            ob.get_type()
-                .name()
-                .map(|n| n.to_string())
-                .unwrap_or_else(|_| "?".into())
-        ))
-    })
-}
-
-/// An optional real-number argument (None allowed), read with a TypeError that names it.
-pub(crate) fn opt_real_arg(name: &str, ob: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
-    if ob.is_none() {
-        Ok(None)
-    } else {
-        real_arg(name, ob).map(Some)
-    }
-}
-
-/// An integer argument (any size; ranges are checked by the caller), read with a TypeError
-/// that names it.
-pub(crate) fn integer_arg(name: &str, ob: &Bound<'_, PyAny>) -> PyResult<i128> {
-    ob.extract::<i128>().map_err(|_| {
-        pyo3::exceptions::PyTypeError::new_err(format!(
-            "{name} must be an integer, got {}",
-            ob.get_type()
-                .name()
-                .map(|n| n.to_string())
-                .unwrap_or_else(|_| "?".into())
-        ))
-    })
-}
-
 /// One extractor function per argument name, for `#[pyo3(from_py_with = ...)]`.
 macro_rules! named_args {
     ($($f:ident: $kind:ident($name:literal) -> $t:ty;)*) => {
@@ -177,7 +224,7 @@ macro_rules! named_args {
 
 /// Extractors for the scalar arguments of the public constructors and functions.
 pub(crate) mod args {
-    use super::{integer_arg, opt_real_arg, real_arg};
+    use super::convert::{integer_arg, opt_real_arg, real_arg};
     use pyo3::prelude::*;
 
     named_args! {

@@ -1,7 +1,11 @@
 //! Bindings of the batch of environments (`crate::vector_env`): numpy arrays in, fresh
 //! numpy arrays out, one Rust loop per call.
 
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
+use numpy::npyffi::NPY_TYPES;
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArrayDescrMethods, PyArrayMethods, PyReadonlyArray1,
+    PyUntypedArray, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -31,10 +35,42 @@ fn vec_env_error(py: Python<'_>, e: VecEnvError) -> PyErr {
 }
 
 /// Actions as agents send them: float32 (SB3, gymnasium's Box samples) or float64.
-#[derive(FromPyObject)]
 enum Actions<'py> {
     F32(PyReadonlyArray1<'py, f32>),
     F64(PyReadonlyArray1<'py, f64>),
+}
+
+impl<'py> Actions<'py> {
+    /// The actions `LQRVectorEnv` hands over (a 1-d float32 or float64 array in native byte
+    /// order), told apart by dtype number: trying one typed extraction after another would
+    /// format a dtype in the failed attempt's message, which runs Python code and would
+    /// swallow a pending Ctrl-C.
+    fn read(ob: &Bound<'py, PyAny>) -> PyResult<Self> {
+        let refuse = || {
+            pyo3::exceptions::PyTypeError::new_err(
+                "actions must be a 1-d float32 or float64 array in native byte order",
+            )
+        };
+        let a = ob.cast::<PyUntypedArray>().map_err(|_| refuse())?;
+        let dtype = a.dtype();
+        if a.ndim() != 1 || dtype.is_native_byteorder() == Some(false) {
+            return Err(refuse());
+        }
+        // SAFETY: the element type and dimensionality were just checked.
+        unsafe {
+            if dtype.num() == NPY_TYPES::NPY_FLOAT as i32 {
+                Ok(Self::F32(
+                    a.cast_unchecked::<PyArray1<f32>>().try_readonly()?,
+                ))
+            } else if dtype.num() == NPY_TYPES::NPY_DOUBLE as i32 {
+                Ok(Self::F64(
+                    a.cast_unchecked::<PyArray1<f64>>().try_readonly()?,
+                ))
+            } else {
+                Err(refuse())
+            }
+        }
+    }
 }
 
 type Obs<'py> = Bound<'py, PyArray2<f32>>;
@@ -156,9 +192,9 @@ impl PyLqrVectorEnvCore {
     /// except in SameStep mode.
     #[allow(clippy::type_complexity)]
     fn step<'py>(
-        &mut self,
+        slf: &Bound<'py, Self>,
         py: Python<'py>,
-        actions: Actions<'py>,
+        actions: &Bound<'py, PyAny>,
     ) -> PyResult<(
         Obs<'py>,
         F64s<'py>,
@@ -169,8 +205,12 @@ impl PyLqrVectorEnvCore {
         Option<Obs<'py>>,
         Option<F64s<'py>>,
     )> {
-        let n = self.env.num_envs();
-        let same_step = self.env.mode() == AutoresetMode::SameStep;
+        let actions = Actions::read(actions)?;
+        let mut this = slf
+            .try_borrow_mut()
+            .map_err(|_| super::busy("LQRVectorEnv"))?;
+        let n = this.env.num_envs();
+        let same_step = this.env.mode() == AutoresetMode::SameStep;
         // The results are written straight into new numpy arrays: no copy, no owner object.
         // Uninitialised: the step writes every entry, and zeroing cost a tenth of it.
         // SAFETY (for the `new` calls and slices below): the arrays were just created here,
@@ -204,7 +244,7 @@ impl PyLqrVectorEnvCore {
                 Some((fo, fx)) => unsafe { (Some(fo.as_slice_mut()?), Some(fx.as_slice_mut()?)) },
                 None => (None, None),
             };
-            let env = &mut self.env;
+            let env = &mut this.env;
             let out = StepOutput {
                 obs: os,
                 x: xs,
