@@ -141,7 +141,7 @@ fn learn_loop(
     n_systems: usize,
     max_steps: u64,
     watched: bool,
-    mut run: impl FnMut(Python<'_>, u64) -> (u64, Option<Stop>),
+    mut run: impl FnMut(Python<'_>, u64) -> PyResult<(u64, Option<Stop>)>,
 ) -> PyResult<(u64, bool)> {
     let chunk = (CHUNK_UPDATES / n_systems as u64).max(1);
     let mut next = if watched {
@@ -151,7 +151,7 @@ fn learn_loop(
     };
     let mut done = 0;
     while done < max_steps {
-        let (steps, stop) = run(py, next.min(max_steps - done));
+        let (steps, stop) = run(py, next.min(max_steps - done))?;
         next = (2 * next).min(chunk);
         done += steps;
         match stop {
@@ -235,7 +235,7 @@ impl PyAdvantageUpdating {
             .map_err(|_| super::busy("AdvantageUpdating"))?;
         let l = &mut this.0;
         let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, tol.is_some(), |py, s| {
-            py.detach(|| l.learn(s, tol))
+            py.detach(|| super::no_panic(|| l.learn(s, tol)))
         })?;
         Ok(result(steps, learned, l.policy_error(), &l.diverged))
     }
@@ -416,7 +416,7 @@ impl PyQLearning {
         let mut this = slf.try_borrow_mut().map_err(|_| super::busy("QLearning"))?;
         let l = &mut this.0;
         let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, tol.is_some(), |py, s| {
-            py.detach(|| l.learn(s, tol))
+            py.detach(|| super::no_panic(|| l.learn(s, tol)))
         })?;
         Ok(result(steps, learned, l.policy_error(), &l.diverged))
     }

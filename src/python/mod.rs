@@ -44,6 +44,22 @@ pub(crate) fn check_finite_scalar(name: &str, v: f64) -> PyResult<f64> {
     }
 }
 
+/// Runs `f`, turning a panic (a bug: inputs are validated before the core sees them) into
+/// an ordinary RuntimeError, which `except Exception` catches, instead of pyo3's
+/// PanicException, which derives from BaseException.
+pub(crate) fn no_panic<T>(f: impl FnOnce() -> T) -> PyResult<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|payload| {
+        let what = payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_default();
+        pyo3::exceptions::PyRuntimeError::new_err(format!(
+            "internal error in advantage_updating (a bug, please report it): {what}"
+        ))
+    })
+}
+
 /// The error for calling `class` while another thread is inside one of its methods that
 /// run without the GIL (a learner's `learn`, a large vector env step).
 pub(crate) fn busy(class: &str) -> PyErr {
@@ -126,10 +142,10 @@ pub(crate) fn map1<'py>(
         out
     };
     let out = if xv.len() >= DETACH_MIN_LEN {
-        py.detach(run)
+        py.detach(|| no_panic(run))
     } else {
-        run()
-    };
+        no_panic(run)
+    }?;
     check_result(what, &out, |i| {
         format!("x = {:?}", xv.iter().nth(i).unwrap_or(&0.0))
     })?;
@@ -169,10 +185,10 @@ pub(crate) fn map2<'py>(
         out
     };
     let out = if xb.len() >= DETACH_MIN_LEN {
-        py.detach(run)
+        py.detach(|| no_panic(run))
     } else {
-        run()
-    };
+        no_panic(run)
+    }?;
     check_result(what, &out, |i| {
         let (a, b) = (xb.iter().nth(i), ub.iter().nth(i));
         format!("x = {:?}, u = {:?}", a.unwrap_or(&0.0), b.unwrap_or(&0.0))

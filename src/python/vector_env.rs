@@ -259,18 +259,18 @@ impl PyLqrVectorEnvCore {
                 Actions::F32(a) => {
                     let a = a.as_slice()?;
                     if detach {
-                        py.detach(|| env.step(a, out))
+                        py.detach(|| super::no_panic(|| env.step(a, out)))
                     } else {
-                        env.step(a, out)
-                    }
+                        super::no_panic(|| env.step(a, out))
+                    }?
                 }
                 Actions::F64(a) => {
                     let a = a.as_slice()?;
                     if detach {
-                        py.detach(|| env.step(a, out))
+                        py.detach(|| super::no_panic(|| env.step(a, out)))
                     } else {
-                        env.step(a, out)
-                    }
+                        super::no_panic(|| env.step(a, out))
+                    }?
                 }
             }
             .map_err(|e| vec_env_error(py, e))?;

@@ -1,0 +1,279 @@
+"""Hostile input, one test per class of defect: sizes that cannot be allocated, integers out
+of range, values that are not real numbers, results that overflow, tiny dt, and objects
+used from two threads at once. Each must give an ordinary exception (caught by ``except
+Exception``) whose message names the argument, or a valid result; never an abort, a
+pyo3 PanicException or a silent wrong answer.
+
+Ctrl-C is tested in test_interrupt.py, random input in test_fuzz.py.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import advantage_updating as au
+
+
+def raises(exc: type[Exception], match: str | None, call: Callable[[], Any]) -> Exception:
+    with pytest.raises(exc, match=match) as info:
+        call()
+    # An ordinary exception, not pyo3's PanicException (a BaseException).
+    assert isinstance(info.value, Exception)
+    return info.value
+
+
+def _overcommit_always() -> bool:
+    p = Path("/proc/sys/vm/overcommit_memory")
+    return p.exists() and p.read_text().strip() == "1"
+
+
+# -- allocation ------------------------------------------------------------------------
+
+# Allocations the kernel refuses without touching memory: more than the machine's memory
+# (Linux's default heuristic overcommit refuses a single allocation beyond RAM + swap).
+needs_refusing_kernel = pytest.mark.skipif(
+    _overcommit_always(), reason="vm.overcommit_memory = 1 would grant the allocation"
+)
+
+
+@needs_refusing_kernel
+@pytest.mark.parametrize(
+    ("call", "name"),
+    [
+        (lambda: au.AdvantageUpdating(n_systems=2**31), "n_systems"),
+        (lambda: au.QLearning(n_systems=2**32 - 1), "n_systems"),
+        (lambda: au.LQRVectorEnv(num_envs=2**32 - 1), "num_envs"),
+    ],
+)
+def test_sizes_that_do_not_fit_raise_memory_error(call: Callable[[], Any], name: str) -> None:
+    raises(MemoryError, f"^{name} = \\d+ needs more memory than can be allocated", call)
+
+
+def test_broadcast_results_that_do_not_fit_raise_memory_error() -> None:
+    # Views of 2**40 elements cost nothing; their broadcast result would be 2**80 elements
+    # (beyond the address space, refused on any kernel), or 2**45 (256 TiB, beyond a 47-bit
+    # user address space), as numpy refuses np.add on the same views.
+    row, col = np.broadcast_to(0.0, (1, 2**40)), np.broadcast_to(0.0, (2**40, 1))
+    sol = au.LQRSolution(0.1, 0.9)
+    for call in (
+        lambda: au.lqr_step(col, row, 0.1, 0.9),
+        lambda: sol.advantage(col, row),
+        lambda: sol.q_value(col, row),
+        lambda: sol.value(np.broadcast_to(0.0, (2**45,))),
+        lambda: sol.policy(np.broadcast_to(0.0, (2**45,))),
+    ):
+        raises(MemoryError, "needs more memory than can be allocated", call)
+
+
+# -- integers and sizes out of range ----------------------------------------------------
+
+ENV = dict(dt=0.1)
+
+
+@pytest.mark.parametrize(
+    ("call", "name"),
+    [
+        (lambda: au.LQRVectorEnv(num_envs=2**62), "num_envs"),
+        (lambda: au.LQRVectorEnv(num_envs=10**12), "num_envs"),
+        (lambda: au.LQRVectorEnv(num_envs=2**64), "num_envs"),
+        (lambda: au.LQRVectorEnv(num_envs=0), "num_envs"),
+        (lambda: au.LQRVectorEnv(2, max_episode_steps=2**64), "max_episode_steps"),
+        (lambda: au.LQRVectorEnv(2, num_threads=2**64), "num_threads"),
+        (lambda: au.LQRVectorEnv(2).reset(seed=2**64), "seed"),
+        (lambda: au.LQRVectorEnv(2).reset(seed=[0, 2**70]), "seed"),
+        (lambda: au.LQREnv().reset(seed=2**64), "seed"),
+        (lambda: au.LQREnv().reset(seed=-1), "seed"),
+        (lambda: au.AdvantageUpdating(n_systems=2**200), "n_systems"),
+        (lambda: au.AdvantageUpdating(n_systems=2**32), "n_systems"),
+        (lambda: au.QLearning(n_systems=-(2**130)), "n_systems"),
+        (lambda: au.AdvantageUpdating(seed=2**64), "seed"),
+        (lambda: au.QLearning(seed=2**300), "seed"),
+        (lambda: au.AdvantageUpdating(normalizations_per_step=2**64), "normalizations_per_step"),
+        (lambda: au.AdvantageUpdating(3).learn(2**64), "max_steps"),
+        (lambda: au.QLearning(3).learn(2**200), "max_steps"),
+        (lambda: au.QLearning(3).learn(-1), "max_steps"),
+        (lambda: au.LQREnv(dt=10**400), "dt"),
+        (lambda: au.LQRVectorEnv(2, episode_time=10**400), "episode_time"),
+    ],
+)
+def test_integers_out_of_range_name_the_argument(call: Callable[[], Any], name: str) -> None:
+    raises(ValueError, name, call)
+
+
+# -- what is not a real number ----------------------------------------------------------
+
+NOT_REAL = {
+    "bool": True,
+    "bool array": np.array([True, False]),
+    "complex": 1 + 1j,
+    "complex array": np.array([1 + 0j, 2 + 0j]),
+    "datetime array": np.array(["2020-01-01", "2020-01-02"], dtype="datetime64[D]"),
+    "string array": np.array(["0.5", "1.0"]),
+    "object array": np.array([0.5, 1.0], dtype=object),
+    "masked array": np.ma.masked_array([0.5, 1.0], mask=[False, True]),
+}
+
+
+def _array_arguments() -> list[tuple[str, Callable[[Any], Any]]]:
+    sol = au.LQRSolution(0.1, 0.9)
+    au2, q2 = au.AdvantageUpdating(2), au.QLearning(2)
+    env = au.LQREnv(**ENV)
+    env.reset(seed=0)
+    vec = au.LQRVectorEnv(2, **ENV)
+    vec.reset(seed=0)
+    ok = np.array([0.1, 0.2])
+
+    def set_w(learner: Any, name: str) -> Callable[[Any], Any]:
+        return lambda v: setattr(learner, name, v)
+
+    return [
+        ("x", lambda v: au.lqr_step(v, 0.0, 0.1, 0.9)),
+        ("u", lambda v: au.lqr_step(0.0, v, 0.1, 0.9)),
+        ("x", sol.policy),
+        ("x", sol.value),
+        ("x", lambda v: sol.advantage(v, 0.0)),
+        ("u", lambda v: sol.q_value(0.0, v)),
+        ("x", au2.act),
+        ("x", lambda v: q2.act(v, explore=True)),
+        ("u", lambda v: au2.update(ok, v, ok, ok)),
+        ("reward", lambda v: q2.update(ok, ok, v, ok)),
+        ("x_next", lambda v: au2.update(ok, ok, ok, v)),
+        ("u", lambda v: au2.normalize(ok, v)),
+        ("x", au2.value),
+        ("x", au2.advantage_ref),
+        ("u", lambda v: q2.q_value(ok, v)),
+        ("x", q2.max_q_value),
+        ("w1", set_w(au2, "w1")),
+        ("w4", set_w(q2, "w4")),
+        ("action", lambda v: env.step(v if np.ndim(v) == 0 else v[:1])),
+        ("actions", vec.step),
+        ("x0", lambda v: vec.reset(options={"x0": v})),
+    ]
+
+
+@pytest.mark.parametrize("kind", list(NOT_REAL))
+def test_what_is_not_a_real_number_is_refused_by_every_array_argument(kind: str) -> None:
+    value = NOT_REAL[kind]
+    for name, call in _array_arguments():
+        if name == "action" and kind == "complex":
+            continue  # a Python complex is not an action: also refused, by LQREnv itself
+        e = raises(TypeError, None, lambda call=call: call(value))
+        assert name in str(e), (name, kind, str(e))
+
+
+@pytest.mark.parametrize(
+    ("call", "name"),
+    [
+        (lambda: au.AdvantageUpdating(n_systems=True), "n_systems"),
+        (lambda: au.QLearning(seed=np.bool_(True)), "seed"),
+        (lambda: au.AdvantageUpdating(dt=True), "dt"),
+        (lambda: au.QLearning(alpha=np.complex128(0.5)), "alpha"),
+        (lambda: au.LQRSolution(0.1, 0.9 + 0j), "gamma"),
+        (lambda: au.discount_integrals(np.bool_(False), 0.9), "dt"),
+        (lambda: au.AdvantageUpdating(3).learn(True), "max_steps"),
+        (lambda: au.AdvantageUpdating(3).learn(10, tol=True), "tol"),
+        (lambda: au.LQREnv(dt=True), "dt"),
+        (lambda: au.LQRVectorEnv(num_envs=True), "num_envs"),
+    ],
+)
+def test_bools_and_complex_numbers_are_not_scalars(call: Callable[[], Any], name: str) -> None:
+    raises(TypeError, name, call)
+
+
+def test_real_arrays_of_every_real_dtype_are_accepted() -> None:
+    sol = au.LQRSolution(0.1, 0.9)
+    expected = sol.value(np.array([1.0, -2.0]))
+    for dtype in ("int8", "int64", "float16", "float32", ">f8", "longdouble"):
+        np.testing.assert_array_equal(sol.value(np.array([1, -2]).astype(dtype)), expected)
+    np.testing.assert_array_equal(sol.value(np.array([1, 2], dtype=np.uint16)), sol.value([1, 2]))
+    np.testing.assert_array_equal(sol.value([1, -2]), expected)
+    np.testing.assert_array_equal(sol.value(np.arange(-4.0, 4.0)[::4]), sol.value([-4.0, 0.0]))
+    assert isinstance(sol.value(np.float32(1.0)), float)
+
+
+def test_results_that_overflow_float64_are_refused() -> None:
+    sol = au.LQRSolution(0.1, 0.9)
+    for call, what in [
+        (lambda: au.lqr_step(1e308, 0.0, 0.1, 0.9), "reward"),
+        (lambda: au.lqr_step(0.0, [0.0, 1e303], 1e6, 0.9), "next state"),
+        (lambda: sol.value([1.0, 1e200]), "value"),
+        (lambda: sol.advantage(1e200, 0.5), "advantage"),
+        (lambda: sol.q_value(0.5, 1e200), "Q value"),
+    ]:
+        raises(ValueError, f"{what}.* overflows float64", call)
+    # The largest inputs that fit still give finite numbers.
+    _, r = au.lqr_step(1e150, 1e150, 0.1, 0.9)
+    assert math.isfinite(r) and r < 0
+
+
+def test_tiny_dt_works() -> None:
+    for dt in (1e-320, 5e-324):
+        env = au.LQREnv(dt=dt)
+        assert env.metadata["render_fps"] == 10**6
+        assert env.max_episode_steps == 2**64 - 1
+        env.reset(seed=0)
+        _, r, terminated, truncated, info = env.step(np.array([0.5], dtype=np.float32))
+        assert r <= 0 and not (terminated or truncated) and abs(info["x"]) <= 1
+        vec = gym.make_vec("advantage_updating/LQR-v0", num_envs=2, dt=dt)
+        vec.reset(seed=0)
+        assert np.all(vec.step(np.zeros((2, 1)))[1] <= 0)
+    assert au.LQREnv(dt=1e-3).metadata["render_fps"] == 1000
+
+
+# -- threads ----------------------------------------------------------------------------
+
+
+def _busy_error(run: Callable[[], Any], probe: Callable[[], Any]) -> BaseException | None:
+    """Runs ``run`` in a thread and calls ``probe`` until it fails or the thread ends."""
+    thread = threading.Thread(target=run)
+    thread.start()
+    try:
+        while thread.is_alive():
+            try:
+                probe()
+            except RuntimeError as e:
+                return e
+        return None
+    finally:
+        thread.join()
+
+
+def test_a_learner_in_use_by_another_thread_says_so() -> None:
+    learners = au.AdvantageUpdating(n_systems=10_000)
+    e = _busy_error(lambda: learners.learn(5_000), lambda: learners.learn(1))
+    assert e is not None and "in use by another thread" in str(e), e
+    # And the object is still whole afterwards.
+    assert learners.steps_taken >= 5_000 and learners.learn(1).steps == 1
+
+
+def test_a_vector_env_in_use_by_another_thread_says_so() -> None:
+    n = 2**18
+    env = au.LQRVectorEnv(n, **ENV)
+    env.reset(seed=0)
+    actions = np.zeros(n, dtype=np.float32)
+
+    seen: list[BaseException] = []
+
+    def run() -> None:
+        for _ in range(200):
+            if seen:
+                return
+            env.step(actions)
+
+    def probe() -> None:
+        try:
+            env.step(actions)
+        except RuntimeError as e:
+            seen.append(e)
+            raise
+
+    e = _busy_error(run, probe)
+    assert e is not None and "in use by another thread" in str(e), e
