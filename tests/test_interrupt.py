@@ -1,0 +1,102 @@
+"""Ctrl-C: a SIGINT sent to a process busy in a loop of calls into the extension (or in one
+long ``learn``) must stop it promptly with a KeyboardInterrupt, never be swallowed by
+argument conversion ("Exception ignored in: dtype(...)") or turned into another error."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+SETUP = """
+import numpy as np
+import advantage_updating as au
+"""
+
+LOOPS = {
+    # The reported case: float64 actions to a vector env, swallowed in most trials.
+    "vector env step, float64 actions": """
+        env = au.LQRVectorEnv(1, autoreset_mode="SameStep")
+        env.reset(seed=0)
+        a = np.zeros(1)
+        READY
+        while True:
+            env.step(a)
+    """,
+    "vector env step, float32 actions": """
+        env = au.LQRVectorEnv(4, autoreset_mode="SameStep")
+        env.reset(seed=0)
+        a = np.zeros((4, 1), dtype=np.float32)
+        READY
+        while True:
+            env.step(a)
+    """,
+    "env step": """
+        env = au.LQREnv()
+        env.reset(seed=0)
+        READY
+        while True:
+            if env.step(np.zeros(1))[3]:
+                env.reset()
+    """,
+    "learner act and update": """
+        learners = au.QLearning(3)
+        x = [0.1, 0.2, 0.3]
+        READY
+        while True:
+            u = learners.act(x, explore=True)
+            learners.update(np.array(x), u, [0, 0, 0], x)
+    """,
+    "lqr_step and LQRSolution": """
+        sol = au.LQRSolution(0.1, 0.9)
+        READY
+        while True:
+            au.lqr_step([0.5, 0.1], np.float32(0.2), 0.1, 0.9)
+            sol.advantage([0.5], [0.25])
+            sol.value(np.arange(3))
+    """,
+    "one long learn": """
+        learners = au.AdvantageUpdating(n_systems=100_000)
+        READY
+        learners.learn(10**9)
+    """,
+}
+
+
+def run_and_interrupt(body: str) -> tuple[float, int, str]:
+    """Starts ``body`` in a fresh interpreter, sends SIGINT once it is in its loop, and
+    returns (seconds from the signal to the exit, exit code, stderr)."""
+    code = SETUP + textwrap.dedent(body).replace("READY", "print('ready', flush=True)")
+    p = subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert p.stdout is not None and p.stdout.readline() == "ready\n"
+        time.sleep(0.3)
+        start = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=10)
+        return time.monotonic() - start, p.returncode, err
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+
+
+@pytest.mark.parametrize("case", list(LOOPS))
+def test_ctrl_c_stops_a_loop_of_calls_promptly(case: str) -> None:
+    trials = 3 if "float64" in case else 1
+    for _ in range(trials):
+        seconds, code, err = run_and_interrupt(LOOPS[case])
+        lines = err.strip().splitlines()
+        assert lines and lines[-1].startswith("KeyboardInterrupt"), err
+        assert "Exception ignored" not in err, err
+        assert code != 0
+        assert seconds < 2.0, seconds
