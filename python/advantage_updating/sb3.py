@@ -36,6 +36,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
+from advantage_updating.env import _seed64
 from advantage_updating.vector import LQRVectorEnv
 
 __all__ = ["LQRVecEnv", "make_vec_env"]
@@ -66,6 +67,7 @@ class LQRVecEnv(VecEnv):
         self.env = env
         self._same_step = env.autoreset_mode == AutoresetMode.SAME_STEP
         self._actions: np.ndarray | None = None
+        self._waiting = False  # a step_async() has not been collected yet
         super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
         # As DummyVecEnv: the sub-environment's metadata (the autoreset mode is internal).
         self.metadata = {k: v for k, v in env.metadata.items() if k != "autoreset_mode"}
@@ -82,6 +84,18 @@ class LQRVecEnv(VecEnv):
         return self.env.dt
 
     # -- VecEnv API ----------------------------------------------------------------------
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Seeds sub-environment i with ``seed + i`` at the next ``reset()``; checked here,
+        so that a bad seed is refused by this call rather than by a later reset."""
+        if seed is not None:
+            s = _seed64(seed)
+            if s + self.num_envs > 2**64:
+                raise ValueError(
+                    f"seed + num_envs - 1 must be < 2**64 (env i gets seed + i), got seed={s}"
+                )
+            seed = s
+        return super().seed(seed)
 
     def reset(self) -> VecEnvObs:
         seeds = list(self._seeds)
@@ -118,11 +132,12 @@ class LQRVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
+        self._waiting = True
 
     def step_wait(self) -> VecEnvStepReturn:
-        if self._actions is None:
+        if not self._waiting:
             raise RuntimeError("step_wait() called without a step_async() before it")
-        actions, self._actions = self._actions, None
+        actions, self._actions, self._waiting = self._actions, None, False
         obs, reward, terminated, truncated, info = self.env.step(actions)
         done = terminated | truncated
         x = info["x"]

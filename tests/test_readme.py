@@ -1,0 +1,127 @@
+"""Every command the README shows, run as written.
+
+- Its first two commands (set up and reproduce; run every test) are what CI runs itself:
+  checked here to be, verbatim, in ``.ci/run``.
+- Its Python examples run here, statement by statement; a statement whose comment is a
+  Python literal (``sol.k1, sol.k2, sol.k3  # (0.93537, 0.94874, 1.02709)``) must give that
+  value, to the digits shown. The stable-baselines3 example trains PPO, so it runs in CI
+  only (``CI=true``), and must learn: the gain within 0.2 of k1, as the README says.
+- "Build and install a wheel" runs in CI only, in a fresh clone, and the installed wheel
+  must import from the new environment.
+
+The tests skip where the README is not beside them (``scripts/test_wheel.sh`` runs the
+tests from a copy, against the installed wheel).
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+
+pytestmark = pytest.mark.skipif(not README.exists(), reason="no README beside the tests")
+
+
+def blocks(lang: str) -> list[str]:
+    text = README.read_text()
+    return re.findall(rf"^```{lang}\n(.*?)^```$", text, flags=re.MULTILINE | re.DOTALL)
+
+
+def block_with(lang: str, needle: str) -> str:
+    found = [b for b in blocks(lang) if needle in b]
+    assert len(found) == 1, f"expected one {lang} block with {needle!r}, found {len(found)}"
+    return found[0]
+
+
+def close(value: Any, shown: Any) -> bool:
+    """Whether ``value`` matches ``shown`` to the digits the README shows."""
+    if isinstance(shown, tuple):
+        return len(value) == len(shown) and all(map(close, value, shown))
+    if isinstance(shown, float):
+        digits = len(repr(shown).split(".")[-1]) if "." in repr(shown) else 0
+        return math.isclose(float(value), shown, abs_tol=0.5 * 10.0**-digits + 1e-12)
+    return value == shown
+
+
+def run_block(code: str) -> dict[str, Any]:
+    """Runs ``code`` statement by statement; checks the literal comments; returns its
+    namespace."""
+    lines = code.splitlines()
+    namespace: dict[str, Any] = {"__name__": "__readme__"}
+    for stmt in ast.parse(code).body:
+        end = lines[stmt.end_lineno - 1]  # type: ignore[operator]
+        comment = end.split("#", 1)[1].strip() if "#" in end else ""
+        shown: Any = None
+        try:
+            shown = ast.literal_eval(comment.split(":")[0]) if comment else None
+        except (ValueError, SyntaxError):
+            pass
+        if isinstance(stmt, ast.Expr):
+            value = eval(compile(ast.Expression(stmt.value), "README.md", "eval"), namespace)
+            if shown is not None:
+                assert close(value, shown), f"{ast.unparse(stmt)} gave {value!r}, README: {shown}"
+        else:
+            exec(compile(ast.Module([stmt], []), "README.md", "exec"), namespace)
+    return namespace
+
+
+def test_the_first_two_commands_are_what_ci_runs() -> None:
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    first = blocks("bash")[0]
+    commands = [line.split("#")[0].strip() for line in first.splitlines() if line.strip()]
+    assert len(commands) == 2
+    for command in commands:
+        assert command in ci, command
+
+
+def test_the_quick_start_runs_as_written() -> None:
+    ns = run_block(block_with("python", "au.LQRSolution(dt=0.03, gamma=0.9)"))
+    assert ns["result"].learned
+
+
+@pytest.mark.ci
+def test_the_stable_baselines3_example_learns() -> None:
+    pytest.importorskip("stable_baselines3")
+    ns = run_block(block_with("python", "PPO"))
+    k1 = ns["venv"].env.solution.k1
+    gain = -float(ns["u"][0, 0]) / 0.5
+    assert abs(gain - k1) < 0.2, (gain, k1)
+
+
+@pytest.mark.ci
+def test_the_wheel_builds_and_installs_from_a_fresh_clone(tmp_path: Path) -> None:
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    clone = tmp_path / "clone"
+    subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True)
+    # As a new user's shell has it: no virtual environment active.
+    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH")}
+    venv_bin = str(Path(sys.prefix) / "bin")
+    env["PATH"] = os.pathsep.join(p for p in env["PATH"].split(os.pathsep) if p != venv_bin)
+    script = "set -euo pipefail\n" + block_with("bash", "maturin build")
+    subprocess.run(["bash", "-c", script], cwd=clone, env=env, check=True)
+    out = subprocess.run(
+        [
+            str(clone / "wheel-venv" / "bin" / "python"),
+            "-c",
+            "import advantage_updating as au; print(au.__file__, au.LQRSolution(0.03, 0.9).k1)",
+        ],
+        cwd=tmp_path,
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.split()
+    assert out[0].startswith(str(clone / "wheel-venv")), out
+    assert math.isclose(float(out[1]), 0.93537, abs_tol=5e-6)
