@@ -11,6 +11,7 @@ use super::{
     weight_bound, within,
 };
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
+use crate::memory;
 use crate::rng::{self, Generator};
 
 /// What a batch of Q-learners is.
@@ -142,8 +143,8 @@ impl QLearning {
             alpha: c.alpha,
             bound: weight_bound(c.divergence_bound),
         };
-        let mut streams = system_streams(c.seed, c.n_systems);
-        let mut w = initial_weights(&mut streams, 3).into_iter();
+        let mut streams = system_streams(c.seed, c.n_systems)?;
+        let mut w = initial_weights(&mut streams, 3)?.into_iter();
         let (w2, w3, w4) = (
             w.next().unwrap_or_default(),
             w.next().unwrap_or_default(),
@@ -156,7 +157,7 @@ impl QLearning {
             w2,
             w3,
             w4,
-            diverged: vec![false; c.n_systems],
+            diverged: memory::try_filled("n_systems", c.n_systems, false)?,
             streams,
             steps_taken: 0,
             level: lanes::level(),
