@@ -86,6 +86,7 @@ impl EnvConfig {
             }
         };
         let init_max = init_low.abs().max(init_high.abs());
+        let x_bound_given = x_bound.is_some();
         let x_bound = match (x_bound, max_episode_steps) {
             (Some(b), _) => {
                 if !(b.is_finite() && b > init_max) {
@@ -103,6 +104,28 @@ impl EnvConfig {
             (None, Some(n)) => (init_max + n as f64 * dt) * (1.0 + 1e-9),
             (None, None) => 100.0_f64.max(2.0 * init_max),
         };
+        // Observations are float32: a bound beyond float32's range would make the
+        // observation box infinite.
+        if x_bound > f32::MAX as f64 {
+            let name = if x_bound_given {
+                "x_bound"
+            } else {
+                "init_range"
+            };
+            return Err(ParamError::new(
+                name,
+                format!(
+                    "the observation bound x_bound must be at most {:e} (the largest float32), \
+                     got {x_bound:e} ({})",
+                    f32::MAX,
+                    if x_bound_given {
+                        "given"
+                    } else {
+                        "implied by init_range and episode_time"
+                    }
+                ),
+            ));
+        }
         Ok(Self {
             dt,
             gamma,

@@ -214,6 +214,15 @@ def test_results_that_overflow_float64_are_refused() -> None:
     assert math.isfinite(r) and r < 0
 
 
+def test_observation_bounds_beyond_float32_are_refused() -> None:
+    # The float32 observation box would be infinite.
+    too_wide = {"init_range": (0, 2e38), "episode_time": None}  # x_bound = 2 * 2e38
+    for cls in (au.LQREnv, lambda **kw: au.LQRVectorEnv(2, **kw)):
+        raises(ValueError, "^the observation bound x_bound", lambda cls=cls: cls(x_bound=1e39))
+        raises(ValueError, "implied by init_range", lambda cls=cls: cls(**too_wide))
+    assert np.isfinite(au.LQREnv(init_range=(0, 1e38), episode_time=None).observation_space.high)
+
+
 def test_tiny_dt_works() -> None:
     for dt in (1e-320, 5e-324):
         env = au.LQREnv(dt=dt)

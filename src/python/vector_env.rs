@@ -27,7 +27,15 @@ fn vec_env_error(py: Python<'_>, e: VecEnvError) -> PyErr {
             .and_then(|cls| cls.call1((message.clone(),)))
         {
             Ok(exc) => PyErr::from_value(exc),
-            Err(_) => pyo3::exceptions::PyRuntimeError::new_err(message),
+            // Without gymnasium's class, a RuntimeError; anything else (Ctrl-C while
+            // importing, say) propagates.
+            Err(err)
+                if err.is_instance_of::<pyo3::exceptions::PyImportError>(py)
+                    || err.is_instance_of::<pyo3::exceptions::PyAttributeError>(py) =>
+            {
+                pyo3::exceptions::PyRuntimeError::new_err(message)
+            }
+            Err(err) => err,
         }
     } else {
         PyValueError::new_err(message)
