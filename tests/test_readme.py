@@ -93,7 +93,13 @@ def test_the_quick_start_runs_as_written() -> None:
 @pytest.mark.ci
 def test_the_stable_baselines3_example_learns() -> None:
     pytest.importorskip("stable_baselines3")
-    ns = run_block(block_with("python", "PPO"))
+    import torch
+
+    threads = torch.get_num_threads()  # the example sets it; give it back afterwards
+    try:
+        ns = run_block(block_with("python", "PPO"))
+    finally:
+        torch.set_num_threads(threads)
     k1 = ns["venv"].env.solution.k1
     gain = -float(ns["u"][0, 0]) / 0.5
     assert abs(gain - k1) < 0.2, (gain, k1)
