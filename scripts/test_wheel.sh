@@ -20,7 +20,7 @@ python3 -m venv "$venv"
 # Run the tests from a copy, so that nothing but the installed wheel can be imported.
 work=$tmp/work
 mkdir "$work"
-cp -r tests pyproject.toml "$work/"
+cp -r tests pyproject.toml README.md "$work/"
 paths=(tests)
 if compgen -G "notebooks/*.ipynb" >/dev/null; then cp -r notebooks "$work/"; paths+=(notebooks); fi
 cd "$work"

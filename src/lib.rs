@@ -3,6 +3,7 @@
 
 pub mod env;
 pub mod learners;
+pub mod linear_quadratic;
 pub mod lqr;
 pub mod rng;
 pub mod vector_env;

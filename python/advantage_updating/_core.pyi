@@ -8,11 +8,13 @@ import numpy.typing as npt
 __all__ = [
     "DIVERGENCE_FACTOR",
     "DT_MAX",
+    "LQ_MAX_DIM",
     "AdvantageUpdating",
     "LQREnvCore",
     "LQRSolution",
     "LQRVectorEnvCore",
     "LearnResult",
+    "LinearQuadratic",
     "QLearning",
     "__version__",
     "discount_integrals",
@@ -21,6 +23,7 @@ __all__ = [
 
 __version__: Final[str]
 DT_MAX: Final[float]
+LQ_MAX_DIM: Final[int]
 
 _Float = float | np.floating
 _ArrayLike = npt.ArrayLike
@@ -77,6 +80,88 @@ class LQRSolution:
     @overload
     def q_value(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array: ...
     def __getnewargs__(self) -> tuple[float, float]: ...
+
+@final
+class LinearQuadratic:
+    """A linear system with a quadratic reward, sampled every ``dt`` seconds.
+
+    dx/dt = A x + B u, r(x, u) = -(x'Qx + 2 x'Nu + u'Ru), x in R^n, u in R^m, the action
+    held over each step (zero-order hold), rewards discounted by ``gamma`` per second. Holds
+    the exact one-step map x' = Ad x + Bd u, the exact discounted reward of one step
+    R_dt(x, u) = -z'Wz, z = (x, u) (eq. 18 in n dimensions), and the exact optimal solution
+    pi*(x) = -Kx, V*(x) = -x'Px, A*(x, u) = -(u + Kx)'S(u + Kx), Q*(x, u) = V*(x) + dt A*(x, u)
+    (eq. 20-23: K, P, S are k1, k2, k3 of the 1-D system). dt = 0 is continuous time.
+    Batched methods take x of shape (..., n) and u of shape (..., m), broadcast together.
+    """
+
+    def __new__(
+        cls,
+        A: _ArrayLike,
+        B: _ArrayLike,
+        Q: _ArrayLike,
+        R: _ArrayLike,
+        N: _ArrayLike | None = None,
+        dt: float = 0.03,
+        gamma: float = 0.9,
+    ) -> LinearQuadratic: ...
+    @staticmethod
+    def preset(
+        name: str,
+        *,
+        dt: float = 0.03,
+        gamma: float = 0.9,
+        n_states: int | None = None,
+        n_actions: int | None = None,
+        seed: int = 0,
+    ) -> LinearQuadratic:
+        """``"paper"``, ``"double_integrator"`` or ``"random"`` (needs n_states, n_actions)."""
+    @property
+    def n_states(self) -> int: ...
+    @property
+    def n_actions(self) -> int: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def gamma(self) -> float: ...
+    @property
+    def step_discount(self) -> float: ...
+    @property
+    def A(self) -> _F64Array: ...
+    @property
+    def B(self) -> _F64Array: ...
+    @property
+    def Q(self) -> _F64Array: ...
+    @property
+    def R(self) -> _F64Array: ...
+    @property
+    def N(self) -> _F64Array: ...
+    @property
+    def Ad(self) -> _F64Array: ...
+    @property
+    def Bd(self) -> _F64Array: ...
+    @property
+    def reward_matrix(self) -> _F64Array: ...
+    @property
+    def reward_rate_matrix(self) -> _F64Array: ...
+    @property
+    def K(self) -> _F64Array: ...
+    @property
+    def P(self) -> _F64Array: ...
+    @property
+    def S(self) -> _F64Array: ...
+    @property
+    def advantage_matrix(self) -> _F64Array: ...
+    @property
+    def q_matrix(self) -> _F64Array: ...
+    def step(self, x: _ArrayLike, u: _ArrayLike) -> tuple[_F64Array, _F64Array | float]: ...
+    def reward(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array | float: ...
+    def policy(self, x: _ArrayLike) -> _F64Array: ...
+    def value(self, x: _ArrayLike) -> _F64Array | float: ...
+    def advantage(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array | float: ...
+    def q_value(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array | float: ...
+    def __getnewargs__(
+        self,
+    ) -> tuple[_F64Array, _F64Array, _F64Array, _F64Array, _F64Array, float, float]: ...
 
 @final
 class LQREnvCore:

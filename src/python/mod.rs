@@ -114,6 +114,7 @@ pub(crate) fn into_py<'py>(py: Python<'py>, a: ArrayD<f64>) -> PyResult<Bound<'p
 
 mod env;
 mod learners;
+mod linear_quadratic;
 mod lqr;
 mod vector_env;
 
@@ -121,6 +122,7 @@ mod vector_env;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     lqr::register(m)?;
+    linear_quadratic::register(m)?;
     env::register(m)?;
     learners::register(m)?;
     vector_env::register(m)?;
