@@ -4,6 +4,7 @@
 pub mod env;
 pub mod learners;
 pub mod linear_quadratic;
+pub mod lq_env;
 pub mod lqr;
 pub mod rng;
 pub mod vector_env;

@@ -17,6 +17,7 @@ from advantage_updating._core import (
     lqr_step,
 )
 from advantage_updating.env import LQREnv
+from advantage_updating.lq_env import LinearQuadraticEnv, LinearQuadraticVectorEnv
 from advantage_updating.vector import LQRVectorEnv
 
 __all__ = [
@@ -28,6 +29,8 @@ __all__ = [
     "LQRVectorEnv",
     "LearnResult",
     "LinearQuadratic",
+    "LinearQuadraticEnv",
+    "LinearQuadraticVectorEnv",
     "QLearning",
     "__version__",
     "discount_integrals",
@@ -45,6 +48,13 @@ def _register() -> None:
             vector_entry_point="advantage_updating.vector:LQRVectorEnv",
             # The env truncates its own episodes after a fixed physical time, whose number
             # of steps depends on dt; a step-count TimeLimit would not.
+            max_episode_steps=None,
+        )
+    if "advantage_updating/LinearQuadratic-v0" not in gymnasium.registry:
+        gymnasium.register(
+            id="advantage_updating/LinearQuadratic-v0",
+            entry_point="advantage_updating.lq_env:LinearQuadraticEnv",
+            vector_entry_point="advantage_updating.lq_env:LinearQuadraticVectorEnv",
             max_episode_steps=None,
         )
 

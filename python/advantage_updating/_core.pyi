@@ -15,6 +15,8 @@ __all__ = [
     "LQRVectorEnvCore",
     "LearnResult",
     "LinearQuadratic",
+    "LinearQuadraticEnvCore",
+    "LinearQuadraticVectorEnvCore",
     "QLearning",
     "__version__",
     "discount_integrals",
@@ -519,3 +521,93 @@ class LQRVectorEnvCore:
     def obs_bound(self) -> float: ...
     @property
     def step_discount(self) -> float: ...
+
+@final
+class LinearQuadraticEnvCore:
+    """The state machine of one n-dimensional environment (used by ``LinearQuadraticEnv``)."""
+
+    def __new__(
+        cls,
+        system: LinearQuadratic,
+        reward_noise_std: float,
+        init_low: float,
+        init_high: float,
+        episode_time: float | None,
+        x_bound: float | None,
+        seed: int,
+    ) -> LinearQuadraticEnvCore: ...
+    def seed(self, seed: int) -> None: ...
+    def reset(self, x0: list[float] | None = None) -> _F64Array: ...
+    def step(self, u: _F64Array) -> tuple[_F64Array, float, bool, bool]: ...
+    @property
+    def x(self) -> _F64Array: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def system(self) -> LinearQuadratic: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def init_range(self) -> tuple[float, float]: ...
+    @property
+    def episode_time(self) -> float | None: ...
+    @property
+    def max_episode_steps(self) -> int | None: ...
+    @property
+    def x_bound(self) -> float: ...
+
+@final
+class LinearQuadraticVectorEnvCore:
+    """The state machine of ``num_envs`` n-dimensional environments (used by
+    ``LinearQuadraticVectorEnv``)."""
+
+    def __new__(
+        cls,
+        num_envs: int,
+        system: LinearQuadratic,
+        reward_noise_std: float,
+        init_low: float,
+        init_high: float,
+        episode_time: float | None,
+        x_bound: float | None,
+        max_episode_steps: int | None,
+        autoreset_mode: str,
+        seed: int,
+    ) -> LinearQuadraticVectorEnvCore: ...
+    def seed(self, seeds: npt.NDArray[np.uint64], mask: _BoolArray) -> None: ...
+    def reset(
+        self, mask: _BoolArray | None = None, x0: _F64Array | None = None
+    ) -> tuple[_F32Array, _F64Array]: ...
+    def step(
+        self, actions: _F32Array | _F64Array
+    ) -> tuple[
+        _F32Array,
+        _F64Array,
+        _F64Array,
+        _BoolArray,
+        _BoolArray,
+        _F32Array | None,
+        _F64Array | None,
+    ]: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def autoreset_mode(self) -> str: ...
+    @property
+    def x(self) -> _F64Array: ...
+    @property
+    def steps(self) -> npt.NDArray[np.uint64]: ...
+    @property
+    def system(self) -> LinearQuadratic: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def init_range(self) -> tuple[float, float]: ...
+    @property
+    def episode_time(self) -> float | None: ...
+    @property
+    def max_episode_steps(self) -> int | None: ...
+    @property
+    def x_bound(self) -> float: ...
+    @property
+    def obs_bound(self) -> float: ...

@@ -115,6 +115,7 @@ pub(crate) fn into_py<'py>(py: Python<'py>, a: ArrayD<f64>) -> PyResult<Bound<'p
 mod env;
 mod learners;
 mod linear_quadratic;
+mod lq_env;
 mod lqr;
 mod vector_env;
 
@@ -123,6 +124,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     lqr::register(m)?;
     linear_quadratic::register(m)?;
+    lq_env::register(m)?;
     env::register(m)?;
     learners::register(m)?;
     vector_env::register(m)?;

@@ -13,7 +13,7 @@ use crate::vector_env::{AutoresetMode, StepOutput, VecEnvError, VecLqrEnv};
 /// ~5 ns per sub-environment, so below this the release would cost more than it frees.
 const DETACH_MIN_ENVS: usize = 1 << 11;
 
-fn vec_env_error(py: Python<'_>, e: VecEnvError) -> PyErr {
+pub(super) fn vec_env_error(py: Python<'_>, e: VecEnvError) -> PyErr {
     let message = e.to_string();
     if let VecEnvError::NeedsReset { .. } = e {
         // The exception gymnasium raises for stepping an environment that needs a reset.
