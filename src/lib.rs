@@ -2,6 +2,7 @@
 //! linear quadratic regulator, as plain Rust. The Python bindings live in `python` alone.
 
 pub mod env;
+pub mod general_learners;
 pub mod learners;
 pub mod linear_quadratic;
 pub mod lq_env;

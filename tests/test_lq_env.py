@@ -239,3 +239,67 @@ def test_bad_input_is_a_clear_error() -> None:
         vec.step(np.full((2, 2), np.inf))
     with pytest.raises(ValueError, match="x_bound"):
         vec.reset(options={"x0": [0.0, 5.0, 0.0]})
+
+
+# -- stable-baselines3 trains on it ------------------------------------------------------
+
+X0S = [np.array(v) for v in ([0.8, 0.0], [-0.5, 0.5], [0.3, -0.8], [-0.6, -0.4])]
+
+
+def return_ratios(act) -> np.ndarray:
+    """The discounted return of controller ``act`` over one 4-second episode of the double
+    integrator from each x0, divided by that of pi* = clip(-Kx) over the same episode."""
+    env = LinearQuadraticEnv("double_integrator", dt=0.1, episode_time=4.0)
+    k = env.system.K
+
+    def run(policy, x0) -> float:
+        obs, _ = env.reset(seed=0, options={"x0": x0})
+        ret, disc, done = 0.0, 1.0, False
+        while not done:
+            obs, r, terminated, truncated, _ = env.step(policy(obs))
+            ret += disc * r
+            disc *= env.step_discount
+            done = terminated or truncated
+        return ret
+
+    optimal = np.array([run(lambda o: np.clip(-k @ o, -1, 1).astype(np.float32), x) for x in X0S])
+    return np.array([run(act, x) for x in X0S]) / optimal
+
+
+def check_learned(act) -> None:
+    ratios = return_ratios(act)
+    # SAC after 2,500-4,000 steps, seeds 0-2: ratios 1.00-1.65, means 1.05-1.31; u = 0 gives
+    # 2.1-12.7 (mean 6.9), pushing the wrong way more.
+    assert np.all(ratios < 1.7) and ratios.mean() < 1.35, ratios
+
+
+def test_the_learning_check_rejects_doing_nothing_and_accepts_pi_star() -> None:
+    k = LinearQuadratic.preset("double_integrator", dt=0.1).K
+    check_learned(lambda o: np.clip(-k @ o, -1, 1).astype(np.float32))
+    with pytest.raises(AssertionError):
+        check_learned(lambda o: np.zeros(1, dtype=np.float32))
+    with pytest.raises(AssertionError):
+        check_learned(lambda o: np.clip(0.5 * k @ o, -1, 1).astype(np.float32))
+
+
+def test_sac_learns_the_double_integrator() -> None:
+    torch = pytest.importorskip("torch")
+    from stable_baselines3 import SAC
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        env = LinearQuadraticEnv("double_integrator", dt=0.1, episode_time=4.0)
+        model = SAC(
+            "MlpPolicy",
+            env,
+            gamma=env.step_discount,
+            learning_rate=3e-3,
+            learning_starts=200,
+            policy_kwargs={"net_arch": [32, 32]},
+            seed=0,
+        )
+        model.learn(3000)
+    finally:
+        torch.set_num_threads(threads)
+    check_learned(lambda o: model.predict(o, deterministic=True)[0])

@@ -10,6 +10,8 @@ __all__ = [
     "DT_MAX",
     "LQ_MAX_DIM",
     "AdvantageUpdating",
+    "LQAdvantageUpdating",
+    "LQQLearning",
     "LQREnvCore",
     "LQRSolution",
     "LQRVectorEnvCore",
@@ -611,3 +613,101 @@ class LinearQuadraticVectorEnvCore:
     def x_bound(self) -> float: ...
     @property
     def obs_bound(self) -> float: ...
+
+@final
+class LQAdvantageUpdating:
+    """``n_systems`` advantage-updating learners of one ``LinearQuadratic`` system.
+
+    V(x) = x'Wv x and A(x, u) = z'Wa z, z = (x, u), every weight of the symmetric matrices
+    learned by updates 11 (14 at dt = 0), 12 and 13; the greedy action is the linear reading
+    u = clip(-Wa_uu^-1 Wa_ux x) to [-1, 1]^m; the criterion is the mean over systems of
+    ||K_hat - K||_F with K_hat = Wa_uu^-1 Wa_ux.
+    """
+
+    def __new__(
+        cls,
+        n_systems: int = 100,
+        *,
+        system: LinearQuadratic,
+        alpha: float = 0.3,
+        beta: float = 0.3,
+        omega: float = 0.3,
+        reward_noise_std: float = 0.0,
+        explore_prob: float = 0.5,
+        normalizations_per_step: int = 1,
+        seed: int = 0,
+    ) -> LQAdvantageUpdating: ...
+    def learn(self, max_steps: int, tol: float | None = None) -> LearnResult: ...
+    @property
+    def policy_gains(self) -> npt.NDArray[np.float64]:
+        """K_hat of every system, (n_systems, m, n)."""
+    @property
+    def policy_error(self) -> float: ...
+    @property
+    def diverged(self) -> _BoolArray: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def n_systems(self) -> int: ...
+    @property
+    def system(self) -> LinearQuadratic: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def beta(self) -> float: ...
+    @property
+    def omega(self) -> float: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def explore_prob(self) -> float: ...
+    @property
+    def normalizations_per_step(self) -> int: ...
+    @property
+    def value_matrices(self) -> npt.NDArray[np.float64]:
+        """Wv of every system, (n_systems, n, n)."""
+    @property
+    def advantage_matrices(self) -> npt.NDArray[np.float64]:
+        """Wa of every system, (n_systems, n + m, n + m)."""
+
+@final
+class LQQLearning:
+    """``n_systems`` Q-learners (eq. 7) of one ``LinearQuadratic`` system (dt > 0), with
+    Q(x, u) = z'Wq z and the linear reading of the maximum."""
+
+    def __new__(
+        cls,
+        n_systems: int = 100,
+        *,
+        system: LinearQuadratic,
+        alpha: float = 1.0,
+        reward_noise_std: float = 0.0,
+        explore_prob: float = 0.5,
+        seed: int = 0,
+    ) -> LQQLearning: ...
+    def learn(self, max_steps: int, tol: float | None = None) -> LearnResult: ...
+    @property
+    def policy_gains(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def policy_error(self) -> float: ...
+    @property
+    def diverged(self) -> _BoolArray: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def n_systems(self) -> int: ...
+    @property
+    def system(self) -> LinearQuadratic: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def explore_prob(self) -> float: ...
+    @property
+    def q_matrices(self) -> npt.NDArray[np.float64]:
+        """Wq of every system, (n_systems, n + m, n + m)."""

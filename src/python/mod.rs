@@ -113,6 +113,7 @@ pub(crate) fn into_py<'py>(py: Python<'py>, a: ArrayD<f64>) -> PyResult<Bound<'p
 }
 
 mod env;
+mod general_learners;
 mod learners;
 mod linear_quadratic;
 mod lq_env;
@@ -125,6 +126,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     lqr::register(m)?;
     linear_quadratic::register(m)?;
     lq_env::register(m)?;
+    general_learners::register(m)?;
     env::register(m)?;
     learners::register(m)?;
     vector_env::register(m)?;

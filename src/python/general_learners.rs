@@ -1,0 +1,290 @@
+//! Bindings of the n-dimensional learners (`crate::general_learners`).
+
+use std::sync::Arc;
+
+use numpy::{IntoPyArray, PyArray1, PyArray3};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use super::linear_quadratic::PyLinearQuadratic;
+use super::value_error;
+use crate::general_learners::{Algorithm, GeneralConfig, GeneralLearners, matrix_of, n_weights};
+use crate::learners::Stop;
+
+/// System-updates per call into the kernel between two checks for Ctrl-C.
+const CHUNK_UPDATES: u64 = 1 << 20;
+
+fn usize_arg(name: &str, v: i128, min: usize) -> PyResult<usize> {
+    usize::try_from(v)
+        .ok()
+        .filter(|&v| v >= min)
+        .ok_or_else(|| {
+            PyValueError::new_err(format!("{name} must be an integer >= {min}, got {v}"))
+        })
+}
+
+fn seed_arg(v: i128) -> PyResult<u64> {
+    u64::try_from(v)
+        .map_err(|_| PyValueError::new_err(format!("seed must be in [0, 2**64), got {v}")))
+}
+
+fn learn(
+    py: Python<'_>,
+    l: &mut GeneralLearners,
+    max_steps: i128,
+    tol: Option<f64>,
+) -> PyResult<Py<PyAny>> {
+    let max_steps = u64::try_from(max_steps).map_err(|_| {
+        PyValueError::new_err(format!(
+            "max_steps must be an integer >= 0, got {max_steps}"
+        ))
+    })?;
+    let chunk = (CHUNK_UPDATES / l.n_systems() as u64).max(1);
+    let mut done = 0;
+    let mut learned = false;
+    while done < max_steps {
+        let (steps, stop) = py
+            .detach(|| l.learn(chunk.min(max_steps - done), tol))
+            .map_err(value_error)?;
+        done += steps;
+        match stop {
+            Some(Stop::Learned) => {
+                learned = true;
+                break;
+            }
+            Some(Stop::Diverged) => break,
+            None => {}
+        }
+        py.check_signals()?;
+    }
+    let n_diverged = l.diverged().iter().filter(|&&d| d).count();
+    let cls = py
+        .import("advantage_updating._core")?
+        .getattr("LearnResult")?;
+    Ok(cls
+        .call1((done, learned, l.policy_error(), n_diverged > 0, n_diverged))?
+        .unbind())
+}
+
+/// The symmetric matrices of each system's weights: (n_systems, k, k).
+fn matrices<'py>(py: Python<'py>, w: &[f64], k: usize) -> Bound<'py, PyArray3<f64>> {
+    let per = n_weights(k);
+    let systems = w.len().checked_div(per).unwrap_or(0);
+    let mut out = numpy::ndarray::Array3::zeros((systems, k, k));
+    for s in 0..systems {
+        let m = matrix_of(&w[s * per..(s + 1) * per], k);
+        for i in 0..k {
+            for j in 0..k {
+                out[[s, i, j]] = m[(i, j)];
+            }
+        }
+    }
+    out.into_pyarray(py)
+}
+
+macro_rules! shared_methods {
+    ($t:ident) => {
+        #[pymethods]
+        impl $t {
+            /// Runs the protocol for up to `max_steps` time steps; with `tol`, stops at the
+            /// first step at which mean ||K_hat - K||_F < tol or a system diverged.
+            #[pyo3(signature = (max_steps, tol=None))]
+            fn learn(
+                &mut self,
+                py: Python<'_>,
+                #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
+                #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
+            ) -> PyResult<Py<PyAny>> {
+                learn(py, &mut self.0, max_steps, tol)
+            }
+
+            /// K_hat = Wa_uu^-1 Wa_ux of every system: (n_systems, m, n).
+            #[getter]
+            fn policy_gains<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+                let s = &self.0.config().system;
+                let (n, m) = (s.n_states(), s.n_actions());
+                numpy::ndarray::Array3::from_shape_vec(
+                    (self.0.n_systems(), m, n),
+                    self.0.policy_gains(),
+                )
+                .expect("shape")
+                .into_pyarray(py)
+            }
+            /// Mean ||K_hat - K||_F over the systems that have not diverged (never NaN).
+            #[getter]
+            fn policy_error(&self) -> f64 {
+                self.0.policy_error()
+            }
+            #[getter]
+            fn diverged<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+                self.0.diverged().to_vec().into_pyarray(py)
+            }
+            #[getter]
+            fn steps(&self) -> u64 {
+                self.0.steps()
+            }
+            #[getter]
+            fn n_systems(&self) -> usize {
+                self.0.n_systems()
+            }
+            #[getter]
+            fn system(&self) -> PyLinearQuadratic {
+                PyLinearQuadratic((*self.0.config().system).clone())
+            }
+            #[getter]
+            fn seed(&self) -> u64 {
+                self.0.config().seed
+            }
+            #[getter]
+            fn alpha(&self) -> f64 {
+                self.0.config().alpha
+            }
+            #[getter]
+            fn reward_noise_std(&self) -> f64 {
+                self.0.config().reward_noise_std
+            }
+            #[getter]
+            fn explore_prob(&self) -> f64 {
+                self.0.config().explore_prob
+            }
+        }
+    };
+}
+
+/// `n_systems` advantage-updating learners of one `LinearQuadratic` system.
+#[pyclass(name = "LQAdvantageUpdating", module = "advantage_updating._core")]
+struct PyLqAdvantageUpdating(GeneralLearners);
+
+#[pymethods]
+impl PyLqAdvantageUpdating {
+    #[new]
+    #[pyo3(signature = (n_systems=100, *, system, alpha=0.3, beta=0.3, omega=0.3, reward_noise_std=0.0, explore_prob=0.5, normalizations_per_step=1, seed=0))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
+        system: PyRef<'_, PyLinearQuadratic>,
+        #[pyo3(from_py_with = super::args::alpha)] alpha: f64,
+        #[pyo3(from_py_with = super::args::beta)] beta: f64,
+        #[pyo3(from_py_with = super::args::omega)] omega: f64,
+        #[pyo3(from_py_with = super::args::reward_noise_std)] reward_noise_std: f64,
+        #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
+        #[pyo3(from_py_with = super::args::normalizations_per_step)] normalizations_per_step: i128,
+        #[pyo3(from_py_with = super::args::seed)] seed: i128,
+    ) -> PyResult<Self> {
+        let config = GeneralConfig {
+            algorithm: Algorithm::AdvantageUpdating,
+            n_systems: usize_arg("n_systems", n_systems, 1)?,
+            system: Arc::new(system.0.clone()),
+            alpha,
+            beta,
+            omega,
+            reward_noise_std,
+            explore_prob,
+            normalizations_per_step: usize_arg(
+                "normalizations_per_step",
+                normalizations_per_step,
+                0,
+            )?,
+            seed: seed_arg(seed)?,
+        };
+        GeneralLearners::new(config).map(Self).map_err(value_error)
+    }
+
+    /// The value weights as matrices: V(x) = x'Wv x, (n_systems, n, n).
+    #[getter]
+    fn value_matrices<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        matrices(py, self.0.wv(), self.0.config().system.n_states())
+    }
+    /// The advantage weights as matrices: A(x, u) = z'Wa z, (n_systems, n + m, n + m).
+    #[getter]
+    fn advantage_matrices<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        let s = &self.0.config().system;
+        matrices(py, self.0.wa(), s.n_states() + s.n_actions())
+    }
+    #[getter]
+    fn beta(&self) -> f64 {
+        self.0.config().beta
+    }
+    #[getter]
+    fn omega(&self) -> f64 {
+        self.0.config().omega
+    }
+    #[getter]
+    fn normalizations_per_step(&self) -> usize {
+        self.0.config().normalizations_per_step
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "LQAdvantageUpdating(n_systems={}, system={}, steps={})",
+            self.0.n_systems(),
+            repr_system(&self.0),
+            self.0.steps()
+        )
+    }
+}
+shared_methods!(PyLqAdvantageUpdating);
+
+/// `n_systems` Q-learners of one `LinearQuadratic` system.
+#[pyclass(name = "LQQLearning", module = "advantage_updating._core")]
+struct PyLqQLearning(GeneralLearners);
+
+#[pymethods]
+impl PyLqQLearning {
+    #[new]
+    #[pyo3(signature = (n_systems=100, *, system, alpha=1.0, reward_noise_std=0.0, explore_prob=0.5, seed=0))]
+    fn new(
+        #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
+        system: PyRef<'_, PyLinearQuadratic>,
+        #[pyo3(from_py_with = super::args::alpha)] alpha: f64,
+        #[pyo3(from_py_with = super::args::reward_noise_std)] reward_noise_std: f64,
+        #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
+        #[pyo3(from_py_with = super::args::seed)] seed: i128,
+    ) -> PyResult<Self> {
+        let config = GeneralConfig {
+            algorithm: Algorithm::QLearning,
+            n_systems: usize_arg("n_systems", n_systems, 1)?,
+            system: Arc::new(system.0.clone()),
+            alpha,
+            beta: 1.0,
+            omega: 1.0,
+            reward_noise_std,
+            explore_prob,
+            normalizations_per_step: 0,
+            seed: seed_arg(seed)?,
+        };
+        GeneralLearners::new(config).map(Self).map_err(value_error)
+    }
+
+    /// The Q weights as matrices: Q(x, u) = z'Wq z, (n_systems, n + m, n + m).
+    #[getter]
+    fn q_matrices<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        let s = &self.0.config().system;
+        matrices(py, self.0.wa(), s.n_states() + s.n_actions())
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "LQQLearning(n_systems={}, system={}, steps={})",
+            self.0.n_systems(),
+            repr_system(&self.0),
+            self.0.steps()
+        )
+    }
+}
+shared_methods!(PyLqQLearning);
+
+fn repr_system(l: &GeneralLearners) -> String {
+    let s = &l.config().system;
+    format!(
+        "LinearQuadratic(n_states={}, n_actions={}, dt={}, gamma={})",
+        s.n_states(),
+        s.n_actions(),
+        s.dt(),
+        s.gamma()
+    )
+}
+
+pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyLqAdvantageUpdating>()?;
+    m.add_class::<PyLqQLearning>()?;
+    Ok(())
+}
