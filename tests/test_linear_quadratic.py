@@ -298,9 +298,13 @@ def test_readme_example() -> None:
     """The README's example, run as written there."""
     readme = (Path(__file__).parents[1] / "README.md").read_text()
     section = readme.split("## Beyond the paper: n-dimensional")[1]
-    code = section.split("```python\n")[1].split("```")[0]
+    section = section.split("\n## ")[0]
+    blocks = [b.split("```")[0] for b in section.split("```python\n")[1:]]
+    assert len(blocks) == 2
     namespace: dict = {}
-    exec(code, namespace)
+    for code in blocks:
+        exec(code, namespace)
+    assert namespace["learners"].steps > 0
     lq = namespace["lq"]
     np.testing.assert_array_equal(lq.Ad, [[1.0, 0.1], [0.0, 1.0]])
     k = LinearQuadratic(A=[[0.0]], B=[[1.0]], Q=[[1.0]], R=[[1.0]], dt=0.03).K
