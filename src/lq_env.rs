@@ -224,6 +224,34 @@ impl LqEnvState {
         self.rng = rng::generator(seed);
     }
 
+    /// Everything needed to continue exactly where this environment is: (x, steps, rng).
+    pub fn state(&self) -> (Vec<f64>, u64, [u8; 32]) {
+        (self.x.clone(), self.steps, rng::state(&self.rng))
+    }
+
+    /// Restores [`Self::state`]; `x` must have the environment's n entries.
+    pub fn set_state(
+        &mut self,
+        x: &[f64],
+        steps: u64,
+        rng_state: [u8; 32],
+    ) -> Result<(), ParamError> {
+        if x.len() != self.x.len() {
+            return Err(ParamError::new(
+                "state",
+                format!(
+                    "the saved state has {} coordinates, the system {}",
+                    x.len(),
+                    self.x.len()
+                ),
+            ));
+        }
+        self.x.copy_from_slice(x);
+        self.steps = steps;
+        self.rng = rng::from_state(rng_state);
+        Ok(())
+    }
+
     /// Starts an episode from n uniform draws in the initial range (coordinate 0 first), or
     /// from `x0` (which still consumes the draws, so that the stream does not depend on it).
     pub fn reset(&mut self, config: &LqEnvConfig, x0: Option<&[f64]>) {

@@ -216,6 +216,19 @@ def test_system_argument() -> None:
     assert pickle.loads(pickle.dumps(s)) == s
 
 
+def test_pickle_and_deepcopy_continue_exactly() -> None:
+    import copy
+
+    env = LinearQuadraticEnv(**KW)
+    env.reset(seed=1)
+    env.step(np.array([0.3, -0.2], dtype=np.float32))
+    for make_twin in (lambda e: pickle.loads(pickle.dumps(e)), copy.deepcopy):
+        twin = make_twin(env)
+        a = np.array([0.1, 0.4], dtype=np.float32)
+        assert_same(twin.step(a), env.step(a))
+        assert_same(twin.reset(), env.reset())
+
+
 def test_bad_input_is_a_clear_error() -> None:
     env = LinearQuadraticEnv(**KW)
     with pytest.raises(ResetNeeded):

@@ -3,8 +3,9 @@
 use std::sync::Arc;
 
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyTuple};
 
 use super::linear_quadratic::PyLinearQuadratic;
 use super::value_error;
@@ -149,6 +150,33 @@ impl PyLqEnvCore {
     #[getter]
     fn x_bound(&self) -> f64 {
         self.config.x_bound
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn __getnewargs__(&self) -> (PyLinearQuadratic, f64, f64, f64, Option<f64>, f64, u64) {
+        let c = &self.config;
+        (
+            PyLinearQuadratic((*c.system).clone()),
+            c.reward_noise_std,
+            c.init_low,
+            c.init_high,
+            self.episode_time,
+            c.x_bound,
+            0,
+        )
+    }
+
+    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let (x, steps, rng) = self.env.state();
+        (x, steps, PyBytes::new(py, &rng)).into_pyobject(py)
+    }
+
+    fn __setstate__(&mut self, state: (Vec<f64>, u64, Vec<u8>)) -> PyResult<()> {
+        let (x, steps, rng) = state;
+        let rng: [u8; 32] = rng.try_into().map_err(|_| {
+            PyTypeError::new_err("LinearQuadraticEnvCore state: rng state must be 32 bytes")
+        })?;
+        self.env.set_state(&x, steps, rng).map_err(value_error)
     }
 }
 
