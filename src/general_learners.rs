@@ -8,7 +8,8 @@
 //! start uniform in [-1e-4, 1e-4] and are learned by the paper's gradient updates: 11, 12 and
 //! 13 for advantage updating (11 is 14 at dt = 0), 7 for Q-learning.
 //!
-//! The greedy action is the linear reading of the maximum (notes section 5):
+//! The greedy action is by default the linear reading of the maximum (notes section 5;
+//! [`Maximizer`] also offers the box reading for m = 1):
 //! u = clip(-Wa_uu^-1 Wa_ux x) to [-1, 1]^m, the vertex of the quadratic in u clipped to the
 //! box, and the "maximum" A_ref(x) (or max_u' Q(x', u')) is the quadratic there. The learned
 //! gain is K_hat = Wa_uu^-1 Wa_ux (u = -K_hat x) and the criterion the mean over systems of
@@ -68,6 +69,16 @@ pub enum Algorithm {
     QLearning,
 }
 
+/// Which action the "maximum" over actions is taken at (notes section 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Maximizer {
+    /// u = clip(-Wa_uu^-1 Wa_ux x): the vertex of the quadratic in u, clipped to the box.
+    Linear,
+    /// The true maximum of the quadratic over [-1, 1] (m = 1 only): the vertex when the
+    /// quadratic is concave there and the vertex lies inside, else the better end point.
+    Box,
+}
+
 /// The learners' parameters (see the module documentation).
 #[derive(Debug, Clone)]
 pub struct GeneralConfig {
@@ -84,6 +95,7 @@ pub struct GeneralConfig {
     /// Advantage updating only.
     pub normalizations_per_step: usize,
     pub seed: u64,
+    pub maximizer: Maximizer,
 }
 
 /// The number of weights of a symmetric k x k matrix: its upper triangle.
@@ -160,6 +172,7 @@ pub fn matrix_of(w: &[f64], k: usize) -> nalgebra::DMatrix<f64> {
 struct Greedy {
     n: usize,
     m: usize,
+    box_max: bool,
     a: Vec<f64>,
     rhs: Vec<f64>,
 }
@@ -169,6 +182,7 @@ impl Greedy {
         Self {
             n,
             m,
+            box_max: false,
             a: vec![0.0; m * m],
             rhs: vec![0.0; m * n.max(1)],
         }
@@ -256,6 +270,18 @@ impl Greedy {
                 idx += 1;
             }
         }
+        if self.box_max {
+            // m = 1: A = ... + c1 u + c2 u^2 with c1 = 2 Wa_ux x, c2 = Wa_uu.
+            let (c1, c2) = (2.0 * self.rhs[0], self.a[0]);
+            let value = |u: f64| u * (c1 + c2 * u);
+            let mut best = if value(1.0) >= value(-1.0) { 1.0 } else { -1.0 };
+            let vertex = -c1 / (2.0 * c2);
+            if c2 < 0.0 && vertex.abs() <= 1.0 && value(vertex) >= value(best) {
+                best = vertex;
+            }
+            z[n] = best;
+            return;
+        }
         self.solve(1);
         for k in 0..m {
             z[n + k] = (-self.rhs[k]).clamp(-1.0, 1.0);
@@ -330,6 +356,12 @@ impl GeneralLearners {
             ));
         }
         let (n, m) = (s.n_states(), s.n_actions());
+        if config.maximizer == Maximizer::Box && m != 1 {
+            return Err(ParamError::new(
+                "maximizer",
+                format!("maximizer='box' needs a single action (m = 1), the system has m = {m}"),
+            ));
+        }
         let (na, nv) = (n_weights(n + m), n_weights(n));
         let total = config
             .n_systems
@@ -502,6 +534,7 @@ impl GeneralLearners {
         let (std, explore) = (c.reward_noise_std, c.explore_prob);
         let norms = c.normalizations_per_step;
         let mut greedy = Greedy::new(n, m);
+        greedy.box_max = c.maximizer == Maximizer::Box;
         let mut z = vec![0.0; p];
         let mut zg = vec![0.0; p];
         let mut zn = vec![0.0; p];
@@ -665,6 +698,7 @@ mod tests {
             explore_prob: 0.5,
             normalizations_per_step: 1,
             seed: 0,
+            maximizer: Maximizer::Linear,
         }
     }
 
@@ -707,6 +741,30 @@ mod tests {
         let u = -(&want * nalgebra::DVector::from_column_slice(&[0.5, -0.25]));
         assert!((z[2] - u[0].clamp(-1.0, 1.0)).abs() < 1e-14);
         assert!((z[3] - u[1].clamp(-1.0, 1.0)).abs() < 1e-14);
+    }
+
+    #[test]
+    fn the_box_maximizer_is_the_maximum_over_the_interval() {
+        // n = m = 1: A = w2 x^2 + w3 x u + w4 u^2.
+        let mut g = Greedy::new(1, 1);
+        g.box_max = true;
+        for (w3, w4) in [
+            (1.0, -2.0),
+            (3.0, -1.0),
+            (-0.5, 0.3),
+            (0.5, 0.0),
+            (0.0, 1.0),
+        ] {
+            let w = [0.7, w3, w4];
+            let mut z = [0.8, 0.0];
+            g.action(&w, &mut z);
+            let best = (0..=2000)
+                .map(|k| -1.0 + k as f64 / 1000.0)
+                .map(|u| w3 * 0.8 * u + w4 * u * u)
+                .fold(f64::NEG_INFINITY, f64::max);
+            let got = w3 * 0.8 * z[1] + w4 * z[1] * z[1];
+            assert!(got >= best - 1e-12 && z[1].abs() <= 1.0, "{w3} {w4}: {z:?}");
+        }
     }
 
     #[test]

@@ -65,6 +65,18 @@ def test_advantage_updating_learns_two_decoupled_copies_of_the_papers_system() -
     np.testing.assert_allclose(au.value_matrices.mean(axis=0), -s.P, atol=0.15)
 
 
+def test_the_box_reading_learns_the_papers_system() -> None:
+    paper = LinearQuadratic.preset("paper", dt=0.1)
+    au = LQAdvantageUpdating(20, system=paper, maximizer="box")
+    assert au.maximizer == "box" and au.learn(10_000, tol=0.05).learned
+    assert LQQLearning(20, system=paper, maximizer="box").learn(10_000, tol=0.05).learned
+    two = LinearQuadratic(np.zeros((2, 2)), np.eye(2), np.eye(2), np.eye(2))
+    with pytest.raises(ValueError, match="needs a single action"):
+        LQAdvantageUpdating(system=two, maximizer="box")
+    with pytest.raises(ValueError, match="maximizer must be 'linear' or 'box'"):
+        LQQLearning(system=paper, maximizer="vertex")
+
+
 def test_numbers_depend_on_seed_and_index_only() -> None:
     s = double_integrator(0.03)
     a = LQAdvantageUpdating(6, system=s, seed=3)

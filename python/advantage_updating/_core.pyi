@@ -641,6 +641,7 @@ class LQAdvantageUpdating:
         explore_prob: float = 0.5,
         normalizations_per_step: int = 1,
         seed: int = 0,
+        maximizer: str = "linear",
     ) -> LQAdvantageUpdating: ...
     def learn(self, max_steps: int, tol: float | None = None) -> LearnResult: ...
     @property
@@ -671,6 +672,10 @@ class LQAdvantageUpdating:
     @property
     def normalizations_per_step(self) -> int: ...
     @property
+    def maximizer(self) -> str:
+        """``"linear"`` (u = clip(-Wa_uu^-1 Wa_ux x)) or ``"box"`` (the maximum over
+        [-1, 1], m = 1 only)."""
+    @property
     def value_matrices(self) -> npt.NDArray[np.float64]:
         """Wv of every system, (n_systems, n, n)."""
     @property
@@ -691,6 +696,7 @@ class LQQLearning:
         reward_noise_std: float = 0.0,
         explore_prob: float = 0.5,
         seed: int = 0,
+        maximizer: str = "linear",
     ) -> LQQLearning: ...
     def learn(self, max_steps: int, tol: float | None = None) -> LearnResult: ...
     @property
@@ -713,6 +719,8 @@ class LQQLearning:
     def reward_noise_std(self) -> float: ...
     @property
     def explore_prob(self) -> float: ...
+    @property
+    def maximizer(self) -> str: ...
     @property
     def q_matrices(self) -> npt.NDArray[np.float64]:
         """Wq of every system, (n_systems, n + m, n + m)."""

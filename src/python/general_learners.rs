@@ -8,7 +8,9 @@ use pyo3::prelude::*;
 
 use super::linear_quadratic::PyLinearQuadratic;
 use super::value_error;
-use crate::general_learners::{Algorithm, GeneralConfig, GeneralLearners, matrix_of, n_weights};
+use crate::general_learners::{
+    Algorithm, GeneralConfig, GeneralLearners, Maximizer, matrix_of, n_weights,
+};
 use crate::learners::Stop;
 
 /// System-updates per call into the kernel between two checks for Ctrl-C.
@@ -21,6 +23,16 @@ fn usize_arg(name: &str, v: i128, min: usize) -> PyResult<usize> {
         .ok_or_else(|| {
             PyValueError::new_err(format!("{name} must be an integer >= {min}, got {v}"))
         })
+}
+
+fn maximizer_arg(name: &str) -> PyResult<Maximizer> {
+    match name {
+        "linear" => Ok(Maximizer::Linear),
+        "box" => Ok(Maximizer::Box),
+        _ => Err(PyValueError::new_err(format!(
+            "maximizer must be 'linear' or 'box', got {name:?}"
+        ))),
+    }
 }
 
 fn seed_arg(v: i128) -> PyResult<u64> {
@@ -147,6 +159,14 @@ macro_rules! shared_methods {
             fn explore_prob(&self) -> f64 {
                 self.0.config().explore_prob
             }
+            /// "linear" or "box": the reading of the maximum over actions.
+            #[getter]
+            fn maximizer(&self) -> &'static str {
+                match self.0.config().maximizer {
+                    Maximizer::Linear => "linear",
+                    Maximizer::Box => "box",
+                }
+            }
         }
     };
 }
@@ -158,7 +178,7 @@ struct PyLqAdvantageUpdating(GeneralLearners);
 #[pymethods]
 impl PyLqAdvantageUpdating {
     #[new]
-    #[pyo3(signature = (n_systems=100, *, system, alpha=0.3, beta=0.3, omega=0.3, reward_noise_std=0.0, explore_prob=0.5, normalizations_per_step=1, seed=0))]
+    #[pyo3(signature = (n_systems=100, *, system, alpha=0.3, beta=0.3, omega=0.3, reward_noise_std=0.0, explore_prob=0.5, normalizations_per_step=1, seed=0, maximizer="linear"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
@@ -170,6 +190,7 @@ impl PyLqAdvantageUpdating {
         #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
         #[pyo3(from_py_with = super::args::normalizations_per_step)] normalizations_per_step: i128,
         #[pyo3(from_py_with = super::args::seed)] seed: i128,
+        maximizer: &str,
     ) -> PyResult<Self> {
         let config = GeneralConfig {
             algorithm: Algorithm::AdvantageUpdating,
@@ -186,6 +207,7 @@ impl PyLqAdvantageUpdating {
                 0,
             )?,
             seed: seed_arg(seed)?,
+            maximizer: maximizer_arg(maximizer)?,
         };
         GeneralLearners::new(config).map(Self).map_err(value_error)
     }
@@ -231,7 +253,7 @@ struct PyLqQLearning(GeneralLearners);
 #[pymethods]
 impl PyLqQLearning {
     #[new]
-    #[pyo3(signature = (n_systems=100, *, system, alpha=1.0, reward_noise_std=0.0, explore_prob=0.5, seed=0))]
+    #[pyo3(signature = (n_systems=100, *, system, alpha=1.0, reward_noise_std=0.0, explore_prob=0.5, seed=0, maximizer="linear"))]
     fn new(
         #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
         system: PyRef<'_, PyLinearQuadratic>,
@@ -239,6 +261,7 @@ impl PyLqQLearning {
         #[pyo3(from_py_with = super::args::reward_noise_std)] reward_noise_std: f64,
         #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
         #[pyo3(from_py_with = super::args::seed)] seed: i128,
+        maximizer: &str,
     ) -> PyResult<Self> {
         let config = GeneralConfig {
             algorithm: Algorithm::QLearning,
@@ -251,6 +274,7 @@ impl PyLqQLearning {
             explore_prob,
             normalizations_per_step: 0,
             seed: seed_arg(seed)?,
+            maximizer: maximizer_arg(maximizer)?,
         };
         GeneralLearners::new(config).map(Self).map_err(value_error)
     }
