@@ -2,7 +2,10 @@
 //! linear quadratic regulator, as plain Rust. The Python bindings live in `python` alone.
 
 pub mod env;
+pub mod general_learners;
 pub mod learners;
+pub mod linear_quadratic;
+pub mod lq_env;
 pub mod lqr;
 pub mod memory;
 pub mod rng;

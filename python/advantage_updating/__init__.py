@@ -8,6 +8,9 @@ from advantage_updating._core import (
     DT_MAX,
     AdvantageUpdating,
     LearnResult,
+    LinearQuadratic,
+    LQAdvantageUpdating,
+    LQQLearning,
     LQRSolution,
     QLearning,
     __version__,
@@ -15,15 +18,21 @@ from advantage_updating._core import (
     lqr_step,
 )
 from advantage_updating.env import LQREnv
+from advantage_updating.lq_env import LinearQuadraticEnv, LinearQuadraticVectorEnv
 from advantage_updating.vector import LQRVectorEnv
 
 __all__ = [
     "DT_MAX",
     "AdvantageUpdating",
+    "LQAdvantageUpdating",
+    "LQQLearning",
     "LQREnv",
     "LQRSolution",
     "LQRVectorEnv",
     "LearnResult",
+    "LinearQuadratic",
+    "LinearQuadraticEnv",
+    "LinearQuadraticVectorEnv",
     "QLearning",
     "__version__",
     "discount_integrals",
@@ -44,6 +53,13 @@ def _register() -> None:
             # The env truncates its own episodes after a fixed physical time, whose number
             # of steps depends on dt; a step-count TimeLimit would not. Each env gives its
             # number of steps in its own spec (LQREnv.spec).
+            max_episode_steps=None,
+        )
+    if "advantage_updating/LinearQuadratic-v0" not in gymnasium.registry:
+        gymnasium.register(
+            id="advantage_updating/LinearQuadratic-v0",
+            entry_point="advantage_updating.lq_env:LinearQuadraticEnv",
+            vector_entry_point="advantage_updating.lq_env:LinearQuadraticVectorEnv",
             max_episode_steps=None,
         )
 

@@ -7,11 +7,17 @@ import numpy.typing as npt
 
 __all__ = [
     "DT_MAX",
+    "LQ_MAX_DIM",
     "AdvantageUpdating",
+    "LQAdvantageUpdating",
+    "LQQLearning",
     "LQREnvCore",
     "LQRSolution",
     "LQRVectorEnvCore",
     "LearnResult",
+    "LinearQuadratic",
+    "LinearQuadraticEnvCore",
+    "LinearQuadraticVectorEnvCore",
     "QLearning",
     "__version__",
     "discount_integrals",
@@ -20,6 +26,7 @@ __all__ = [
 
 __version__: Final[str]
 DT_MAX: Final[float]
+LQ_MAX_DIM: Final[int]
 
 _Float = float | np.floating
 _ArrayLike = npt.ArrayLike
@@ -77,6 +84,88 @@ class LQRSolution:
     @overload
     def q_value(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array: ...
     def __getnewargs__(self) -> tuple[float, float]: ...
+
+@final
+class LinearQuadratic:
+    """A linear system with a quadratic reward, sampled every ``dt`` seconds.
+
+    dx/dt = A x + B u, r(x, u) = -(x'Qx + 2 x'Nu + u'Ru), x in R^n, u in R^m, the action
+    held over each step (zero-order hold), rewards discounted by ``gamma`` per second. Holds
+    the exact one-step map x' = Ad x + Bd u, the exact discounted reward of one step
+    R_dt(x, u) = -z'Wz, z = (x, u) (eq. 18 in n dimensions), and the exact optimal solution
+    pi*(x) = -Kx, V*(x) = -x'Px, A*(x, u) = -(u + Kx)'S(u + Kx), Q*(x, u) = V*(x) + dt A*(x, u)
+    (eq. 20-23: K, P, S are k1, k2, k3 of the 1-D system). dt = 0 is continuous time.
+    Batched methods take x of shape (..., n) and u of shape (..., m), broadcast together.
+    """
+
+    def __new__(
+        cls,
+        A: _ArrayLike,
+        B: _ArrayLike,
+        Q: _ArrayLike,
+        R: _ArrayLike,
+        N: _ArrayLike | None = None,
+        dt: float = 0.03,
+        gamma: float = 0.9,
+    ) -> LinearQuadratic: ...
+    @staticmethod
+    def preset(
+        name: str,
+        *,
+        dt: float = 0.03,
+        gamma: float = 0.9,
+        n_states: int | None = None,
+        n_actions: int | None = None,
+        seed: int = 0,
+    ) -> LinearQuadratic:
+        """``"paper"``, ``"double_integrator"`` or ``"random"`` (needs n_states, n_actions)."""
+    @property
+    def n_states(self) -> int: ...
+    @property
+    def n_actions(self) -> int: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def gamma(self) -> float: ...
+    @property
+    def step_discount(self) -> float: ...
+    @property
+    def A(self) -> _F64Array: ...
+    @property
+    def B(self) -> _F64Array: ...
+    @property
+    def Q(self) -> _F64Array: ...
+    @property
+    def R(self) -> _F64Array: ...
+    @property
+    def N(self) -> _F64Array: ...
+    @property
+    def Ad(self) -> _F64Array: ...
+    @property
+    def Bd(self) -> _F64Array: ...
+    @property
+    def reward_matrix(self) -> _F64Array: ...
+    @property
+    def reward_rate_matrix(self) -> _F64Array: ...
+    @property
+    def K(self) -> _F64Array: ...
+    @property
+    def P(self) -> _F64Array: ...
+    @property
+    def S(self) -> _F64Array: ...
+    @property
+    def advantage_matrix(self) -> _F64Array: ...
+    @property
+    def q_matrix(self) -> _F64Array: ...
+    def step(self, x: _ArrayLike, u: _ArrayLike) -> tuple[_F64Array, _F64Array | float]: ...
+    def reward(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array | float: ...
+    def policy(self, x: _ArrayLike) -> _F64Array: ...
+    def value(self, x: _ArrayLike) -> _F64Array | float: ...
+    def advantage(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array | float: ...
+    def q_value(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array | float: ...
+    def __getnewargs__(
+        self,
+    ) -> tuple[_F64Array, _F64Array, _F64Array, _F64Array, _F64Array, float, float]: ...
 
 @final
 class LQREnvCore:
@@ -470,3 +559,204 @@ class LQRVectorEnvCore:
     def obs_bound(self) -> float: ...
     @property
     def step_discount(self) -> float: ...
+
+@final
+class LinearQuadraticEnvCore:
+    """The state machine of one n-dimensional environment (used by ``LinearQuadraticEnv``)."""
+
+    def __new__(
+        cls,
+        system: LinearQuadratic,
+        reward_noise_std: float,
+        init_low: float,
+        init_high: float,
+        episode_time: float | None,
+        x_bound: float | None,
+        seed: int,
+    ) -> LinearQuadraticEnvCore: ...
+    def seed(self, seed: int) -> None: ...
+    def reset(self, x0: list[float] | None = None) -> _F64Array: ...
+    def step(self, u: _F64Array) -> tuple[_F64Array, float, bool, bool]: ...
+    def __getnewargs__(
+        self,
+    ) -> tuple[LinearQuadratic, float, float, float, float | None, float, int]: ...
+    def __getstate__(self) -> tuple[list[float], int, bytes]: ...
+    def __setstate__(self, state: tuple[list[float], int, bytes]) -> None: ...
+    @property
+    def x(self) -> _F64Array: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def system(self) -> LinearQuadratic: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def init_range(self) -> tuple[float, float]: ...
+    @property
+    def episode_time(self) -> float | None: ...
+    @property
+    def max_episode_steps(self) -> int | None: ...
+    @property
+    def x_bound(self) -> float: ...
+
+@final
+class LinearQuadraticVectorEnvCore:
+    """The state machine of ``num_envs`` n-dimensional environments (used by
+    ``LinearQuadraticVectorEnv``)."""
+
+    def __new__(
+        cls,
+        num_envs: int,
+        system: LinearQuadratic,
+        reward_noise_std: float,
+        init_low: float,
+        init_high: float,
+        episode_time: float | None,
+        x_bound: float | None,
+        max_episode_steps: int | None,
+        autoreset_mode: str,
+        seed: int,
+    ) -> LinearQuadraticVectorEnvCore: ...
+    def seed(self, seeds: npt.NDArray[np.uint64], mask: _BoolArray) -> None: ...
+    def reset(
+        self, mask: _BoolArray | None = None, x0: _F64Array | None = None
+    ) -> tuple[_F32Array, _F64Array]: ...
+    def step(
+        self, actions: _F32Array | _F64Array
+    ) -> tuple[
+        _F32Array,
+        _F64Array,
+        _F64Array,
+        _BoolArray,
+        _BoolArray,
+        _F32Array | None,
+        _F64Array | None,
+    ]: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def autoreset_mode(self) -> str: ...
+    @property
+    def x(self) -> _F64Array: ...
+    @property
+    def steps(self) -> npt.NDArray[np.uint64]: ...
+    @property
+    def system(self) -> LinearQuadratic: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def init_range(self) -> tuple[float, float]: ...
+    @property
+    def episode_time(self) -> float | None: ...
+    @property
+    def max_episode_steps(self) -> int | None: ...
+    @property
+    def x_bound(self) -> float: ...
+    @property
+    def obs_bound(self) -> float: ...
+
+@final
+class LQAdvantageUpdating:
+    """``n_systems`` advantage-updating learners of one ``LinearQuadratic`` system.
+
+    V(x) = x'Wv x and A(x, u) = z'Wa z, z = (x, u), every weight of the symmetric matrices
+    learned by updates 11 (14 at dt = 0), 12 and 13; the greedy action is the linear reading
+    u = clip(-Wa_uu^-1 Wa_ux x) to [-1, 1]^m; the criterion is the mean over systems of
+    ||K_hat - K||_F with K_hat = Wa_uu^-1 Wa_ux.
+    """
+
+    def __new__(
+        cls,
+        n_systems: int = 100,
+        *,
+        system: LinearQuadratic,
+        alpha: float = 0.3,
+        beta: float = 0.3,
+        omega: float = 0.3,
+        reward_noise_std: float = 0.0,
+        explore_prob: float = 0.5,
+        normalizations_per_step: int = 1,
+        seed: int = 0,
+        maximizer: str = "linear",
+    ) -> LQAdvantageUpdating: ...
+    def learn(self, max_steps: int, tol: float | None = None) -> LearnResult: ...
+    @property
+    def policy_gains(self) -> npt.NDArray[np.float64]:
+        """K_hat of every system, (n_systems, m, n)."""
+    @property
+    def policy_error(self) -> float: ...
+    @property
+    def diverged(self) -> _BoolArray: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def n_systems(self) -> int: ...
+    @property
+    def system(self) -> LinearQuadratic: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def beta(self) -> float: ...
+    @property
+    def omega(self) -> float: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def explore_prob(self) -> float: ...
+    @property
+    def normalizations_per_step(self) -> int: ...
+    @property
+    def maximizer(self) -> str:
+        """``"linear"`` (u = clip(-Wa_uu^-1 Wa_ux x)) or ``"box"`` (the maximum over
+        [-1, 1], m = 1 only)."""
+    @property
+    def value_matrices(self) -> npt.NDArray[np.float64]:
+        """Wv of every system, (n_systems, n, n)."""
+    @property
+    def advantage_matrices(self) -> npt.NDArray[np.float64]:
+        """Wa of every system, (n_systems, n + m, n + m)."""
+
+@final
+class LQQLearning:
+    """``n_systems`` Q-learners (eq. 7) of one ``LinearQuadratic`` system (dt > 0), with
+    Q(x, u) = z'Wq z and the linear reading of the maximum."""
+
+    def __new__(
+        cls,
+        n_systems: int = 100,
+        *,
+        system: LinearQuadratic,
+        alpha: float = 1.0,
+        reward_noise_std: float = 0.0,
+        explore_prob: float = 0.5,
+        seed: int = 0,
+        maximizer: str = "linear",
+    ) -> LQQLearning: ...
+    def learn(self, max_steps: int, tol: float | None = None) -> LearnResult: ...
+    @property
+    def policy_gains(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def policy_error(self) -> float: ...
+    @property
+    def diverged(self) -> _BoolArray: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def n_systems(self) -> int: ...
+    @property
+    def system(self) -> LinearQuadratic: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def explore_prob(self) -> float: ...
+    @property
+    def maximizer(self) -> str: ...
+    @property
+    def q_matrices(self) -> npt.NDArray[np.float64]:
+        """Wq of every system, (n_systems, n + m, n + m)."""

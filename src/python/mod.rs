@@ -213,7 +213,10 @@ pub(crate) fn into_py<'py>(py: Python<'py>, a: ArrayD<f64>) -> PyResult<Bound<'p
 
 mod convert;
 mod env;
+mod general_learners;
 mod learners;
+mod linear_quadratic;
+mod lq_env;
 mod lqr;
 mod vector_env;
 
@@ -221,6 +224,9 @@ mod vector_env;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     lqr::register(m)?;
+    linear_quadratic::register(m)?;
+    lq_env::register(m)?;
+    general_learners::register(m)?;
     env::register(m)?;
     learners::register(m)?;
     vector_env::register(m)?;
