@@ -42,15 +42,14 @@
 //! the same arithmetic on different random numbers.
 //!
 //! # Divergence
-//! A system diverges when, after a time step, a weight is non-finite or larger in magnitude
-//! than `DIVERGENCE_FACTOR` times (1 + the largest magnitude of the exact optimal weights).
-//! That step is undone and the system frozen; diverged systems are left out of the criterion.
+//! As the 1-D learners' default (the paper has no divergence rule): a system diverges only
+//! when, after a time step, a weight is non-finite. That step is undone and the system
+//! frozen; diverged systems are left out of the criterion.
 
 use std::sync::Arc;
 
 use crate::learners::{
-    DIVERGENCE_FACTOR, INIT_RANGE, Stop, check_explore_prob, check_n_systems, check_noise,
-    check_rate, check_tol,
+    INIT_RANGE, Stop, check_explore_prob, check_n_systems, check_noise, check_rate, check_tol,
 };
 use crate::linear_quadratic::LinearQuadratic;
 use crate::lqr::ParamError;
@@ -390,15 +389,6 @@ impl GeneralLearners {
                 }
             }
         }
-        // The exact optimal weights: A* = -z'(advantage matrix)z, V* = -x'Px, Q* = -z'Hz.
-        let optimal = if au {
-            let mut w = weights_of(&s.advantage_matrix());
-            w.extend(weights_of(s.p()));
-            w
-        } else {
-            weights_of(&s.q_matrix())
-        };
-        let largest = optimal.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         let k = s.k().transpose().as_slice().to_vec();
         Ok(Self {
             wa,
@@ -406,7 +396,8 @@ impl GeneralLearners {
             diverged: vec![false; config.n_systems],
             streams: st,
             steps: 0,
-            bound: DIVERGENCE_FACTOR * (1.0 + largest),
+            // Only non-finite weights fail |w| <= f64::MAX.
+            bound: f64::MAX,
             k,
             config,
         })

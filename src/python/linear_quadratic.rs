@@ -6,7 +6,9 @@ use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
-use super::{FloatArray, check_finite, into_py, value_error};
+use super::{check_finite, into_py, value_error};
+
+type FloatArray<'py> = numpy::PyArrayLikeDyn<'py, f64, numpy::AllowTypeChange>;
 use crate::linear_quadratic::{self as lq, LinearQuadratic, Preset};
 
 /// Above this many states a batch evaluation runs with the GIL released.
