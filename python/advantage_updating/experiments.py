@@ -126,7 +126,9 @@ def default_max_steps(algorithm: str, dt: float) -> int:
     if _algorithm(algorithm) == "advantage_updating" or dt <= 0:
         # (Q-learning at dt <= 0 is refused by the learner itself.)
         return 100_000
-    return int(min(2e9, 100_000 + 50 / dt))
+    # Q-learning learns in 6/dt to 8/dt steps at its best rate (both readings, dt <= 0.01):
+    # 20/dt leaves room for slower rates, and bounds what a rate that cannot learn costs.
+    return int(min(2e9, 100_000 + 20 / dt))
 
 
 #: A learning rate: one number (alpha for Q-learning; alpha = beta = omega for advantage

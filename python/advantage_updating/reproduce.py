@@ -3,8 +3,9 @@
 Three presets trade reach for time (wall times on this project's 2-core machine are in the
 README): ``quick`` (seconds: a reduced run for tests and a first look, at another dt than the
 paper's for Figure 1), ``default`` (a few minutes: both figures' shapes, three seeds) and
-``full`` (five seeds, ten noise levels, Figure 2 down to dt = 1e-7, where the linear
-reading's measured speed-up passes the paper's 160,000). ``dt_min`` extends Figure 2 further.
+``full`` (five seeds, nine noise levels, Figure 2 down to dt = 1e-7 under the linear reading,
+where its measured speed-up passes the paper's 160,000, and to 1e-6 under the box reading,
+past where Q-learning stops learning). ``dt_min`` extends Figure 2 further.
 
 Every figure is measured under each reading of the paper's greedy action that ``maximizers``
 names (both by default, see ``AdvantageUpdating``), and every number in the report comes
@@ -49,6 +50,9 @@ class Preset:
     chain_below: float = 1e-5
     #: Why the preset is not the paper's experiment, if it is not (said beside every claim).
     reduced: str | None = None
+    #: The smallest dt of Figure 2 under the box reading, if above the preset's smallest:
+    #: there Q-learning stops learning at dt ~ 1e-5, and each smaller dt only costs more.
+    box_dt_min: float | None = None
 
 
 def _half_decades(smallest: float) -> tuple[float, ...]:
@@ -78,10 +82,11 @@ PRESETS = {
     ),
     "full": Preset(
         ex.FIGURE1_DT,
-        (0.0, 0.001, 0.002, 0.003, 0.005, 0.01, 0.02, 0.03, 0.05, 0.1),
+        (0.0, 0.001, 0.002, 0.003, 0.005, 0.01, 0.02, 0.03, 0.05),
         5_000_000,
         _half_decades(1e-7),
         seeds=(0, 1, 2, 3, 4),
+        box_dt_min=1e-6,
     ),
 }
 
@@ -198,7 +203,8 @@ def _cases(
                     p.figure1_dt, p.figure1_noise, s, maximizer=m, max_steps=p.figure1_max_steps
                 )
                 continue
-            cases = ex.figure2_cases(dts, s, maximizer=m)
+            floor = p.box_dt_min if m == "box" and p.box_dt_min else 0.0
+            cases = ex.figure2_cases([d for d in dts if d >= floor], s, maximizer=m)
             chained = [c for c in cases if c.algorithm == "q_learning" and 0 < c.dt < p.chain_below]
             items += [c for c in cases if c not in chained]
             if chained:
