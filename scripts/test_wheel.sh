@@ -1,23 +1,35 @@
 #!/usr/bin/env bash
-# Builds the abi3 release wheel with maturin, installs it with the test extras into a fresh
-# virtual environment (no editable install, no source tree on the path) and runs pytest.
+# The README's "Build and install a wheel" commands, as written, in a fresh clone of this
+# checkout's HEAD (a new user's shell: no virtual environment active); then the test extras
+# into the wheel's environment and pytest run from a copy of the tests, so that nothing but
+# the installed wheel can be imported.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
-.venv/bin/python -m pip install --quiet "maturin>=1.9.4,<2"
-rm -rf target/wheels
-.venv/bin/maturin build --release --quiet --interpreter .venv/bin/python
-wheel=$(ls target/wheels/advantage_updating-*-abi3-*.whl)
-echo "built $wheel"
-# One temporary directory for the venv (torch makes it ~6 GB) and the test copy, removed
-# on exit however the run ends.
+root=$PWD
+# One temporary directory for the clone, its venvs (torch makes them ~6 GB) and the test
+# copy, removed on exit however the run ends.
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-venv=$tmp/venv
-python3 -m venv "$venv"
-"$venv/bin/python" -m pip install --quiet --upgrade pip
+git clone --quiet "$root" "$tmp/clone"
+block=$(python3 - "$root/README.md" <<'PY'
+import re, sys
+text = open(sys.argv[1]).read()
+found = [b for b in re.findall(r"^```bash\n(.*?)^```$", text, flags=re.M | re.S) if "maturin build" in b]
+assert len(found) == 1, f"expected one bash block with 'maturin build' in the README, found {len(found)}"
+print(found[0])
+PY
+)
+echo "== the README's wheel commands, in a fresh clone:"
+echo "$block"
+(
+  cd "$tmp/clone"
+  unset VIRTUAL_ENV PYTHONPATH
+  bash -euo pipefail -c "$block"
+)
+wheel=$(ls "$tmp"/clone/dist/advantage_updating-*-abi3-*.whl)
+venv=$tmp/clone/wheel-venv
+echo "built and installed $wheel"
 "$venv/bin/python" -m pip install --quiet "$wheel[test]"
-# Run the tests from a copy, so that nothing but the installed wheel can be imported.
 work=$tmp/work
 mkdir "$work"
 cp -r tests pyproject.toml README.md "$work/"

@@ -6,8 +6,9 @@
   Python literal (``sol.k1, sol.k2, sol.k3  # (0.93537, 0.94874, 1.02709)``) must give that
   value, to the digits shown. The stable-baselines3 example trains PPO, so it runs in CI
   only (``CI=true``), and must learn: the gain within 0.2 of k1, as the README says.
-- "Build and install a wheel" runs in CI only, in a fresh clone, and the installed wheel
-  must import from the new environment.
+- "Build and install a wheel" is run as written, in a fresh clone, by
+  ``scripts/test_wheel.sh`` (which ``.ci/run`` runs), and the whole suite then runs against
+  the wheel it installed.
 
 The tests skip where the README is not beside them (``scripts/test_wheel.sh`` runs the
 tests from a copy, against the installed wheel).
@@ -17,11 +18,7 @@ from __future__ import annotations
 
 import ast
 import math
-import os
 import re
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -105,29 +102,12 @@ def test_the_stable_baselines3_example_learns() -> None:
     assert abs(gain - k1) < 0.2, (gain, k1)
 
 
-@pytest.mark.ci
-def test_the_wheel_builds_and_installs_from_a_fresh_clone(tmp_path: Path) -> None:
-    if shutil.which("git") is None or not (ROOT / ".git").exists():
-        pytest.skip("not a git checkout")
-    clone = tmp_path / "clone"
-    subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True)
-    # As a new user's shell has it: no virtual environment active.
-    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH")}
-    venv_bin = str(Path(sys.prefix) / "bin")
-    env["PATH"] = os.pathsep.join(p for p in env["PATH"].split(os.pathsep) if p != venv_bin)
-    script = "set -euo pipefail\n" + block_with("bash", "maturin build")
-    subprocess.run(["bash", "-c", script], cwd=clone, env=env, check=True)
-    out = subprocess.run(
-        [
-            str(clone / "wheel-venv" / "bin" / "python"),
-            "-c",
-            "import advantage_updating as au; print(au.__file__, au.LQRSolution(0.03, 0.9).k1)",
-        ],
-        cwd=tmp_path,
-        env=env,
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout.split()
-    assert out[0].startswith(str(clone / "wheel-venv")), out
-    assert math.isclose(float(out[1]), 0.93537, abs_tol=5e-6)
+def test_the_wheel_commands_are_what_test_wheel_runs() -> None:
+    # scripts/test_wheel.sh (run by .ci/run) runs the README's wheel block as written in a
+    # fresh clone, then the whole suite against that wheel: here, that it reads this block.
+    block_with("bash", "maturin build")
+    if not (ROOT / "scripts" / "test_wheel.sh").exists():
+        pytest.skip("not a source checkout (the tests run from a copy, against the wheel)")
+    script = (ROOT / "scripts" / "test_wheel.sh").read_text()
+    assert '"maturin build" in b' in script and "git clone" in script
+    assert "bash scripts/test_wheel.sh" in (ROOT / ".ci" / "run").read_text()
