@@ -204,3 +204,8 @@ def make_vec_env(num_envs: int, seed: int | None = None, **kwargs: Any) -> LQRVe
     if seed is not None:
         venv.seed(seed)
     return venv
+
+
+from advantage_updating.dau import DAU  # noqa: E402  (deep advantage updating, dau.py)
+
+__all__ += ["DAU"]
