@@ -17,7 +17,7 @@ Use it as any stable-baselines3 algorithm::
     env = gym.make("advantage_updating/LQR-v0", dt=0.01)
     model = DAU("MlpPolicy", env, gamma=0.9, seed=0)  # dt read from env.unwrapped.dt
     model.learn(total_timesteps=round(60 / 0.01))      # 60 seconds of physical time
-    action, _ = model.predict(obs, deterministic=True)
+    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
 
 The update, for a minibatch of transitions (s, a, R, s', done) from the replay buffer,
 with discount g = gamma**dt per step (the paper's eq. 18-19 on the LQR):
@@ -44,22 +44,34 @@ its algorithm, not its code) and why:
 - **Next advantage taken as zero** (the target uses V(s') only), as the authors: with the
   normalization above, the greedy next action has A = 0 by definition.
 - **No target network by default** (``target_time=0``), as the authors' DAU (tau = 0):
-  V moves by O(dt) per update, so bootstrapping from the current V is stable and a target
-  network would only add a dt-dependent delay. ``target_time`` > 0 gives V a Polyak target
-  with that time constant in seconds (per step: 1 - exp(-dt / target_time)), so it too
+  V moves by a small step per update, so bootstrapping from the current V is stable, and
+  a target network would add a delay to tune. ``target_time`` > 0 gives V a Polyak target
+  with that time constant in seconds (per update: 1 - exp(-seconds per update /
+  target_time)), so it too
   means the same at every dt. Unlike the authors, time-limit truncations bootstrap
   (stable-baselines3's replay buffer handles them) instead of being dropped.
-- **Learning rates per second**: each gradient step uses ``learning_rate * dt`` (and
-  ``actor_learning_rate * dt``). With one gradient step per environment step, 1/dt steps
-  per second of size proportional to dt move the parameters at a dt-independent rate, as
-  in the paper (alpha dt). The optimizer is Adam without momentum and with its squared-
-  gradient average over ``optimizer_time`` seconds (beta2 = exp(-dt / optimizer_time)):
-  the authors use RMSprop with alpha = 1 - dt for the same reason (an average over the
-  same physical time at every dt); Adam adds the bias correction that removes RMSprop's
-  oversized first steps (lr / sqrt(1 - alpha), ~1/sqrt(dt) times the intended step). Its
+- **Updates and learning rates per second**: the authors make one gradient step per
+  environment step with learning rate lr * dt: 1/dt steps per second, each proportional to
+  dt, so that the parameters move at a dt-independent rate. Here the same holds with
+  ``updates_per_second`` gradient steps per second of physical time (default 50:
+  ``train_freq`` and ``gradient_steps`` follow from dt, e.g. 5 updates every step at
+  dt = 0.1, one every 5 steps at dt = 0.004), each with ``learning_rate`` times the
+  seconds per update. The parameters then follow the same path per second at every dt, a
+  run costs the same compute per second of experience at every dt, and no step grows with
+  dt. Measured on LQR-v0 (60 s, rates that learn at dt = 0.01): with the authors' one step
+  per environment step, dt = 0.1 learned gains of 0.09 and 0.73 (k1 = 0.905; 600 steps of
+  10 times the size); with 50 updates per second 0.83-0.94 over four seeds.
+- **Adam without momentum, averaging over physical time**: the squared-gradient average
+  spans ``optimizer_time`` seconds (beta2 = exp(-seconds per update / optimizer_time)).
+  The authors use RMSprop with alpha = 1 - dt for the same reason; Adam adds the bias
+  correction that removes RMSprop's oversized first steps (lr / sqrt(1 - alpha)). Its
   per-parameter normalization also absorbs the different scales of V's gradient (O(1/dt)
   in delta) and A's (O(1)). Pass ``policy_kwargs={"optimizer_class": ...,
   "optimizer_kwargs": ...}`` to choose otherwise.
+- **Smooth activations** (ELU, not ReLU): the actor climbs dA/da, and a ReLU network's
+  A(s, .) is piecewise linear, its maximum on a kink. Measured on LQR-v0 at dt = 0.1:
+  ReLU networks whose V and A matched k2 and k3 within 0.5% still put the argmax of A at
+  a gain 7% below k1; ELU 3%. (The authors use ReLU with LayerNorm.)
 - **Exploration in physical time**: an Ornstein-Uhlenbeck process with stationary std
   ``exploration_std`` and correlation time ``exploration_time`` seconds, stepped exactly
   (n' = n exp(-dt/tau) + std sqrt(1 - exp(-2 dt/tau)) eps), added to the actor's action
@@ -115,6 +127,7 @@ __all__ = [
     "MlpPolicy",
     "MultiInputPolicy",
     "OrnsteinUhlenbeckNoise",
+    "update_schedule",
 ]
 
 SelfDAU = TypeVar("SelfDAU", bound="DAU")
@@ -419,6 +432,16 @@ class MultiInputPolicy(DAUPolicy):
 # -- the algorithm -----------------------------------------------------------------------
 
 
+def update_schedule(dt: float, updates_per_second: float) -> tuple[int, int]:
+    """(train_freq, gradient_steps) closest to ``updates_per_second`` gradient steps per
+    second at time step ``dt``: several updates per step when dt is large, one update
+    every few steps when it is small."""
+    per_step = _positive("updates_per_second", updates_per_second) * _positive("dt", dt)
+    if per_step >= 1.0:
+        return 1, round(per_step)
+    return max(1, round(1.0 / per_step)), 1
+
+
 def _env_dt(env: VecEnv) -> float | None:
     """The ``dt`` attribute of the (first sub-) environment or one of its wrappers."""
     try:
@@ -448,11 +471,13 @@ class DAU(OffPolicyAlgorithm):
     :param reward: ``"integral"``: the env's reward is integrated over the step (``LQR-v0``,
         ``TimeStep``); ``"rate"``: it is a reward per second, multiplied by dt here.
     :param learning_rate: the critic's (V and A~) learning rate per second of physical time;
-        each gradient step uses ``learning_rate * dt``. A float or a schedule of the
-        remaining progress, as in SB3.
+        each gradient step uses ``learning_rate * seconds_per_update``. A float or a
+        schedule of the remaining progress, as in SB3.
     :param actor_learning_rate: the actor's, likewise (default: ``learning_rate``).
+    :param updates_per_second: gradient steps per second of physical time (sets
+        ``train_freq`` and ``gradient_steps`` when they are not given).
     :param optimizer_time: seconds over which the default optimizer (Adam without
-        momentum) averages squared gradients: beta2 = exp(-dt / optimizer_time).
+        momentum) averages squared gradients.
     :param exploration_std: stationary std of the Ornstein-Uhlenbeck exploration noise, in
         the [-1, 1]-scaled action (Box, default 0.3) or in units of A, a reward per second
         (Discrete, default 1.0).
@@ -460,12 +485,15 @@ class DAU(OffPolicyAlgorithm):
     :param action_noise: an SB3 ``ActionNoise`` instead of the default noise above.
     :param target_time: time constant in seconds of V's target network; 0 (default): no
         target network, bootstrap from the current V.
-    :param buffer_size, batch_size, train_freq, gradient_steps, replay_buffer_class,
-        replay_buffer_kwargs, optimize_memory_usage, stats_window_size, tensorboard_log,
-        policy_kwargs, verbose, seed, device: as in SB3's off-policy algorithms. The rates
-        above assume one gradient step per environment step (the defaults).
-    :param learning_starts: environment steps before the first update. There is no
-        uniform-random warm-up: the policy and its noise act from the start.
+    :param train_freq, gradient_steps: as in SB3 (environment steps only); given, they
+        override ``updates_per_second``, and the learning rates still scale with the
+        physical time per update, dt * train_freq / gradient_steps.
+    :param learning_starts: environment steps before the first update (default: one second,
+        ceil(1 / dt)). There is no uniform-random warm-up: the policy and its noise act
+        from the start.
+    :param buffer_size, batch_size, replay_buffer_class, replay_buffer_kwargs,
+        optimize_memory_usage, stats_window_size, tensorboard_log, policy_kwargs, verbose,
+        seed, device: as in SB3's off-policy algorithms.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
@@ -564,12 +592,12 @@ class DAU(OffPolicyAlgorithm):
             dt = env_dt
         self.dt = None if dt is None else _positive("dt", dt)
         if self.dt is not None:
-            # Updates every train_freq steps, gradient_steps of them: updates_per_second.
-            per_step = self.updates_per_second * self.dt
-            if train_freq is None:
-                train_freq = max(1, round(1.0 / per_step)) if gradient_steps is None else 1
-            if gradient_steps is None:
-                gradient_steps = max(1, round(per_step * train_freq))
+            if train_freq is None and gradient_steps is None:
+                train_freq, gradient_steps = update_schedule(self.dt, self.updates_per_second)
+            elif train_freq is None:
+                train_freq = 1
+            elif gradient_steps is None:
+                gradient_steps = max(1, round(self.updates_per_second * self.dt * train_freq))
             self.train_freq = int(train_freq)
             self.gradient_steps = int(gradient_steps)
             self.learning_starts = (
@@ -620,7 +648,8 @@ class DAU(OffPolicyAlgorithm):
                 "betas": (0.0, math.exp(-self.seconds_per_update / self.optimizer_time)),
                 **(kwargs.get("optimizer_kwargs") or {}),
             }
-        self.tau = -math.expm1(-self.dt / self.target_time) if self.target_time > 0 else 1.0
+        spu = self.seconds_per_update
+        self.tau = -math.expm1(-spu / self.target_time) if self.target_time > 0 else 1.0
         super()._setup_model()  # calls our _setup_lr_schedule
         del kwargs["actor_lr_schedule"]  # a callable, not a constructor argument to save
         self._create_aliases()

@@ -1,0 +1,550 @@
+"""The dt-sweep of deep RL algorithms: DAU against stable-baselines3's DDPG and SAC.
+
+The hypothesis (Tallec, Blier and Ollivier 2019, after Baird 1994): with every rate stated
+per second of physical time, deep advantage updating learns alike at every time step dt,
+while Q-function methods (DDPG, SAC) degrade as dt shrinks, since their Q(s, a) keeps only
+an O(dt) trace of the action.
+
+Every run gets the same budget of *physical* time (seconds of experience), at every dt, and
+every algorithm the same number of gradient steps per second (``UPDATES_PER_SECOND``, the
+same ``train_freq`` and ``gradient_steps``), the same networks and batch size, a discount
+of gamma per second (gamma**dt per step) and one second of experience before learning.
+DAU runs with its defaults except the learning-rate schedule; DDPG and SAC with
+stable-baselines3's learning rates and their own exploration, DDPG's noise being the same
+Ornstein-Uhlenbeck process in physical time as DAU's (independent noise per step would
+explore less at small dt). Nothing is tuned per dt.
+
+- ``LQR-v0`` (Baird's LQR, gamma = 0.9): every ``budget / evals`` seconds the deterministic
+  policy is measured: its gain (least-squares u = -k x on [-0.5, 0.5]) against k1, and its
+  discounted return from x0 in {-0.8, -0.4, 0.3, 0.6} over ``EVAL_TIME`` seconds, with the
+  exact dynamics, divided by V*(x0) (1 is optimal; costs are negative, so larger is worse).
+- ``Pendulum-v1`` re-timed by :class:`~advantage_updating.wrappers.TimeStep`: the return of
+  the deterministic policy over one 10 s episode (reward per second kept), mean over five
+  fixed initial states.
+
+Runs go to any :class:`concurrent.futures.Executor` (by default a process pool over the
+local cores; a ``dask.distributed`` client's executor works too); each run uses one torch
+thread (:data:`TORCH_THREADS`), measured fastest on two shared cores.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "PRESETS",
+    "Run",
+    "plot_curves",
+    "plot_final",
+    "read_csv",
+    "report",
+    "run",
+    "run_preset",
+    "runs",
+    "sweep",
+    "write_csv",
+]
+
+ALGORITHMS = ("dau", "ddpg", "sac")
+LABELS = {"dau": "DAU", "ddpg": "DDPG", "sac": "SAC"}
+GAMMA = {"lqr": 0.9, "pendulum": 0.8}  # per second (Pendulum: 0.99 per step at 0.05 s ~ 0.8)
+UPDATES_PER_SECOND = 50.0
+NET_ARCH = [64, 64]
+BATCH_SIZE = 64
+EVAL_TIME = 6.0  # seconds of an LQR evaluation episode (x has fallen below 1% of x0)
+LQR_X0 = (-0.8, -0.4, 0.3, 0.6)
+LQR_EPISODE_TIME = 3.0
+PENDULUM_EVAL_SEEDS = (0, 1, 2, 3, 4)
+TORCH_THREADS = 1
+
+#: name -> (environments and their dt, seeds, physical-time budget per env (s), evals)
+PRESETS: dict[str, dict[str, Any]] = {
+    "quick": {"dts": {"lqr": (0.1, 0.03)}, "seeds": 1, "budget": {"lqr": 6.0}, "evals": 2},
+    "default": {
+        "dts": {"lqr": (0.1, 0.03, 0.01, 0.003)},
+        "seeds": 2,
+        "budget": {"lqr": 60.0},
+        "evals": 6,
+    },
+    "full": {
+        "dts": {"lqr": (0.1, 0.03, 0.01, 0.003), "pendulum": (0.05, 0.01, 0.002)},
+        "seeds": 3,
+        "budget": {"lqr": 120.0, "pendulum": 300.0},
+        "evals": 10,
+    },
+}
+
+
+@dataclass(frozen=True)
+class Run:
+    """One training run: ``algorithm`` on ``env`` at time step ``dt`` for ``budget``
+    seconds of physical time, measured ``evals`` times along the way."""
+
+    env: str
+    algorithm: str
+    dt: float
+    seed: int
+    budget: float
+    evals: int
+
+
+def runs(preset: str = "default", seed: int = 0) -> list[Run]:
+    """The runs of a preset ("quick", "default", "full"), seeds ``seed``, ``seed + 1``..."""
+    if preset not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
+    p = PRESETS[preset]
+    return [
+        Run(env, algo, dt, seed + s, p["budget"][env], p["evals"])
+        for env, dts in p["dts"].items()
+        for dt in dts
+        for algo in ALGORITHMS
+        for s in range(p["seeds"])
+    ]
+
+
+# -- one run ----------------------------------------------------------------------------
+
+
+def _dau_learning_rate(progress_remaining: float) -> float:
+    return 0.3 * progress_remaining  # per second, decaying linearly to 0 (as the tests)
+
+
+def _make_env(run: Run) -> Any:
+    if run.env == "lqr":
+        from advantage_updating import LQREnv
+
+        return LQREnv(dt=run.dt, gamma=GAMMA["lqr"], episode_time=LQR_EPISODE_TIME)
+    if run.env == "pendulum":
+        import gymnasium
+
+        from advantage_updating.wrappers import TimeStep
+
+        return TimeStep(gymnasium.make("Pendulum-v1"), dt=run.dt)
+    raise ValueError(f"env must be 'lqr' or 'pendulum', got {run.env!r}")
+
+
+def _make_model(run: Run, env: Any) -> Any:
+    from stable_baselines3 import DDPG, SAC
+
+    from advantage_updating.dau import DAU, OrnsteinUhlenbeckNoise, update_schedule
+
+    gamma = GAMMA[run.env]
+    if run.algorithm == "dau":
+        return DAU(
+            "MlpPolicy",
+            env,
+            dt=run.dt,
+            gamma=gamma,
+            learning_rate=_dau_learning_rate,
+            updates_per_second=UPDATES_PER_SECOND,
+            batch_size=BATCH_SIZE,
+            policy_kwargs={"net_arch": NET_ARCH},
+            seed=run.seed,
+        )
+    # The same updates per second as DAU's, and one second before learning.
+    train_freq, gradient_steps = update_schedule(run.dt, UPDATES_PER_SECOND)
+    common: dict[str, Any] = dict(
+        gamma=gamma**run.dt,
+        train_freq=train_freq,
+        gradient_steps=gradient_steps,
+        learning_starts=math.ceil(1.0 / run.dt),
+        batch_size=BATCH_SIZE,
+        policy_kwargs={"net_arch": NET_ARCH},
+        seed=run.seed,
+    )
+    if run.algorithm == "ddpg":
+        dim = int(np.prod(env.action_space.shape))
+        noise = OrnsteinUhlenbeckNoise(dim, run.dt, std=0.3, time=0.3)
+        return DDPG("MlpPolicy", env, action_noise=noise, **common)
+    if run.algorithm == "sac":
+        return SAC("MlpPolicy", env, **common)
+    raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {run.algorithm!r}")
+
+
+def _lqr_measure(model: Any, dt: float) -> dict[str, float]:
+    from advantage_updating import LQRSolution, lqr_step
+
+    sol = LQRSolution(dt, GAMMA["lqr"])
+    x = np.linspace(-0.5, 0.5, 21, dtype=np.float32)[:, None]
+    u, _ = model.predict(x, deterministic=True)
+    k = -float(x[:, 0] @ u[:, 0] / (x[:, 0] @ x[:, 0]))
+    xs = np.array(LQR_X0)
+    ret, disc, g = np.zeros_like(xs), 1.0, GAMMA["lqr"] ** dt
+    for _ in range(math.ceil(EVAL_TIME / dt)):
+        u, _ = model.predict(xs.astype(np.float32)[:, None], deterministic=True)
+        xs, r = lqr_step(xs, np.clip(u[:, 0].astype(np.float64), -1.0, 1.0), dt, GAMMA["lqr"])
+        ret += disc * r
+        disc *= g
+    ratio = float(np.mean(ret / sol.value(np.array(LQR_X0))))
+    return {"gain": k, "k1": sol.k1, "return_ratio": ratio}
+
+
+def _pendulum_measure(model: Any, dt: float) -> dict[str, float]:
+    import gymnasium
+
+    from advantage_updating.wrappers import TimeStep
+
+    envs = [TimeStep(gymnasium.make("Pendulum-v1"), dt=dt) for _ in PENDULUM_EVAL_SEEDS]
+    obs = np.stack([e.reset(seed=s)[0] for e, s in zip(envs, PENDULUM_EVAL_SEEDS, strict=True)])
+    ret = np.zeros(len(envs))
+    done = np.zeros(len(envs), dtype=bool)
+    while not done.all():
+        actions, _ = model.predict(obs, deterministic=True)
+        for i, e in enumerate(envs):
+            if not done[i]:
+                o, r, te, tr, _ = e.step(actions[i])
+                obs[i], ret[i], done[i] = o, ret[i] + float(r), te or tr
+    return {"return": float(ret.mean())}
+
+
+def run(spec: Run) -> list[dict[str, Any]]:
+    """Trains one model and returns one row per measurement (``evals`` of them, at equal
+    intervals of physical time)."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    torch.set_num_threads(TORCH_THREADS)
+    start = time.perf_counter()
+    env = _make_env(spec)
+    model = _make_model(spec, env)
+    total = round(spec.budget / spec.dt)
+    marks = {round(total * (i + 1) / spec.evals) for i in range(spec.evals)}
+    measure = _lqr_measure if spec.env == "lqr" else _pendulum_measure
+    rows: list[dict[str, Any]] = []
+
+    class Measure(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps in marks:
+                row = {**asdict(spec), "steps": self.num_timesteps}
+                row["time"] = round(self.num_timesteps * spec.dt, 9)
+                row.update(measure(self.model, spec.dt))
+                row["seconds"] = round(time.perf_counter() - start, 2)
+                rows.append(row)
+            return True
+
+    model.learn(total, callback=Measure())
+    return rows
+
+
+# -- the sweep --------------------------------------------------------------------------
+
+
+def sweep(
+    specs: Iterable[Run],
+    executor: Executor | None = None,
+    jobs: int | None = None,
+    progress: Callable[[list[dict[str, Any]]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Runs every spec, in parallel, and returns all rows in the order of ``specs``.
+
+    ``executor``: any :class:`concurrent.futures.Executor`; by default a process pool over
+    ``jobs`` local cores (all of them). ``progress`` is called with each finished run's
+    rows.
+    """
+    specs = list(specs)
+    own = executor is None
+    if own:
+        jobs = jobs or os.cpu_count() or 1
+        if jobs == 1 or len(specs) == 1:
+            out: list[dict[str, Any]] = []
+            for s in specs:
+                rows = run(s)
+                out.extend(rows)
+                if progress:
+                    progress(rows)
+            return out
+        executor = ProcessPoolExecutor(max_workers=jobs)
+    assert executor is not None
+    try:
+        # Longest first (more environment steps at small dt), so that the pool ends evenly.
+        order = sorted(range(len(specs)), key=lambda i: specs[i].budget / specs[i].dt, reverse=True)
+        futures = {i: executor.submit(run, specs[i]) for i in order}
+        results: dict[int, list[dict[str, Any]]] = {}
+        for i in order:
+            results[i] = futures[i].result()
+            if progress:
+                progress(results[i])
+        return [row for i in range(len(specs)) for row in results[i]]
+    finally:
+        if own:
+            executor.shutdown(cancel_futures=True)
+
+
+COLUMNS = (
+    "env",
+    "algorithm",
+    "dt",
+    "seed",
+    "budget",
+    "evals",
+    "steps",
+    "time",
+    "gain",
+    "k1",
+    "return_ratio",
+    "return",
+    "seconds",
+)
+
+
+def write_csv(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str]) -> Path:
+    """Writes the rows; empty cells stand for measurements the env does not have."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(COLUMNS), extrasaction="ignore")
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in COLUMNS})
+    return path
+
+
+def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """Reads a table written by :func:`write_csv`, numbers restored."""
+    ints = {"seed", "evals", "steps"}
+    rows = []
+    with Path(path).open(newline="") as f:
+        for raw in csv.DictReader(f):
+            row: dict[str, Any] = {}
+            for k, v in raw.items():
+                if v == "":
+                    row[k] = None
+                elif k in ints:
+                    row[k] = int(v)
+                elif k in ("env", "algorithm"):
+                    row[k] = v
+                else:
+                    row[k] = float(v)
+            rows.append(row)
+    return rows
+
+
+# -- plots ------------------------------------------------------------------------------
+
+
+def _metric(env: str) -> tuple[str, str]:
+    if env == "lqr":
+        return "return_ratio", "return / V*(x0)  (1 = optimal)"
+    return "return", "return over a 10 s episode"
+
+
+def _curves(
+    rows: Sequence[dict[str, Any]], env: str, algo: str, key: str
+) -> dict[float, tuple[list[float], list[float]]]:
+    """dt -> (times, mean over seeds)."""
+    by: dict[float, dict[float, list[float]]] = {}
+    for r in rows:
+        if r["env"] == env and r["algorithm"] == algo and r.get(key) is not None:
+            by.setdefault(r["dt"], {}).setdefault(r["time"], []).append(r[key])
+    return {
+        dt: (sorted(ts), [float(np.mean(ts[t])) for t in sorted(ts)])
+        for dt, ts in sorted(by.items())
+    }
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    if os.environ.get("MPLBACKEND") is None:
+        try:
+            from IPython import get_ipython
+
+            in_notebook = get_ipython() is not None
+        except ImportError:
+            in_notebook = False
+        if not in_notebook:
+            matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_curves(
+    rows: Sequence[dict[str, Any]], env: str = "lqr", path: str | os.PathLike[str] | None = None
+) -> Any:
+    """Learning curves against physical time, one panel per algorithm, dt as colour (mean
+    over seeds)."""
+    plt = _pyplot()
+    key, label = _metric(env)
+    algos = [a for a in ALGORITHMS if any(r["algorithm"] == a and r["env"] == env for r in rows)]
+    dts = sorted({r["dt"] for r in rows if r["env"] == env})
+    colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, max(len(dts), 1)))
+    fig, axes = plt.subplots(
+        1, len(algos), figsize=(4.0 * len(algos), 3.4), sharey=True, layout="constrained"
+    )
+    axes = np.atleast_1d(axes)
+    for ax, algo in zip(axes, algos, strict=True):
+        for dt, (t, y) in _curves(rows, env, algo, key).items():
+            ax.plot(t, y, marker="o", ms=3, color=colours[dts.index(dt)], label=f"dt = {dt:g}")
+        ax.set_title(LABELS[algo])
+        ax.set_xlabel("physical time of experience (s)")
+        if env == "lqr":
+            ax.set_yscale("log")
+            ax.axhline(1.0, color="k", lw=0.8, ls=":")
+    axes[0].set_ylabel(label)
+    axes[-1].legend(fontsize=8)
+    fig.suptitle(f"{'LQR-v0' if env == 'lqr' else 'Pendulum-v1 (TimeStep)'}: learning per second")
+    if path is not None:
+        fig.savefig(path, dpi=120)
+    return fig
+
+
+def _final(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The last measurement of each run."""
+    last: dict[tuple[Any, ...], dict[str, Any]] = {}
+    for r in rows:
+        k = (r["env"], r["algorithm"], r["dt"], r["seed"])
+        if k not in last or r["steps"] > last[k]["steps"]:
+            last[k] = r
+    return list(last.values())
+
+
+def plot_final(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str] | None = None) -> Any:
+    """LQR: the final gain of every run against dt, with k1."""
+    plt = _pyplot()
+    final = [r for r in _final(rows) if r["env"] == "lqr"]
+    fig, ax = plt.subplots(figsize=(5.5, 3.8), layout="constrained")
+    for i, algo in enumerate(ALGORITHMS):
+        pts = [r for r in final if r["algorithm"] == algo]
+        if pts:
+            shift = 1.0 + 0.06 * (i - 1)  # side by side on the log axis
+            ax.scatter(
+                [r["dt"] * shift for r in pts], [r["gain"] for r in pts], label=LABELS[algo], s=18
+            )
+    ks = sorted({(r["dt"], r["k1"]) for r in final})
+    if ks:
+        ax.plot([d for d, _ in ks], [k for _, k in ks], "k--", lw=1, label="k1 (optimal)")
+    ax.set_xscale("log")
+    ax.set_xlabel("dt (s)")
+    ax.set_ylabel("learned gain k (u = -k x)")
+    ax.legend(fontsize=8)
+    ax.set_title("LQR-v0: final gain against k1")
+    if path is not None:
+        fig.savefig(path, dpi=120)
+    return fig
+
+
+# -- report -----------------------------------------------------------------------------
+
+
+def _range(values: Sequence[float], fmt: str) -> str:
+    lo, hi = min(values), max(values)
+    return format(lo, fmt) if lo == hi else f"{format(lo, fmt)} to {format(hi, fmt)}"
+
+
+def report(rows: Sequence[dict[str, Any]], seconds: float | None = None, notes: str = "") -> str:
+    """The markdown section: final results per algorithm and dt, and what they show."""
+    final = _final(rows)
+    lines = ["## Deep RL across time steps: DAU, DDPG and SAC", ""]
+    seeds = sorted({r["seed"] for r in final})
+    lines.append(
+        f"Seeds {', '.join(map(str, seeds))}; every run the same physical time of "
+        f"experience at every dt and {UPDATES_PER_SECOND:g} gradient steps per second, "
+        f"networks {NET_ARCH}, batch {BATCH_SIZE}."
+        + (f" Wall time {seconds:.0f} s." if seconds is not None else "")
+        + (f" {notes}" if notes else "")
+    )
+    lqr = [r for r in final if r["env"] == "lqr"]
+    if lqr:
+        budget = lqr[0]["budget"]
+        lines += [
+            "",
+            f"LQR-v0 (gamma = {GAMMA['lqr']}), {budget:g} s of experience per run; the final "
+            "gain (range over seeds) against k1, and the final return over V* (1 = optimal):",
+            "",
+            "| dt | k1 | "
+            + " | ".join(f"{LABELS[a]} gain" for a in ALGORITHMS)
+            + " | "
+            + " | ".join(f"{LABELS[a]} return/V*" for a in ALGORITHMS)
+            + " |",
+            "|---:|---:|" + "---:|" * (2 * len(ALGORITHMS)),
+        ]
+        for dt in sorted({r["dt"] for r in lqr}, reverse=True):
+            at = [r for r in lqr if r["dt"] == dt]
+            cells = [f"{dt:g}", f"{at[0]['k1']:.3f}"]
+            for key, fmt in (("gain", ".3f"), ("return_ratio", ".3f")):
+                for a in ALGORITHMS:
+                    v = [r[key] for r in at if r["algorithm"] == a]
+                    cells.append(_range(v, fmt) if v else "")
+            lines.append("| " + " | ".join(cells) + " |")
+        lines += ["", _lqr_summary(lqr)]
+    pend = [r for r in final if r["env"] == "pendulum"]
+    if pend:
+        budget = pend[0]["budget"]
+        lines += [
+            "",
+            f"Pendulum-v1 re-timed by `TimeStep` (gamma = {GAMMA['pendulum']} per second), "
+            f"{budget:g} s of experience per run; final return over a 10 s episode:",
+            "",
+            "| dt | " + " | ".join(LABELS[a] for a in ALGORITHMS) + " |",
+            "|---:|" + "---:|" * len(ALGORITHMS),
+        ]
+        for dt in sorted({r["dt"] for r in pend}, reverse=True):
+            at = [r for r in pend if r["dt"] == dt]
+            cells = [f"{dt:g}"]
+            for a in ALGORITHMS:
+                v = [r["return"] for r in at if r["algorithm"] == a]
+                cells.append(_range(v, ".0f") if v else "")
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _lqr_summary(lqr: Sequence[dict[str, Any]]) -> str:
+    """One sentence per algorithm: the worst relative gain error over dt and seeds, and
+    the spread of the final return ratio."""
+    parts = []
+    for a in ALGORITHMS:
+        at = [r for r in lqr if r["algorithm"] == a]
+        if not at:
+            continue
+        errs = {
+            dt: max(abs(r["gain"] - r["k1"]) / r["k1"] for r in at if r["dt"] == dt)
+            for dt in sorted({r["dt"] for r in at})
+        }
+        ok = [dt for dt, e in errs.items() if e <= 0.1]
+        worst = max(errs.values())
+        parts.append(
+            f"{LABELS[a]}: gain within 10% of k1 in every seed at "
+            + (", ".join(f"{d:g}" for d in sorted(ok, reverse=True)) if ok else "no dt")
+            + f" (worst error {worst:.0%}); return/V* "
+            + _range([r["return_ratio"] for r in at], ".2f")
+            + "."
+        )
+    return " ".join(parts)
+
+
+def run_preset(
+    preset: str = "default",
+    out: str | os.PathLike[str] = "results-deep",
+    executor: Executor | None = None,
+    jobs: int | None = None,
+    seed: int = 0,
+    progress: Callable[[list[dict[str, Any]]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Runs a preset and writes ``deep.csv``, ``deep_lqr.png``, ``deep_lqr_gain.png``
+    (and ``deep_pendulum.png``) and ``deep.md`` (the report section) into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    rows = sweep(runs(preset, seed), executor, jobs, progress)
+    seconds = time.perf_counter() - start
+    write_csv(rows, out / "deep.csv")
+    import matplotlib.pyplot as plt
+
+    envs = sorted({r["env"] for r in rows})
+    for env in envs:
+        plt.close(plot_curves(rows, env, out / f"deep_{env}.png"))
+    if "lqr" in envs:
+        plt.close(plot_final(rows, out / "deep_lqr_gain.png"))
+    (out / "deep.md").write_text(report(rows, seconds, notes=f"Preset {preset!r}."))
+    return rows
