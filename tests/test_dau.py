@@ -425,3 +425,51 @@ def test_time_step_refuses_envs_without_a_time_step() -> None:
     assert env.native_dt == 0.02 and env.unwrapped.tau == 0.01  # type: ignore[attr-defined]
     env.reset(seed=0)
     assert env.step(0)[1] == pytest.approx(0.5)  # +1 per 0.02 s: 0.5 per 0.01 s
+
+
+# -- the deep experiment ----------------------------------------------------------------
+
+
+def test_the_deep_command_writes_its_tables_plots_and_report(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from advantage_updating import deep
+
+    out = tmp_path / "deep"
+    proc = subprocess.run(
+        [sys.executable, "-m", "advantage_updating", "deep", "--quick", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    for name in ("deep.csv", "deep_lqr.png", "deep_lqr_gain.png", "deep.md"):
+        assert (out / name).stat().st_size > 0, name
+    rows = deep.read_csv(out / "deep.csv")
+    specs = deep.runs("quick")
+    assert len(rows) == len(specs) * 2  # two measurements per run
+    for r in rows:
+        sol = LQRSolution(r["dt"], 0.9)
+        assert r["k1"] == pytest.approx(sol.k1)
+        assert r["time"] == pytest.approx(r["steps"] * r["dt"])
+        assert r["return_ratio"] > 0.99  # no controller beats pi*
+    md = (out / "deep.md").read_text()
+    assert "| 0.03 | 0.935 |" in md and "DAU gain" in md
+    assert md in proc.stdout
+
+
+def test_the_sweep_runs_on_any_executor() -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    from advantage_updating import deep
+
+    specs = [deep.Run("lqr", "dau", 0.1, 0, 2.0, 1), deep.Run("lqr", "ddpg", 0.1, 0, 2.0, 1)]
+    # One worker: SB3 seeds NumPy's and torch's global generators, which concurrent
+    # threads would share (processes, the default, or dask workers do not).
+    with ThreadPoolExecutor(1) as pool:
+        rows = deep.sweep(specs, executor=pool)
+    assert [(r["algorithm"], r["steps"]) for r in rows] == [("dau", 20), ("ddpg", 20)]
+    # The same numbers as in this process (one torch thread per run, seeded).
+    again = deep.sweep(specs[:1], jobs=1)
+    assert again[0]["gain"] == rows[0]["gain"]

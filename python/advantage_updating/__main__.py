@@ -62,6 +62,55 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _deep(args: argparse.Namespace) -> int:
+    from advantage_updating import deep
+
+    if args.jobs is not None and args.jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    specs = deep.runs(args.preset, args.seed)
+    done = [0]
+
+    def progress(rows: list[dict[str, object]]) -> None:
+        done[0] += 1
+        r = rows[-1]
+        print(f"[{done[0]}/{len(specs)}] {r['env']} {r['algorithm']} dt={r['dt']} seed={r['seed']}")
+
+    start = time.perf_counter()
+    deep.run_preset(args.preset, args.out, jobs=args.jobs, seed=args.seed, progress=progress)
+    out = Path(args.out)
+    print(f"wrote deep.csv, deep_*.png and deep.md in {out}/ ({time.perf_counter() - start:.0f} s)")
+    print((out / "deep.md").read_text())
+    return 0
+
+
+def _add_deep(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    deep = sub.add_parser(
+        "deep",
+        help="deep advantage updating against SB3's DDPG and SAC at several dt (sb3 extra)",
+        description="Train DAU, DDPG and SAC on LQR-v0 (and, with --full, Pendulum-v1 "
+        "re-timed) at several time steps with the same budget of physical time; write "
+        "deep.csv, learning curves (PNG) and deep.md, a report section.",
+    )
+    size = deep.add_mutually_exclusive_group()
+    size.add_argument(
+        "--quick", dest="preset", action="store_const", const="quick", help="a smoke test"
+    )
+    size.add_argument(
+        "--full",
+        dest="preset",
+        action="store_const",
+        const="full",
+        help="three seeds, longer runs, and Pendulum-v1 (about an hour on 2 cores)",
+    )
+    deep.set_defaults(preset="default")
+    deep.add_argument("--out", default="results-deep", help="output directory")
+    deep.add_argument(
+        "--jobs", type=int, default=None, help="parallel processes (default: all cores)"
+    )
+    deep.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    deep.set_defaults(run=_deep)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="advantage-updating",
@@ -98,6 +147,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     solve.add_argument("--dt", type=float, default=0.03, help="time step (default 0.03)")
     solve.add_argument("--gamma", type=float, default=0.9, help="discount (default 0.9)")
     solve.set_defaults(run=_solve)
+    _add_deep(sub)
     args = parser.parse_args(argv)
     try:
         return int(args.run(args))

@@ -69,7 +69,7 @@ TORCH_THREADS = 1
 
 #: name -> (environments and their dt, seeds, physical-time budget per env (s), evals)
 PRESETS: dict[str, dict[str, Any]] = {
-    "quick": {"dts": {"lqr": (0.1, 0.03)}, "seeds": 1, "budget": {"lqr": 6.0}, "evals": 2},
+    "quick": {"dts": {"lqr": (0.1, 0.03)}, "seeds": 1, "budget": {"lqr": 2.0}, "evals": 2},
     "default": {
         "dts": {"lqr": (0.1, 0.03, 0.01, 0.003)},
         "seeds": 2,
@@ -226,7 +226,7 @@ def run(spec: Run) -> list[dict[str, Any]]:
         def _on_step(self) -> bool:
             if self.num_timesteps in marks:
                 row = {**asdict(spec), "steps": self.num_timesteps}
-                row["time"] = round(self.num_timesteps * spec.dt, 9)
+                row["time"] = round(self.num_timesteps * spec.dt, 6)
                 row.update(measure(self.model, spec.dt))
                 row["seconds"] = round(time.perf_counter() - start, 2)
                 rows.append(row)
