@@ -566,7 +566,8 @@ class DAU(OffPolicyAlgorithm):
             replay_buffer_class=replay_buffer_class,
             replay_buffer_kwargs=replay_buffer_kwargs,
             optimize_memory_usage=optimize_memory_usage,
-            policy_kwargs=policy_kwargs,
+            # A copy: _setup_model adds the optimizer's settings, not to the caller's dict.
+            policy_kwargs=None if policy_kwargs is None else dict(policy_kwargs),
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             verbose=verbose,
