@@ -301,9 +301,12 @@ def test_dt_comes_from_the_env_or_is_required() -> None:
         DAU("MlpPolicy", "MountainCarContinuous-v0")
     assert DAU("MlpPolicy", "MountainCarContinuous-v0", dt=1.0).dt == 1.0
     model = DAU("MlpPolicy", LQREnv(dt=0.1))
+    before = model.env
     with pytest.raises(ValueError, match="not the model's dt"):
         model.set_env(LQREnv(dt=0.01))
+    assert model.env is before
     model.set_env(LQREnv(dt=0.1))
+    assert model.env is not before
 
 
 @pytest.mark.parametrize(

@@ -673,14 +673,15 @@ class DAU(OffPolicyAlgorithm):
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """As SB3's, and the new env's ``dt`` (when it has one) must be the model's."""
-        super().set_env(env, force_reset=force_reset)
-        assert self.env is not None
-        env_dt = _env_dt(self.env)
+        env = self._wrap_env(env, self.verbose)
+        env_dt = _env_dt(env)
         if env_dt is not None and self.dt is not None and not math.isclose(env_dt, self.dt):
             raise ValueError(
                 f"the env's dt ({env_dt:g}) is not the model's dt ({self.dt:g}); a model's "
                 "rates are set for its dt: create a new DAU for this env"
             )
+        super().set_env(env, force_reset=force_reset)
+        assert self.env is not None
         if isinstance(self.action_noise, VectorizedActionNoise) and (
             len(self.action_noise.noises) != self.env.num_envs
         ):
