@@ -476,3 +476,16 @@ def test_the_sweep_runs_on_any_executor() -> None:
     # The same numbers as in this process (one torch thread per run, seeded).
     again = deep.sweep(specs[:1], jobs=1)
     assert again[0]["gain"] == rows[0]["gain"]
+
+
+def test_the_readme_example_runs_as_written() -> None:
+    readme = Path(__file__).resolve().parents[1] / "README.md"
+    if not readme.exists():
+        pytest.skip("no README.md next to the tests (an installed-wheel test copy)")
+    text = readme.read_text().split("## Deep advantage updating", 1)[1]
+    example = text.split("```python\n", 1)[1].split("```", 1)[0]
+    scope: dict[str, Any] = {}
+    exec(compile(example, "README.md", "exec"), scope)
+    model, env = scope["model"], scope["env"]
+    assert model.dt == 0.01 and model.num_timesteps == 500
+    assert env.episode_time == 10.0 and scope["action"].shape == (1,)
