@@ -97,9 +97,11 @@ def check_learned(model: DAU, sol: LQRSolution) -> None:
 @pytest.mark.parametrize("dt", [0.1, 0.01])
 def test_dau_learns_the_optimal_controller_at_every_dt(dt: float) -> None:
     # One set of hyperparameters, 60 s of physical time at both dt (600 and 6000 steps,
-    # 3000 gradient steps each). Over seeds 0-2 the gains were within 2.1% of k1 at
-    # dt = 0.1 (0.886-0.912, k1 = 0.905), over seeds 0-1 within 3.5% at dt = 0.01
-    # (0.928-0.978, k1 = 0.944).
+    # 3000 gradient steps each). With the actor as fast as the critic, the gains were
+    # within 2.1% of k1 over seeds 0-2 at dt = 0.1 (0.886-0.912, k1 = 0.905) and within
+    # 3.5% over seeds 0-1 at dt = 0.01 (0.928-0.978, k1 = 0.944); that actor saturated
+    # for good in 2 of 8 runs of the larger `deep` experiment, hence the default actor
+    # rate of 1/5 of the critic's, with which seed 0 passes here at both dt.
     model = train_lqr(dt)
     assert model.dt == dt and model.step_discount == pytest.approx(0.9**dt)
     check_learned(model, LQRSolution(dt, 0.9))
@@ -278,7 +280,7 @@ def test_rates_are_per_second_of_physical_time() -> None:
         # Each gradient step: learning_rate * seconds per update.
         assert model.critic.optimizer.param_groups[0]["lr"] == pytest.approx(0.2 * 0.02)
         assert model.actor is not None
-        assert model.actor.optimizer.param_groups[0]["lr"] == pytest.approx(0.2 * 0.02)
+        assert model.actor.optimizer.param_groups[0]["lr"] == pytest.approx(0.2 * 0.02 / 5)
         assert model.learning_starts == math.ceil(1.0 / dt)  # one second
 
 
@@ -462,20 +464,23 @@ def test_the_deep_command_writes_its_tables_plots_and_report(tmp_path: Path) -> 
     assert md in proc.stdout
 
 
-def test_the_sweep_runs_on_any_executor() -> None:
-    from concurrent.futures import ThreadPoolExecutor
-
+def test_the_sweep_runs_on_a_dask_cluster_as_locally() -> None:
+    distributed = pytest.importorskip("distributed")
     from advantage_updating import deep
 
     specs = [deep.Run("lqr", "dau", 0.1, 0, 2.0, 1), deep.Run("lqr", "ddpg", 0.1, 0, 2.0, 1)]
-    # One worker: SB3 seeds NumPy's and torch's global generators, which concurrent
-    # threads would share (processes, the default, or dask workers do not).
-    with ThreadPoolExecutor(1) as pool:
-        rows = deep.sweep(specs, executor=pool)
-    assert [(r["algorithm"], r["steps"]) for r in rows] == [("dau", 20), ("ddpg", 20)]
-    # The same numbers as in this process (one torch thread per run, seeded).
-    again = deep.sweep(specs[:1], jobs=1)
-    assert again[0]["gain"] == rows[0]["gain"]
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        remote = deep.sweep(specs, executor=client.get_executor())
+    assert [(r["algorithm"], r["steps"]) for r in remote] == [("dau", 20), ("ddpg", 20)]
+    local = deep.sweep(specs, jobs=1)
+    # The same numbers (one torch thread per run, seeded), apart from the wall time.
+    for r, q in zip(remote, local, strict=True):
+        assert {**r, "seconds": 0} == {**q, "seconds": 0}
 
 
 def test_the_readme_example_runs_as_written() -> None:

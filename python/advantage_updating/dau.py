@@ -68,6 +68,12 @@ its algorithm, not its code) and why:
   per-parameter normalization also absorbs the different scales of V's gradient (O(1/dt)
   in delta) and A's (O(1)). Pass ``policy_kwargs={"optimizer_class": ...,
   "optimizer_kwargs": ...}`` to choose otherwise.
+- **An actor slower than the critic** (``actor_learning_rate`` defaults to 1/5 of
+  ``learning_rate``, the authors' ratio of 0.02 to 0.1): an actor as fast as the critic
+  follows the first, wrong estimates of A into tanh saturation (u = +-1 everywhere), where
+  its gradient vanishes and it never recovers. Measured on LQR-v0 (60 s, [64, 64]
+  networks): 2 of 8 runs ended so at dt = 0.01 and 0.003 with equal rates; the same run
+  with the slower actor did not saturate.
 - **Smooth activations** (ELU, not ReLU): the actor climbs dA/da, and a ReLU network's
   A(s, .) is piecewise linear, its maximum on a kink. Measured on LQR-v0 at dt = 0.1:
   ReLU networks whose V and A matched k2 and k3 within 0.5% still put the argmax of A at
@@ -199,6 +205,21 @@ class _PerStep:
 
     def __call__(self, progress_remaining: float) -> float:
         return float(self.schedule(progress_remaining)) * self.seconds
+
+
+class _Scaled:
+    """A schedule times a constant."""
+
+    def __init__(self, schedule: Schedule, factor: float) -> None:
+        self.schedule = schedule
+        self.factor = factor
+
+    def __call__(self, progress_remaining: float) -> float:
+        return float(self.schedule(progress_remaining)) * self.factor
+
+
+#: The actor's default learning rate relative to the critic's (the authors': 0.02 / 0.1).
+ACTOR_RATE_RATIO = 0.2
 
 
 # -- networks ----------------------------------------------------------------------------
@@ -473,7 +494,9 @@ class DAU(OffPolicyAlgorithm):
     :param learning_rate: the critic's (V and A~) learning rate per second of physical time;
         each gradient step uses ``learning_rate * seconds_per_update``. A float or a
         schedule of the remaining progress, as in SB3.
-    :param actor_learning_rate: the actor's, likewise (default: ``learning_rate``).
+    :param actor_learning_rate: the actor's, likewise (default: ``learning_rate / 5``, the
+        authors' ratio: an actor as fast as the critic chases the early, wrong critic into
+        tanh saturation, where its gradient vanishes for good).
     :param updates_per_second: gradient steps per second of physical time (sets
         ``train_freq`` and ``gradient_steps`` when they are not given).
     :param optimizer_time: seconds over which the default optimizer (Adam without
@@ -633,10 +656,12 @@ class DAU(OffPolicyAlgorithm):
     def _setup_lr_schedule(self) -> None:
         step = self.seconds_per_update
         self.lr_schedule = _PerStep(FloatSchedule(self.learning_rate), step)
-        actor_lr = (
-            self.learning_rate if self.actor_learning_rate is None else self.actor_learning_rate
-        )
-        self.actor_lr_schedule = _PerStep(FloatSchedule(actor_lr), step)
+        if self.actor_learning_rate is None:
+            critic = FloatSchedule(self.learning_rate)
+            actor: Schedule = _Scaled(critic, ACTOR_RATE_RATIO)
+        else:
+            actor = FloatSchedule(self.actor_learning_rate)
+        self.actor_lr_schedule = _PerStep(actor, step)
 
     def _setup_model(self) -> None:
         assert self.dt is not None
