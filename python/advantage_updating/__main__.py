@@ -100,7 +100,7 @@ def _add_deep(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         dest="preset",
         action="store_const",
         const="full",
-        help="three seeds, longer runs, and Pendulum-v1 (about an hour on 2 cores)",
+        help="three seeds, 120 s runs, and Pendulum-v1 (about 9 times the default's work)",
     )
     deep.set_defaults(preset="default")
     deep.add_argument("--out", default="results-deep", help="output directory")
