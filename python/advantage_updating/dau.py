@@ -71,9 +71,9 @@ its algorithm, not its code) and why:
 - **An actor slower than the critic** (``actor_learning_rate`` defaults to 1/5 of
   ``learning_rate``, the authors' ratio of 0.02 to 0.1): an actor as fast as the critic
   follows the first, wrong estimates of A into tanh saturation (u = +-1 everywhere), where
-  its gradient vanishes and it never recovers. Measured on LQR-v0 (60 s, [64, 64]
-  networks): 2 of 8 runs ended so at dt = 0.01 and 0.003 with equal rates; the same run
-  with the slower actor did not saturate.
+  its gradient vanishes and it never recovers. Measured in the ``deep`` experiment on
+  LQR-v0 (60 s, [64, 64] networks, 8 runs at dt = 0.1 to 0.003): 2 runs ended so with
+  equal rates, 1 with the slower actor. It remains DAU's failure mode there.
 - **Smooth activations** (ELU, not ReLU): the actor climbs dA/da, and a ReLU network's
   A(s, .) is piecewise linear, its maximum on a kink. Measured on LQR-v0 at dt = 0.1:
   ReLU networks whose V and A matched k2 and k3 within 0.5% still put the argmax of A at
