@@ -272,9 +272,39 @@ impl LqrEnv {
         self.state.state()
     }
 
-    pub fn set_state(&mut self, x: f64, steps: u64, rng_state: [u8; 32]) {
+    /// Restores [`Self::state`] after the checks construction and stepping guarantee: a
+    /// finite x, a step count within the episode limit and a generator state Xoshiro256++
+    /// can be in (not all zeros). Nothing changes when a check fails.
+    pub fn set_state(&mut self, x: f64, steps: u64, rng_state: [u8; 32]) -> Result<(), ParamError> {
+        check_saved_state(&[x], steps, self.config.max_episode_steps, &rng_state)?;
         self.state.set_state(x, steps, rng_state);
+        Ok(())
     }
+}
+
+/// The checks a saved single-environment state must pass before it is restored.
+pub(crate) fn check_saved_state(
+    x: &[f64],
+    steps: u64,
+    max_episode_steps: Option<u64>,
+    rng_state: &[u8; 32],
+) -> Result<(), ParamError> {
+    let bad = |m: String| Err(ParamError::new("state", m));
+    if let Some(v) = x.iter().find(|v| !v.is_finite()) {
+        return bad(format!("saved state: x must be finite, got {v}"));
+    }
+    if let Some(limit) = max_episode_steps.filter(|&n| steps > n) {
+        return bad(format!(
+            "saved state: steps must be <= max_episode_steps = {limit}, got {steps}"
+        ));
+    }
+    if rng_state.iter().all(|&b| b == 0) {
+        return bad(
+            "saved state: the generator state is all zeros, which Xoshiro256++ cannot leave"
+                .to_string(),
+        );
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -343,10 +373,25 @@ mod tests {
         a.step(0.1);
         let mut b = LqrEnv::new(config(0.2), 99);
         let (x, n, s) = a.state();
-        b.set_state(x, n, s);
+        b.set_state(x, n, s).unwrap();
         for _ in 0..3 {
             assert_eq!(a.step(0.3), b.step(0.3));
         }
+    }
+
+    #[test]
+    fn a_state_stepping_cannot_reach_is_refused_and_changes_nothing() {
+        let mut a = LqrEnv::new(config(0.2), 3);
+        a.reset(None);
+        let before = a.state();
+        let (x, n, s) = before;
+        let limit = a.config.max_episode_steps.unwrap();
+        for (x, n, s) in [(f64::NAN, n, s), (x, limit + 1, s), (x, n, [0; 32])] {
+            assert_eq!(a.set_state(x, n, s).unwrap_err().name, "state");
+            assert_eq!(a.state(), before);
+        }
+        a.set_state(-3.0, limit, s).unwrap();
+        assert_eq!(a.state(), (-3.0, limit, s));
     }
 
     #[test]

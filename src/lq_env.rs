@@ -229,11 +229,13 @@ impl LqEnvState {
         (self.x.clone(), self.steps, rng::state(&self.rng))
     }
 
-    /// Restores [`Self::state`]; `x` must have the environment's n entries.
+    /// Restores [`Self::state`]; `x` must have the environment's n finite entries, `steps`
+    /// fit `max_episode_steps` and the generator state be one Xoshiro256++ can be in.
     pub fn set_state(
         &mut self,
         x: &[f64],
         steps: u64,
+        max_episode_steps: Option<u64>,
         rng_state: [u8; 32],
     ) -> Result<(), ParamError> {
         if x.len() != self.x.len() {
@@ -246,6 +248,7 @@ impl LqEnvState {
                 ),
             ));
         }
+        crate::env::check_saved_state(x, steps, max_episode_steps, &rng_state)?;
         self.x.copy_from_slice(x);
         self.steps = steps;
         self.rng = rng::from_state(rng_state);

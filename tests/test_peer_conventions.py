@@ -30,7 +30,7 @@ from gymnasium.wrappers.vector import (
 )
 from test_vector_env import assert_same
 
-from advantage_updating import LQREnv, LQRVectorEnv
+from advantage_updating import LinearQuadraticEnv, LQREnv, LQRVectorEnv
 
 # 8-step episodes and a tight bound: short runs see truncations and terminations.
 KW: dict[str, Any] = dict(dt=0.25, gamma=0.9, reward_noise_std=0.3, episode_time=2.0, x_bound=1.6)
@@ -579,3 +579,38 @@ def test_a_corrupt_pickle_is_refused_and_changes_nothing() -> None:
         warnings.simplefilter("error")
         restored = pickle.loads(pickle.dumps(env))
     assert restored._core.__getstate__() == env._core.__getstate__()
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: LQREnv(dt=0.1),
+        lambda: LinearQuadraticEnv("double_integrator", dt=0.1),
+    ],
+    ids=["LQREnv", "LinearQuadraticEnv"],
+)
+def test_a_corrupt_single_env_pickle_is_refused_and_changes_nothing(make: Callable) -> None:
+    """The single envs' saved state (x, steps, generator) passes the checks stepping
+    guarantees: finite x, steps within the episode's limit, a generator state that
+    Xoshiro256++ can be in."""
+    env = make()
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    x, steps, rng = env.unwrapped._core.__getstate__()
+    nan = float("nan") if isinstance(x, float) else [float("nan")] * len(x)
+    limit = env.unwrapped._core.max_episode_steps
+    cases = [
+        ((nan, steps, rng), "finite"),
+        ((x, limit + 1, rng), "max_episode_steps"),
+        ((x, steps, bytes(32)), "all zeros"),
+    ]
+    for state, match in cases:
+        target = make()
+        target.reset(seed=9)
+        before = target.unwrapped._core.__getstate__()
+        with pytest.raises(ValueError, match=match):
+            target.unwrapped._core.__setstate__(state)
+        assert target.unwrapped._core.__getstate__() == before
+    restored = pickle.loads(pickle.dumps(env))
+    assert restored.unwrapped._core.__getstate__() == env.unwrapped._core.__getstate__()
+    assert np.array_equal(restored.step([0.5])[0], env.step([0.5])[0])

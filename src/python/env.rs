@@ -141,8 +141,7 @@ impl PyLqrEnvCore {
         let rng: [u8; 32] = rng
             .try_into()
             .map_err(|_| PyTypeError::new_err("LQREnvCore state: rng state must be 32 bytes"))?;
-        self.env.set_state(x, steps, rng);
-        Ok(())
+        self.env.set_state(x, steps, rng).map_err(value_error)
     }
 }
 
