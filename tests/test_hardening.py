@@ -10,6 +10,7 @@ Ctrl-C is tested in test_interrupt.py, random input in test_fuzz.py.
 from __future__ import annotations
 
 import math
+import pickle
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -255,12 +256,43 @@ def _busy_error(run: Callable[[], Any], probe: Callable[[], Any]) -> BaseExcepti
         thread.join()
 
 
-def test_a_learner_in_use_by_another_thread_says_so() -> None:
-    learners = au.AdvantageUpdating(n_systems=10_000)
-    e = _busy_error(lambda: learners.learn(5_000), lambda: learners.learn(1))
+#: Calls into a learner other than ``learn``: each must get the same clear message while
+#: another thread is inside ``learn`` (not pyo3's bare "Already mutably borrowed").
+LEARNER_PROBES: dict[str, Callable[[Any], Any]] = {
+    "learn": lambda learner: learner.learn(1),
+    "a weight": lambda learner: learner.w2,
+    "a setting": lambda learner: learner.dt,
+    "policy_gains": lambda learner: learner.policy_gains,
+    "act": lambda learner: learner.act(np.zeros(10_000)),
+    "pickle": lambda learner: pickle.dumps(learner),
+    "repr": repr,
+}
+
+
+@pytest.mark.parametrize("probe", list(LEARNER_PROBES))
+@pytest.mark.parametrize("cls", [au.AdvantageUpdating, au.QLearning])
+def test_a_learner_in_use_by_another_thread_says_so(cls: type, probe: str) -> None:
+    learners = cls(n_systems=10_000)
+    e = _busy_error(lambda: learners.learn(5_000), lambda: LEARNER_PROBES[probe](learners))
     assert e is not None and "in use by another thread" in str(e), e
+    assert cls.__name__ in str(e)
     # And the object is still whole afterwards.
     assert learners.steps_taken >= 5_000 and learners.learn(1).steps == 1
+
+
+@pytest.mark.parametrize("cls", [au.LQAdvantageUpdating, au.LQQLearning])
+def test_an_lq_learner_in_use_by_another_thread_says_so(cls: type) -> None:
+    system = au.LinearQuadratic.preset("double_integrator", dt=0.03)
+    learners = cls(n_systems=5_000, system=system)
+    probes: list[Callable[[], Any]] = [
+        lambda: learners.learn(1),
+        lambda: learners.policy_gains,
+        lambda: repr(learners),
+    ]
+    for probe in probes:
+        e = _busy_error(lambda: learners.learn(3_000), probe)
+        assert e is not None and "in use by another thread" in str(e), e
+        assert cls.__name__ in str(e)
 
 
 def test_a_vector_env_in_use_by_another_thread_says_so() -> None:
@@ -285,4 +317,16 @@ def test_a_vector_env_in_use_by_another_thread_says_so() -> None:
             raise
 
     e = _busy_error(run, probe)
+    assert e is not None and "in use by another thread" in str(e), e
+    # Not only a second step: reading its state (here through pickling) says the same.
+    seen.clear()
+
+    def probe_state() -> None:
+        try:
+            pickle.dumps(env)
+        except RuntimeError as e:
+            seen.append(e)
+            raise
+
+    e = _busy_error(run, probe_state)
     assert e is not None and "in use by another thread" in str(e), e

@@ -7,7 +7,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use super::linear_quadratic::PyLinearQuadratic;
-use super::value_error;
+use super::{Guarded, value_error};
 use crate::general_learners::{
     Algorithm, GeneralConfig, GeneralLearners, Maximizer, matrix_of, n_weights,
 };
@@ -56,7 +56,7 @@ fn learn(
     let mut learned = false;
     while done < max_steps {
         let (steps, stop) = py
-            .detach(|| l.learn(chunk.min(max_steps - done), tol))
+            .detach(|| super::no_panic(|| l.learn(chunk.min(max_steps - done), tol)))?
             .map_err(value_error)?;
         done += steps;
         match stop {
@@ -102,78 +102,93 @@ macro_rules! shared_methods {
             /// first step at which mean ||K_hat - K||_F < tol or a system diverged.
             #[pyo3(signature = (max_steps, tol=None))]
             fn learn(
-                &mut self,
+                &self,
                 py: Python<'_>,
                 #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
                 #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
             ) -> PyResult<Py<PyAny>> {
-                learn(py, &mut self.0, max_steps, tol)
+                let mut guard = self.0.lock()?;
+                learn(py, &mut guard, max_steps, tol)
             }
 
             /// K_hat = Wa_uu^-1 Wa_ux of every system: (n_systems, m, n).
             #[getter]
-            fn policy_gains<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
-                let s = &self.0.config().system;
+            fn policy_gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+                let l = self.0.lock()?;
+                let s = &l.config().system;
                 let (n, m) = (s.n_states(), s.n_actions());
-                numpy::ndarray::Array3::from_shape_vec(
-                    (self.0.n_systems(), m, n),
-                    self.0.policy_gains(),
+                Ok(
+                    numpy::ndarray::Array3::from_shape_vec((l.n_systems(), m, n), l.policy_gains())
+                        .expect("shape")
+                        .into_pyarray(py),
                 )
-                .expect("shape")
-                .into_pyarray(py)
             }
             /// Mean ||K_hat - K||_F over the systems that have not diverged (never NaN).
             #[getter]
-            fn policy_error(&self) -> f64 {
-                self.0.policy_error()
+            fn policy_error(&self) -> PyResult<f64> {
+                let l = self.0.lock()?;
+                Ok(l.policy_error())
             }
             #[getter]
-            fn diverged<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-                self.0.diverged().to_vec().into_pyarray(py)
+            fn diverged<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<bool>>> {
+                let l = self.0.lock()?;
+                Ok(l.diverged().to_vec().into_pyarray(py))
             }
             #[getter]
-            fn steps(&self) -> u64 {
-                self.0.steps()
+            fn steps(&self) -> PyResult<u64> {
+                let l = self.0.lock()?;
+                Ok(l.steps())
             }
             #[getter]
-            fn n_systems(&self) -> usize {
-                self.0.n_systems()
+            fn n_systems(&self) -> PyResult<usize> {
+                let l = self.0.lock()?;
+                Ok(l.n_systems())
             }
             #[getter]
-            fn system(&self) -> PyLinearQuadratic {
-                PyLinearQuadratic((*self.0.config().system).clone())
+            fn system(&self) -> PyResult<PyLinearQuadratic> {
+                let l = self.0.lock()?;
+                Ok(PyLinearQuadratic((*l.config().system).clone()))
             }
             #[getter]
-            fn seed(&self) -> u64 {
-                self.0.config().seed
+            fn seed(&self) -> PyResult<u64> {
+                let l = self.0.lock()?;
+                Ok(l.config().seed)
             }
             #[getter]
-            fn alpha(&self) -> f64 {
-                self.0.config().alpha
+            fn alpha(&self) -> PyResult<f64> {
+                let l = self.0.lock()?;
+                Ok(l.config().alpha)
             }
             #[getter]
-            fn reward_noise_std(&self) -> f64 {
-                self.0.config().reward_noise_std
+            fn reward_noise_std(&self) -> PyResult<f64> {
+                let l = self.0.lock()?;
+                Ok(l.config().reward_noise_std)
             }
             #[getter]
-            fn explore_prob(&self) -> f64 {
-                self.0.config().explore_prob
+            fn explore_prob(&self) -> PyResult<f64> {
+                let l = self.0.lock()?;
+                Ok(l.config().explore_prob)
             }
             /// "linear" or "box": the reading of the maximum over actions.
             #[getter]
-            fn maximizer(&self) -> &'static str {
-                match self.0.config().maximizer {
+            fn maximizer(&self) -> PyResult<&'static str> {
+                let l = self.0.lock()?;
+                Ok(match l.config().maximizer {
                     Maximizer::Linear => "linear",
                     Maximizer::Box => "box",
-                }
+                })
             }
         }
     };
 }
 
 /// `n_systems` advantage-updating learners of one `LinearQuadratic` system.
-#[pyclass(name = "LQAdvantageUpdating", module = "advantage_updating._core")]
-struct PyLqAdvantageUpdating(GeneralLearners);
+#[pyclass(
+    frozen,
+    name = "LQAdvantageUpdating",
+    module = "advantage_updating._core"
+)]
+struct PyLqAdvantageUpdating(Guarded<GeneralLearners>);
 
 #[pymethods]
 impl PyLqAdvantageUpdating {
@@ -209,46 +224,54 @@ impl PyLqAdvantageUpdating {
             seed: seed_arg(seed)?,
             maximizer: maximizer_arg(maximizer)?,
         };
-        GeneralLearners::new(config).map(Self).map_err(value_error)
+        GeneralLearners::new(config)
+            .map(|l| Self(Guarded::new("LQAdvantageUpdating", l)))
+            .map_err(value_error)
     }
 
     /// The value weights as matrices: V(x) = x'Wv x, (n_systems, n, n).
     #[getter]
-    fn value_matrices<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
-        matrices(py, self.0.wv(), self.0.config().system.n_states())
+    fn value_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let l = self.0.lock()?;
+        Ok(matrices(py, l.wv(), l.config().system.n_states()))
     }
     /// The advantage weights as matrices: A(x, u) = z'Wa z, (n_systems, n + m, n + m).
     #[getter]
-    fn advantage_matrices<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
-        let s = &self.0.config().system;
-        matrices(py, self.0.wa(), s.n_states() + s.n_actions())
+    fn advantage_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let l = self.0.lock()?;
+        let s = &l.config().system;
+        Ok(matrices(py, l.wa(), s.n_states() + s.n_actions()))
     }
     #[getter]
-    fn beta(&self) -> f64 {
-        self.0.config().beta
+    fn beta(&self) -> PyResult<f64> {
+        let l = self.0.lock()?;
+        Ok(l.config().beta)
     }
     #[getter]
-    fn omega(&self) -> f64 {
-        self.0.config().omega
+    fn omega(&self) -> PyResult<f64> {
+        let l = self.0.lock()?;
+        Ok(l.config().omega)
     }
     #[getter]
-    fn normalizations_per_step(&self) -> usize {
-        self.0.config().normalizations_per_step
+    fn normalizations_per_step(&self) -> PyResult<usize> {
+        let l = self.0.lock()?;
+        Ok(l.config().normalizations_per_step)
     }
-    fn __repr__(&self) -> String {
-        format!(
+    fn __repr__(&self) -> PyResult<String> {
+        let l = self.0.lock()?;
+        Ok(format!(
             "LQAdvantageUpdating(n_systems={}, system={}, steps={})",
-            self.0.n_systems(),
-            repr_system(&self.0),
-            self.0.steps()
-        )
+            l.n_systems(),
+            repr_system(&l),
+            l.steps()
+        ))
     }
 }
 shared_methods!(PyLqAdvantageUpdating);
 
 /// `n_systems` Q-learners of one `LinearQuadratic` system.
-#[pyclass(name = "LQQLearning", module = "advantage_updating._core")]
-struct PyLqQLearning(GeneralLearners);
+#[pyclass(frozen, name = "LQQLearning", module = "advantage_updating._core")]
+struct PyLqQLearning(Guarded<GeneralLearners>);
 
 #[pymethods]
 impl PyLqQLearning {
@@ -276,22 +299,26 @@ impl PyLqQLearning {
             seed: seed_arg(seed)?,
             maximizer: maximizer_arg(maximizer)?,
         };
-        GeneralLearners::new(config).map(Self).map_err(value_error)
+        GeneralLearners::new(config)
+            .map(|l| Self(Guarded::new("LQQLearning", l)))
+            .map_err(value_error)
     }
 
     /// The Q weights as matrices: Q(x, u) = z'Wq z, (n_systems, n + m, n + m).
     #[getter]
-    fn q_matrices<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
-        let s = &self.0.config().system;
-        matrices(py, self.0.wa(), s.n_states() + s.n_actions())
+    fn q_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let l = self.0.lock()?;
+        let s = &l.config().system;
+        Ok(matrices(py, l.wa(), s.n_states() + s.n_actions()))
     }
-    fn __repr__(&self) -> String {
-        format!(
+    fn __repr__(&self) -> PyResult<String> {
+        let l = self.0.lock()?;
+        Ok(format!(
             "LQQLearning(n_systems={}, system={}, steps={})",
-            self.0.n_systems(),
-            repr_system(&self.0),
-            self.0.steps()
-        )
+            l.n_systems(),
+            repr_system(&l),
+            l.steps()
+        ))
     }
 }
 shared_methods!(PyLqQLearning);

@@ -5,7 +5,7 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple};
 
-use super::value_error;
+use super::{Guarded, value_error};
 use crate::learners::{
     self, AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, Reading, SavedState, Stop,
 };
@@ -212,8 +212,12 @@ fn result(steps: u64, learned: bool, policy_error: f64, diverged: &[bool]) -> Py
 }
 
 /// `n_systems` independent advantage-updating learners (see the stub for the docs).
-#[pyclass(name = "AdvantageUpdating", module = "advantage_updating._core")]
-struct PyAdvantageUpdating(AdvantageUpdating);
+#[pyclass(
+    frozen,
+    name = "AdvantageUpdating",
+    module = "advantage_updating._core"
+)]
+struct PyAdvantageUpdating(Guarded<AdvantageUpdating>);
 
 #[pymethods]
 impl PyAdvantageUpdating {
@@ -263,7 +267,7 @@ impl PyAdvantageUpdating {
             divergence_bound,
         };
         AdvantageUpdating::new(config)
-            .map(Self)
+            .map(|l| Self(Guarded::new("AdvantageUpdating", l)))
             .map_err(value_error)
     }
 
@@ -276,10 +280,8 @@ impl PyAdvantageUpdating {
     ) -> PyResult<PyLearnResult> {
         let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
         let tol = tol_arg(tol)?;
-        let mut this = slf
-            .try_borrow_mut()
-            .map_err(|_| super::busy("AdvantageUpdating"))?;
-        let l = &mut this.0;
+        let mut guard = slf.get().0.lock()?;
+        let l = &mut *guard;
         check_step_count(l.steps_taken(), max_steps, "max_steps")?;
         let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, tol.is_some(), |py, s| {
             py.detach(|| super::no_panic(|| l.learn(s, tol)))
@@ -289,19 +291,20 @@ impl PyAdvantageUpdating {
 
     #[pyo3(signature = (x, u, reward, x_next=None))]
     fn update(
-        &mut self,
+        &self,
         x: &Bound<'_, PyAny>,
         u: &Bound<'_, PyAny>,
         reward: &Bound<'_, PyAny>,
         x_next: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        let n = self.0.n_systems();
-        check_step_count(self.0.steps_taken(), 1, "update")?;
+        let mut l = self.0.lock()?;
+        let n = l.n_systems();
+        check_step_count(l.steps_taken(), 1, "update")?;
         let x = array_arg("x", x, n)?;
         let u = array_arg("u", u, n)?;
         check_actions("u", &u)?;
         let r = array_arg("reward", reward, n)?;
-        let continuous = self.0.config().dt == 0.0;
+        let continuous = l.config().dt == 0.0;
         let xn = match (x_next, continuous) {
             (Some(v), false) => array_arg("x_next", v, n)?,
             (None, false) => {
@@ -317,16 +320,17 @@ impl PyAdvantageUpdating {
                 ));
             }
         };
-        self.0.update(&x, &u, &r, &xn);
+        l.update(&x, &u, &r, &xn);
         Ok(())
     }
 
-    fn normalize(&mut self, x: &Bound<'_, PyAny>, u: &Bound<'_, PyAny>) -> PyResult<()> {
-        let n = self.0.n_systems();
+    fn normalize(&self, x: &Bound<'_, PyAny>, u: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut l = self.0.lock()?;
+        let n = l.n_systems();
         let x = array_arg("x", x, n)?;
         let u = array_arg("u", u, n)?;
         check_actions("u", &u)?;
-        self.0.normalize(&x, &u);
+        l.normalize(&x, &u);
         Ok(())
     }
 
@@ -335,8 +339,9 @@ impl PyAdvantageUpdating {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let x = array_arg("x", x, self.0.n_systems())?;
-        Ok(array(py, self.0.value(&x)))
+        let l = self.0.lock()?;
+        let x = array_arg("x", x, l.n_systems())?;
+        Ok(array(py, l.value(&x)))
     }
 
     fn advantage<'py>(
@@ -345,9 +350,10 @@ impl PyAdvantageUpdating {
         x: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let n = self.0.n_systems();
+        let l = self.0.lock()?;
+        let n = l.n_systems();
         let (x, u) = (array_arg("x", x, n)?, array_arg("u", u, n)?);
-        Ok(array(py, self.0.advantage(&x, &u)))
+        Ok(array(py, l.advantage(&x, &u)))
     }
 
     fn advantage_ref<'py>(
@@ -355,36 +361,43 @@ impl PyAdvantageUpdating {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let x = array_arg("x", x, self.0.n_systems())?;
-        Ok(array(py, self.0.advantage_ref(&x)))
+        let l = self.0.lock()?;
+        let x = array_arg("x", x, l.n_systems())?;
+        Ok(array(py, l.advantage_ref(&x)))
     }
 
     #[getter]
-    fn beta(&self) -> f64 {
-        self.0.config().beta
+    fn beta(&self) -> PyResult<f64> {
+        let l = self.0.lock()?;
+        Ok(l.config().beta)
     }
     #[getter]
-    fn omega(&self) -> f64 {
-        self.0.config().omega
+    fn omega(&self) -> PyResult<f64> {
+        let l = self.0.lock()?;
+        Ok(l.config().omega)
     }
     #[getter]
-    fn normalizations_per_step(&self) -> u32 {
-        self.0.config().normalizations_per_step
+    fn normalizations_per_step(&self) -> PyResult<u32> {
+        let l = self.0.lock()?;
+        Ok(l.config().normalizations_per_step)
     }
 
     #[getter]
-    fn w1<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array(py, self.0.w1.clone())
+    fn w1<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let l = self.0.lock()?;
+        Ok(array(py, l.w1.clone()))
     }
     #[setter]
-    fn set_w1(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.0.w1 = weights_arg("w1", v, self.0.n_systems(), self.0.divergence_bound())?;
+    fn set_w1(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut l = self.0.lock()?;
+        l.w1 = weights_arg("w1", v, l.n_systems(), l.divergence_bound())?;
         Ok(())
     }
 
-    fn __repr__(&self) -> String {
-        let c = self.0.config();
-        format!(
+    fn __repr__(&self) -> PyResult<String> {
+        let l = self.0.lock()?;
+        let c = l.config();
+        Ok(format!(
             "AdvantageUpdating(n_systems={}, dt={}, gamma={}, alpha={}, beta={}, omega={}, \
              reward_noise_std={}, explore_prob={}, normalizations_per_step={}, seed={}, \
              maximizer='{}', divergence_bound={}) after {} steps",
@@ -400,15 +413,16 @@ impl PyAdvantageUpdating {
             c.seed,
             c.maximizer.name(),
             bound_repr(c.divergence_bound),
-            self.0.steps_taken()
-        )
+            l.steps_taken()
+        ))
     }
 }
 
 impl PyAdvantageUpdating {
     /// The constructor's arguments, for `__reduce__`.
     fn constructor_args<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let c = self.0.config();
+        let l = self.0.lock()?;
+        let c = l.config();
         (
             c.n_systems,
             c.dt,
@@ -428,8 +442,8 @@ impl PyAdvantageUpdating {
 }
 
 /// `n_systems` independent Q-learners (see the stub for the docs).
-#[pyclass(name = "QLearning", module = "advantage_updating._core")]
-struct PyQLearning(QLearning);
+#[pyclass(frozen, name = "QLearning", module = "advantage_updating._core")]
+struct PyQLearning(Guarded<QLearning>);
 
 #[pymethods]
 impl PyQLearning {
@@ -463,7 +477,9 @@ impl PyQLearning {
             maximizer,
             divergence_bound,
         };
-        QLearning::new(config).map(Self).map_err(value_error)
+        QLearning::new(config)
+            .map(|l| Self(Guarded::new("QLearning", l)))
+            .map_err(value_error)
     }
 
     #[pyo3(signature = (max_steps, tol=None))]
@@ -475,8 +491,8 @@ impl PyQLearning {
     ) -> PyResult<PyLearnResult> {
         let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
         let tol = tol_arg(tol)?;
-        let mut this = slf.try_borrow_mut().map_err(|_| super::busy("QLearning"))?;
-        let l = &mut this.0;
+        let mut guard = slf.get().0.lock()?;
+        let l = &mut *guard;
         check_step_count(l.steps_taken(), max_steps, "max_steps")?;
         let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, tol.is_some(), |py, s| {
             py.detach(|| super::no_panic(|| l.learn(s, tol)))
@@ -485,20 +501,21 @@ impl PyQLearning {
     }
 
     fn update(
-        &mut self,
+        &self,
         x: &Bound<'_, PyAny>,
         u: &Bound<'_, PyAny>,
         reward: &Bound<'_, PyAny>,
         x_next: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
-        let n = self.0.n_systems();
-        check_step_count(self.0.steps_taken(), 1, "update")?;
+        let mut l = self.0.lock()?;
+        let n = l.n_systems();
+        check_step_count(l.steps_taken(), 1, "update")?;
         let x = array_arg("x", x, n)?;
         let u = array_arg("u", u, n)?;
         check_actions("u", &u)?;
         let r = array_arg("reward", reward, n)?;
         let xn = array_arg("x_next", x_next, n)?;
-        self.0.update(&x, &u, &r, &xn);
+        l.update(&x, &u, &r, &xn);
         Ok(())
     }
 
@@ -508,9 +525,10 @@ impl PyQLearning {
         x: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let n = self.0.n_systems();
+        let l = self.0.lock()?;
+        let n = l.n_systems();
         let (x, u) = (array_arg("x", x, n)?, array_arg("u", u, n)?);
-        Ok(array(py, self.0.q_value(&x, &u)))
+        Ok(array(py, l.q_value(&x, &u)))
     }
 
     fn max_q_value<'py>(
@@ -518,13 +536,15 @@ impl PyQLearning {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let x = array_arg("x", x, self.0.n_systems())?;
-        Ok(array(py, self.0.max_q_value(&x)))
+        let l = self.0.lock()?;
+        let x = array_arg("x", x, l.n_systems())?;
+        Ok(array(py, l.max_q_value(&x)))
     }
 
-    fn __repr__(&self) -> String {
-        let c = self.0.config();
-        format!(
+    fn __repr__(&self) -> PyResult<String> {
+        let l = self.0.lock()?;
+        let c = l.config();
+        Ok(format!(
             "QLearning(n_systems={}, dt={}, gamma={}, alpha={}, reward_noise_std={}, \
              explore_prob={}, seed={}, maximizer='{}', divergence_bound={}) after {} steps",
             c.n_systems,
@@ -536,15 +556,16 @@ impl PyQLearning {
             c.seed,
             c.maximizer.name(),
             bound_repr(c.divergence_bound),
-            self.0.steps_taken()
-        )
+            l.steps_taken()
+        ))
     }
 }
 
 impl PyQLearning {
     /// The constructor's arguments, for `__reduce__`.
     fn constructor_args<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let c = self.0.config();
+        let l = self.0.lock()?;
+        let c = l.config();
         (
             c.n_systems,
             c.dt,
@@ -579,7 +600,8 @@ macro_rules! shared_learner_methods {
         #[pymethods]
         impl $class {
             fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-                let s = self.0.save();
+                let l = self.0.lock()?;
+                let s = l.save();
                 (
                     PyBytes::new(py, &s.weights),
                     PyBytes::new(py, &s.diverged),
@@ -593,14 +615,15 @@ macro_rules! shared_learner_methods {
                 slf: &Bound<'py, Self>,
             ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>, Bound<'py, PyTuple>)> {
                 let py = slf.py();
-                let this = slf.borrow();
+                let this = slf.get();
                 Ok((
                     slf.get_type().into_any(),
                     this.constructor_args(py)?,
                     this.__getstate__(py)?,
                 ))
             }
-            fn __setstate__(&mut self, state: (Vec<u8>, Vec<u8>, Vec<u8>, u64)) -> PyResult<()> {
+            fn __setstate__(&self, state: (Vec<u8>, Vec<u8>, Vec<u8>, u64)) -> PyResult<()> {
+                let mut l = self.0.lock()?;
                 let (weights, diverged, streams, steps_taken) = state;
                 let saved = SavedState {
                     weights,
@@ -608,101 +631,121 @@ macro_rules! shared_learner_methods {
                     streams,
                     steps_taken,
                 };
-                self.0
-                    .restore(&saved)
+                l.restore(&saved)
                     .map_err(|e| PyValueError::new_err(format!(concat!($name, ": {}"), e)))
             }
             #[pyo3(signature = (x, explore=false))]
             fn act<'py>(
-                &mut self,
+                &self,
                 py: Python<'py>,
                 x: &Bound<'py, PyAny>,
                 explore: bool,
             ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-                let x = array_arg("x", x, self.0.n_systems())?;
-                Ok(array(py, self.0.act(&x, explore)))
+                let mut l = self.0.lock()?;
+                let x = array_arg("x", x, l.n_systems())?;
+                Ok(array(py, l.act(&x, explore)))
             }
             #[getter]
-            fn policy_gains<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-                array(py, self.0.policy_gains())
+            fn policy_gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+                let l = self.0.lock()?;
+                Ok(array(py, l.policy_gains()))
             }
             #[getter]
-            fn policy_error(&self) -> f64 {
-                self.0.policy_error()
+            fn policy_error(&self) -> PyResult<f64> {
+                let l = self.0.lock()?;
+                Ok(l.policy_error())
             }
             #[getter]
-            fn steps_taken(&self) -> u64 {
-                self.0.steps_taken()
+            fn steps_taken(&self) -> PyResult<u64> {
+                let l = self.0.lock()?;
+                Ok(l.steps_taken())
             }
             #[getter]
-            fn diverged<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-                self.0.diverged.clone().into_pyarray(py)
+            fn diverged<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<bool>>> {
+                let l = self.0.lock()?;
+                Ok(l.diverged.clone().into_pyarray(py))
             }
             #[getter]
-            fn divergence_bound(&self) -> Option<f64> {
-                self.0.divergence_bound()
+            fn divergence_bound(&self) -> PyResult<Option<f64>> {
+                let l = self.0.lock()?;
+                Ok(l.divergence_bound())
             }
             #[getter]
-            fn maximizer(&self) -> &'static str {
-                self.0.config().maximizer.name()
+            fn maximizer(&self) -> PyResult<&'static str> {
+                let l = self.0.lock()?;
+                Ok(l.config().maximizer.name())
             }
             #[getter]
-            fn k1(&self) -> f64 {
-                self.0.solution().k1
+            fn k1(&self) -> PyResult<f64> {
+                let l = self.0.lock()?;
+                Ok(l.solution().k1)
             }
             #[getter]
-            fn n_systems(&self) -> usize {
-                self.0.n_systems()
+            fn n_systems(&self) -> PyResult<usize> {
+                let l = self.0.lock()?;
+                Ok(l.n_systems())
             }
             #[getter]
-            fn dt(&self) -> f64 {
-                self.0.config().dt
+            fn dt(&self) -> PyResult<f64> {
+                let l = self.0.lock()?;
+                Ok(l.config().dt)
             }
             #[getter]
-            fn gamma(&self) -> f64 {
-                self.0.config().gamma
+            fn gamma(&self) -> PyResult<f64> {
+                let l = self.0.lock()?;
+                Ok(l.config().gamma)
             }
             #[getter]
-            fn alpha(&self) -> f64 {
-                self.0.config().alpha
+            fn alpha(&self) -> PyResult<f64> {
+                let l = self.0.lock()?;
+                Ok(l.config().alpha)
             }
             #[getter]
-            fn reward_noise_std(&self) -> f64 {
-                self.0.config().reward_noise_std
+            fn reward_noise_std(&self) -> PyResult<f64> {
+                let l = self.0.lock()?;
+                Ok(l.config().reward_noise_std)
             }
             #[getter]
-            fn explore_prob(&self) -> f64 {
-                self.0.config().explore_prob
+            fn explore_prob(&self) -> PyResult<f64> {
+                let l = self.0.lock()?;
+                Ok(l.config().explore_prob)
             }
             #[getter]
-            fn seed(&self) -> u64 {
-                self.0.config().seed
+            fn seed(&self) -> PyResult<u64> {
+                let l = self.0.lock()?;
+                Ok(l.config().seed)
             }
             #[getter]
-            fn w2<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-                array(py, self.0.w2.clone())
+            fn w2<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+                let l = self.0.lock()?;
+                Ok(array(py, l.w2.clone()))
             }
             #[setter]
-            fn set_w2(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-                self.0.w2 = weights_arg("w2", v, self.0.n_systems(), self.0.divergence_bound())?;
+            fn set_w2(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+                let mut l = self.0.lock()?;
+                l.w2 = weights_arg("w2", v, l.n_systems(), l.divergence_bound())?;
                 Ok(())
             }
             #[getter]
-            fn w3<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-                array(py, self.0.w3.clone())
+            fn w3<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+                let l = self.0.lock()?;
+                Ok(array(py, l.w3.clone()))
             }
             #[setter]
-            fn set_w3(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-                self.0.w3 = weights_arg("w3", v, self.0.n_systems(), self.0.divergence_bound())?;
+            fn set_w3(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+                let mut l = self.0.lock()?;
+                l.w3 = weights_arg("w3", v, l.n_systems(), l.divergence_bound())?;
                 Ok(())
             }
             #[getter]
-            fn w4<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-                array(py, self.0.w4.clone())
+            fn w4<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+                let l = self.0.lock()?;
+                Ok(array(py, l.w4.clone()))
             }
             #[setter]
-            fn set_w4(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-                self.0.w4 = weights_arg("w4", v, self.0.n_systems(), self.0.divergence_bound())?;
+            fn set_w4(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+                let mut l = self.0.lock()?;
+                l.w4 = weights_arg("w4", v, l.n_systems(), l.divergence_bound())?;
                 Ok(())
             }
         }

@@ -176,18 +176,21 @@ impl PyLqEnvCore {
         let rng: [u8; 32] = rng.try_into().map_err(|_| {
             PyTypeError::new_err("LinearQuadraticEnvCore state: rng state must be 32 bytes")
         })?;
-        self.env.set_state(&x, steps, rng).map_err(value_error)
+        self.env
+            .set_state(&x, steps, self.config.max_episode_steps, rng)
+            .map_err(value_error)
     }
 }
 
 /// The state machine of `num_envs` n-dimensional environments; `LinearQuadraticVectorEnv`
 /// is its gymnasium face.
 #[pyclass(
+    frozen,
     name = "LinearQuadraticVectorEnvCore",
     module = "advantage_updating._core"
 )]
 struct PyVecLqEnvCore {
-    env: VecLqEnv,
+    env: super::Guarded<VecLqEnv>,
     episode_time: Option<f64>,
 }
 
@@ -220,15 +223,19 @@ impl PyVecLqEnvCore {
         .map_err(value_error)?;
         let mode = AutoresetMode::from_name(autoreset_mode).map_err(value_error)?;
         Ok(Self {
-            env: VecLqEnv::new(config, num_envs, mode, seed).map_err(value_error)?,
+            env: super::Guarded::new(
+                "LinearQuadraticVectorEnv",
+                VecLqEnv::new(config, num_envs, mode, seed).map_err(value_error)?,
+            ),
             episode_time,
         })
     }
 
     /// Restarts the generator of each sub-environment i with `mask[i]` from `seeds[i]`.
-    fn seed(&mut self, seeds: PyReadonlyArray1<u64>, mask: PyReadonlyArray1<bool>) -> PyResult<()> {
+    fn seed(&self, seeds: PyReadonlyArray1<u64>, mask: PyReadonlyArray1<bool>) -> PyResult<()> {
+        let mut env = self.env.lock()?;
         let (seeds, mask) = (seeds.as_array(), mask.as_array());
-        let n = self.env.num_envs();
+        let n = env.num_envs();
         if seeds.len() != n || mask.len() != n {
             return Err(PyValueError::new_err(format!(
                 "seeds and mask must have one entry per sub-environment ({n}), got {} and {}",
@@ -238,7 +245,7 @@ impl PyVecLqEnvCore {
         }
         for i in 0..n {
             if mask[i] {
-                self.env.seed(i, seeds[i]);
+                env.seed(i, seeds[i]);
             }
         }
         Ok(())
@@ -249,20 +256,20 @@ impl PyVecLqEnvCore {
     #[pyo3(signature = (mask=None, x0=None))]
     #[allow(clippy::type_complexity)]
     fn reset<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         mask: Option<PyReadonlyArray1<'py, bool>>,
         x0: Option<PyReadonlyArray2<'py, f64>>,
     ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f64>>)> {
-        let (num, n) = (self.env.num_envs(), self.env.config().n_states());
+        let mut env = self.env.lock()?;
+        let (num, n) = (env.num_envs(), env.config().n_states());
         let mask_v: Option<Vec<bool>> = mask.map(|m| m.as_array().to_vec());
         let x0_v: Option<Vec<f64>> = x0.map(|a| a.as_array().iter().copied().collect());
         let mut x = vec![0.0; num * n];
-        self.env
-            .reset(mask_v.as_deref(), x0_v.as_deref(), &mut x)
+        env.reset(mask_v.as_deref(), x0_v.as_deref(), &mut x)
             .map_err(|e| vec_env_error(py, e))?;
-        let b = self.env.obs_bound();
-        let config = self.env.config();
+        let b = env.obs_bound();
+        let config = env.config();
         let obs: Vec<f32> = x.iter().map(|&v| config.observation(b, v)).collect();
         let obs = numpy::ndarray::Array2::from_shape_vec((num, n), obs).expect("shape");
         let x = numpy::ndarray::Array2::from_shape_vec((num, n), x).expect("shape");
@@ -274,7 +281,7 @@ impl PyVecLqEnvCore {
     /// mode only (None otherwise).
     #[allow(clippy::type_complexity)]
     fn step<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         actions: Actions<'py>,
     ) -> PyResult<(
@@ -286,13 +293,14 @@ impl PyVecLqEnvCore {
         Option<Bound<'py, PyArray2<f32>>>,
         Option<Bound<'py, PyArray2<f64>>>,
     )> {
-        let (num, n) = (self.env.num_envs(), self.env.config().n_states());
+        let mut env = self.env.lock()?;
+        let (num, n) = (env.num_envs(), env.config().n_states());
         let mut obs = vec![0f32; num * n];
         let mut x = vec![0.0; num * n];
         let mut reward = vec![0.0; num];
         let mut terminated = vec![false; num];
         let mut truncated = vec![false; num];
-        let same_step = self.env.mode() == AutoresetMode::SameStep;
+        let same_step = env.mode() == AutoresetMode::SameStep;
         let mut final_obs = vec![0f32; if same_step { num * n } else { 0 }];
         let mut final_x = vec![0.0; if same_step { num * n } else { 0 }];
         {
@@ -305,24 +313,24 @@ impl PyVecLqEnvCore {
                 final_x: same_step.then_some(&mut final_x[..]),
                 final_obs: same_step.then_some(&mut final_obs[..]),
             };
-            let env = &mut self.env;
+            let env = &mut *env;
             let detach = num >= DETACH_MIN_ENVS;
             match &actions {
                 Actions::F32(a) => {
                     let a = a.as_slice()?;
                     if detach {
-                        py.detach(|| env.step(a, out))
+                        py.detach(|| super::no_panic(|| env.step(a, out)))
                     } else {
-                        env.step(a, out)
-                    }
+                        super::no_panic(|| env.step(a, out))
+                    }?
                 }
                 Actions::F64(a) => {
                     let a = a.as_slice()?;
                     if detach {
-                        py.detach(|| env.step(a, out))
+                        py.detach(|| super::no_panic(|| env.step(a, out)))
                     } else {
-                        env.step(a, out)
-                    }
+                        super::no_panic(|| env.step(a, out))
+                    }?
                 }
             }
             .map_err(|e| vec_env_error(py, e))?;
@@ -349,56 +357,66 @@ impl PyVecLqEnvCore {
     }
 
     #[getter]
-    fn num_envs(&self) -> usize {
-        self.env.num_envs()
+    fn num_envs(&self) -> PyResult<usize> {
+        let env = self.env.lock()?;
+        Ok(env.num_envs())
     }
     #[getter]
-    fn autoreset_mode(&self) -> &'static str {
-        self.env.mode().name()
+    fn autoreset_mode(&self) -> PyResult<&'static str> {
+        let env = self.env.lock()?;
+        Ok(env.mode().name())
     }
     /// The current state of every sub-environment, (num_envs, n).
     #[getter]
-    fn x<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        let (num, n) = (self.env.num_envs(), self.env.config().n_states());
-        numpy::ndarray::Array2::from_shape_vec((num, n), self.env.x())
+    fn x<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let env = self.env.lock()?;
+        let (num, n) = (env.num_envs(), env.config().n_states());
+        Ok(numpy::ndarray::Array2::from_shape_vec((num, n), env.x())
             .expect("shape")
-            .into_pyarray(py)
+            .into_pyarray(py))
     }
     #[getter]
-    fn steps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u64>> {
-        (0..self.env.num_envs())
-            .map(|i| self.env.env(i).steps())
+    fn steps<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<u64>>> {
+        let env = self.env.lock()?;
+        Ok((0..env.num_envs())
+            .map(|i| env.env(i).steps())
             .collect::<Vec<u64>>()
-            .into_pyarray(py)
+            .into_pyarray(py))
     }
     #[getter]
-    fn system(&self) -> PyLinearQuadratic {
-        PyLinearQuadratic((*self.env.config().system).clone())
+    fn system(&self) -> PyResult<PyLinearQuadratic> {
+        let env = self.env.lock()?;
+        Ok(PyLinearQuadratic((*env.config().system).clone()))
     }
     #[getter]
-    fn reward_noise_std(&self) -> f64 {
-        self.env.config().reward_noise_std
+    fn reward_noise_std(&self) -> PyResult<f64> {
+        let env = self.env.lock()?;
+        Ok(env.config().reward_noise_std)
     }
     #[getter]
-    fn init_range(&self) -> (f64, f64) {
-        (self.env.config().init_low, self.env.config().init_high)
+    fn init_range(&self) -> PyResult<(f64, f64)> {
+        let env = self.env.lock()?;
+        Ok((env.config().init_low, env.config().init_high))
     }
     #[getter]
     fn episode_time(&self) -> Option<f64> {
         self.episode_time
     }
     #[getter]
-    fn max_episode_steps(&self) -> Option<u64> {
-        self.env.config().max_episode_steps
+    fn max_episode_steps(&self) -> PyResult<Option<u64>> {
+        let env = self.env.lock()?;
+        Ok(env.config().max_episode_steps)
     }
     #[getter]
-    fn x_bound(&self) -> f64 {
-        self.env.config().x_bound
+    fn x_bound(&self) -> PyResult<f64> {
+        let env = self.env.lock()?;
+        Ok(env.config().x_bound)
     }
     /// The bound of the float32 observation box (the smallest float32 >= x_bound).
     #[getter]
-    fn obs_bound(&self) -> f32 {
-        self.env.obs_bound()
+    fn obs_bound(&self) -> PyResult<f32> {
+        let env = self.env.lock()?;
+        Ok(env.obs_bound())
     }
 }
 

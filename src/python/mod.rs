@@ -61,13 +61,43 @@ pub(crate) fn no_panic<T>(f: impl FnOnce() -> T) -> PyResult<T> {
 }
 
 /// The error for calling `class` while another thread is inside one of its methods that
-/// run without the GIL (a learner's `learn`, a large vector env step).
+/// run without the GIL (a learner's `learn`, a large vector env step): see [`Guarded`].
 pub(crate) fn busy(class: &str) -> PyErr {
     pyo3::exceptions::PyRuntimeError::new_err(format!(
         "this {class} is in use by another thread (a call that runs without the GIL, such \
          as learn() or a large step(), has not returned yet): use one object from one thread \
          at a time, or give each thread its own"
     ))
+}
+
+/// The core of a pyclass whose long methods run without the GIL (a learner's `learn`, a
+/// large vector env step). The class is `frozen` and every method takes this lock with
+/// `try_lock`, so a call from a second thread while one of those runs gets [`busy`] (never
+/// a wait that could deadlock with the GIL, and never pyo3's bare "Already mutably
+/// borrowed"), whichever method it calls.
+pub(crate) struct Guarded<T> {
+    core: std::sync::Mutex<T>,
+    class: &'static str,
+}
+
+impl<T> Guarded<T> {
+    pub(crate) fn new(class: &'static str, core: T) -> Self {
+        Self {
+            core: std::sync::Mutex::new(core),
+            class,
+        }
+    }
+
+    pub(crate) fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, T>> {
+        use std::sync::TryLockError;
+        match self.core.try_lock() {
+            Ok(guard) => Ok(guard),
+            // Kernels run under `no_panic`, which catches a panic before it unwinds through
+            // the guard, so a poisoned lock holds a state the core left consistent.
+            Err(TryLockError::Poisoned(p)) => Ok(p.into_inner()),
+            Err(TryLockError::WouldBlock) => Err(busy(self.class)),
+        }
+    }
 }
 
 /// numpy's broadcasting rule for two shapes.

@@ -87,16 +87,16 @@ type F64s<'py> = Bound<'py, PyArray1<f64>>;
 type Bools<'py> = Bound<'py, PyArray1<bool>>;
 
 /// The state machine of `num_envs` environments; `LQRVectorEnv` is its gymnasium face.
-#[pyclass(name = "LQRVectorEnvCore", module = "advantage_updating._core")]
+#[pyclass(frozen, name = "LQRVectorEnvCore", module = "advantage_updating._core")]
 struct PyLqrVectorEnvCore {
-    env: VecLqrEnv,
+    env: super::Guarded<VecLqrEnv>,
     episode_time: Option<f64>,
 }
 
 impl PyLqrVectorEnvCore {
     /// The float32 observations, shape (n, 1), of the states in `x`.
     fn observations<'py>(
-        &self,
+        env: &VecLqrEnv,
         py: Python<'py>,
         x: &Bound<'py, PyArray1<f64>>,
     ) -> PyResult<Obs<'py>> {
@@ -106,7 +106,7 @@ impl PyLqrVectorEnvCore {
         // SAFETY: the array was just created here and nothing else refers to it.
         let out = unsafe { obs.as_slice_mut()? };
         for (o, &x) in out.iter_mut().zip(x) {
-            *o = self.env.observation(x);
+            *o = env.observation(x);
         }
         Ok(obs)
     }
@@ -152,15 +152,19 @@ impl PyLqrVectorEnvCore {
         }
         let mode = AutoresetMode::from_name(autoreset_mode).map_err(value_error)?;
         Ok(Self {
-            env: VecLqrEnv::new(config, num_envs, mode, seed).map_err(value_error)?,
+            env: super::Guarded::new(
+                "LQRVectorEnv",
+                VecLqrEnv::new(config, num_envs, mode, seed).map_err(value_error)?,
+            ),
             episode_time,
         })
     }
 
     /// Restarts the generator of each sub-environment i with `mask[i]` from `seeds[i]`.
-    fn seed(&mut self, seeds: PyReadonlyArray1<u64>, mask: PyReadonlyArray1<bool>) -> PyResult<()> {
+    fn seed(&self, seeds: PyReadonlyArray1<u64>, mask: PyReadonlyArray1<bool>) -> PyResult<()> {
         let (seeds, mask) = (seeds.as_array(), mask.as_array());
-        let n = self.env.num_envs();
+        let mut env = self.env.lock()?;
+        let n = env.num_envs();
         if seeds.len() != n || mask.len() != n {
             return Err(PyValueError::new_err(format!(
                 "seeds and mask must have one entry per sub-environment ({n}), got {} and {}",
@@ -170,7 +174,7 @@ impl PyLqrVectorEnvCore {
         }
         for i in 0..n {
             if mask[i] {
-                self.env.seed(i, seeds[i]);
+                env.seed(i, seeds[i]);
             }
         }
         Ok(())
@@ -180,19 +184,19 @@ impl PyLqrVectorEnvCore {
     /// (observations of every sub-environment, their float64 states).
     #[pyo3(signature = (mask=None, x0=None))]
     fn reset<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         mask: Option<PyReadonlyArray1<'py, bool>>,
         x0: Option<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<(Obs<'py>, F64s<'py>)> {
         let mask = mask.as_ref().map(|m| m.as_slice()).transpose()?;
         let x0 = x0.as_ref().map(|a| a.as_slice()).transpose()?;
-        let x = PyArray1::<f64>::zeros(py, self.env.num_envs(), false);
+        let mut env = self.env.lock()?;
+        let x = PyArray1::<f64>::zeros(py, env.num_envs(), false);
         // SAFETY: the array was just created here and nothing else refers to it.
-        self.env
-            .reset(mask, x0, unsafe { x.as_slice_mut()? })
+        env.reset(mask, x0, unsafe { x.as_slice_mut()? })
             .map_err(|e| vec_env_error(py, e))?;
-        Ok((self.observations(py, &x)?, x))
+        Ok((Self::observations(&env, py, &x)?, x))
     }
 
     /// One step of every sub-environment with `actions[i]` (clipped to [-1, 1]):
@@ -215,11 +219,9 @@ impl PyLqrVectorEnvCore {
         Option<F64s<'py>>,
     )> {
         let actions = Actions::read(actions)?;
-        let mut this = slf
-            .try_borrow_mut()
-            .map_err(|_| super::busy("LQRVectorEnv"))?;
-        let n = this.env.num_envs();
-        let same_step = this.env.mode() == AutoresetMode::SameStep;
+        let mut env = slf.get().env.lock()?;
+        let n = env.num_envs();
+        let same_step = env.mode() == AutoresetMode::SameStep;
         // The results are written straight into new numpy arrays: no copy, no owner object.
         // Uninitialised: the step writes every entry, and zeroing cost a tenth of it.
         // SAFETY (for the `new` calls and slices below): the arrays were just created here,
@@ -253,7 +255,7 @@ impl PyLqrVectorEnvCore {
                 Some((fo, fx)) => unsafe { (Some(fo.as_slice_mut()?), Some(fx.as_slice_mut()?)) },
                 None => (None, None),
             };
-            let env = &mut this.env;
+            let env = &mut *env;
             let out = StepOutput {
                 obs: os,
                 x: xs,
@@ -300,67 +302,83 @@ impl PyLqrVectorEnvCore {
     /// Threads a step of at least 2 * 32,768 sub-environments is split across (see
     /// `crate::vector_env::VecLqrEnv::set_num_threads`); the numbers do not depend on it.
     #[getter]
-    fn num_threads(&self) -> usize {
-        self.env.num_threads()
+    fn num_threads(&self) -> PyResult<usize> {
+        let env = self.env.lock()?;
+        Ok(env.num_threads())
     }
     #[setter]
-    fn set_num_threads(&mut self, num_threads: usize) -> PyResult<()> {
-        self.env.set_num_threads(num_threads).map_err(value_error)
+    fn set_num_threads(&self, num_threads: usize) -> PyResult<()> {
+        self.env
+            .lock()?
+            .set_num_threads(num_threads)
+            .map_err(value_error)
     }
     #[getter]
-    fn num_envs(&self) -> usize {
-        self.env.num_envs()
+    fn num_envs(&self) -> PyResult<usize> {
+        let env = self.env.lock()?;
+        Ok(env.num_envs())
     }
     #[getter]
-    fn autoreset_mode(&self) -> &'static str {
-        self.env.mode().name()
+    fn autoreset_mode(&self) -> PyResult<&'static str> {
+        let env = self.env.lock()?;
+        Ok(env.mode().name())
     }
     /// The current state of every sub-environment.
     #[getter]
-    fn x<'py>(&self, py: Python<'py>) -> F64s<'py> {
-        self.env.x().to_vec().into_pyarray(py)
+    fn x<'py>(&self, py: Python<'py>) -> PyResult<F64s<'py>> {
+        let env = self.env.lock()?;
+        Ok(env.x().to_vec().into_pyarray(py))
     }
     /// Steps taken in the current episode of every sub-environment.
     #[getter]
-    fn steps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u64>> {
-        self.env.steps().to_vec().into_pyarray(py)
+    fn steps<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<u64>>> {
+        let env = self.env.lock()?;
+        Ok(env.steps().to_vec().into_pyarray(py))
     }
     #[getter]
-    fn dt(&self) -> f64 {
-        self.env.config().dt
+    fn dt(&self) -> PyResult<f64> {
+        let env = self.env.lock()?;
+        Ok(env.config().dt)
     }
     #[getter]
-    fn gamma(&self) -> f64 {
-        self.env.config().gamma
+    fn gamma(&self) -> PyResult<f64> {
+        let env = self.env.lock()?;
+        Ok(env.config().gamma)
     }
     #[getter]
-    fn reward_noise_std(&self) -> f64 {
-        self.env.config().reward_noise_std
+    fn reward_noise_std(&self) -> PyResult<f64> {
+        let env = self.env.lock()?;
+        Ok(env.config().reward_noise_std)
     }
     #[getter]
-    fn init_range(&self) -> (f64, f64) {
-        (self.env.config().init_low, self.env.config().init_high)
+    fn init_range(&self) -> PyResult<(f64, f64)> {
+        let env = self.env.lock()?;
+        Ok((env.config().init_low, env.config().init_high))
     }
     #[getter]
     fn episode_time(&self) -> Option<f64> {
         self.episode_time
     }
     #[getter]
-    fn max_episode_steps(&self) -> Option<u64> {
-        self.env.config().max_episode_steps
+    fn max_episode_steps(&self) -> PyResult<Option<u64>> {
+        let env = self.env.lock()?;
+        Ok(env.config().max_episode_steps)
     }
     #[getter]
-    fn x_bound(&self) -> f64 {
-        self.env.config().x_bound
+    fn x_bound(&self) -> PyResult<f64> {
+        let env = self.env.lock()?;
+        Ok(env.config().x_bound)
     }
     /// The bound of the float32 observation box (the smallest float32 >= x_bound).
     #[getter]
-    fn obs_bound(&self) -> f32 {
-        self.env.obs_bound()
+    fn obs_bound(&self) -> PyResult<f32> {
+        let env = self.env.lock()?;
+        Ok(env.obs_bound())
     }
     #[getter]
-    fn step_discount(&self) -> f64 {
-        self.env.model().step_discount()
+    fn step_discount(&self) -> PyResult<f64> {
+        let env = self.env.lock()?;
+        Ok(env.model().step_discount())
     }
 }
 
@@ -371,7 +389,7 @@ impl PyLqrVectorEnvCore {
     #[allow(clippy::type_complexity)]
     fn __getnewargs__(
         &self,
-    ) -> (
+    ) -> PyResult<(
         usize,
         f64,
         f64,
@@ -383,10 +401,11 @@ impl PyLqrVectorEnvCore {
         Option<u64>,
         &'static str,
         u64,
-    ) {
-        let c = self.env.config();
-        (
-            self.env.num_envs(),
+    )> {
+        let env = self.env.lock()?;
+        let c = env.config();
+        Ok((
+            env.num_envs(),
             c.dt,
             c.gamma,
             c.reward_noise_std,
@@ -395,13 +414,13 @@ impl PyLqrVectorEnvCore {
             self.episode_time,
             c.x_bound,
             c.max_episode_steps,
-            self.env.mode().name(),
+            env.mode().name(),
             0,
-        )
+        ))
     }
 
     fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let s = self.env.save();
+        let s = self.env.lock()?.save();
         (
             PyBytes::new(py, &s.x),
             PyBytes::new(py, &s.steps),
@@ -412,9 +431,10 @@ impl PyLqrVectorEnvCore {
             .into_pyobject(py)
     }
 
-    fn __setstate__(&mut self, state: (Vec<u8>, Vec<u8>, Vec<u8>, Vec<u8>, usize)) -> PyResult<()> {
+    fn __setstate__(&self, state: (Vec<u8>, Vec<u8>, Vec<u8>, Vec<u8>, usize)) -> PyResult<()> {
         let (x, steps, status, rng, num_threads) = state;
         self.env
+            .lock()?
             .restore(&VecEnvState {
                 x,
                 steps,
