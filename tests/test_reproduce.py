@@ -239,8 +239,8 @@ def test_a_run_replaces_the_results_together_and_removes_its_staging(tmp_path) -
     assert {r["maximizer"] for r in rows} == {"linear"}
 
 
-def test_ctrl_c_stops_reproduce_within_seconds_and_keeps_the_old_results(tmp_path) -> None:
-    out = tmp_path / "results"
+def _start_reproduce(out: Path) -> tuple[subprocess.Popen[str], list[int]]:
+    """A default run into ``out`` (holding a previous run's files), once its workers compute."""
     out.mkdir()
     for name in rp.OUTPUTS:
         (out / name).write_text("previous run")
@@ -254,15 +254,37 @@ def test_ctrl_c_stops_reproduce_within_seconds_and_keeps_the_old_results(tmp_pat
     time.sleep(6)
     children = _children(proc.pid)
     assert children, "no worker processes were started"
+    return proc, children
+
+
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_or_kill_stops_reproduce_within_seconds_and_keeps_the_old_results(
+    tmp_path, signum: int, code: int
+) -> None:
+    out = tmp_path / "results"
+    proc, children = _start_reproduce(out)
     start = time.perf_counter()
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signum)
     _, err = proc.communicate(timeout=30)
     assert time.perf_counter() - start < 2.5, err
-    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert proc.returncode == code and "Traceback" not in err, err
     time.sleep(0.2)
     assert not [c for c in children if _alive(c)], "worker processes left running"
+    # The staging folder is gone too: only the previous run's files are there.
     assert sorted(p.name for p in out.iterdir()) == sorted(rp.OUTPUTS)
     assert all((out / n).read_text() == "previous run" for n in rp.OUTPUTS)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
+def test_workers_die_with_a_killed_run(tmp_path) -> None:
+    """SIGKILL leaves no cleanup to the run itself: the workers must not compute on."""
+    proc, children = _start_reproduce(tmp_path / "results")
+    proc.kill()
+    proc.communicate(timeout=30)
+    deadline = time.monotonic() + 5
+    while [c for c in children if _alive(c)] and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [c for c in children if _alive(c)], "worker processes left running"
 
 
 def _children(pid: int) -> list[int]:
@@ -336,6 +358,27 @@ def test_progress_is_one_plain_line_per_row_off_a_terminal(tmp_path) -> None:
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("[figure 2 ")]
     rows = ex.read_csv(tmp_path / "r" / "figure2.csv")
     assert len(lines) == len(rows) and math.isfinite(len(rows))
+
+
+def test_full_runs_its_smallest_dts_with_fewer_seeds_and_the_report_says_so() -> None:
+    full = rp.PRESETS["full"]
+    assert full.small_dt_seeds == 2 and full.box_dt_min == 1e-5
+    items = rp._cases("2", full, list(full.seeds), ["box", "linear"], full.figure2_dts)
+    cases = [c for i in items for c in ((i,) if isinstance(i, ex.Case) else i)]
+    seeds = {
+        (m, dt): {c.seed for c in cases if c.maximizer == m and c.dt == dt}
+        for m in ("box", "linear")
+        for dt in full.figure2_dts
+    }
+    assert seeds["linear", 1e-7] == {0, 1} and seeds["linear", 1e-5] == set(full.seeds)
+    assert seeds["box", 1e-5] == set(full.seeds) and not seeds["box", 3e-6]
+    # Every dt = 0 row (continuous time) keeps all the seeds.
+    assert {c.seed for c in cases if c.dt == 0.0} == set(full.seeds)
+    tables = _synthetic_rows()
+    assert "Figure 2 has" not in rp.report(tables, "default", seconds=1.0)
+    tables["2"] = [r for r in tables["2"] if r["dt"] >= 1e-4 or r["dt"] == 0 or r["seed"] < 2]
+    text = rp.report(tables, "default", seconds=1.0)
+    assert "Figure 2 has seeds [0, 1] at dt = 3e-05, 3e-07." in text
 
 
 def test_presets_and_dt_min() -> None:

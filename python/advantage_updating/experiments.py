@@ -24,6 +24,7 @@ import csv
 import math
 import os
 import signal
+import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
@@ -309,7 +310,7 @@ def _between(lo: float, hi: float, digits: int) -> list[float]:
 #: The default coarse grid of :func:`search_learning_rate`: 1 and 3 per decade, 1e-4 to 30.
 COARSE_RATES = tuple(sorted(m * 10.0**k for k in range(-4, 2) for m in (1, 3)))
 #: A bracketed search (``around``) first scans the rates within this factor of its start.
-AROUND_WINDOW = 1.25
+AROUND_WINDOW = 1.15
 #: The first step budget of the coarse stage (see ``search_learning_rate``).
 FIRST_BUDGET = 1024
 
@@ -615,7 +616,9 @@ def run_cases(
                     if progress:
                         progress(row)
             return rows
-        executor = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint)
+        executor = ProcessPoolExecutor(
+            max_workers=jobs, initializer=_init_worker, initargs=(os.getpid(),)
+        )
     assert executor is not None
     try:
         futures = [executor.submit(_run_chain, c) for c in chains]
@@ -637,9 +640,21 @@ def run_cases(
             executor.shutdown(wait=True, cancel_futures=True)
 
 
-def _ignore_sigint() -> None:
-    """In a worker: Ctrl-C is the parent's to handle (it stops the workers itself)."""
+def _init_worker(parent: int) -> None:
+    """In a worker: Ctrl-C is the parent's to handle (it stops the workers itself), and on
+    Linux the worker is killed when its parent dies, however it dies (SIGKILL, say), rather
+    than computing on as an orphan for minutes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            pr_set_pdeathsig = 1
+            ctypes.CDLL(None).prctl(pr_set_pdeathsig, signal.SIGKILL)
+        except (OSError, AttributeError):
+            return
+        if os.getppid() != parent:  # the parent died before prctl
+            os._exit(1)
 
 
 def _kill_workers(executor: Executor) -> None:

@@ -3,9 +3,10 @@
 Three presets trade reach for time (wall times on this project's 2-core machine are in the
 README): ``quick`` (seconds: a reduced run for tests and a first look, at another dt than the
 paper's for Figure 1), ``default`` (a few minutes: both figures' shapes, three seeds) and
-``full`` (five seeds, nine noise levels, Figure 2 down to dt = 1e-7 under the linear reading,
-where its measured speed-up passes the paper's 160,000, and to 1e-6 under the box reading,
-past where Q-learning stops learning). ``dt_min`` extends Figure 2 further.
+``full`` (five seeds, eight noise levels, Figure 2 down to dt = 1e-7 under the linear reading,
+where its measured speed-up passes the paper's 160,000, with two of the seeds below
+dt = 1e-5, where one search costs minutes; under the box reading down to 1e-5, where
+Q-learning stops learning). ``dt_min`` extends Figure 2 further.
 
 Every figure is measured under each reading of the paper's greedy action that ``maximizers``
 names (both by default, see ``AdvantageUpdating``), and every number in the report comes
@@ -53,6 +54,10 @@ class Preset:
     #: The smallest dt of Figure 2 under the box reading, if above the preset's smallest:
     #: there Q-learning stops learning at dt ~ 1e-5, and each smaller dt only costs more.
     box_dt_min: float | None = None
+    #: How many of ``seeds`` (the first ones) run Figure 2 at dt below ``small_dt``, where a
+    #: single rate search takes minutes; all of them if None. The report says so.
+    small_dt_seeds: int | None = None
+    small_dt: float = 1e-5
 
 
 def _half_decades(smallest: float) -> tuple[float, ...]:
@@ -82,11 +87,13 @@ PRESETS = {
     ),
     "full": Preset(
         ex.FIGURE1_DT,
-        (0.0, 0.001, 0.002, 0.003, 0.005, 0.01, 0.02, 0.03, 0.05),
+        (0.0, 0.001, 0.002, 0.003, 0.005, 0.01, 0.02, 0.03),
         5_000_000,
         _half_decades(1e-7),
         seeds=(0, 1, 2, 3, 4),
-        box_dt_min=1e-6,
+        chain_below=2e-5,
+        box_dt_min=1e-5,
+        small_dt_seeds=2,
     ),
 }
 
@@ -197,13 +204,15 @@ def _cases(
     items: list[ex.Case | tuple[ex.Case, ...]] = []
     chains: list[tuple[ex.Case, ...]] = []
     for m in maximizers:
-        for s in seeds:
+        for i, s in enumerate(seeds):
             if fig == "1":
                 items += ex.figure1_cases(
                     p.figure1_dt, p.figure1_noise, s, maximizer=m, max_steps=p.figure1_max_steps
                 )
                 continue
             floor = p.box_dt_min if m == "box" and p.box_dt_min else 0.0
+            if p.small_dt_seeds is not None and i >= p.small_dt_seeds:
+                floor = max(floor, p.small_dt)
             cases = ex.figure2_cases([d for d in dts if d >= floor], s, maximizer=m)
             chained = [c for c in cases if c.algorithm == "q_learning" and 0 < c.dt < p.chain_below]
             items += [c for c in cases if c not in chained]
@@ -452,6 +461,24 @@ def _claims(rows1: list[dict[str, Any]], rows2: list[dict[str, Any]]) -> list[tu
     return out
 
 
+def _fewer_seeds(rows: Sequence[dict[str, Any]], seeds: Sequence[int]) -> str:
+    """Where Figure 2's rows have fewer seeds than the run (the longest runs of ``full``)."""
+    per: dict[float, set[int]] = {}
+    for r in rows:
+        if r["dt"] > 0:
+            per.setdefault(r["dt"], set()).add(r["seed"])
+    fewer = sorted((dt for dt, s in per.items() if s != set(seeds)), reverse=True)
+    if not fewer:
+        return ""
+    groups: dict[tuple[int, ...], list[float]] = {}
+    for dt in fewer:
+        groups.setdefault(tuple(sorted(per[dt])), []).append(dt)
+    parts = [
+        f"seeds {list(s)} at dt = {', '.join(f'{d:g}' for d in dts)}" for s, dts in groups.items()
+    ]
+    return " Figure 2 has " + "; ".join(parts) + "."
+
+
 def report(
     tables: dict[str, list[dict[str, Any]]],
     preset: str,
@@ -479,7 +506,8 @@ def report(
     lines += [
         f"Preset `{preset}`: {seconds:.0f} s wall time on {cpu_model()} "
         f"({os.cpu_count()} cores, {workers} worker processes), Python "
-        f"{platform.python_version()}, seeds {seeds}, readings {readings}.",
+        f"{platform.python_version()}, seeds {seeds}, readings {readings}."
+        + _fewer_seeds(f2, seeds),
         "",
         "*Steps to learn*: time steps until the mean |k_hat - k1| of the learners falls below "
         "the tolerance (the rows give n_systems, tol and gamma), each configuration at its "
@@ -506,7 +534,8 @@ def report(
             "Q-learning's rate searches at dt = "
             + ", ".join(f"{d:g}" for d in chained)
             + " were bracketed from the optimum at the dt before (column `search`): every "
-            "two-significant-digit rate within a factor 1.25 of it, the window growing while "
+            f"two-significant-digit rate within a factor {ex.AROUND_WINDOW:g} of it, the window "
+            "growing while "
             "the best rate lies at its edge; the others searched the whole grid.",
         ]
     for fig, rows_ in tables.items():
