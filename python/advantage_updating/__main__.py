@@ -197,8 +197,9 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
         dest="preset",
         action="store_const",
         const="full",
-        help="five seeds, nine noise levels, dt down to 1e-7 (1e-6 under the box reading; "
-        "see the README for its wall time)",
+        help="five seeds (two below dt = 1e-5), eight noise levels, dt down to 1e-7 (1e-5 "
+        "under the box reading, where Q-learning stops learning; see the README for its "
+        "wall time)",
     )
     rep.set_defaults(preset="default")
     rep.add_argument(
