@@ -309,24 +309,16 @@ def test_a_vector_env_in_use_by_another_thread_says_so() -> None:
                 return
             env.step(actions)
 
-    def probe() -> None:
-        try:
-            env.step(actions)
-        except RuntimeError as e:
-            seen.append(e)
-            raise
+    # A second step, and reading its state (here through pickling), say the same.
+    for call in (lambda: env.step(actions), lambda: pickle.dumps(env)):
+        seen.clear()
 
-    e = _busy_error(run, probe)
-    assert e is not None and "in use by another thread" in str(e), e
-    # Not only a second step: reading its state (here through pickling) says the same.
-    seen.clear()
+        def probe(call: Callable[[], Any] = call) -> None:
+            try:
+                call()
+            except RuntimeError as err:
+                seen.append(err)
+                raise
 
-    def probe_state() -> None:
-        try:
-            pickle.dumps(env)
-        except RuntimeError as e:
-            seen.append(e)
-            raise
-
-    e = _busy_error(run, probe_state)
-    assert e is not None and "in use by another thread" in str(e), e
+        e = _busy_error(run, probe)
+        assert e is not None and "in use by another thread" in str(e), e
