@@ -67,6 +67,14 @@ LOOPS = {
 }
 
 
+def default_sigint() -> None:
+    """In the child, before exec: SIGINT back to its default, so that Python installs its
+    KeyboardInterrupt handler as in a user's terminal. A shell without job control (a CI
+    runner's background job, ``cmd &`` in a script) starts its children with SIGINT
+    ignored, and Python then leaves it ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def run_and_interrupt(body: str) -> tuple[float, int, str]:
     """Starts ``body`` in a fresh interpreter, sends SIGINT once it is in its loop, and
     returns (seconds from the signal to the exit, exit code, stderr)."""
@@ -76,6 +84,7 @@ def run_and_interrupt(body: str) -> tuple[float, int, str]:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=default_sigint,
     )
     try:
         assert p.stdout is not None and p.stdout.readline() == "ready\n"

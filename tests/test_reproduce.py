@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from test_interrupt import default_sigint
 
 from advantage_updating import experiments as ex
 from advantage_updating import reproduce as rp
@@ -249,6 +250,7 @@ def _start_reproduce(out: Path) -> tuple[subprocess.Popen[str], list[int]]:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=default_sigint,
     )
     # Wait until the workers are computing (the first progress line or a few seconds).
     time.sleep(6)
