@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The README's "Build and install a wheel" commands, as written, in a fresh clone of this
 # checkout's HEAD (a new user's shell: no virtual environment active); then the test extras
-# into the wheel's environment and pytest run from a copy of the tests, so that nothing but
-# the installed wheel can be imported.
+# into the wheel's environment and pytest over a copy of tests/, so that nothing but the
+# installed wheel can be imported. The notebooks and the CI-only README example (PPO) ran
+# in scripts/test.sh already and exercise no code the tests do not: they are not run twice.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
@@ -33,8 +34,6 @@ echo "built and installed $wheel"
 work=$tmp/work
 mkdir "$work"
 cp -r tests pyproject.toml README.md "$work/"
-paths=(tests)
-if compgen -G "notebooks/*.ipynb" >/dev/null; then cp -r notebooks "$work/"; paths+=(notebooks); fi
 cd "$work"
 "$venv/bin/python" -c "import advantage_updating, sys; print('testing', advantage_updating.__file__)"
-"$venv/bin/python" -m pytest "${paths[@]}" --nbmake -p no:cacheprovider -q "$@"
+CI= "$venv/bin/python" -m pytest tests -p no:cacheprovider -q "$@"

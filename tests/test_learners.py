@@ -697,16 +697,23 @@ def test_bad_state_is_refused_and_changes_nothing(cls):
 @pytest.mark.parametrize("cls", [AdvantageUpdating, QLearning])
 def test_ctrl_c_interrupts_learn_promptly(cls):
     learner = cls(1000, seed=1)
+    # Python's own handler, as in a terminal: a shell without job control (a background CI
+    # job) may have started the tests with SIGINT ignored.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
     start = time.monotonic()
     timer.start()
+    # Long enough (seconds to a minute) that only Ctrl-C can end it within 5 s, short
+    # enough that a broken check fails the test instead of hanging it.
+    steps = 10_000_000
     try:
         with pytest.raises(KeyboardInterrupt):
-            learner.learn(10**12)
+            learner.learn(steps)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     assert time.monotonic() - start < 5.0
-    assert 0 < learner.steps_taken < 10**12  # left at the end of a whole chunk
+    assert 0 < learner.steps_taken < steps  # left at the end of a whole chunk
     learner.learn(1)  # and still usable
 
 
