@@ -74,6 +74,8 @@ def run_block(code: str) -> dict[str, Any]:
 
 
 def test_the_first_two_commands_are_what_ci_runs() -> None:
+    if not (ROOT / ".ci" / "run").exists():
+        pytest.skip("not a source checkout (the tests run from a copy, against the wheel)")
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     first = blocks("bash")[0]
     commands = [line.split("#")[0].strip() for line in first.splitlines() if line.strip()]
