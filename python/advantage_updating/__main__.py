@@ -133,6 +133,61 @@ def _deep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _lq(args: argparse.Namespace) -> int:
+    from advantage_updating import lq
+
+    if args.jobs is not None and args.jobs < 1:
+        raise _UserError(f"--jobs must be >= 1, got {args.jobs}")
+    start = time.perf_counter()
+    print(
+        f"lq: preset {args.preset}; writing to {args.out}/ when done", file=sys.stderr, flush=True
+    )
+
+    def progress(line: str) -> None:
+        print(f"[{time.perf_counter() - start:5.0f} s] {line}", file=sys.stderr, flush=True)
+
+    try:
+        lq.run_preset(args.preset, args.out, jobs=args.jobs, progress=progress)
+    except ValueError as e:
+        raise _UserError(str(e)) from None
+    out = Path(args.out)
+    print(f"wrote {', '.join(lq.OUTPUTS)} in {out}/ ({time.perf_counter() - start:.0f} s)")
+    print((out / "lq.md").read_text().split("\n## Steps to learn")[0])
+    return 0
+
+
+def _add_lq(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser],
+) -> argparse.ArgumentParser:
+    cmd = sub.add_parser(
+        "lq",
+        help="Figure 2 for n-dimensional systems (the double integrator, a random 4x2 system)",
+        description="Steps to learn against dt for both algorithms, with the paper's rate "
+        "search, on the double integrator (and its variant whose optimal action stays in the "
+        "box) and a random 4-state, 2-input system, under the linear reading; and the "
+        "mean-field stability of each learner's fixed point. Writes lq_figure2.csv, "
+        "lq_stability.csv, lq_figure2.png and lq.md (a report section).",
+    )
+    size = cmd.add_mutually_exclusive_group()
+    size.add_argument(
+        "--quick", dest="preset", action="store_const", const="quick", help="a smoke test"
+    )
+    size.add_argument(
+        "--full",
+        dest="preset",
+        action="store_const",
+        const="full",
+        help="three seeds, dt down to 1e-3, five times advantage updating's step budget",
+    )
+    cmd.set_defaults(preset="default")
+    cmd.add_argument("--out", default="results-lq", help="output directory (default: results-lq)")
+    cmd.add_argument(
+        "--jobs", type=int, default=None, help="parallel processes (default: all cores)"
+    )
+    cmd.set_defaults(run=_lq)
+    return cmd
+
+
 def _add_deep(
     sub: argparse._SubParsersAction[argparse.ArgumentParser],
 ) -> argparse.ArgumentParser:
@@ -236,7 +291,8 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     solve.add_argument("--gamma", type=float, default=0.9, help="discount (default 0.9)")
     solve.set_defaults(run=_solve)
     deep = _add_deep(sub)
-    return parser, {"reproduce": rep, "solve": solve, "deep": deep}
+    lq = _add_lq(sub)
+    return parser, {"reproduce": rep, "solve": solve, "deep": deep, "lq": lq}
 
 
 class _Terminated(BaseException):

@@ -32,12 +32,20 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from advantage_updating._core import AdvantageUpdating, QLearning
+from advantage_updating._core import (
+    AdvantageUpdating,
+    LinearQuadratic,
+    LQAdvantageUpdating,
+    LQQLearning,
+    QLearning,
+)
 
 __all__ = [
     "ALGORITHMS",
     "COARSE_RATES",
     "COLUMNS",
+    "LQ_COLUMNS",
+    "LQ_SYSTEMS",
     "MAXIMIZERS",
     "Case",
     "RateSearch",
@@ -48,6 +56,7 @@ __all__ = [
     "figure2",
     "figure2_cases",
     "format_trials",
+    "lq_system",
     "make_learner",
     "parse_trials",
     "read_csv",
@@ -93,6 +102,48 @@ COLUMNS = (
     "seconds",
 )
 
+#: The columns of a table of n-dimensional systems (:data:`LQ_SYSTEMS`): the system's name
+#: first, and advantage updating's beta as a multiple of its rate last.
+LQ_COLUMNS = ("system", *COLUMNS, "beta_ratio")
+
+_DI_A = ((0.0, 1.0), (0.0, 0.0))
+_DI_B = ((0.0,), (1.0,))
+
+#: The n-dimensional systems the experiments know by name: (what it is, its constructor
+#: from (dt, gamma)). ``system=None`` everywhere means the paper's own 1-D learners.
+LQ_SYSTEMS: dict[str, tuple[str, Callable[[float, float], LinearQuadratic]]] = {
+    "paper": (
+        "the paper's system, dx/dt = u, r = -x^2 - u^2, learned by the n-dimensional learners",
+        lambda dt, gamma: LinearQuadratic.preset("paper", dt=dt, gamma=gamma),
+    ),
+    "double_integrator": (
+        "the double integrator dx1/dt = x2, dx2/dt = u, r = -(x1^2 + x2^2 + u^2) (the preset)",
+        lambda dt, gamma: LinearQuadratic.preset("double_integrator", dt=dt, gamma=gamma),
+    ),
+    "double_integrator_r20": (
+        "the double integrator with the action cost R = 20, r = -(x1^2 + x2^2 + 20 u^2): "
+        "its optimal action stays in [-1, 1] on the protocol's states, as the paper's does",
+        lambda dt, gamma: LinearQuadratic(
+            _DI_A, _DI_B, ((1.0, 0.0), (0.0, 1.0)), ((20.0,),), dt=dt, gamma=gamma
+        ),
+    ),
+    "random_4x2": (
+        "the random 4-state, 2-input preset (seed 0): A, B with N(0, 1/4) entries, Q = I, R = I",
+        lambda dt, gamma: LinearQuadratic.preset(
+            "random", n_states=4, n_actions=2, seed=0, dt=dt, gamma=gamma
+        ),
+    ),
+}
+
+
+def lq_system(name: str, dt: float, gamma: float = 0.9) -> LinearQuadratic:
+    """The system of :data:`LQ_SYSTEMS` called ``name``, at (dt, gamma)."""
+    try:
+        build = LQ_SYSTEMS[name][1]
+    except (KeyError, TypeError):
+        raise ValueError(f"system must be one of {tuple(LQ_SYSTEMS)}, got {name!r}") from None
+    return build(dt, gamma)
+
 
 def _maximizers(maximizer: str | Sequence[str]) -> tuple[str, ...]:
     """One reading, "both", or a sequence of readings, as a tuple of readings."""
@@ -137,6 +188,12 @@ def default_max_steps(algorithm: str, dt: float) -> int:
 Rates = float | Mapping[str, float]
 
 
+def _beta_ratio(ratio: float) -> float:
+    if not (isinstance(ratio, int | float) and math.isfinite(ratio) and ratio > 0):
+        raise ValueError(f"beta_ratio must be a finite number > 0, got {ratio!r}")
+    return float(ratio)
+
+
 def _rates(algorithm: str, rates: Rates) -> dict[str, float]:
     names = ("alpha", "beta", "omega") if algorithm == "advantage_updating" else ("alpha",)
     if isinstance(rates, Mapping):
@@ -161,12 +218,30 @@ def make_learner(
     seed: int = 0,
     maximizer: str = "box",
     divergence_bound: float | None = None,
-) -> AdvantageUpdating | QLearning:
+    system: str | None = None,
+) -> AdvantageUpdating | QLearning | LQAdvantageUpdating | LQQLearning:
     """A batch of ``n_systems`` learners with the given learning ``rates``.
 
-    Rates a mapping leaves out keep the learner's defaults.
+    Rates a mapping leaves out keep the learner's defaults. ``system``: None for the paper's
+    1-D learners, or a name from :data:`LQ_SYSTEMS` for the n-dimensional ones
+    (``LQAdvantageUpdating``, ``LQQLearning``), which have no ``divergence_bound``.
     """
     algorithm = _algorithm(algorithm)
+    if system is not None:
+        if divergence_bound is not None:
+            raise ValueError(
+                "divergence_bound must be None with a system: the n-dimensional learners "
+                f"follow the paper (only non-finite weights diverge), got {divergence_bound!r}"
+            )
+        lq = LQAdvantageUpdating if algorithm == "advantage_updating" else LQQLearning
+        return lq(
+            n_systems,
+            system=lq_system(system, dt, gamma),
+            reward_noise_std=reward_noise_std,
+            seed=seed,
+            maximizer=maximizer,
+            **_rates(algorithm, rates),
+        )
     cls = AdvantageUpdating if algorithm == "advantage_updating" else QLearning
     return cls(
         n_systems=n_systems,
@@ -193,6 +268,8 @@ class _Setting:
     seed: int = 0
     maximizer: str = "box"
     divergence_bound: float | None = None
+    system: str | None = None
+    beta_ratio: float = 1.0
 
     def measure(self, rates: Rates, max_steps: int) -> tuple[int | None, int]:
         """(steps to learn or None, how many systems diverged)."""
@@ -200,6 +277,10 @@ class _Setting:
 
     def run(self, rates: Rates, max_steps: int) -> tuple[int | None, int, int]:
         """(steps to learn or None, how many systems diverged, time steps run)."""
+        if self.beta_ratio != 1.0 and self.algorithm == "advantage_updating":
+            if isinstance(rates, Mapping):
+                raise ValueError("beta_ratio needs one rate, not a mapping of rates")
+            rates = {"alpha": rates, "beta": rates * self.beta_ratio, "omega": rates}
         learner = make_learner(
             self.algorithm,
             self.dt,
@@ -210,6 +291,7 @@ class _Setting:
             seed=self.seed,
             maximizer=self.maximizer,
             divergence_bound=self.divergence_bound,
+            system=self.system,
         )
         result = learner.learn(max_steps, tol=self.tol)
         learned = int(result.steps) if result.learned else None
@@ -329,6 +411,8 @@ def search_learning_rate(
     maximizer: str = "box",
     divergence_bound: float | None = None,
     around: float | None = None,
+    system: str | None = None,
+    beta_ratio: float = 1.0,
 ) -> RateSearch:
     """The learning rate that learns fastest, to ``digits`` significant digits.
 
@@ -351,6 +435,10 @@ def search_learning_rate(
     by that factor on a side as long as the best rate is one of the two outermost tried
     there. If ``around`` itself does not learn, the whole search above runs instead.
 
+    ``system``: None for the paper's 1-D learners, or a name of :data:`LQ_SYSTEMS`.
+    ``beta_ratio``: advantage updating's beta as a multiple of the searched rate (alpha =
+    omega); 1, the paper's single rate, by default.
+
     Every candidate runs with the best step count so far as its budget: it cannot win once it
     has run longer, so a losing candidate costs at most one winning run. Ties keep the rate
     found first. The search is deterministic: every candidate uses the same ``seed``.
@@ -372,6 +460,8 @@ def search_learning_rate(
         seed,
         maximizer,
         divergence_bound,
+        system,
+        _beta_ratio(beta_ratio),
     )
     budget = default_max_steps(algorithm, dt) if max_steps is None else max_steps
     # rate -> (steps to learn or None, systems diverged, the step budget it ran with)
@@ -486,10 +576,20 @@ class Case:
     divergence_bound: float | None = None
     #: A rate to bracket the search around (``search_learning_rate``'s ``around``).
     around: float | None = None
+    #: None: the paper's 1-D learners; else a name of :data:`LQ_SYSTEMS`.
+    system: str | None = None
+    #: Advantage updating's beta as a multiple of the rate (1: the paper's single rate).
+    beta_ratio: float = 1.0
 
 
 def _run_case(case: Case) -> dict[str, Any]:
     start = time.perf_counter()
+    if case.system is None and case.beta_ratio != 1.0:
+        # The 1-D tables (COLUMNS) have no column to record it in.
+        raise ValueError(
+            f"beta_ratio must be 1 for the paper's 1-D learners (system=None), got "
+            f"{case.beta_ratio!r}; a named system's table records it"
+        )
     max_steps = case.max_steps or default_max_steps(case.algorithm, case.dt)
     setting = _Setting(
         _algorithm(case.algorithm),
@@ -501,6 +601,8 @@ def _run_case(case: Case) -> dict[str, Any]:
         case.seed,
         case.maximizer,
         case.divergence_bound,
+        case.system,
+        _beta_ratio(case.beta_ratio),
     )
     if case.rate is None:
         found = search_learning_rate(
@@ -515,6 +617,8 @@ def _run_case(case: Case) -> dict[str, Any]:
             maximizer=case.maximizer,
             divergence_bound=case.divergence_bound,
             around=case.around,
+            system=case.system,
+            beta_ratio=case.beta_ratio,
         )
         rate, steps, tried, failure = found.rate, found.steps, len(found.trials), found.failure
         method = found.method
@@ -526,7 +630,7 @@ def _run_case(case: Case) -> dict[str, Any]:
         steps, n_diverged = setting.measure(case.rate, max_steps)
         failure = None if steps is not None else ("diverged" if n_diverged else "max_steps")
         trials = format_trials([(rate, steps)], [n_diverged])
-    return {
+    row = {
         "figure": case.figure,
         "algorithm": setting.algorithm,
         "maximizer": case.maximizer,
@@ -548,6 +652,10 @@ def _run_case(case: Case) -> dict[str, Any]:
         "trials": trials,
         "seconds": round(time.perf_counter() - start, 3),
     }
+    if case.system is None:
+        return row
+    # A row of an n-dimensional system has the columns of LQ_COLUMNS.
+    return {"system": case.system, **row, "beta_ratio": case.beta_ratio}
 
 
 def format_trials(trials: Sequence[tuple[float, int | None]], n_diverged: Sequence[int]) -> str:
@@ -750,15 +858,20 @@ def figure2(
 # -- tables ----------------------------------------------------------------------------------
 
 
-def write_csv(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str]) -> Path:
-    """Writes a results table; empty cells stand for None (not learned)."""
+def write_csv(
+    rows: Sequence[dict[str, Any]],
+    path: str | os.PathLike[str],
+    columns: Sequence[str] = COLUMNS,
+) -> Path:
+    """Writes a results table with ``columns`` (:data:`COLUMNS`, or :data:`LQ_COLUMNS` for
+    n-dimensional systems); empty cells stand for None (not learned)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(COLUMNS), extrasaction="ignore")
+        w = csv.DictWriter(f, fieldnames=list(columns), extrasaction="ignore")
         w.writeheader()
         for row in rows:
-            w.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in COLUMNS})
+            w.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in columns})
     return path
 
 
@@ -766,7 +879,16 @@ _INT_COLUMNS = frozenset(
     {"steps_to_learn", "seed", "n_systems", "max_steps", "candidates_tried", "n_diverged"}
 )
 _FLOAT_COLUMNS = frozenset(
-    {"dt", "reward_noise_std", "learning_rate", "gamma", "tol", "divergence_bound", "seconds"}
+    {
+        "dt",
+        "reward_noise_std",
+        "learning_rate",
+        "gamma",
+        "tol",
+        "divergence_bound",
+        "seconds",
+        "beta_ratio",
+    }
 )
 #: The columns that are empty where a value does not apply (None).
 _OPTIONAL_COLUMNS = frozenset(
@@ -785,6 +907,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "maximizer": MAXIMIZERS,
     "learned": ("True", "False"),
     "failure": ("diverged", "max_steps"),
+    "system": tuple(LQ_SYSTEMS),
 }
 
 
@@ -820,13 +943,17 @@ def _cell(column: str, text: str) -> Any:
     return text
 
 
-def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+def read_csv(
+    path: str | os.PathLike[str], columns: Sequence[str] = COLUMNS
+) -> list[dict[str, Any]]:
     """Reads a table written by :func:`write_csv`, with numbers and booleans restored.
 
-    Every row is checked: the header must hold exactly the columns of :data:`COLUMNS`, each
+    Every row is checked: the header must hold exactly ``columns`` (default
+    :data:`COLUMNS`; :data:`LQ_COLUMNS` for an n-dimensional table), each
     row one field per column, each cell a value of its column's type (a ValueError names
     the file, the line and the column). A leading byte-order mark is allowed.
     """
+    columns = tuple(columns)
     path = Path(path)
     rows = []
     with path.open(newline="", encoding="utf-8-sig") as f:
@@ -834,26 +961,26 @@ def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
         try:
             header = next(reader)
         except StopIteration:
-            raise ValueError(f"{path}: empty file, expected the header {COLUMNS}") from None
+            raise ValueError(f"{path}: empty file, expected the header {columns}") from None
         except csv.Error as e:
             raise ValueError(f"{path}, line 1: {e}") from None
-        if tuple(header) != COLUMNS:
-            missing = [c for c in COLUMNS if c not in header]
-            extra = [c for c in header if c not in COLUMNS]
+        if tuple(header) != columns:
+            missing = [c for c in columns if c not in header]
+            extra = [c for c in header if c not in columns]
             raise ValueError(
-                f"{path}, line 1: the header must be the columns {COLUMNS} in order"
+                f"{path}, line 1: the header must be the columns {columns} in order"
                 + (f"; missing {missing}" if missing else "")
                 + (f"; unknown {extra}" if extra else "")
             )
         try:
             for fields in reader:
                 line = reader.line_num
-                if len(fields) != len(COLUMNS):
+                if len(fields) != len(columns):
                     raise ValueError(
-                        f"{path}, line {line}: {len(fields)} fields, expected {len(COLUMNS)}"
+                        f"{path}, line {line}: {len(fields)} fields, expected {len(columns)}"
                     )
                 row: dict[str, Any] = {}
-                for column, text in zip(COLUMNS, fields, strict=True):
+                for column, text in zip(columns, fields, strict=True):
                     try:
                         row[column] = _cell(column, text)
                     except ValueError as e:

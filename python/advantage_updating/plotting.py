@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["plot_figure1", "plot_figure2"]
+__all__ = ["plot_figure1", "plot_figure2", "plot_lq_figure2"]
 
 _STYLE = {
     "advantage_updating": {"label": "advantage updating", "color": "C0", "marker": "o"},
@@ -144,23 +144,57 @@ def plot_figure2(
     readings = _readings(rows)
     fig, axes = _figure(len(readings))
     for ax, reading in zip(axes, readings, strict=True):
-        these = _of(rows, reading)
-        _plot(ax, [r for r in these if r["dt"] > 0], "dt")
-        for alg, style in _STYLE.items():
-            _, ys, _ = _series([r for r in these if r["dt"] == 0], alg, "dt")
-            if ys:
-                ax.axhline(
-                    ys[0],
-                    color=style["color"],
-                    linestyle="--",
-                    linewidth=1,
-                    label=f"{style['label']}, dt = 0 (continuous time)",
-                )
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.invert_xaxis()
-        ax.set_xlabel("time step dt (seconds)")
-        ax.set_title(f"{reading} reading")
+        _figure2_panel(ax, _of(rows, reading), f"{reading} reading")
     axes[0].set_ylabel("time steps to learn")
     fig.suptitle("Figure 2: learning speed as the time step shrinks")
     return _finish(fig, axes, path)
+
+
+def plot_lq_figure2(
+    rows: Sequence[dict[str, Any]], path: str | os.PathLike[str] | None = None
+) -> Figure:
+    """Figure 2 for n-dimensional systems: one panel per ``system`` of ``rows`` (the table
+    of ``advantage_updating.lq``), otherwise as :func:`plot_figure2`; advantage updating
+    with another ``beta_ratio`` than 1 is a series of its own (dotted)."""
+    systems = list(dict.fromkeys(r["system"] for r in rows))
+    fig, axes = _figure(len(systems))
+    for ax, name in zip(axes, systems, strict=True):
+        mine = [r for r in rows if r["system"] == name]
+        _figure2_panel(ax, [r for r in mine if r.get("beta_ratio", 1.0) == 1.0], name)
+        for ratio in sorted({r.get("beta_ratio", 1.0) for r in mine} - {1.0}):
+            these = [r for r in mine if r["beta_ratio"] == ratio and r["dt"] > 0]
+            xs, ys, failed = _series(these, "advantage_updating", "dt")
+            label = f"advantage updating, beta = {ratio:g} alpha"
+            ax.plot(xs, ys, color="C2", marker="^", linestyle=":", label=label)
+            if failed:
+                top = ax.get_ylim()[1]
+                ax.plot(
+                    failed,
+                    [top] * len(failed),
+                    linestyle="none",
+                    marker="x",
+                    color="C2",
+                    label=f"{label}: did not learn",
+                )
+    axes[0].set_ylabel("time steps to learn")
+    fig.suptitle("Figure 2 beyond the paper: n-dimensional systems (linear reading)")
+    return _finish(fig, axes, path)
+
+
+def _figure2_panel(ax: Any, these: Sequence[dict[str, Any]], title: str) -> None:
+    _plot(ax, [r for r in these if r["dt"] > 0], "dt")
+    for alg, style in _STYLE.items():
+        _, ys, _ = _series([r for r in these if r["dt"] == 0], alg, "dt")
+        if ys:
+            ax.axhline(
+                ys[0],
+                color=style["color"],
+                linestyle="--",
+                linewidth=1,
+                label=f"{style['label']}, dt = 0 (continuous time)",
+            )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.invert_xaxis()
+    ax.set_xlabel("time step dt (seconds)")
+    ax.set_title(title)
