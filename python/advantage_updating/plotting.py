@@ -154,28 +154,51 @@ def plot_lq_figure2(
     rows: Sequence[dict[str, Any]], path: str | os.PathLike[str] | None = None
 ) -> Figure:
     """Figure 2 for n-dimensional systems: one panel per ``system`` of ``rows`` (the table
-    of ``advantage_updating.lq``), otherwise as :func:`plot_figure2`; advantage updating
-    with another ``beta_ratio`` than 1 is a series of its own (dotted)."""
+    of ``advantage_updating.lq``), log-log, dt shrinking to the right. Medians over seeds;
+    advantage updating at each ``beta_ratio`` is a series of its own; a dt at which a
+    learner did not learn at any rate is a cross at the step budget it ran out of (its
+    ``max_steps``), and dt = 0 (advantage updating) a dashed line where it learned."""
     systems = list(dict.fromkeys(r["system"] for r in rows))
     fig, axes = _figure(len(systems))
+    learners = sorted(
+        {(r["algorithm"], r.get("beta_ratio", 1.0)) for r in rows},
+        key=lambda k: (k[0] != "advantage_updating", -k[1]),
+    )
+    extra = {"marker": "^", "color": "C2", "linestyle": ":"}
     for ax, name in zip(axes, systems, strict=True):
-        mine = [r for r in rows if r["system"] == name]
-        _figure2_panel(ax, [r for r in mine if r.get("beta_ratio", 1.0) == 1.0], name)
-        for ratio in sorted({r.get("beta_ratio", 1.0) for r in mine} - {1.0}):
-            these = [r for r in mine if r["beta_ratio"] == ratio and r["dt"] > 0]
-            xs, ys, failed = _series(these, "advantage_updating", "dt")
-            label = f"advantage updating, beta = {ratio:g} alpha"
-            ax.plot(xs, ys, color="C2", marker="^", linestyle=":", label=label)
+        for alg, ratio in learners:
+            style = dict(_STYLE[alg]) if ratio == 1.0 else {**extra, "label": ""}
+            if ratio != 1.0:
+                style["label"] = f"advantage updating, beta = {ratio:g} alpha"
+            these = [
+                r
+                for r in rows
+                if r["system"] == name
+                and r["algorithm"] == alg
+                and r.get("beta_ratio", 1.0) == ratio
+            ]
+            xs, ys, failed = _series([r for r in these if r["dt"] > 0], alg, "dt")
+            if xs:
+                ax.plot(xs, ys, **style)
             if failed:
-                top = ax.get_ylim()[1]
+                budget = {r["dt"]: r["max_steps"] for r in these}
                 ax.plot(
                     failed,
-                    [top] * len(failed),
+                    [budget[dt] for dt in failed],
                     linestyle="none",
-                    marker="x",
-                    color="C2",
-                    label=f"{label}: did not learn",
+                    marker="x" if ratio == 1.0 else "+",
+                    markersize=9,
+                    color=style["color"],
+                    label=f"{style['label']}: not learned within (budget)",
                 )
+            _, y0, _ = _series([r for r in these if r["dt"] == 0], alg, "dt")
+            if y0:
+                ax.axhline(y0[0], color=style["color"], linestyle="--", linewidth=1)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.invert_xaxis()
+        ax.set_xlabel("time step dt (seconds)")
+        ax.set_title(name)
     axes[0].set_ylabel("time steps to learn")
     fig.suptitle("Figure 2 beyond the paper: n-dimensional systems (linear reading)")
     return _finish(fig, axes, path)
