@@ -4,6 +4,13 @@
 # into the wheel's environment and pytest over a copy of tests/, so that nothing but the
 # installed wheel can be imported. The notebooks and the CI-only README example (PPO) ran
 # in scripts/test.sh already and exercise no code the tests do not: they are not run twice.
+# Nor are the tests of pure-Python layers whose code is the same file in the wheel and in
+# the checkout, which scripts/test.sh ran against the same compiled core: the deep learners
+# (torch; test_sb3, test_dau), the experiments and the reproduction (test_experiments,
+# test_reproduce, test_lq_experiment) and the NumPy benchmark's check (test_bench_lq). What
+# runs here is every test of the compiled core and of what the wheel itself must get right:
+# its stubs (stubtest), the README's wheel commands, the environments, learners, hardening,
+# fuzzing and Ctrl-C.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
@@ -36,4 +43,7 @@ mkdir "$work"
 cp -r tests pyproject.toml README.md "$work/"
 cd "$work"
 "$venv/bin/python" -c "import advantage_updating, sys; print('testing', advantage_updating.__file__)"
-CI= "$venv/bin/python" -m pytest tests -p no:cacheprovider -q "$@"
+skip=(test_sb3 test_dau test_experiments test_reproduce test_lq_experiment test_bench_lq)
+ignore=()
+for t in "${skip[@]}"; do ignore+=(--ignore "tests/$t.py"); done
+CI= "$venv/bin/python" -m pytest tests "${ignore[@]}" -p no:cacheprovider -q "$@"

@@ -7,8 +7,8 @@
   value, to the digits shown. The stable-baselines3 example trains PPO, so it runs in CI
   only (``CI=true``), and must learn: the gain within 0.2 of k1, as the README says.
 - "Build and install a wheel" is run as written, in a fresh clone, by
-  ``scripts/test_wheel.sh`` (which ``.ci/run`` runs), and the whole suite then runs against
-  the wheel it installed.
+  ``scripts/test_wheel.sh`` (which ``.ci/run`` runs), and the tests of the compiled core
+  and of what a wheel must get right then run against the wheel it installed.
 
 The tests skip where the README is not beside them (``scripts/test_wheel.sh`` runs the
 tests from a copy, against the installed wheel).
@@ -106,7 +106,7 @@ def test_the_stable_baselines3_example_learns() -> None:
 
 def test_the_wheel_commands_are_what_test_wheel_runs() -> None:
     # scripts/test_wheel.sh (run by .ci/run) runs the README's wheel block as written in a
-    # fresh clone, then the whole suite against that wheel: here, that it reads this block.
+    # fresh clone, then the tests against that wheel: here, that it reads this block.
     block_with("bash", "maturin build")
     if not (ROOT / "scripts" / "test_wheel.sh").exists():
         pytest.skip("not a source checkout (the tests run from a copy, against the wheel)")

@@ -116,6 +116,19 @@ LQ_SYSTEMS: dict[str, tuple[str, Callable[[float, float], LinearQuadratic]]] = {
         "the paper's system, dx/dt = u, r = -x^2 - u^2, learned by the n-dimensional learners",
         lambda dt, gamma: LinearQuadratic.preset("paper", dt=dt, gamma=gamma),
     ),
+    "paper_2x": (
+        "two decoupled copies of the paper's system, dx/dt = u and r = -|x|^2 - |u|^2 in "
+        "two dimensions: a coupled approximator (every weight of 4 x 4 and 2 x 2 symmetric "
+        "matrices) on dynamics the paper's analysis covers",
+        lambda dt, gamma: LinearQuadratic(
+            ((0.0, 0.0), (0.0, 0.0)),
+            ((1.0, 0.0), (0.0, 1.0)),
+            ((1.0, 0.0), (0.0, 1.0)),
+            ((1.0, 0.0), (0.0, 1.0)),
+            dt=dt,
+            gamma=gamma,
+        ),
+    ),
     "double_integrator": (
         "the double integrator dx1/dt = x2, dx2/dt = u, r = -(x1^2 + x2^2 + u^2) (the preset)",
         lambda dt, gamma: LinearQuadratic.preset("double_integrator", dt=dt, gamma=gamma),

@@ -86,7 +86,7 @@ PRESETS = {
         stability_samples=20_000,
     ),
     "default": LQPreset(
-        systems=("double_integrator_r20", "double_integrator", "random_4x2"),
+        systems=("paper_2x", "double_integrator_r20", "double_integrator", "random_4x2"),
         dts=(0.1, 0.03, 0.01, 0.003),
         au_max_steps=10_000,
         q_max_steps=20_000,
@@ -95,7 +95,7 @@ PRESETS = {
         stability_samples=20_000,
     ),
     "full": LQPreset(
-        systems=("double_integrator_r20", "double_integrator", "random_4x2"),
+        systems=("paper_2x", "double_integrator_r20", "double_integrator", "random_4x2"),
         dts=(0.1, 0.03, 0.01, 0.003, 0.001),
         seeds=(0, 1, 2),
         au_max_steps=100_000,
@@ -330,7 +330,8 @@ def _learned_text(label: str, mine: Sequence[dict[str, Any]], rel_tol: float) ->
     where = ", ".join(f"{steps[dt]:,.0f} steps at dt = {dt:g}" for dt in learned)
     text = f"{label} learned at {len(learned)} of {len(dts)} dt ({where})"
     positive = [dt for dt in learned if dt > 0]
-    if len(positive) > 1:
+    # Q-learning's count grows like 1/dt (the paper's ~10/dt); say by how much.
+    if label.startswith("Q") and len(positive) > 1:
         per = [steps[dt] * dt for dt in positive]  # type: ignore[operator]
         text += f", that is {min(per):.0f}/dt to {max(per):.0f}/dt"
     return text + "."
