@@ -321,3 +321,22 @@ def test_beta_ratio_sets_advantage_updatings_value_rate() -> None:
         experiments.run_cases([Case("2", "au", 0.1, beta_ratio=0.5)], jobs=1)
     with pytest.raises(ValueError, match="beta_ratio must be a finite number > 0"):
         experiments.run_cases([Case("2", "au", 0.1, system="paper", beta_ratio=0.0)], jobs=1)
+
+
+def test_the_jacobian_and_the_fixed_point_are_the_ones_stability_reports() -> None:
+    s = lq_system("double_integrator", 0.1)
+    st = meanfield.stability(s, "q", n_samples=10_000)
+    w, residual = meanfield.fixed_point(s, "q", n_samples=10_000)
+    assert residual / max(1.0, np.abs(meanfield.optimal_weights(s, "q")).max()) == pytest.approx(
+        st.fixed_point_residual, abs=1e-15
+    )
+    eig = np.linalg.eigvals(meanfield.jacobian(s, "q", w, n_samples=10_000))
+    assert eig.real.max() == pytest.approx(st.max_real_at_fixed_point, rel=1e-9)
+    # The gain of that fixed point, by hand.
+    wq = meanfield.matrix_of(w, 3)
+    gain = np.linalg.solve(wq[2:, 2:], wq[2:, :2])
+    off = np.linalg.norm(gain - s.K) / np.linalg.norm(s.K)
+    assert off == pytest.approx(st.fixed_point_gain_error, rel=1e-12)
+    # weights_of and matrix_of are inverses, and A's weights give A* = z'Wz.
+    m = meanfield.matrix_of(np.arange(1.0, 7.0), 3)
+    np.testing.assert_array_equal(meanfield.weights_of(m), np.arange(1.0, 7.0))

@@ -133,6 +133,20 @@ def _deep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _preset_options(cmd: argparse.ArgumentParser, full: str, out: str) -> None:
+    """--quick / --full (else the default preset), --out and --jobs."""
+    size = cmd.add_mutually_exclusive_group()
+    size.add_argument(
+        "--quick", dest="preset", action="store_const", const="quick", help="a smoke test"
+    )
+    size.add_argument("--full", dest="preset", action="store_const", const="full", help=full)
+    cmd.set_defaults(preset="default")
+    cmd.add_argument("--out", default=out, help=f"output directory (default: {out})")
+    cmd.add_argument(
+        "--jobs", type=int, default=None, help="parallel processes (default: all cores)"
+    )
+
+
 def _lq(args: argparse.Namespace) -> int:
     from advantage_updating import lq
 
@@ -168,21 +182,10 @@ def _add_lq(
         "mean-field stability of each learner's fixed point. Writes lq_figure2.csv, "
         "lq_stability.csv, lq_figure2.png and lq.md (a report section).",
     )
-    size = cmd.add_mutually_exclusive_group()
-    size.add_argument(
-        "--quick", dest="preset", action="store_const", const="quick", help="a smoke test"
-    )
-    size.add_argument(
-        "--full",
-        dest="preset",
-        action="store_const",
-        const="full",
-        help="three seeds, dt down to 1e-3, five times advantage updating's step budget",
-    )
-    cmd.set_defaults(preset="default")
-    cmd.add_argument("--out", default="results-lq", help="output directory (default: results-lq)")
-    cmd.add_argument(
-        "--jobs", type=int, default=None, help="parallel processes (default: all cores)"
+    _preset_options(
+        cmd,
+        "three seeds, dt down to 1e-3, ten times advantage updating's step budget",
+        "results-lq",
     )
     cmd.set_defaults(run=_lq)
     return cmd
@@ -198,21 +201,10 @@ def _add_deep(
         "re-timed) at several time steps with the same budget of physical time; write "
         "deep.csv, learning curves (PNG) and deep.md, a report section.",
     )
-    size = deep.add_mutually_exclusive_group()
-    size.add_argument(
-        "--quick", dest="preset", action="store_const", const="quick", help="a smoke test"
-    )
-    size.add_argument(
-        "--full",
-        dest="preset",
-        action="store_const",
-        const="full",
-        help="three seeds, 120 s runs, and Pendulum-v1 (about 9 times the default's work)",
-    )
-    deep.set_defaults(preset="default")
-    deep.add_argument("--out", default="results-deep", help="output directory")
-    deep.add_argument(
-        "--jobs", type=int, default=None, help="parallel processes (default: all cores)"
+    _preset_options(
+        deep,
+        "three seeds, 120 s runs, and Pendulum-v1 (about 9 times the default's work)",
+        "results-deep",
     )
     deep.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     deep.set_defaults(run=_deep)
