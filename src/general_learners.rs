@@ -30,36 +30,45 @@
 //! Reward noise of std s adds s N(0, 1) to R_dt (s N(0, 1)/dt to the difference), and at
 //! dt = 0 to the reinforcement rate r.
 //!
+//! # Driven by the caller
+//! Besides `learn`, the learners take the caller's transitions, as the 1-D learners do:
+//! [`GeneralLearners::update`] makes one learning update per system (11 and 12, or 14 and 12
+//! at dt = 0, then `normalizations_per_step` normalizing updates 13 at states and actions
+//! from the normalizing stream, as in `learn`; eq. 7 for Q-learning, with the greedy u' at
+//! x'), [`GeneralLearners::normalize`] one update 13 at given states and actions, and
+//! [`GeneralLearners::act`] the greedy (or exploring) actions. The per-system arithmetic of
+//! an update is the one `learn` does, given the temporal difference of the caller's
+//! transition (`learn` computes its own, from the exact transition).
+//!
 //! # Random streams and determinism
 //! As for the 1-D learners: system i owns streams that start i long jumps (2^192 draws) and
 //! then k jumps (2^128 draws) after `rng::generator(seed)`: stream 0 the initial weights
 //! (A's or Q's first, in the order of the weights, then V's), 1 the protocol, 2 the
-//! normalizing updates, 3 the reward noise (drawn only when its std is > 0). A system's
-//! numbers depend on the seed and its index only, never on `n_systems` or on how `learn` is
-//! called; a Q-learner and an advantage learner with the same seed start from the same A/Q
-//! weights and see the same states, coins, actions and noise. The streams are not the 1-D
-//! learners' (those draw two 32-bit uniforms per output): with n = m = 1 these learners do
-//! the same arithmetic on different random numbers.
+//! normalizing updates (of `learn` and of `update`), 3 the reward noise (drawn only when its
+//! std is > 0), 4 the exploration of `act` (per system and call: a coin `rng::unit` <
+//! `explore_prob`, then m uniform actions, drawn whether or not the coin explores). A
+//! system's numbers depend on the seed and its index only, never on `n_systems` or on how
+//! `learn` is called; a Q-learner and an advantage learner with the same seed start from the
+//! same A/Q weights and see the same states, coins, actions and noise. The streams are not
+//! the 1-D learners' (those draw two 32-bit uniforms per output): with n = m = 1 these
+//! learners do the same arithmetic on different random numbers.
 //!
 //! # Divergence
 //! As the 1-D learners' default (the paper has no divergence rule): a system diverges only
-//! when, after a time step, a weight is non-finite. That step is undone and the system
-//! frozen; diverged systems are left out of the criterion.
+//! when, after a time step (or an `update` or `normalize`), a weight is non-finite. That
+//! step is undone and the system frozen: later steps and updates leave it alone, and it is
+//! left out of the criterion.
 
 use std::sync::Arc;
 
 use crate::learners::{
-    INIT_RANGE, Stop, check_explore_prob, check_n_systems, check_noise, check_rate, check_tol,
+    INIT_RANGE, N_STREAMS, STREAM_ACT, STREAM_INIT, STREAM_NOISE, STREAM_NORMALIZE,
+    STREAM_PROTOCOL, SavedState, Stop, check_explore_prob, check_n_systems, check_noise,
+    check_rate, check_tol, restore_state, save_state, system_streams,
 };
 use crate::linear_quadratic::LinearQuadratic;
 use crate::lqr::ParamError;
 use crate::rng::{self, Generator};
-
-const STREAM_INIT: usize = 0;
-const STREAM_PROTOCOL: usize = 1;
-const STREAM_NORMALIZE: usize = 2;
-const STREAM_NOISE: usize = 3;
-const N_STREAMS: usize = 4;
 
 /// Which of the paper's two algorithms.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -323,21 +332,6 @@ pub struct GeneralLearners {
     k: Vec<f64>,
 }
 
-fn streams(seed: u64, n: usize) -> Vec<[Generator; N_STREAMS]> {
-    let mut start = rng::generator(seed);
-    (0..n)
-        .map(|_| {
-            let mut g = start.clone();
-            start.long_jump();
-            std::array::from_fn(|_| {
-                let s = g.clone();
-                g.jump();
-                s
-            })
-        })
-        .collect()
-}
-
 impl GeneralLearners {
     pub fn new(config: GeneralConfig) -> Result<Self, ParamError> {
         check_n_systems(config.n_systems)?;
@@ -368,7 +362,7 @@ impl GeneralLearners {
             .filter(|&t| t <= isize::MAX as usize / 8)
             .ok_or_else(|| ParamError::new("n_systems", "n_systems is too large to allocate"))?;
         let _ = total;
-        let mut st = streams(config.seed, config.n_systems);
+        let mut st = system_streams(config.seed, config.n_systems)?;
         let au = config.algorithm == Algorithm::AdvantageUpdating;
         let mut wa = Vec::new();
         let mut wv = Vec::new();
@@ -422,6 +416,11 @@ impl GeneralLearners {
     /// V's weights, system after system (empty for Q-learning).
     pub fn wv(&self) -> &[f64] {
         &self.wv
+    }
+
+    /// Whether `more` steps fit the 64-bit step count (an error naming `name` if not).
+    pub fn check_more_steps(&self, more: u64, name: &'static str) -> Result<(), ParamError> {
+        check_step_count(self.steps, more, name)
     }
 
     fn dims(&self) -> (usize, usize) {
@@ -491,6 +490,7 @@ impl GeneralLearners {
         if let Some(t) = tol {
             check_tol(t)?;
         }
+        check_step_count(self.steps, max_steps, "max_steps")?;
         let (n, m) = self.dims();
         let p = n + m;
         let (na, nv) = (n_weights(p), n_weights(n));
@@ -521,7 +521,11 @@ impl GeneralLearners {
         let bd_rows = s.bd().transpose().as_slice().to_vec();
         let w_rows = w_rate.transpose().as_slice().to_vec();
         let c = &self.config;
-        let (alpha, beta, omega) = (c.alpha, c.beta, c.omega);
+        let (alpha, omega) = (c.alpha, c.omega);
+        let rates = Rates {
+            alpha,
+            beta: c.beta,
+        };
         let (std, explore) = (c.reward_noise_std, c.explore_prob);
         let norms = c.normalizations_per_step;
         let mut greedy = Greedy::new(n, m);
@@ -583,22 +587,9 @@ impl GeneralLearners {
                     let td = reward_rate - d * vx
                         + g * (cross + dt * quadratic(wv, &y))
                         + if dt > 0.0 { noise / dt } else { noise };
-                    let delta = aref_old + td - quadratic(wa, &z);
-                    add_gradient(wa, &z, alpha * delta);
-                    zg[..n].copy_from_slice(x);
-                    greedy.action(wa, &mut zg);
-                    let aref_new = quadratic(wa, &zg);
-                    add_gradient(wv, x, beta * (aref_new - aref_old) / alpha);
+                    learn_advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, td, rates);
                     let gn = &mut st[STREAM_NORMALIZE];
-                    for _ in 0..norms {
-                        for v in zn.iter_mut() {
-                            *v = rng::uniform(gn, -1.0, 1.0);
-                        }
-                        zg[..n].copy_from_slice(&zn[..n]);
-                        greedy.action(wa, &mut zg);
-                        let aref = quadratic(wa, &zg);
-                        add_gradient(wa, &zn, -omega * aref);
-                    }
+                    normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
                 } else {
                     // Eq. 7: Q(x, u) <- R + g max_u' Q(x', u'), at the greedy u'.
                     for (k, v) in y.iter_mut().enumerate() {
@@ -606,11 +597,7 @@ impl GeneralLearners {
                             + dot(&bd_rows[k * m..(k + 1) * m], u);
                     }
                     let r = s.reward(x, u) + noise;
-                    zg[..n].copy_from_slice(&y);
-                    greedy.action(wa, &mut zg);
-                    let target = r + g * quadratic(wa, &zg);
-                    let delta = target - quadratic(wa, &z);
-                    add_gradient(wa, &z, alpha * delta);
+                    learn_q(&mut greedy, wa, &z, &mut zg, &y, r, g, alpha);
                 }
                 let within = |w: &[f64]| w.iter().all(|v| v.abs() <= self.bound);
                 if !(within(wa) && within(wv)) {
@@ -638,6 +625,522 @@ impl GeneralLearners {
         }
         Ok((max_steps, None))
     }
+}
+
+/// The caller-driven API: updates from given transitions, actions, the approximators'
+/// values, the weights as matrices, and the state for pickling. Every slice holds one row
+/// per system, system after system (x: n_systems x n, u: n_systems x m, one reward per
+/// system); a bad length, a non-finite number or an action outside [-1, 1]^m is an error
+/// naming the argument, and changes nothing.
+impl GeneralLearners {
+    fn is_advantage(&self) -> bool {
+        self.config.algorithm == Algorithm::AdvantageUpdating
+    }
+
+    fn require_advantage(&self, what: &'static str) -> Result<(), ParamError> {
+        if self.is_advantage() {
+            Ok(())
+        } else {
+            Err(ParamError::new(
+                what,
+                format!("{what} is advantage updating's: Q-learning has no value function"),
+            ))
+        }
+    }
+
+    /// Checks one row per system of `width` finite numbers.
+    fn check_rows(
+        &self,
+        name: &'static str,
+        v: &[f64],
+        width: usize,
+        what: &str,
+    ) -> Result<(), ParamError> {
+        let ns = self.n_systems();
+        if Some(v.len()) != ns.checked_mul(width) {
+            return Err(ParamError::new(
+                name,
+                format!(
+                    "{name} must hold {ns} x {width} numbers (one {what} per system), got {}",
+                    v.len()
+                ),
+            ));
+        }
+        check_finite(name, v)
+    }
+
+    /// One learning update for every system from the caller's transitions, as `learn` makes
+    /// on its own (module docs), without reward noise:
+    ///
+    /// - advantage updating: updates 11 and 12 (14 and 12 at dt = 0), then
+    ///   `normalizations_per_step` normalizing updates 13 at states and actions uniform in
+    ///   [-1, 1] drawn from each system's normalizing stream. `reward` is R_dt for dt > 0,
+    ///   and the rate r(x, u) at dt = 0, where update 14 uses dV/dt = V'(x)(Ax + Bu) and
+    ///   not a transition: `x_next` must then be None (and is required for dt > 0);
+    /// - Q-learning: eq. 7 with the greedy u' at `x_next` (required), `reward` R_dt.
+    ///
+    /// A system whose weights become non-finite is restored and frozen; frozen systems are
+    /// skipped (and draw nothing). Counts as one step.
+    pub fn update(
+        &mut self,
+        x: &[f64],
+        u: &[f64],
+        reward: &[f64],
+        x_next: Option<&[f64]>,
+    ) -> Result<(), ParamError> {
+        let (n, m) = self.dims();
+        let au = self.is_advantage();
+        check_step_count(self.steps, 1, "update")?;
+        self.check_rows("x", x, n, "state")?;
+        self.check_rows("u", u, m, "action")?;
+        check_actions("u", u)?;
+        self.check_rows("reward", reward, 1, "reward")?;
+        let system = Arc::clone(&self.config.system);
+        let s = &*system;
+        let dt = s.dt();
+        let x_next = match (x_next, dt == 0.0) {
+            (Some(v), false) => {
+                self.check_rows("x_next", v, n, "state")?;
+                v
+            }
+            (None, false) => {
+                return Err(ParamError::new(
+                    "x_next",
+                    if au {
+                        "x_next is required when dt > 0 (update 11 uses V(x_next))"
+                    } else {
+                        "x_next is required (eq. 7 uses max_u' Q(x_next, u'))"
+                    },
+                ));
+            }
+            (None, true) => x,
+            (Some(_), true) => {
+                return Err(ParamError::new(
+                    "x_next",
+                    "x_next must be None at dt = 0: update 14 uses dV/dt = V'(x) (Ax + Bu), \
+                     not a transition, and reward is the rate r(x, u)",
+                ));
+            }
+        };
+        let p = n + m;
+        let (na, nv) = (n_weights(p), n_weights(n));
+        let g = s.step_discount();
+        let g_minus_1 = (dt * s.gamma().ln()).exp_m1();
+        let ln_gamma = s.gamma().ln();
+        let a_rows = s.a().transpose().as_slice().to_vec();
+        let b_rows = s.b().transpose().as_slice().to_vec();
+        let c = &self.config;
+        let rates = Rates {
+            alpha: c.alpha,
+            beta: c.beta,
+        };
+        let (alpha, omega, norms) = (c.alpha, c.omega, c.normalizations_per_step);
+        let mut greedy = Greedy::new(n, m);
+        greedy.box_max = c.maximizer == Maximizer::Box;
+        let (mut z, mut zg, mut zn) = (vec![0.0; p], vec![0.0; p], vec![0.0; p]);
+        let (mut d, mut sum, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let mut saved_a = vec![0.0; na];
+        let mut saved_v = vec![0.0; nv];
+        let dot = |r: &[f64], v: &[f64]| r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
+        for i in 0..self.config.n_systems {
+            if self.diverged[i] {
+                continue;
+            }
+            let wa = &mut self.wa[i * na..(i + 1) * na];
+            let wv = if au {
+                &mut self.wv[i * nv..(i + 1) * nv]
+            } else {
+                &mut self.wv[0..0]
+            };
+            saved_a.copy_from_slice(wa);
+            saved_v[..wv.len()].copy_from_slice(wv);
+            let (xi, xn) = (&x[i * n..(i + 1) * n], &x_next[i * n..(i + 1) * n]);
+            z[..n].copy_from_slice(xi);
+            z[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
+            let r = reward[i];
+            if au {
+                zg[..n].copy_from_slice(xi);
+                greedy.action(wa, &mut zg);
+                let aref_old = quadratic(wa, &zg);
+                let vx = quadratic(wv, xi);
+                let td = if dt > 0.0 {
+                    // [R + g V(x') - V(x)] / dt with g V(x') - V(x) written as
+                    // g [V(x') - V(x)] + (g - 1) V(x), V(x') - V(x) = (x' - x)'Wv(x' + x):
+                    // no cancellation between g V(x') and V(x) at small dt.
+                    for k in 0..n {
+                        d[k] = xn[k] - xi[k];
+                        sum[k] = xn[k] + xi[k];
+                    }
+                    let dv = 0.5 * bilinear(wv, &d, &sum);
+                    (r + g * dv + g_minus_1 * vx) / dt
+                } else {
+                    // Update 14: r + ln(gamma) V(x) + V'(x) dx/dt, dx/dt = Ax + Bu.
+                    let ui = &z[n..];
+                    for (k, yk) in y.iter_mut().enumerate() {
+                        *yk = dot(&a_rows[k * n..(k + 1) * n], xi)
+                            + dot(&b_rows[k * m..(k + 1) * m], ui);
+                    }
+                    r + ln_gamma * vx + bilinear(wv, xi, &y)
+                };
+                learn_advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, td, rates);
+                let gn = &mut self.streams[i][STREAM_NORMALIZE];
+                normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+            } else {
+                learn_q(&mut greedy, wa, &z, &mut zg, xn, r, g, alpha);
+            }
+            if !(all_finite(wa) && all_finite(wv)) {
+                wa.copy_from_slice(&saved_a);
+                wv.copy_from_slice(&saved_v[..wv.len()]);
+                self.diverged[i] = true;
+            }
+        }
+        self.steps += 1;
+        Ok(())
+    }
+
+    /// One normalizing update (13) for every system at the given states and actions
+    /// (advantage updating only). Divergence as in [`Self::update`]; not a step.
+    pub fn normalize(&mut self, x: &[f64], u: &[f64]) -> Result<(), ParamError> {
+        self.require_advantage("normalize")?;
+        let (n, m) = self.dims();
+        self.check_rows("x", x, n, "state")?;
+        self.check_rows("u", u, m, "action")?;
+        check_actions("u", u)?;
+        let na = n_weights(n + m);
+        let mut greedy = Greedy::new(n, m);
+        greedy.box_max = self.config.maximizer == Maximizer::Box;
+        let omega = self.config.omega;
+        let (mut zn, mut zg) = (vec![0.0; n + m], vec![0.0; n + m]);
+        let mut saved = vec![0.0; na];
+        for i in 0..self.config.n_systems {
+            if self.diverged[i] {
+                continue;
+            }
+            let wa = &mut self.wa[i * na..(i + 1) * na];
+            saved.copy_from_slice(wa);
+            zn[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
+            zn[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
+            normalize_at(&mut greedy, wa, &zn, &mut zg, omega);
+            if !all_finite(wa) {
+                wa.copy_from_slice(&saved);
+                self.diverged[i] = true;
+            }
+        }
+        Ok(())
+    }
+
+    /// Each system's greedy action at its state (n_systems x m), the maximizer of `learn`;
+    /// with `explore`, per system a coin from its `act` stream (`rng::unit` <
+    /// `explore_prob`) and then m actions uniform in [-1, 1] from the same stream, drawn
+    /// whether or not it explores, which replace the greedy action when it does.
+    pub fn act(&mut self, x: &[f64], explore: bool) -> Result<Vec<f64>, ParamError> {
+        let (n, m) = self.dims();
+        self.check_rows("x", x, n, "state")?;
+        let na = n_weights(n + m);
+        let mut greedy = Greedy::new(n, m);
+        greedy.box_max = self.config.maximizer == Maximizer::Box;
+        let p = self.config.explore_prob;
+        let mut zg = vec![0.0; n + m];
+        let mut out = Vec::with_capacity(self.n_systems() * m);
+        for i in 0..self.config.n_systems {
+            zg[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
+            greedy.action(&self.wa[i * na..(i + 1) * na], &mut zg);
+            if explore {
+                let ga = &mut self.streams[i][STREAM_ACT];
+                let explores = rng::unit(ga) < p;
+                for v in zg[n..].iter_mut() {
+                    let ue = rng::uniform(ga, -1.0, 1.0);
+                    if explores {
+                        *v = ue;
+                    }
+                }
+            }
+            out.extend_from_slice(&zg[n..]);
+        }
+        Ok(out)
+    }
+
+    /// V(x) = x'Wv x for every system (advantage updating only).
+    pub fn value(&self, x: &[f64]) -> Result<Vec<f64>, ParamError> {
+        self.require_advantage("value")?;
+        let n = self.dims().0;
+        self.check_rows("x", x, n, "state")?;
+        let nv = n_weights(n);
+        Ok((0..self.n_systems())
+            .map(|i| quadratic(&self.wv[i * nv..(i + 1) * nv], &x[i * n..(i + 1) * n]))
+            .collect())
+    }
+
+    /// A(x, u) = z'Wa z for every system (Q(x, u) for Q-learning).
+    pub fn advantage(&self, x: &[f64], u: &[f64]) -> Result<Vec<f64>, ParamError> {
+        let (n, m) = self.dims();
+        self.check_rows("x", x, n, "state")?;
+        self.check_rows("u", u, m, "action")?;
+        let na = n_weights(n + m);
+        let mut z = vec![0.0; n + m];
+        Ok((0..self.n_systems())
+            .map(|i| {
+                z[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
+                z[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
+                quadratic(&self.wa[i * na..(i + 1) * na], &z)
+            })
+            .collect())
+    }
+
+    /// A_ref(x) (eq. 10) for every system: A at the greedy action of the learner's reading
+    /// (for Q-learning the max_u' Q(x, u') of eq. 7).
+    pub fn advantage_ref(&self, x: &[f64]) -> Result<Vec<f64>, ParamError> {
+        let (n, m) = self.dims();
+        self.check_rows("x", x, n, "state")?;
+        let na = n_weights(n + m);
+        let mut greedy = Greedy::new(n, m);
+        greedy.box_max = self.config.maximizer == Maximizer::Box;
+        let mut zg = vec![0.0; n + m];
+        Ok((0..self.n_systems())
+            .map(|i| {
+                let wa = &self.wa[i * na..(i + 1) * na];
+                zg[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
+                greedy.action(wa, &mut zg);
+                quadratic(wa, &zg)
+            })
+            .collect())
+    }
+
+    /// Sets A's (or Q's) weights from symmetric matrices, n_systems x (n+m) x (n+m) row by
+    /// row ([`weights_from_matrices`]); `name` is the argument's, for errors. All or nothing.
+    pub fn set_advantage_matrices(
+        &mut self,
+        name: &'static str,
+        matrices: &[f64],
+    ) -> Result<(), ParamError> {
+        let (n, m) = self.dims();
+        self.wa = weights_from_matrices(name, matrices, self.n_systems(), n + m)?;
+        Ok(())
+    }
+
+    /// Sets V's weights from symmetric matrices, n_systems x n x n (advantage updating).
+    pub fn set_value_matrices(&mut self, matrices: &[f64]) -> Result<(), ParamError> {
+        self.require_advantage("value_matrices")?;
+        let n = self.dims().0;
+        self.wv = weights_from_matrices("value_matrices", matrices, self.n_systems(), n)?;
+        Ok(())
+    }
+
+    /// The mutable state, for pickling: A's (or Q's) weights then V's as little-endian f64,
+    /// the diverged flags, the generators and the step count (the 1-D learners' format).
+    pub fn save(&self) -> SavedState {
+        save_state(
+            &[&self.wa, &self.wv],
+            &self.diverged,
+            &self.streams,
+            self.steps,
+        )
+    }
+
+    /// Restores what [`Self::save`] gave, all or nothing: lengths that fit this learner,
+    /// finite weights, flags 0 or 1, no all-zero generator state.
+    pub fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
+        restore_state(
+            saved,
+            &mut [&mut self.wa, &mut self.wv],
+            &mut self.diverged,
+            &mut self.streams,
+            &mut self.steps,
+            f64::MAX,
+        )
+    }
+}
+
+/// The largest asymmetry a weight matrix may have, relative to its largest entry: what
+/// `LinearQuadratic` allows of Q and R (symmetric to rounding).
+pub const SYMMETRY_TOL: f64 = 1e-10;
+
+/// The weights of `systems` symmetric k x k matrices stored row by row, system after system:
+/// each finite and symmetric to [`SYMMETRY_TOL`] times its largest entry, its weights those
+/// of its quadratic form ([`weights_of`]: M_ii, and M_ij + M_ji, which must not overflow).
+pub fn weights_from_matrices(
+    name: &'static str,
+    matrices: &[f64],
+    systems: usize,
+    k: usize,
+) -> Result<Vec<f64>, ParamError> {
+    let per = k * k;
+    if Some(matrices.len()) != systems.checked_mul(per) {
+        return Err(ParamError::new(
+            name,
+            format!(
+                "{name} must hold {systems} matrices of {k} x {k}, got {} numbers",
+                matrices.len()
+            ),
+        ));
+    }
+    check_finite(name, matrices)?;
+    let mut out = Vec::with_capacity(systems * n_weights(k));
+    for (sys, mat) in matrices.chunks_exact(per.max(1)).take(systems).enumerate() {
+        let largest = mat.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for i in 0..k {
+            for j in i..k {
+                let (a, b) = (mat[i * k + j], mat[j * k + i]);
+                // Finite entries: the difference is finite or +inf (refused), never NaN.
+                let asym = (a - b).abs();
+                if asym > SYMMETRY_TOL * largest {
+                    return Err(ParamError::new(
+                        name,
+                        format!(
+                            "{name} must be symmetric: system {sys}'s matrix has [{i}, {j}] = \
+                             {a:e} and [{j}, {i}] = {b:e} (they may differ by at most \
+                             {SYMMETRY_TOL:e} times its largest entry, {largest:e})"
+                        ),
+                    ));
+                }
+                let w = if i == j { a } else { a + b };
+                if !w.is_finite() {
+                    return Err(ParamError::new(
+                        name,
+                        format!(
+                            "{name}: system {sys}'s entries [{i}, {j}] + [{j}, {i}] overflow \
+                             float64 (the weight of z_{i} z_{j} is their sum)"
+                        ),
+                    ));
+                }
+                out.push(w);
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn all_finite(w: &[f64]) -> bool {
+    w.iter().all(|v| v.is_finite())
+}
+
+fn check_finite(name: &'static str, v: &[f64]) -> Result<(), ParamError> {
+    if all_finite(v) {
+        Ok(())
+    } else {
+        Err(ParamError::new(
+            name,
+            format!("{name} must be finite, but it contains NaN or inf"),
+        ))
+    }
+}
+
+/// Actions must lie in the action bounds, where the approximators are evaluated.
+fn check_actions(name: &'static str, u: &[f64]) -> Result<(), ParamError> {
+    if u.iter().all(|u| (-1.0..=1.0).contains(u)) {
+        Ok(())
+    } else {
+        Err(ParamError::new(
+            name,
+            format!(
+                "{name} must be in the action bounds [-1, 1] (clip it as the environment does)"
+            ),
+        ))
+    }
+}
+
+/// `more` steps must not wrap the 64-bit step count.
+fn check_step_count(steps: u64, more: u64, name: &'static str) -> Result<(), ParamError> {
+    if steps.checked_add(more).is_some() {
+        Ok(())
+    } else {
+        Err(ParamError::new(
+            name,
+            format!(
+                "{name}: the learner has taken {steps} steps, and {more} more would overflow \
+                 its 64-bit step count"
+            ),
+        ))
+    }
+}
+
+/// The rates of updates 11 (or 14) and 12.
+#[derive(Debug, Clone, Copy)]
+struct Rates {
+    alpha: f64,
+    beta: f64,
+}
+
+/// Updates 11 (or 14) and 12 on one system's weights, given A_ref_old(x) and `td`, the
+/// temporal difference [R + g V(x') - V(x)] / dt of the transition (at dt = 0 update 14's
+/// r + ln(gamma) V(x) + dV/dt):
+///
+/// (11) A(x,u) <-alpha- A_ref_old(x) + td
+/// (12) V(x)   <-beta-  V(x) + [A_ref_new(x) - A_ref_old(x)] / alpha
+///
+/// `z` = (x, u); `zg` is scratch of length n + m for the greedy action at x.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn learn_advantage(
+    g: &mut Greedy,
+    wa: &mut [f64],
+    wv: &mut [f64],
+    z: &[f64],
+    zg: &mut [f64],
+    aref_old: f64,
+    td: f64,
+    rates: Rates,
+) {
+    let n = g.n;
+    let Rates { alpha, beta } = rates;
+    let delta = aref_old + td - quadratic(wa, z);
+    add_gradient(wa, z, alpha * delta);
+    zg[..n].copy_from_slice(&z[..n]);
+    g.action(wa, zg);
+    let aref_new = quadratic(wa, zg);
+    add_gradient(wv, &z[..n], beta * (aref_new - aref_old) / alpha);
+}
+
+/// Update 13 at `zn` = (x, u): A(x,u) <-omega- A(x,u) - A_ref(x), whose error is -A_ref(x).
+#[inline(always)]
+fn normalize_at(g: &mut Greedy, wa: &mut [f64], zn: &[f64], zg: &mut [f64], omega: f64) {
+    let n = g.n;
+    zg[..n].copy_from_slice(&zn[..n]);
+    g.action(wa, zg);
+    let aref = quadratic(wa, zg);
+    add_gradient(wa, zn, -omega * aref);
+}
+
+/// `count` normalizing updates 13, each at a state and an action uniform in [-1, 1] drawn
+/// (state first, then action) from `gn`, the system's normalizing stream.
+#[inline(always)]
+fn normalize_drawn(
+    g: &mut Greedy,
+    wa: &mut [f64],
+    gn: &mut Generator,
+    count: usize,
+    zn: &mut [f64],
+    zg: &mut [f64],
+    omega: f64,
+) {
+    for _ in 0..count {
+        for v in zn.iter_mut() {
+            *v = rng::uniform(gn, -1.0, 1.0);
+        }
+        normalize_at(g, wa, zn, zg, omega);
+    }
+}
+
+/// Eq. 7 on one system's weights: Q(x,u) <-alpha- r + g max_u' Q(x', u'), the maximum at
+/// the greedy u' under the learner's reading. `z` = (x, u), `x_next` = x', `r` = R_dt.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn learn_q(
+    gr: &mut Greedy,
+    wa: &mut [f64],
+    z: &[f64],
+    zg: &mut [f64],
+    x_next: &[f64],
+    r: f64,
+    g: f64,
+    alpha: f64,
+) {
+    let n = gr.n;
+    zg[..n].copy_from_slice(x_next);
+    gr.action(wa, zg);
+    let target = r + g * quadratic(wa, zg);
+    let delta = target - quadratic(wa, z);
+    add_gradient(wa, z, alpha * delta);
 }
 
 /// z'Mz for a full matrix M stored row by row.
@@ -829,5 +1332,359 @@ mod tests {
         big.learn(300, None).unwrap();
         let na = n_weights(3);
         assert_eq!(a.wa[..5 * na], big.wa[..5 * na]);
+    }
+
+    /// The protocol's transition of every system for the next time step of `l`, drawn from
+    /// copies of the streams as `learn` draws them: (x, u, R_dt, x', r(x, u)).
+    #[allow(clippy::type_complexity)]
+    fn protocol_transitions(
+        l: &GeneralLearners,
+    ) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let s = l.config.system.clone();
+        let (n, m) = l.dims();
+        let na = n_weights(n + m);
+        let mut g = Greedy::new(n, m);
+        g.box_max = l.config.maximizer == Maximizer::Box;
+        let (mut xs, mut us, mut rs, mut xns, mut rates) = (vec![], vec![], vec![], vec![], vec![]);
+        for i in 0..l.n_systems() {
+            let mut gp = l.streams[i][STREAM_PROTOCOL].clone();
+            let mut z = vec![0.0; n + m];
+            for v in z[..n].iter_mut() {
+                *v = rng::uniform(&mut gp, -1.0, 1.0);
+            }
+            let explores = rng::unit(&mut gp) < l.config.explore_prob;
+            let ue: Vec<f64> = (0..m).map(|_| rng::uniform(&mut gp, -1.0, 1.0)).collect();
+            g.action(&l.wa[i * na..(i + 1) * na], &mut z);
+            if explores {
+                z[n..].copy_from_slice(&ue);
+            }
+            let (x, u) = z.split_at(n);
+            let mut xn = vec![0.0; n];
+            s.next_state(x, u, &mut xn);
+            let w_rows = s.reward_rate_matrix().transpose().as_slice().to_vec();
+            xs.extend_from_slice(x);
+            us.extend_from_slice(u);
+            rs.push(s.reward(x, u));
+            xns.extend_from_slice(&xn);
+            rates.push(-quadratic_full(&w_rows, &z));
+        }
+        (xs, us, rs, xns, rates)
+    }
+
+    fn assert_close(a: &[f64], b: &[f64], tol: f64) {
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            assert!(
+                (x - y).abs() <= tol * x.abs().max(y.abs()).max(1.0),
+                "{x} vs {y}"
+            );
+        }
+    }
+
+    #[test]
+    fn update_on_the_protocols_transitions_is_a_step_of_learn() {
+        let cases = [
+            (Algorithm::AdvantageUpdating, Preset::DoubleIntegrator, 0.03),
+            (Algorithm::AdvantageUpdating, Preset::DoubleIntegrator, 0.0),
+            (Algorithm::QLearning, Preset::DoubleIntegrator, 0.1),
+            (
+                Algorithm::AdvantageUpdating,
+                Preset::Random {
+                    n_states: 3,
+                    n_actions: 2,
+                    seed: 2,
+                },
+                0.05,
+            ),
+        ];
+        for (alg, preset, dt) in cases {
+            let mut c = config(alg, preset, dt, 6);
+            c.normalizations_per_step = 2;
+            c.alpha = 0.1;
+            let mut a = GeneralLearners::new(c.clone()).unwrap();
+            a.learn(50, None).unwrap();
+            let mut b = a.clone();
+            for _ in 0..20 {
+                let (x, u, r, xn, rate) = protocol_transitions(&b);
+                a.learn(1, None).unwrap();
+                if dt > 0.0 {
+                    b.update(&x, &u, &r, Some(&xn)).unwrap();
+                } else {
+                    b.update(&x, &u, &rate, None).unwrap();
+                }
+                if alg == Algorithm::QLearning {
+                    // The same arithmetic on the same numbers.
+                    assert_eq!(a.wa, b.wa);
+                } else {
+                    // learn's temporal difference is written in the scaled model.
+                    assert_close(&a.wa, &b.wa, 1e-12);
+                    assert_close(&a.wv, &b.wv, 1e-12);
+                }
+                // The weights agree to rounding only: carry on from the same ones.
+                b.wa.clone_from(&a.wa);
+                b.wv.clone_from(&a.wv);
+                // update draws the normalizing updates as learn does, and nothing else.
+                for i in 0..6 {
+                    let st = |l: &GeneralLearners, k| rng::state(&l.streams[i][k]);
+                    assert_eq!(st(&a, STREAM_NORMALIZE), st(&b, STREAM_NORMALIZE));
+                    assert_eq!(st(&b, STREAM_ACT), st(&a, STREAM_ACT));
+                }
+                // The protocol's draws were the caller's: move on to the next ones.
+                b.streams.clone_from(&a.streams);
+            }
+            assert_eq!(b.steps(), 70);
+        }
+    }
+
+    #[test]
+    fn update_diverges_system_by_system_and_skips_frozen_systems() {
+        let c = config(
+            Algorithm::AdvantageUpdating,
+            Preset::DoubleIntegrator,
+            0.1,
+            3,
+        );
+        let mut l = GeneralLearners::new(c).unwrap();
+        let (wa, wv) = (l.wa.clone(), l.wv.clone());
+        let mut x = vec![0.5; 6];
+        x[2] = 1e200; // system 1: x^2 x^2 overflows
+        let (u, r) = (vec![0.1; 3], vec![-1.0; 3]);
+        l.update(&x, &u, &r, Some(&x.clone())).unwrap();
+        assert_eq!(l.diverged(), &[false, true, false]);
+        assert_eq!(l.wa[6..12], wa[6..12]);
+        assert_eq!(l.wv[3..6], wv[3..6]);
+        assert_ne!(l.wa[..6], wa[..6]);
+        let before = l.save();
+        let x = vec![0.3; 6];
+        l.update(&x, &u, &r, Some(&x)).unwrap();
+        let after = l.save();
+        // The frozen system's weights and generators are untouched.
+        assert_eq!(l.wa[6..12], wa[6..12]);
+        assert_eq!(before.streams[160..320], after.streams[160..320]);
+        assert!(l.normalize(&[1e200; 6], &u).is_ok());
+        assert!(l.diverged().iter().all(|&d| d));
+    }
+
+    #[test]
+    fn update_and_normalize_refuse_bad_input_and_change_nothing() {
+        let c = config(
+            Algorithm::AdvantageUpdating,
+            Preset::DoubleIntegrator,
+            0.1,
+            2,
+        );
+        let mut l = GeneralLearners::new(c).unwrap();
+        let before = l.save();
+        let (x, u, r) = (vec![0.1; 4], vec![0.2; 2], vec![0.0; 2]);
+        let name = |e: ParamError| e.name;
+        assert_eq!(name(l.update(&x[..3], &u, &r, Some(&x)).unwrap_err()), "x");
+        assert_eq!(
+            name(l.update(&x, &u, &r[..1], Some(&x)).unwrap_err()),
+            "reward"
+        );
+        assert_eq!(
+            name(l.update(&x, &[1.5, 0.0], &r, Some(&x)).unwrap_err()),
+            "u"
+        );
+        assert_eq!(
+            name(l.update(&x, &u, &[f64::NAN, 0.0], Some(&x)).unwrap_err()),
+            "reward"
+        );
+        assert_eq!(name(l.update(&x, &u, &r, None).unwrap_err()), "x_next");
+        assert_eq!(name(l.normalize(&x, &[2.0, 0.0]).unwrap_err()), "u");
+        assert_eq!(name(l.act(&x[..2], false).unwrap_err()), "x");
+        assert_eq!(l.save(), before);
+        let c0 = config(
+            Algorithm::AdvantageUpdating,
+            Preset::DoubleIntegrator,
+            0.0,
+            2,
+        );
+        let mut l0 = GeneralLearners::new(c0).unwrap();
+        assert!(
+            l0.update(&x, &u, &r, Some(&x))
+                .unwrap_err()
+                .message
+                .contains("dt = 0")
+        );
+        let mut q = GeneralLearners::new(config(
+            Algorithm::QLearning,
+            Preset::DoubleIntegrator,
+            0.1,
+            2,
+        ))
+        .unwrap();
+        assert!(q.normalize(&x, &u).is_err() && q.value(&x).is_err());
+        assert!(q.set_value_matrices(&[0.0; 8]).is_err());
+        // A step count that one more update would wrap.
+        l.steps = u64::MAX;
+        assert_eq!(name(l.update(&x, &u, &r, Some(&x)).unwrap_err()), "update");
+        assert_eq!(name(l.learn(1, None).unwrap_err()), "max_steps");
+        assert_eq!(l.learn(0, None).unwrap().0, 0);
+    }
+
+    #[test]
+    fn act_is_greedy_or_explores_from_its_own_stream() {
+        let mut c = config(
+            Algorithm::AdvantageUpdating,
+            Preset::DoubleIntegrator,
+            0.1,
+            400,
+        );
+        let mut l = GeneralLearners::new(c.clone()).unwrap();
+        l.learn(30, None).unwrap();
+        let x: Vec<f64> = (0..800).map(|k| ((k % 17) as f64 / 8.0) - 1.0).collect();
+        let greedy = l.act(&x, false).unwrap();
+        let mut g = Greedy::new(2, 1);
+        for i in 0..400 {
+            let mut z = [x[2 * i], x[2 * i + 1], 0.0];
+            g.action(&l.wa[i * 6..(i + 1) * 6], &mut z);
+            assert_eq!(greedy[i], z[2]);
+        }
+        let protocol = |l: &GeneralLearners| rng::state(&l.streams[7][STREAM_PROTOCOL]);
+        let p0 = protocol(&l);
+        let explored = l.act(&x, true).unwrap();
+        // act draws from its own stream only.
+        assert_eq!(protocol(&l), p0);
+        let changed = explored.iter().zip(&greedy).filter(|(a, b)| a != b).count();
+        assert!((120..280).contains(&changed), "{changed}");
+        assert!(explored.iter().all(|u| (-1.0..=1.0).contains(u)));
+        c.explore_prob = 0.0;
+        let mut never = GeneralLearners::new(c.clone()).unwrap();
+        assert_eq!(never.act(&x, true).unwrap(), never.act(&x, false).unwrap());
+        c.explore_prob = 1.0;
+        let mut always = GeneralLearners::new(c).unwrap();
+        let u = always.act(&x, true).unwrap();
+        let mean = u.iter().sum::<f64>() / 400.0;
+        let mean2 = u.iter().map(|v| v * v).sum::<f64>() / 400.0;
+        assert!(
+            mean.abs() < 0.15 && (mean2 - 1.0 / 3.0).abs() < 0.06,
+            "{mean} {mean2}"
+        );
+    }
+
+    #[test]
+    fn values_are_the_quadratic_forms() {
+        let c = config(
+            Algorithm::AdvantageUpdating,
+            Preset::DoubleIntegrator,
+            0.1,
+            2,
+        );
+        let mut l = GeneralLearners::new(c).unwrap();
+        l.learn(40, None).unwrap();
+        let x = [0.3, -0.7, 1.1, 0.2];
+        let u = [0.4, -0.9];
+        let v = l.value(&x).unwrap();
+        let a = l.advantage(&x, &u).unwrap();
+        let aref = l.advantage_ref(&x).unwrap();
+        let greedy = l.act(&x, false).unwrap();
+        let at_greedy = l.advantage(&x, &greedy).unwrap();
+        for i in 0..2 {
+            let mv = matrix_of(&l.wv[i * 3..(i + 1) * 3], 2);
+            let ma = matrix_of(&l.wa[i * 6..(i + 1) * 6], 3);
+            let xv = nalgebra::DVector::from_column_slice(&x[2 * i..2 * i + 2]);
+            let zv = nalgebra::DVector::from_column_slice(&[x[2 * i], x[2 * i + 1], u[i]]);
+            assert!((v[i] - xv.dot(&(&mv * &xv))).abs() < 1e-15);
+            assert!((a[i] - zv.dot(&(&ma * &zv))).abs() < 1e-15);
+            assert_eq!(aref[i], at_greedy[i]);
+        }
+    }
+
+    #[test]
+    fn matrices_set_the_weights_all_or_nothing() {
+        let c = config(
+            Algorithm::AdvantageUpdating,
+            Preset::DoubleIntegrator,
+            0.1,
+            2,
+        );
+        let mut l = GeneralLearners::new(c).unwrap();
+        let sym = [1.0, 2.0, 3.0, 2.0, 4.0, 5.0, 3.0, 5.0, 6.0];
+        let mut two = sym.to_vec();
+        two.extend(sym.iter().map(|v| -v));
+        l.set_advantage_matrices("advantage_matrices", &two)
+            .unwrap();
+        assert_eq!(l.wa[..6], [1.0, 4.0, 6.0, 4.0, 10.0, 6.0]);
+        assert_eq!(matrix_of(&l.wa[6..], 3), -matrix_of(&l.wa[..6], 3));
+        let before = l.save();
+        let mut asym = two.clone();
+        asym[10] += 1e-6; // system 1, [0, 1]
+        let e = l
+            .set_advantage_matrices("advantage_matrices", &asym)
+            .unwrap_err();
+        assert!(
+            e.message.contains("symmetric") && e.message.contains("system 1"),
+            "{e}"
+        );
+        let mut huge = two.clone();
+        huge[1] = f64::MAX;
+        huge[3] = f64::MAX;
+        let e = l
+            .set_advantage_matrices("advantage_matrices", &huge)
+            .unwrap_err();
+        assert!(e.message.contains("overflow"), "{e}");
+        let mut nan = two.clone();
+        nan[4] = f64::NAN;
+        assert!(l.set_advantage_matrices("q_matrices", &nan).is_err());
+        assert!(l.set_advantage_matrices("a", &two[..9]).is_err());
+        assert!(
+            l.set_value_matrices(&[1.0, 2.0, 2.5, 3.0, 0.0, 0.0, 0.0, 0.0])
+                .is_err()
+        );
+        assert_eq!(l.save(), before);
+        // Rounding-level asymmetry is accepted; the quadratic form is kept.
+        let mut nearly = two.clone();
+        nearly[1] *= 1.0 + 1e-14;
+        l.set_advantage_matrices("advantage_matrices", &nearly)
+            .unwrap();
+        assert_eq!(l.wa[1], nearly[1] + nearly[3]);
+        l.set_value_matrices(&[1.0, 0.5, 0.5, 2.0, 0.0, 0.0, 0.0, 0.0])
+            .unwrap();
+        assert_eq!(l.wv, vec![1.0, 1.0, 2.0, 0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn a_saved_state_continues_bit_for_bit_and_bad_states_change_nothing() {
+        for alg in [Algorithm::AdvantageUpdating, Algorithm::QLearning] {
+            let mut c = config(alg, Preset::DoubleIntegrator, 0.1, 5);
+            c.reward_noise_std = 0.2;
+            let mut a = GeneralLearners::new(c.clone()).unwrap();
+            a.learn(100, None).unwrap();
+            a.act(&[0.1; 10], true).unwrap();
+            let saved = a.save();
+            let mut b = GeneralLearners::new(c.clone()).unwrap();
+            b.restore(&saved).unwrap();
+            assert_eq!(b.save(), saved);
+            a.learn(100, None).unwrap();
+            b.learn(100, None).unwrap();
+            assert_eq!((&a.wa, &a.wv, a.steps), (&b.wa, &b.wv, b.steps));
+            assert_eq!(a.act(&[0.2; 10], true), b.act(&[0.2; 10], true));
+            let state = b.save();
+            let mut short = saved.clone();
+            short.weights.pop();
+            let mut nan = saved.clone();
+            nan.weights[8..16].copy_from_slice(&f64::NAN.to_le_bytes());
+            let mut flag = saved.clone();
+            flag.diverged[1] = 2;
+            let mut zero = saved.clone();
+            zero.streams[32..64].fill(0);
+            let other = GeneralLearners::new(GeneralConfig {
+                n_systems: 6,
+                ..c.clone()
+            })
+            .unwrap()
+            .save();
+            for (bad, why) in [
+                (short, "does not fit"),
+                (nan, "non-finite"),
+                (flag, "flag"),
+                (zero, "all-zero"),
+                (other, "does not fit"),
+            ] {
+                assert!(b.restore(&bad).unwrap_err().contains(why), "{why}");
+                assert_eq!(b.save(), state);
+            }
+        }
     }
 }

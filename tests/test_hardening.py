@@ -135,7 +135,25 @@ def _array_arguments() -> list[tuple[str, Callable[[Any], Any]]]:
     def set_w(learner: Any, name: str) -> Callable[[Any], Any]:
         return lambda v: setattr(learner, name, v)
 
+    lq = au.LinearQuadratic.preset("double_integrator", dt=0.1)
+    lq_au, lq_q = au.LQAdvantageUpdating(2, system=lq), au.LQQLearning(2, system=lq)
+    xs, us = np.zeros((2, 2)), np.zeros((2, 1))
+
     return [
+        ("x", lq_au.act),
+        ("x", lambda v: lq_q.act(v, explore=True)),
+        ("u", lambda v: lq_au.update(xs, v, ok, xs)),
+        ("reward", lambda v: lq_q.update(xs, us, v, xs)),
+        ("x_next", lambda v: lq_au.update(xs, us, ok, v)),
+        ("u", lambda v: lq_au.normalize(xs, v)),
+        ("x", lq_au.value),
+        ("u", lambda v: lq_au.advantage(xs, v)),
+        ("x", lq_au.advantage_ref),
+        ("u", lambda v: lq_q.q_value(xs, v)),
+        ("x", lq_q.max_q_value),
+        ("advantage_matrices", set_w(lq_au, "advantage_matrices")),
+        ("value_matrices", set_w(lq_au, "value_matrices")),
+        ("q_matrices", set_w(lq_q, "q_matrices")),
         ("x", lambda v: au.lqr_step(v, 0.0, 0.1, 0.9)),
         ("u", lambda v: au.lqr_step(0.0, v, 0.1, 0.9)),
         ("x", sol.policy),
@@ -280,19 +298,77 @@ def test_a_learner_in_use_by_another_thread_says_so(cls: type, probe: str) -> No
     assert learners.steps_taken >= 5_000 and learners.learn(1).steps == 1
 
 
+def _busy_errors(
+    run: Callable[[], Any], probes: dict[str, Callable[[], Any]]
+) -> dict[str, BaseException | None]:
+    """``_busy_error`` for several probes during one run of ``run``: each probe in turn is
+    called until it fails or the thread ends."""
+    thread = threading.Thread(target=run)
+    thread.start()
+    errors: dict[str, BaseException | None] = {}
+    try:
+        for name, probe in probes.items():
+            errors[name] = None
+            while thread.is_alive():
+                try:
+                    probe()
+                except RuntimeError as e:
+                    errors[name] = e
+                    break
+    finally:
+        thread.join()
+    return errors
+
+
 @pytest.mark.parametrize("cls", [au.LQAdvantageUpdating, au.LQQLearning])
 def test_an_lq_learner_in_use_by_another_thread_says_so(cls: type) -> None:
     system = au.LinearQuadratic.preset("double_integrator", dt=0.03)
-    learners = cls(n_systems=5_000, system=system)
-    probes: list[Callable[[], Any]] = [
-        lambda: learners.learn(1),
-        lambda: learners.policy_gains,
-        lambda: repr(learners),
-    ]
-    for probe in probes:
-        e = _busy_error(lambda: learners.learn(3_000), probe)
-        assert e is not None and "in use by another thread" in str(e), e
-        assert cls.__name__ in str(e)
+    n = 5_000
+    learners = cls(n_systems=n, system=system)
+    x, u, r = np.zeros((n, 2)), np.zeros((n, 1)), np.zeros(n)
+    state = learners.__getstate__()
+    probes: dict[str, Callable[[], Any]] = {
+        "learn": lambda: learners.learn(1),
+        "policy_gains": lambda: learners.policy_gains,
+        "repr": lambda: repr(learners),
+        "update": lambda: learners.update(x, u, r, x),
+        "act": lambda: learners.act(x),
+        "act exploring": lambda: learners.act(x, explore=True),
+        "pickle": lambda: pickle.dumps(learners),
+        "__getstate__": learners.__getstate__,
+        "__setstate__": lambda: learners.__setstate__(state),
+    }
+    if cls is au.LQAdvantageUpdating:
+        mats = learners.advantage_matrices
+        probes.update(
+            {
+                "normalize": lambda: learners.normalize(x, u),
+                "value": lambda: learners.value(x),
+                "advantage": lambda: learners.advantage(x, u),
+                "advantage_ref": lambda: learners.advantage_ref(x),
+                "advantage_matrices": lambda: learners.advantage_matrices,
+                "set advantage_matrices": lambda: setattr(learners, "advantage_matrices", mats),
+                "set value_matrices": lambda: setattr(
+                    learners, "value_matrices", np.zeros((n, 2, 2))
+                ),
+            }
+        )
+    else:
+        mats = learners.q_matrices
+        probes.update(
+            {
+                "q_value": lambda: learners.q_value(x, u),
+                "max_q_value": lambda: learners.max_q_value(x),
+                "q_matrices": lambda: learners.q_matrices,
+                "set q_matrices": lambda: setattr(learners, "q_matrices", mats),
+            }
+        )
+    errors = _busy_errors(lambda: learners.learn(3_000), probes)
+    for name, e in errors.items():
+        assert e is not None and "in use by another thread" in str(e), (name, e)
+        assert cls.__name__ in str(e), name
+    # And the object is still whole afterwards.
+    assert learners.steps >= 3_000 and learners.learn(1).steps == 1
 
 
 def test_a_vector_env_in_use_by_another_thread_says_so() -> None:

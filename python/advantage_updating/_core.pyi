@@ -166,6 +166,13 @@ class LinearQuadratic:
     def __getnewargs__(
         self,
     ) -> tuple[_F64Array, _F64Array, _F64Array, _F64Array, _F64Array, float, float]: ...
+    def __reduce__(
+        self,
+    ) -> tuple[
+        type[LinearQuadratic],
+        tuple[_F64Array, _F64Array, _F64Array, _F64Array, _F64Array, float, float],
+    ]:
+        """Pickling by constructor arguments, for every pickle protocol."""
 
 @final
 class LQREnvCore:
@@ -655,6 +662,8 @@ class LinearQuadraticVectorEnvCore:
     @property
     def obs_bound(self) -> float: ...
 
+_LQState = tuple[bytes, bytes, bytes, int]
+
 @final
 class LQAdvantageUpdating:
     """``n_systems`` advantage-updating learners of one ``LinearQuadratic`` system.
@@ -663,6 +672,22 @@ class LQAdvantageUpdating:
     learned by updates 11 (14 at dt = 0), 12 and 13; the greedy action is the linear reading
     u = clip(-Wa_uu^-1 Wa_ux x) to [-1, 1]^m; the criterion is the mean over systems of
     ||K_hat - K||_F with K_hat = Wa_uu^-1 Wa_ux.
+
+    Besides ``learn`` (the paper's protocol), the learners can be driven by the caller, as
+    ``AdvantageUpdating`` can: ``update`` and ``normalize`` apply the paper's updates to given
+    transitions, ``act`` gives the greedy (or exploring) actions, and ``value``,
+    ``advantage`` and ``advantage_ref`` evaluate the approximators. Batched arguments hold
+    one row per system: x and x_next of shape (n_systems, n), u (n_systems, m), reward
+    (n_systems,); u must lie in [-1, 1]^m.
+
+    Randomness: system i's numbers depend on ``seed`` and i only. Its streams: the initial
+    weights, the protocol's states, coins and actions, the normalizing updates (of ``learn``
+    and of ``update``), the reward noise, and ``act``'s exploration, each its own
+    Xoshiro256++ stream, so that ``update`` and ``act`` never shift what ``learn`` draws.
+
+    Divergence: a system whose weights become non-finite after a time step, an ``update`` or
+    a ``normalize`` has that step undone and is frozen (marked in ``diverged``, skipped by
+    every later update); the criterion leaves it out.
     """
 
     def __new__(
@@ -680,6 +705,42 @@ class LQAdvantageUpdating:
         maximizer: str = "linear",
     ) -> LQAdvantageUpdating: ...
     def learn(self, max_steps: int, tol: float | None = None) -> LearnResult: ...
+    def update(
+        self,
+        x: _ArrayLike,
+        u: _ArrayLike,
+        reward: _ArrayLike,
+        x_next: _ArrayLike | None = None,
+    ) -> None:
+        """One learning update per system from the caller's transitions: update 11,
+        A(x,u) <-alpha- A_ref_old(x) + [R_dt + gamma^dt V(x_next) - V(x)] / dt (update 14 at
+        dt = 0: A_ref_old(x) + r + ln(gamma) V(x) + dV/dt, dV/dt = V'(x)(Ax + Bu)), then
+        update 12, V(x) <-beta- V(x) + [A_ref_new(x) - A_ref_old(x)] / alpha, then
+        ``normalizations_per_step`` normalizing updates 13 at states and actions uniform in
+        [-1, 1] drawn from each system's normalizing stream (as ``learn`` makes them).
+
+        x, x_next: (n_systems, n); u: (n_systems, m) in [-1, 1]; reward: (n_systems,), R_dt
+        for dt > 0 (as ``LinearQuadratic.step`` returns it) and the rate r(x, u) at dt = 0,
+        where ``x_next`` must be None (it is required for dt > 0). A_ref is A at the greedy
+        action under ``maximizer``, as in ``learn``. A system whose weights become
+        non-finite is restored and frozen; frozen systems are skipped. Counts as one step.
+        """
+    def normalize(self, x: _ArrayLike, u: _ArrayLike) -> None:
+        """One normalizing update 13, A(x,u) <-omega- A(x,u) - A_ref(x), per system at the
+        given states (n_systems, n) and actions (n_systems, m) in [-1, 1]. Not a step."""
+    def act(self, x: _ArrayLike, explore: bool = False) -> _F64Array:
+        """Each system's greedy action at its state (x: (n_systems, n)), (n_systems, m):
+        u = clip(-Wa_uu^-1 Wa_ux x) to [-1, 1]^m (the box maximum for ``"box"``). With
+        ``explore``, per system a coin and then m actions uniform in [-1, 1] from its own
+        ``act`` stream (drawn whether or not the coin explores); with probability
+        ``explore_prob`` the uniform action replaces the greedy one."""
+    def value(self, x: _ArrayLike) -> _F64Array:
+        """V(x) = x'Wv x for every system, (n_systems,)."""
+    def advantage(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array:
+        """A(x, u) = z'Wa z, z = (x, u), for every system, (n_systems,)."""
+    def advantage_ref(self, x: _ArrayLike) -> _F64Array:
+        """A_ref(x) (eq. 10): A at the greedy action under ``maximizer``, for every system,
+        (n_systems,)."""
     @property
     def policy_gains(self) -> npt.NDArray[np.float64]:
         """K_hat of every system, (n_systems, m, n)."""
@@ -713,15 +774,36 @@ class LQAdvantageUpdating:
         [-1, 1], m = 1 only)."""
     @property
     def value_matrices(self) -> npt.NDArray[np.float64]:
-        """Wv of every system, (n_systems, n, n)."""
+        """Wv of every system, (n_systems, n, n). Settable: finite matrices, each symmetric to
+        1e-10 times its largest entry (ValueError otherwise), all or nothing; the weights
+        kept are those of the quadratic form x'Wv x."""
+    @value_matrices.setter
+    def value_matrices(self, value: _ArrayLike) -> None: ...
     @property
     def advantage_matrices(self) -> npt.NDArray[np.float64]:
-        """Wa of every system, (n_systems, n + m, n + m)."""
+        """Wa of every system, (n_systems, n + m, n + m); settable as ``value_matrices``."""
+    @advantage_matrices.setter
+    def advantage_matrices(self, value: _ArrayLike) -> None: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...], _LQState]:
+        """Pickling (every protocol) by the constructor's keyword arguments, the system
+        included, and ``__getstate__``."""
+    def __getstate__(self) -> _LQState:
+        """(weights, diverged flags, generator states, steps): Wa's then Wv's upper-triangle
+        weights as little-endian float64, system after system; one byte per flag; 32 bytes
+        per generator, 5 per system."""
+    def __setstate__(self, state: _LQState) -> None:
+        """Restores a ``__getstate__``, all or nothing: lengths that fit this learner,
+        finite weights, flags 0 or 1, no all-zero generator state; ValueError naming what
+        is wrong otherwise. A restored learner continues bit for bit."""
 
 @final
 class LQQLearning:
     """``n_systems`` Q-learners (eq. 7) of one ``LinearQuadratic`` system (dt > 0), with
-    Q(x, u) = z'Wq z and the linear reading of the maximum."""
+    Q(x, u) = z'Wq z and the linear reading of the maximum.
+
+    Caller-driven API, random streams and divergence as ``LQAdvantageUpdating``'s (the same
+    seed gives the same initial A/Q weights, states, coins, actions and noise).
+    """
 
     def __new__(
         cls,
@@ -735,6 +817,18 @@ class LQQLearning:
         maximizer: str = "linear",
     ) -> LQQLearning: ...
     def learn(self, max_steps: int, tol: float | None = None) -> LearnResult: ...
+    def update(self, x: _ArrayLike, u: _ArrayLike, reward: _ArrayLike, x_next: _ArrayLike) -> None:
+        """One Q-learning update (eq. 7) per system from the caller's transitions:
+        Q(x,u) <-alpha- R_dt + gamma^dt max_u' Q(x_next, u'), the max at the greedy u' under
+        ``maximizer``. x, x_next: (n_systems, n); u: (n_systems, m) in [-1, 1]; reward:
+        (n_systems,), R_dt. Divergence as in ``LQAdvantageUpdating.update``; one step."""
+    def act(self, x: _ArrayLike, explore: bool = False) -> _F64Array:
+        """Each system's greedy action, (n_systems, m), or with ``explore`` a uniform action
+        with probability ``explore_prob`` (see ``LQAdvantageUpdating.act``)."""
+    def q_value(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array:
+        """Q(x, u) = z'Wq z for every system, (n_systems,)."""
+    def max_q_value(self, x: _ArrayLike) -> _F64Array:
+        """Q at the greedy action under ``maximizer`` for every system: the max of eq. 7."""
     @property
     def policy_gains(self) -> npt.NDArray[np.float64]: ...
     @property
@@ -759,4 +853,11 @@ class LQQLearning:
     def maximizer(self) -> str: ...
     @property
     def q_matrices(self) -> npt.NDArray[np.float64]:
-        """Wq of every system, (n_systems, n + m, n + m)."""
+        """Wq of every system, (n_systems, n + m, n + m); settable as
+        ``LQAdvantageUpdating.value_matrices``."""
+    @q_matrices.setter
+    def q_matrices(self, value: _ArrayLike) -> None: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...], _LQState]: ...
+    def __getstate__(self) -> _LQState:
+        """As ``LQAdvantageUpdating.__getstate__``, with Wq's weights only."""
+    def __setstate__(self, state: _LQState) -> None: ...

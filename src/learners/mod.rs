@@ -642,8 +642,9 @@ pub(crate) fn save_state(
 }
 
 /// Restores a batch's parts from `saved`, all or nothing, with the checks construction and
-/// the weight setters make: its lengths fit the batch's `diverged.len()` systems and
-/// `weights.len()` weights, every weight is finite and within `bound` (the learner's
+/// the weight setters make: its lengths fit the batch's `diverged.len()` systems and its
+/// weight vectors (as long as they are now: one weight per system each for the 1-D learners,
+/// several for the n-dimensional ones), every weight is finite and within `bound` (the learner's
 /// [`weight_bound`]), every diverged flag is 0 or 1, and no generator state is all zeros
 /// (a Xoshiro256++ state that is never reached, and that `from_seed` would silently
 /// replace). On error, nothing is changed and the message says what is wrong.
@@ -656,7 +657,8 @@ pub(crate) fn restore_state(
     bound: f64,
 ) -> Result<(), String> {
     let n = diverged.len();
-    let (want_w, want_s) = (weights.len() * 8 * n, n * N_STREAMS * 32);
+    let total: usize = weights.iter().map(|w| w.len()).sum();
+    let (want_w, want_s) = (total * 8, n * N_STREAMS * 32);
     if saved.weights.len() != want_w || saved.diverged.len() != n || saved.streams.len() != want_s {
         return Err(format!(
             "the state does not fit n_systems = {n}: expected {want_w} bytes of weights, {n} \
@@ -695,8 +697,11 @@ pub(crate) fn restore_state(
     let Some(restored) = streams_from_bytes(&saved.streams, n) else {
         return Err("the state's generators do not fit".into());
     };
-    for (w, vals) in weights.iter_mut().zip(values.chunks_exact(n)) {
-        **w = vals.to_vec();
+    let mut rest = &values[..];
+    for w in weights.iter_mut() {
+        let (head, tail) = rest.split_at(w.len());
+        **w = head.to_vec();
+        rest = tail;
     }
     *diverged = saved.diverged.iter().map(|&b| b != 0).collect();
     *streams = restored;

@@ -215,3 +215,48 @@ pub(crate) fn real_vector(name: &str, ob: &Bound<'_, PyAny>, n: usize) -> PyResu
         )))
     }
 }
+
+/// A shape as Python writes it: `(5,)`, `(5, 2)`.
+pub(crate) fn shape_str(shape: &[usize]) -> String {
+    match shape {
+        [d] => format!("({d},)"),
+        _ => format!(
+            "({})",
+            shape
+                .iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
+/// A real array argument of exactly `shape` (`what` says what its rows are, for the
+/// message), finite, copied out in row-major order.
+pub(crate) fn real_shaped(
+    name: &str,
+    ob: &Bound<'_, PyAny>,
+    shape: &[usize],
+    what: &str,
+) -> PyResult<Vec<f64>> {
+    let a = real_array(name, ob)?;
+    if a.shape() != shape {
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape {} ({what}), got {}",
+            shape_str(shape),
+            shape_str(a.shape())
+        )));
+    }
+    let out = readonly(name, &a)?
+        .as_array()
+        .iter()
+        .copied()
+        .collect::<Vec<f64>>();
+    if out.iter().all(|x| x.is_finite()) {
+        Ok(out)
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{name} must be finite, but it contains NaN or inf"
+        )))
+    }
+}

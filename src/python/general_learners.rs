@@ -2,16 +2,19 @@
 
 use std::sync::Arc;
 
-use numpy::{IntoPyArray, PyArray1, PyArray3};
-use pyo3::exceptions::PyValueError;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyByteArray, PyBytes, PyDict, PyTuple};
 
+use super::convert::{integer_arg, real_shaped, real_vector};
 use super::linear_quadratic::PyLinearQuadratic;
-use super::{Guarded, value_error};
+use super::{Guarded, no_panic, value_error};
 use crate::general_learners::{
     Algorithm, GeneralConfig, GeneralLearners, Maximizer, matrix_of, n_weights,
 };
-use crate::learners::Stop;
+use crate::learners::{SavedState, Stop};
 
 /// System-updates per call into the kernel between two checks for Ctrl-C.
 const CHUNK_UPDATES: u64 = 1 << 20;
@@ -51,6 +54,8 @@ fn learn(
             "max_steps must be an integer >= 0, got {max_steps}"
         ))
     })?;
+    l.check_more_steps(max_steps, "max_steps")
+        .map_err(value_error)?;
     let chunk = (CHUNK_UPDATES / l.n_systems() as u64).max(1);
     let mut done = 0;
     let mut learned = false;
@@ -94,10 +99,176 @@ fn matrices<'py>(py: Python<'py>, w: &[f64], k: usize) -> Bound<'py, PyArray3<f6
     out.into_pyarray(py)
 }
 
+/// (n_systems, n, m) of a learner.
+fn dims(l: &GeneralLearners) -> (usize, usize, usize) {
+    let s = &l.config().system;
+    (l.n_systems(), s.n_states(), s.n_actions())
+}
+
+/// States, one row of n per system.
+fn states_arg(name: &str, ob: &Bound<'_, PyAny>, l: &GeneralLearners) -> PyResult<Vec<f64>> {
+    let (ns, n, _) = dims(l);
+    real_shaped(name, ob, &[ns, n], "one state of n_states per system")
+}
+
+/// Actions, one row of m per system.
+fn actions_arg(name: &str, ob: &Bound<'_, PyAny>, l: &GeneralLearners) -> PyResult<Vec<f64>> {
+    let (ns, _, m) = dims(l);
+    real_shaped(name, ob, &[ns, m], "one action of n_actions per system")
+}
+
+/// Symmetric k x k matrices, one per system.
+fn matrices_arg(
+    name: &str,
+    ob: &Bound<'_, PyAny>,
+    l: &GeneralLearners,
+    k: usize,
+) -> PyResult<Vec<f64>> {
+    real_shaped(
+        name,
+        ob,
+        &[l.n_systems(), k, k],
+        "one symmetric matrix per system",
+    )
+}
+
+fn per_system<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
+    v.into_pyarray(py)
+}
+
+/// `copyreg.__newobj_ex__`, looked up once: `__reduce__` calls the constructor with
+/// keyword arguments through it (`system` is keyword-only), for every pickle protocol.
+fn newobj_ex(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    static NEWOBJ_EX: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
+    NEWOBJ_EX
+        .get_or_try_init(py, || {
+            Ok::<_, PyErr>(py.import("copyreg")?.getattr("__newobj_ex__")?.unbind())
+        })
+        .map(|f| f.bind(py).clone())
+}
+
+/// The keyword arguments of both constructors, from a learner's configuration.
+fn shared_kwargs<'py>(py: Python<'py>, l: &GeneralLearners) -> PyResult<Bound<'py, PyDict>> {
+    let c = l.config();
+    let kw = PyDict::new(py);
+    kw.set_item("n_systems", c.n_systems)?;
+    kw.set_item("system", PyLinearQuadratic((*c.system).clone()))?;
+    kw.set_item("alpha", c.alpha)?;
+    kw.set_item("reward_noise_std", c.reward_noise_std)?;
+    kw.set_item("explore_prob", c.explore_prob)?;
+    kw.set_item("seed", c.seed)?;
+    kw.set_item("maximizer", maximizer_name(c.maximizer))?;
+    Ok(kw)
+}
+
+/// A state from `__getstate__`: (weights, diverged, generators, steps), the first three
+/// bytes (or bytearray), the last an integer in [0, 2**64); TypeError or ValueError naming
+/// what is wrong otherwise. Its content is checked by `GeneralLearners::restore`.
+fn state_arg(class: &str, state: &Bound<'_, PyAny>) -> PyResult<SavedState> {
+    let shape = || {
+        PyTypeError::new_err(format!(
+            "{class}: state must be a tuple (weights: bytes, diverged: bytes, generators: \
+             bytes, steps: int), as __getstate__ returns"
+        ))
+    };
+    let t = state.cast::<PyTuple>().map_err(|_| shape())?;
+    if t.len() != 4 {
+        return Err(shape());
+    }
+    let bytes = |i: usize| -> PyResult<Vec<u8>> {
+        let item = t.get_item(i)?;
+        if let Ok(b) = item.cast::<PyBytes>() {
+            Ok(b.as_bytes().to_vec())
+        } else if let Ok(b) = item.cast::<PyByteArray>() {
+            Ok(b.to_vec())
+        } else {
+            Err(shape())
+        }
+    };
+    let (weights, diverged, streams) = (bytes(0)?, bytes(1)?, bytes(2)?);
+    // Only a non-integer becomes the error about the state's form: anything else (an
+    // integer beyond 128 bits, a KeyboardInterrupt) propagates as it is.
+    let steps = integer_arg("steps", &t.get_item(3)?).map_err(|e| {
+        if e.is_instance_of::<PyTypeError>(state.py()) {
+            shape()
+        } else {
+            e
+        }
+    })?;
+    let steps_taken = u64::try_from(steps).map_err(|_| {
+        PyValueError::new_err(format!(
+            "{class}: the state's step count must be in [0, 2**64), got {steps}"
+        ))
+    })?;
+    Ok(SavedState {
+        weights,
+        diverged,
+        streams,
+        steps_taken,
+    })
+}
+
+fn maximizer_name(m: Maximizer) -> &'static str {
+    match m {
+        Maximizer::Linear => "linear",
+        Maximizer::Box => "box",
+    }
+}
+
 macro_rules! shared_methods {
-    ($t:ident) => {
+    ($t:ident, $name:literal) => {
         #[pymethods]
         impl $t {
+            /// Each system's greedy action at its state, (n_systems, m); with `explore`,
+            /// uniform in [-1, 1]^m with probability `explore_prob` (from the `act` stream).
+            #[pyo3(signature = (x, explore=false))]
+            fn act<'py>(
+                &self,
+                py: Python<'py>,
+                x: &Bound<'py, PyAny>,
+                explore: bool,
+            ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+                let mut l = self.0.lock()?;
+                let (ns, _, m) = dims(&l);
+                let x = states_arg("x", x, &l)?;
+                let u = no_panic(|| l.act(&x, explore))?.map_err(value_error)?;
+                Ok(numpy::ndarray::Array2::from_shape_vec((ns, m), u)
+                    .map_err(|e| PyValueError::new_err(e.to_string()))?
+                    .into_pyarray(py))
+            }
+
+            fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+                let l = self.0.lock()?;
+                let s = l.save();
+                (
+                    PyBytes::new(py, &s.weights),
+                    PyBytes::new(py, &s.diverged),
+                    PyBytes::new(py, &s.streams),
+                    s.steps_taken,
+                )
+                    .into_pyobject(py)
+            }
+
+            /// Pickling by constructor arguments (keyword: `system` is keyword-only) and
+            /// state, for every pickle protocol.
+            #[allow(clippy::type_complexity)]
+            fn __reduce__<'py>(
+                slf: &Bound<'py, Self>,
+            ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>, Bound<'py, PyTuple>)> {
+                let py = slf.py();
+                let this = slf.get();
+                let kwargs = this.constructor_kwargs(py)?;
+                let args = (slf.get_type(), PyTuple::empty(py), kwargs).into_pyobject(py)?;
+                Ok((newobj_ex(py)?, args, this.__getstate__(py)?))
+            }
+
+            fn __setstate__(&self, state: &Bound<'_, PyAny>) -> PyResult<()> {
+                let mut l = self.0.lock()?;
+                let saved = state_arg($name, state)?;
+                no_panic(|| l.restore(&saved))?
+                    .map_err(|e| PyValueError::new_err(format!(concat!($name, ": {}"), e)))
+            }
+
             /// Runs the protocol for up to `max_steps` time steps; with `tol`, stops at the
             /// first step at which mean ||K_hat - K||_F < tol or a system diverged.
             #[pyo3(signature = (max_steps, tol=None))]
@@ -173,10 +344,7 @@ macro_rules! shared_methods {
             #[getter]
             fn maximizer(&self) -> PyResult<&'static str> {
                 let l = self.0.lock()?;
-                Ok(match l.config().maximizer {
-                    Maximizer::Linear => "linear",
-                    Maximizer::Box => "box",
-                })
+                Ok(maximizer_name(l.config().maximizer))
             }
         }
     };
@@ -229,11 +397,77 @@ impl PyLqAdvantageUpdating {
             .map_err(value_error)
     }
 
+    /// Updates 11 and 12 (14 and 12 at dt = 0), then `normalizations_per_step` updates 13,
+    /// for every system from the caller's transitions.
+    #[pyo3(signature = (x, u, reward, x_next=None))]
+    fn update(
+        &self,
+        x: &Bound<'_, PyAny>,
+        u: &Bound<'_, PyAny>,
+        reward: &Bound<'_, PyAny>,
+        x_next: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        let mut l = self.0.lock()?;
+        let x = states_arg("x", x, &l)?;
+        let u = actions_arg("u", u, &l)?;
+        let r = real_vector("reward", reward, l.n_systems())?;
+        let xn = x_next.map(|v| states_arg("x_next", v, &l)).transpose()?;
+        no_panic(|| l.update(&x, &u, &r, xn.as_deref()))?.map_err(value_error)
+    }
+    /// One normalizing update (13) for every system at the given states and actions.
+    fn normalize(&self, x: &Bound<'_, PyAny>, u: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut l = self.0.lock()?;
+        let x = states_arg("x", x, &l)?;
+        let u = actions_arg("u", u, &l)?;
+        no_panic(|| l.normalize(&x, &u))?.map_err(value_error)
+    }
+    /// V(x) = x'Wv x for every system, (n_systems,).
+    fn value<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let l = self.0.lock()?;
+        let x = states_arg("x", x, &l)?;
+        let v = no_panic(|| l.value(&x))?.map_err(value_error)?;
+        Ok(per_system(py, v))
+    }
+    /// A(x, u) = z'Wa z for every system, (n_systems,).
+    fn advantage<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let l = self.0.lock()?;
+        let (x, u) = (states_arg("x", x, &l)?, actions_arg("u", u, &l)?);
+        let v = no_panic(|| l.advantage(&x, &u))?.map_err(value_error)?;
+        Ok(per_system(py, v))
+    }
+    /// A_ref(x) (eq. 10): A at the greedy action, for every system, (n_systems,).
+    fn advantage_ref<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let l = self.0.lock()?;
+        let x = states_arg("x", x, &l)?;
+        let v = no_panic(|| l.advantage_ref(&x))?.map_err(value_error)?;
+        Ok(per_system(py, v))
+    }
+
     /// The value weights as matrices: V(x) = x'Wv x, (n_systems, n, n).
     #[getter]
     fn value_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let l = self.0.lock()?;
         Ok(matrices(py, l.wv(), l.config().system.n_states()))
+    }
+    #[setter]
+    fn set_value_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut l = self.0.lock()?;
+        let n = l.config().system.n_states();
+        let w = matrices_arg("value_matrices", v, &l, n)?;
+        no_panic(|| l.set_value_matrices(&w))?.map_err(value_error)
     }
     /// The advantage weights as matrices: A(x, u) = z'Wa z, (n_systems, n + m, n + m).
     #[getter]
@@ -241,6 +475,13 @@ impl PyLqAdvantageUpdating {
         let l = self.0.lock()?;
         let s = &l.config().system;
         Ok(matrices(py, l.wa(), s.n_states() + s.n_actions()))
+    }
+    #[setter]
+    fn set_advantage_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut l = self.0.lock()?;
+        let (_, n, m) = dims(&l);
+        let w = matrices_arg("advantage_matrices", v, &l, n + m)?;
+        no_panic(|| l.set_advantage_matrices("advantage_matrices", &w))?.map_err(value_error)
     }
     #[getter]
     fn beta(&self) -> PyResult<f64> {
@@ -267,7 +508,20 @@ impl PyLqAdvantageUpdating {
         ))
     }
 }
-shared_methods!(PyLqAdvantageUpdating);
+shared_methods!(PyLqAdvantageUpdating, "LQAdvantageUpdating");
+
+impl PyLqAdvantageUpdating {
+    /// The constructor's keyword arguments, for `__reduce__`.
+    fn constructor_kwargs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let l = self.0.lock()?;
+        let kw = shared_kwargs(py, &l)?;
+        let c = l.config();
+        kw.set_item("beta", c.beta)?;
+        kw.set_item("omega", c.omega)?;
+        kw.set_item("normalizations_per_step", c.normalizations_per_step)?;
+        Ok(kw)
+    }
+}
 
 /// `n_systems` Q-learners of one `LinearQuadratic` system.
 #[pyclass(frozen, name = "LQQLearning", module = "advantage_updating._core")]
@@ -304,12 +558,58 @@ impl PyLqQLearning {
             .map_err(value_error)
     }
 
+    /// Eq. 7 for every system from the caller's transitions (the max at the greedy u').
+    fn update(
+        &self,
+        x: &Bound<'_, PyAny>,
+        u: &Bound<'_, PyAny>,
+        reward: &Bound<'_, PyAny>,
+        x_next: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let mut l = self.0.lock()?;
+        let x = states_arg("x", x, &l)?;
+        let u = actions_arg("u", u, &l)?;
+        let r = real_vector("reward", reward, l.n_systems())?;
+        let xn = states_arg("x_next", x_next, &l)?;
+        no_panic(|| l.update(&x, &u, &r, Some(&xn)))?.map_err(value_error)
+    }
+    /// Q(x, u) = z'Wq z for every system, (n_systems,).
+    fn q_value<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let l = self.0.lock()?;
+        let (x, u) = (states_arg("x", x, &l)?, actions_arg("u", u, &l)?);
+        let v = no_panic(|| l.advantage(&x, &u))?.map_err(value_error)?;
+        Ok(per_system(py, v))
+    }
+    /// Q at the greedy action for every system (the max of eq. 7), (n_systems,).
+    fn max_q_value<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let l = self.0.lock()?;
+        let x = states_arg("x", x, &l)?;
+        let v = no_panic(|| l.advantage_ref(&x))?.map_err(value_error)?;
+        Ok(per_system(py, v))
+    }
+
     /// The Q weights as matrices: Q(x, u) = z'Wq z, (n_systems, n + m, n + m).
     #[getter]
     fn q_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let l = self.0.lock()?;
         let s = &l.config().system;
         Ok(matrices(py, l.wa(), s.n_states() + s.n_actions()))
+    }
+    #[setter]
+    fn set_q_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut l = self.0.lock()?;
+        let (_, n, m) = dims(&l);
+        let w = matrices_arg("q_matrices", v, &l, n + m)?;
+        no_panic(|| l.set_advantage_matrices("q_matrices", &w))?.map_err(value_error)
     }
     fn __repr__(&self) -> PyResult<String> {
         let l = self.0.lock()?;
@@ -321,7 +621,15 @@ impl PyLqQLearning {
         ))
     }
 }
-shared_methods!(PyLqQLearning);
+shared_methods!(PyLqQLearning, "LQQLearning");
+
+impl PyLqQLearning {
+    /// The constructor's keyword arguments, for `__reduce__`.
+    fn constructor_kwargs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let l = self.0.lock()?;
+        shared_kwargs(py, &l)
+    }
+}
 
 fn repr_system(l: &GeneralLearners) -> String {
     let s = &l.config().system;

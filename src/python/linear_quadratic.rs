@@ -429,6 +429,27 @@ impl PyLinearQuadratic {
         )
     }
 
+    /// Pickling by constructor arguments for every protocol (protocols 0 and 1 do not use
+    /// `__getnewargs__`), so that the learners and environments holding a system pickle
+    /// with every protocol too.
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> (
+        Bound<'py, pyo3::types::PyType>,
+        (
+            Bound<'py, PyArray2<f64>>,
+            Bound<'py, PyArray2<f64>>,
+            Bound<'py, PyArray2<f64>>,
+            Bound<'py, PyArray2<f64>>,
+            Bound<'py, PyArray2<f64>>,
+            f64,
+            f64,
+        ),
+    ) {
+        (slf.get_type(), slf.get().__getnewargs__(slf.py()))
+    }
+
     fn __repr__(&self) -> String {
         let s = &self.0;
         format!(
