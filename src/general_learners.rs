@@ -669,6 +669,9 @@ fn bilinear(w: &[f64], x: &[f64], y: &[f64]) -> f64 {
 }
 
 #[cfg(test)]
+mod reference;
+
+#[cfg(test)]
 mod tests {
     use super::*;
     use crate::linear_quadratic::Preset;
