@@ -41,6 +41,13 @@
 //! learners' (those draw two 32-bit uniforms per output): with n = m = 1 these learners do
 //! the same arithmetic on different random numbers.
 //!
+//! # Kernels
+//! Systems with n <= 4 states and m <= 2 actions run through the column kernel of
+//! `columns` (systems in SIMD columns, sizes as const parameters); the others through the
+//! scalar loop of [`GeneralLearners::learn`]. Both give the same bits (the tests compare
+//! them, and the column kernel with every chunking and stopping rule, against a frozen copy
+//! of the scalar kernel, `reference`).
+//!
 //! # Divergence
 //! As the 1-D learners' default (the paper has no divergence rule): a system diverges only
 //! when, after a time step, a weight is non-finite. That step is undone and the system
@@ -491,6 +498,11 @@ impl GeneralLearners {
         if let Some(t) = tol {
             check_tol(t)?;
         }
+        // The sizes with a column kernel (the same numbers, faster); the scalar loop below
+        // runs the others.
+        if let Some(done) = columns::learn(self, max_steps, tol) {
+            return Ok(done);
+        }
         let (n, m) = self.dims();
         let p = n + m;
         let (na, nv) = (n_weights(p), n_weights(n));
@@ -668,6 +680,7 @@ fn bilinear(w: &[f64], x: &[f64], y: &[f64]) -> f64 {
     sum
 }
 
+mod columns;
 #[cfg(test)]
 mod reference;
 

@@ -3,7 +3,6 @@
 //! at once. It produces exactly the numbers of `crate::rng` (tested below): only the
 //! memory layout differs.
 
-use super::N_STREAMS;
 use crate::rng::{self, Generator};
 
 /// Systems per block: the block's weights and generators stay in L1 while it runs.
@@ -56,7 +55,8 @@ pub(crate) struct Words {
 }
 
 impl Words {
-    pub fn load(streams: &[[Generator; N_STREAMS]], k: usize) -> Self {
+    /// Stream `k` of each system of `streams` (any number `S` of streams per system).
+    pub fn load<const S: usize>(streams: &[[Generator; S]], k: usize) -> Self {
         let mut s = [Col::splat(0u64); 4];
         for (j, g) in streams.iter().enumerate() {
             let st = rng::state(&g[k]);
@@ -91,7 +91,7 @@ impl Words {
         }
     }
 
-    pub fn store(&self, streams: &mut [[Generator; N_STREAMS]], k: usize) {
+    pub fn store<const S: usize>(&self, streams: &mut [[Generator; S]], k: usize) {
         for (j, g) in streams.iter_mut().enumerate() {
             let mut st = [0u8; 32];
             for w in 0..4 {
