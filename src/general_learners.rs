@@ -438,6 +438,13 @@ impl GeneralLearners {
         )
     }
 
+    /// Whether `learn` runs the column kernel (n <= 4 states, m <= 2 actions), which is
+    /// 10 to 20 times faster than the scalar loop of the other sizes.
+    pub fn has_column_kernel(&self) -> bool {
+        let (n, m) = self.dims();
+        columns::supported(n, m)
+    }
+
     /// K_hat of every system, (n_systems, m, n) row by row.
     pub fn policy_gains(&self) -> Vec<f64> {
         let (n, m) = self.dims();

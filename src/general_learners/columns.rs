@@ -1,6 +1,7 @@
 //! The column kernel of [`GeneralLearners::learn`] for small systems (n <= 4 states,
-//! m <= 2 actions): the same numbers as the scalar kernel (`super::learn_scalar`, and the
-//! test oracle `super::reference`), bit for bit, several times faster.
+//! m <= 2 actions, [`supported`]): the same numbers as the scalar loop of
+//! `GeneralLearners::learn` (and its frozen copy, the test oracle `super::reference`), bit
+//! for bit, ten to twenty times faster.
 //!
 //! What makes it fast, as in the 1-D kernels (`crate::learners::advantage`):
 //! - the sizes are const parameters, so every loop over states, actions and weights unrolls
@@ -419,7 +420,14 @@ lanes::multiversion!(
     )
 );
 
-/// Runs `learn` through the column kernel when the sizes have one, else returns None.
+/// Whether systems of n states and m actions have a column kernel (the sizes `learn`
+/// instantiates).
+pub(super) fn supported(n: usize, m: usize) -> bool {
+    (1..=4).contains(&n) && (1..=2).contains(&m)
+}
+
+/// Runs `learn` through the column kernel when the sizes have one ([`supported`]), else
+/// returns None.
 pub(super) fn learn(
     l: &mut GeneralLearners,
     max_steps: u64,
@@ -627,5 +635,43 @@ fn store_block<const NA: usize, const NV: usize>(
             l.wv[i * NV + k] = b.wv[k][j];
         }
         l.diverged[i] = b.frozen[j] != 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::general_learners::GeneralConfig;
+    use crate::linear_quadratic::Preset;
+    use std::sync::Arc;
+
+    #[test]
+    fn supported_names_the_instantiated_sizes() {
+        for n in 1..=6 {
+            for m in 1..=3 {
+                let system = Preset::Random {
+                    n_states: n,
+                    n_actions: m,
+                    seed: 1,
+                }
+                .build(0.1, 0.9)
+                .unwrap();
+                let mut l = GeneralLearners::new(GeneralConfig {
+                    algorithm: Algorithm::QLearning,
+                    n_systems: 3,
+                    system: Arc::new(system),
+                    alpha: 0.1,
+                    beta: 0.1,
+                    omega: 0.1,
+                    reward_noise_std: 0.0,
+                    explore_prob: 0.5,
+                    normalizations_per_step: 1,
+                    seed: 0,
+                    maximizer: Maximizer::Linear,
+                })
+                .unwrap();
+                assert_eq!(learn(&mut l, 1, None).is_some(), supported(n, m), "{n} {m}");
+            }
+        }
     }
 }

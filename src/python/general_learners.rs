@@ -13,8 +13,14 @@ use crate::general_learners::{
 };
 use crate::learners::Stop;
 
-/// System-updates per call into the kernel between two checks for Ctrl-C.
+/// System-updates per call into the kernel between two checks for Ctrl-C: a chunk should
+/// take well under a second. The scalar kernel (larger systems) runs ~1e7 updates per second
+/// at n = 2 and slower beyond; the column kernel (n <= 4, m <= 2) 5e7 to 2e8, and each
+/// call streams every system's weights and generators through its blocks once, which with
+/// 100,000 systems costs about as much as 6 time steps (measured): at that size its chunk
+/// runs 83 steps (10 with 2^20).
 const CHUNK_UPDATES: u64 = 1 << 20;
+const COLUMN_CHUNK_UPDATES: u64 = 1 << 23;
 
 fn usize_arg(name: &str, v: i128, min: usize) -> PyResult<usize> {
     usize::try_from(v)
@@ -51,7 +57,12 @@ fn learn(
             "max_steps must be an integer >= 0, got {max_steps}"
         ))
     })?;
-    let chunk = (CHUNK_UPDATES / l.n_systems() as u64).max(1);
+    let updates = if l.has_column_kernel() {
+        COLUMN_CHUNK_UPDATES
+    } else {
+        CHUNK_UPDATES
+    };
+    let chunk = (updates / l.n_systems() as u64).max(1);
     let mut done = 0;
     let mut learned = false;
     while done < max_steps {
