@@ -53,6 +53,13 @@
 //! the 1-D learners' (those draw two 32-bit uniforms per output): with n = m = 1 these
 //! learners do the same arithmetic on different random numbers.
 //!
+//! # Kernels
+//! Systems with n <= 4 states and m <= 2 actions run through the column kernel of
+//! `columns` (systems in SIMD columns, sizes as const parameters); the others through the
+//! scalar loop of [`GeneralLearners::learn`]. Both give the same bits (the tests compare
+//! them, and the column kernel with every chunking and stopping rule, against a frozen copy
+//! of the scalar kernel, `reference`).
+//!
 //! # Divergence
 //! As the 1-D learners' default (the paper has no divergence rule): a system diverges only
 //! when, after a time step (or an `update` or `normalize`), a weight is non-finite. That
@@ -430,6 +437,13 @@ impl GeneralLearners {
         )
     }
 
+    /// Whether `learn` runs the column kernel (n <= 4 states, m <= 2 actions), which is
+    /// 10 to 20 times faster than the scalar loop of the other sizes.
+    pub fn has_column_kernel(&self) -> bool {
+        let (n, m) = self.dims();
+        columns::supported(n, m)
+    }
+
     /// K_hat of every system, (n_systems, m, n) row by row.
     pub fn policy_gains(&self) -> Vec<f64> {
         let (n, m) = self.dims();
@@ -491,6 +505,11 @@ impl GeneralLearners {
             check_tol(t)?;
         }
         check_step_count(self.steps, max_steps, "max_steps")?;
+        // The sizes with a column kernel (the same numbers, faster); the scalar loop below
+        // runs the others.
+        if let Some(done) = columns::learn(self, max_steps, tol) {
+            return Ok(done);
+        }
         let (n, m) = self.dims();
         let p = n + m;
         let (na, nv) = (n_weights(p), n_weights(n));
@@ -1170,6 +1189,10 @@ fn bilinear(w: &[f64], x: &[f64], y: &[f64]) -> f64 {
     }
     sum
 }
+
+mod columns;
+#[cfg(test)]
+mod reference;
 
 #[cfg(test)]
 mod tests {
