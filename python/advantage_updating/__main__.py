@@ -184,7 +184,7 @@ def _add_lq(
     )
     _preset_options(
         cmd,
-        "three seeds, dt down to 1e-3, ten times advantage updating's step budget",
+        "three seeds, dt down to 3e-4, ten times advantage updating's step budget",
         "results-lq",
     )
     cmd.set_defaults(run=_lq)

@@ -87,19 +87,19 @@ PRESETS = {
     ),
     "default": LQPreset(
         systems=("paper_2x", "double_integrator_r20", "double_integrator", "random_4x2"),
-        dts=(0.1, 0.03, 0.01, 0.003),
+        dts=(0.1, 0.03, 0.01, 0.003, 0.001),
         au_max_steps=10_000,
         q_max_steps=20_000,
         q_steps_per_second=200.0,
-        stability_dts=(0.1, 0.003),
+        stability_dts=(0.1, 0.001),
         stability_samples=20_000,
     ),
     "full": LQPreset(
         systems=("paper_2x", "double_integrator_r20", "double_integrator", "random_4x2"),
-        dts=(0.1, 0.03, 0.01, 0.003, 0.001),
+        dts=(0.1, 0.03, 0.01, 0.003, 0.001, 3e-4),
         seeds=(0, 1, 2),
         au_max_steps=100_000,
-        stability_dts=(0.1, 0.01, 0.001),
+        stability_dts=(0.1, 0.01, 0.001, 3e-4),
         stability_samples=100_000,
     ),
 }
