@@ -3,6 +3,7 @@
 
 pub mod env;
 pub mod general_learners;
+pub(crate) mod lanes;
 pub mod learners;
 pub mod linear_quadratic;
 pub mod lq_env;

@@ -17,7 +17,7 @@
 use std::fmt;
 
 use crate::env::EnvConfig;
-use crate::learners::lanes;
+use crate::lanes;
 use crate::lqr::{Lqr, ParamError};
 use crate::memory;
 use crate::rng::{self, Generator};

@@ -28,8 +28,8 @@
 use super::{
     Algorithm, GeneralLearners, Maximizer, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL,
 };
+use crate::lanes::{self, BLOCK, Col, LANES, Words, frozen_mask};
 use crate::learners::Stop;
-use crate::learners::lanes::{self, BLOCK, Col, LANES, Words, frozen_mask};
 use crate::rng::{self, Generator};
 
 /// The per-run constants of the kernel, as fixed-size arrays.

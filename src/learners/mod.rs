@@ -37,7 +37,6 @@
 //! over all systems, [`policy_error`]) can no longer be met.
 
 pub mod advantage;
-pub(crate) mod lanes;
 pub mod qlearning;
 
 use std::ops::Range;
@@ -107,7 +106,7 @@ pub(crate) const STREAM_ACT: usize = 4;
 /// Initial weights are uniform in [-INIT_RANGE, INIT_RANGE] (paper, section 5 of the notes).
 pub const INIT_RANGE: f64 = 1e-4;
 
-use lanes::{BLOCK, LANES};
+use crate::lanes::{self, BLOCK, LANES};
 
 /// w2 x^2 + w3 x u + w4 u^2, the paper's A(x, u) or Q(x, u), grouped as
 /// w2 (x x) + (w3 x) u + w4 (u u) so that the kernels share x x, w3 x and u u between the

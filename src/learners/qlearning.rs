@@ -3,13 +3,13 @@
 
 use std::ops::Range;
 
-use super::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use super::{
     BlockState, Exploration, Kernel, Maximizer, N_STREAMS, Reading, STREAM_PROTOCOL, SavedState,
     Stop, Transition, Watch, check_divergence_bound, check_explore_prob, check_n_systems,
     check_noise, check_rate, drive_block, greedy, initial_weights, quadratic, system_streams,
     weight_bound, within,
 };
+use crate::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
 use crate::memory;
 use crate::rng::{self, Generator};

@@ -169,7 +169,7 @@ macro_rules! multiversion {
     ($name:ident, $body:ident, [$(const $g:ident: $gt:ty),* $(,)?], ($($arg:ident: $ty:ty),* $(,)?)) => {
         #[allow(clippy::too_many_arguments)]
         pub(crate) fn $name<$(const $g: $gt),*>(
-            level: $crate::learners::lanes::Level,
+            level: $crate::lanes::Level,
             $($arg: $ty),*
         ) {
             #[cfg(target_arch = "x86_64")]
@@ -184,7 +184,7 @@ macro_rules! multiversion {
                 fn avx512<$(const $g: $gt),*>($($arg: $ty),*) {
                     $body::<$($g),*>($($arg),*)
                 }
-                use $crate::learners::lanes::Level;
+                use $crate::lanes::Level;
                 match level {
                     // SAFETY: `level()` returns these levels only when the CPU has them.
                     Level::Avx512 => return unsafe { avx512::<$($g),*>($($arg),*) },
@@ -205,7 +205,7 @@ mod tests {
 
     #[test]
     fn words_reproduce_the_projects_generator() {
-        let mut streams = super::super::system_streams(5, 10).unwrap();
+        let mut streams = crate::learners::system_streams(5, 10).unwrap();
         let mut words = Words::load(&streams, 2);
         for _ in 0..100 {
             for (j, sys) in streams.iter_mut().enumerate() {
