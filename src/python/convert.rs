@@ -193,16 +193,10 @@ pub(crate) fn readonly<'py>(
         .map_err(|e| PyValueError::new_err(format!("{name} cannot be read: {e}")))
 }
 
-/// A real array argument of shape (n,) (one value per system), finite, copied out.
-pub(crate) fn real_vector(name: &str, ob: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<f64>> {
-    let a = real_array(name, ob)?;
-    if a.shape() != [n] {
-        return Err(PyValueError::new_err(format!(
-            "{name} must have shape ({n},) (one value per system), got {:?}",
-            a.shape()
-        )));
-    }
-    let out = readonly(name, &a)?
+/// The values of an argument already converted to float64, in row-major order, refused
+/// unless all are finite.
+fn finite_copy(name: &str, a: &Bound<'_, PyArrayDyn<f64>>) -> PyResult<Vec<f64>> {
+    let out = readonly(name, a)?
         .as_array()
         .iter()
         .copied()
@@ -214,6 +208,18 @@ pub(crate) fn real_vector(name: &str, ob: &Bound<'_, PyAny>, n: usize) -> PyResu
             "{name} must be finite, but it contains NaN or inf"
         )))
     }
+}
+
+/// A real array argument of shape (n,) (one value per system), finite, copied out.
+pub(crate) fn real_vector(name: &str, ob: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<f64>> {
+    let a = real_array(name, ob)?;
+    if a.shape() != [n] {
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape ({n},) (one value per system), got {:?}",
+            a.shape()
+        )));
+    }
+    finite_copy(name, &a)
 }
 
 /// A shape as Python writes it: `(5,)`, `(5, 2)`.
@@ -247,16 +253,5 @@ pub(crate) fn real_shaped(
             shape_str(a.shape())
         )));
     }
-    let out = readonly(name, &a)?
-        .as_array()
-        .iter()
-        .copied()
-        .collect::<Vec<f64>>();
-    if out.iter().all(|x| x.is_finite()) {
-        Ok(out)
-    } else {
-        Err(PyValueError::new_err(format!(
-            "{name} must be finite, but it contains NaN or inf"
-        )))
-    }
+    finite_copy(name, &a)
 }

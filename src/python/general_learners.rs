@@ -514,7 +514,7 @@ impl PyLqAdvantageUpdating {
         Ok(format!(
             "LQAdvantageUpdating(n_systems={}, system={}, steps={})",
             l.n_systems(),
-            repr_system(&l),
+            super::linear_quadratic::repr(&l.config().system),
             l.steps()
         ))
     }
@@ -627,7 +627,7 @@ impl PyLqQLearning {
         Ok(format!(
             "LQQLearning(n_systems={}, system={}, steps={})",
             l.n_systems(),
-            repr_system(&l),
+            super::linear_quadratic::repr(&l.config().system),
             l.steps()
         ))
     }
@@ -640,17 +640,6 @@ impl PyLqQLearning {
         let l = self.0.lock()?;
         shared_kwargs(py, &l)
     }
-}
-
-fn repr_system(l: &GeneralLearners) -> String {
-    let s = &l.config().system;
-    format!(
-        "LinearQuadratic(n_states={}, n_actions={}, dt={}, gamma={})",
-        s.n_states(),
-        s.n_actions(),
-        s.dt(),
-        s.gamma()
-    )
 }
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

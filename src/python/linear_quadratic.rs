@@ -404,19 +404,7 @@ impl PyLinearQuadratic {
         self.per_row(py, &x, Some(&u), None, |s, x, u, o| o[0] = s.q_value(x, u))
     }
 
-    #[allow(clippy::type_complexity)]
-    fn __getnewargs__<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> (
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray2<f64>>,
-        f64,
-        f64,
-    ) {
+    fn __getnewargs__<'py>(&self, py: Python<'py>) -> NewArgs<'py> {
         let s = &self.0;
         (
             to_numpy(py, s.a()),
@@ -432,34 +420,36 @@ impl PyLinearQuadratic {
     /// Pickling by constructor arguments for every protocol (protocols 0 and 1 do not use
     /// `__getnewargs__`), so that the learners and environments holding a system pickle
     /// with every protocol too.
-    #[allow(clippy::type_complexity)]
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> (
-        Bound<'py, pyo3::types::PyType>,
-        (
-            Bound<'py, PyArray2<f64>>,
-            Bound<'py, PyArray2<f64>>,
-            Bound<'py, PyArray2<f64>>,
-            Bound<'py, PyArray2<f64>>,
-            Bound<'py, PyArray2<f64>>,
-            f64,
-            f64,
-        ),
-    ) {
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> (Bound<'py, pyo3::types::PyType>, NewArgs<'py>) {
         (slf.get_type(), slf.get().__getnewargs__(slf.py()))
     }
 
     fn __repr__(&self) -> String {
-        let s = &self.0;
-        format!(
-            "LinearQuadratic(n_states={}, n_actions={}, dt={}, gamma={})",
-            s.n_states(),
-            s.n_actions(),
-            s.dt(),
-            s.gamma()
-        )
+        repr(&self.0)
     }
+}
+
+/// The constructor's arguments (a, b, q, r, n, dt, gamma), for `__getnewargs__` and
+/// `__reduce__`.
+type NewArgs<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    f64,
+    f64,
+);
+
+/// `repr` of a system, also in the learners' reprs.
+pub(super) fn repr(s: &LinearQuadratic) -> String {
+    format!(
+        "LinearQuadratic(n_states={}, n_actions={}, dt={}, gamma={})",
+        s.n_states(),
+        s.n_actions(),
+        s.dt(),
+        s.gamma()
+    )
 }
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
