@@ -437,6 +437,14 @@ impl GeneralLearners {
         )
     }
 
+    /// The maximizer over actions of the learner's reading.
+    fn greedy(&self) -> Greedy {
+        let (n, m) = self.dims();
+        let mut greedy = Greedy::new(n, m);
+        greedy.box_max = self.config.maximizer == Maximizer::Box;
+        greedy
+    }
+
     /// Whether `learn` runs the column kernel (n <= 4 states, m <= 2 actions), which is
     /// 10 to 20 times faster than the scalar loop of the other sizes.
     pub fn has_column_kernel(&self) -> bool {
@@ -547,16 +555,13 @@ impl GeneralLearners {
         };
         let (std, explore) = (c.reward_noise_std, c.explore_prob);
         let norms = c.normalizations_per_step;
-        let mut greedy = Greedy::new(n, m);
-        greedy.box_max = c.maximizer == Maximizer::Box;
+        let mut greedy = self.greedy();
         let mut z = vec![0.0; p];
         let mut zg = vec![0.0; p];
         let mut zn = vec![0.0; p];
         let mut y = vec![0.0; n];
-        let mut saved_a = vec![0.0; na];
-        let mut saved_v = vec![0.0; nv];
+        let mut undo = Undo::new(na, nv);
         let mut scratch = vec![0.0; m * n];
-        let dot = |r: &[f64], v: &[f64]| r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
         for step in 0..max_steps {
             let (mut sum, mut count, mut any_diverged) = (0.0, 0usize, false);
             for i in 0..self.config.n_systems {
@@ -564,14 +569,7 @@ impl GeneralLearners {
                     any_diverged = true;
                     continue;
                 }
-                let wa = &mut self.wa[i * na..(i + 1) * na];
-                let wv = if au {
-                    &mut self.wv[i * nv..(i + 1) * nv]
-                } else {
-                    &mut self.wv[0..0]
-                };
-                saved_a.copy_from_slice(wa);
-                saved_v[..wv.len()].copy_from_slice(wv);
+                let (wa, wv) = undo.weights(i, au, &mut self.wa, &mut self.wv);
                 let st = &mut self.streams[i];
                 // The protocol's draws: x, the coin, the exploratory action.
                 let gp = &mut st[STREAM_PROTOCOL];
@@ -620,8 +618,7 @@ impl GeneralLearners {
                 }
                 let within = |w: &[f64]| w.iter().all(|v| v.abs() <= self.bound);
                 if !(within(wa) && within(wv)) {
-                    wa.copy_from_slice(&saved_a);
-                    wv.copy_from_slice(&saved_v[..wv.len()]);
+                    undo.restore(wa, wv);
                     self.diverged[i] = true;
                     any_diverged = true;
                     continue;
@@ -754,25 +751,15 @@ impl GeneralLearners {
             beta: c.beta,
         };
         let (alpha, omega, norms) = (c.alpha, c.omega, c.normalizations_per_step);
-        let mut greedy = Greedy::new(n, m);
-        greedy.box_max = c.maximizer == Maximizer::Box;
+        let mut greedy = self.greedy();
         let (mut z, mut zg, mut zn) = (vec![0.0; p], vec![0.0; p], vec![0.0; p]);
         let (mut d, mut sum, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        let mut saved_a = vec![0.0; na];
-        let mut saved_v = vec![0.0; nv];
-        let dot = |r: &[f64], v: &[f64]| r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
+        let mut undo = Undo::new(na, nv);
         for i in 0..self.config.n_systems {
             if self.diverged[i] {
                 continue;
             }
-            let wa = &mut self.wa[i * na..(i + 1) * na];
-            let wv = if au {
-                &mut self.wv[i * nv..(i + 1) * nv]
-            } else {
-                &mut self.wv[0..0]
-            };
-            saved_a.copy_from_slice(wa);
-            saved_v[..wv.len()].copy_from_slice(wv);
+            let (wa, wv) = undo.weights(i, au, &mut self.wa, &mut self.wv);
             let (xi, xn) = (&x[i * n..(i + 1) * n], &x_next[i * n..(i + 1) * n]);
             z[..n].copy_from_slice(xi);
             z[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
@@ -808,8 +795,7 @@ impl GeneralLearners {
                 learn_q(&mut greedy, wa, &z, &mut zg, xn, r, g, alpha);
             }
             if !(all_finite(wa) && all_finite(wv)) {
-                wa.copy_from_slice(&saved_a);
-                wv.copy_from_slice(&saved_v[..wv.len()]);
+                undo.restore(wa, wv);
                 self.diverged[i] = true;
             }
         }
@@ -826,8 +812,7 @@ impl GeneralLearners {
         self.check_rows("u", u, m, "action")?;
         check_actions("u", u)?;
         let na = n_weights(n + m);
-        let mut greedy = Greedy::new(n, m);
-        greedy.box_max = self.config.maximizer == Maximizer::Box;
+        let mut greedy = self.greedy();
         let omega = self.config.omega;
         let (mut zn, mut zg) = (vec![0.0; n + m], vec![0.0; n + m]);
         let mut saved = vec![0.0; na];
@@ -856,8 +841,7 @@ impl GeneralLearners {
         let (n, m) = self.dims();
         self.check_rows("x", x, n, "state")?;
         let na = n_weights(n + m);
-        let mut greedy = Greedy::new(n, m);
-        greedy.box_max = self.config.maximizer == Maximizer::Box;
+        let mut greedy = self.greedy();
         let p = self.config.explore_prob;
         let mut zg = vec![0.0; n + m];
         let mut out = Vec::with_capacity(self.n_systems() * m);
@@ -912,8 +896,7 @@ impl GeneralLearners {
         let (n, m) = self.dims();
         self.check_rows("x", x, n, "state")?;
         let na = n_weights(n + m);
-        let mut greedy = Greedy::new(n, m);
-        greedy.box_max = self.config.maximizer == Maximizer::Box;
+        let mut greedy = self.greedy();
         let mut zg = vec![0.0; n + m];
         Ok((0..self.n_systems())
             .map(|i| {
@@ -1027,6 +1010,53 @@ pub fn weights_from_matrices(
         }
     }
     Ok(out)
+}
+
+/// r . v, summed in order.
+fn dot(r: &[f64], v: &[f64]) -> f64 {
+    r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>()
+}
+
+/// One system's weights as they were before an update, to undo an update that diverged.
+struct Undo {
+    a: Vec<f64>,
+    v: Vec<f64>,
+}
+
+impl Undo {
+    fn new(na: usize, nv: usize) -> Self {
+        Self {
+            a: vec![0.0; na],
+            v: vec![0.0; nv],
+        }
+    }
+
+    /// System `i`'s Wa and, for advantage updating (`au`), its Wv (empty for Q-learning),
+    /// out of all systems' `wa` and `wv`, saved first.
+    fn weights<'w>(
+        &mut self,
+        i: usize,
+        au: bool,
+        wa: &'w mut [f64],
+        wv: &'w mut [f64],
+    ) -> (&'w mut [f64], &'w mut [f64]) {
+        let (na, nv) = (self.a.len(), self.v.len());
+        let wa = &mut wa[i * na..(i + 1) * na];
+        let wv = if au {
+            &mut wv[i * nv..(i + 1) * nv]
+        } else {
+            &mut wv[0..0]
+        };
+        self.a.copy_from_slice(wa);
+        self.v[..wv.len()].copy_from_slice(wv);
+        (wa, wv)
+    }
+
+    /// Puts back the weights saved by the last `weights`.
+    fn restore(&self, wa: &mut [f64], wv: &mut [f64]) {
+        wa.copy_from_slice(&self.a);
+        wv.copy_from_slice(&self.v[..wv.len()]);
+    }
 }
 
 fn all_finite(w: &[f64]) -> bool {
