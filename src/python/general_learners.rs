@@ -226,6 +226,117 @@ fn maximizer_name(m: Maximizer) -> &'static str {
     }
 }
 
+/// The arguments both constructors take.
+struct Args<'a> {
+    n_systems: i128,
+    system: &'a PyLinearQuadratic,
+    alpha: f64,
+    reward_noise_std: f64,
+    explore_prob: f64,
+    seed: i128,
+    maximizer: &'a str,
+}
+
+/// The learners of a constructor of `class`: advantage updating with `advantage` = (beta,
+/// omega, normalizations_per_step), Q-learning without. The arguments are checked in the
+/// constructors' order.
+fn learners(
+    class: &'static str,
+    a: Args<'_>,
+    advantage: Option<(f64, f64, i128)>,
+) -> PyResult<Guarded<GeneralLearners>> {
+    let n_systems = usize_arg("n_systems", a.n_systems, 1)?;
+    let (algorithm, beta, omega, normalizations_per_step) = match advantage {
+        Some((beta, omega, norms)) => (
+            Algorithm::AdvantageUpdating,
+            beta,
+            omega,
+            usize_arg("normalizations_per_step", norms, 0)?,
+        ),
+        None => (Algorithm::QLearning, 1.0, 1.0, 0),
+    };
+    let config = GeneralConfig {
+        algorithm,
+        n_systems,
+        system: Arc::new(a.system.0.clone()),
+        alpha: a.alpha,
+        beta,
+        omega,
+        reward_noise_std: a.reward_noise_std,
+        explore_prob: a.explore_prob,
+        normalizations_per_step,
+        seed: seed_arg(a.seed)?,
+        maximizer: maximizer_arg(a.maximizer)?,
+    };
+    GeneralLearners::new(config)
+        .map(|l| Guarded::new(class, l))
+        .map_err(value_error)
+}
+
+/// `update` of both classes (Q-learning always passes `x_next`).
+fn update(
+    l: &mut GeneralLearners,
+    x: &Bound<'_, PyAny>,
+    u: &Bound<'_, PyAny>,
+    reward: &Bound<'_, PyAny>,
+    x_next: Option<&Bound<'_, PyAny>>,
+) -> PyResult<()> {
+    let x = states_arg("x", x, l)?;
+    let u = actions_arg("u", u, l)?;
+    let r = real_vector("reward", reward, l.n_systems())?;
+    let xn = x_next.map(|v| states_arg("x_next", v, l)).transpose()?;
+    no_panic(|| l.update(&x, &u, &r, xn.as_deref()))?.map_err(value_error)
+}
+
+/// A(x, u) (or Q(x, u)) for every system, (n_systems,).
+fn advantage<'py>(
+    py: Python<'py>,
+    l: &GeneralLearners,
+    x: &Bound<'py, PyAny>,
+    u: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (x, u) = (states_arg("x", x, l)?, actions_arg("u", u, l)?);
+    let v = no_panic(|| l.advantage(&x, &u))?.map_err(value_error)?;
+    Ok(per_system(py, v))
+}
+
+/// A (or Q) at the greedy action for every system, (n_systems,).
+fn advantage_ref<'py>(
+    py: Python<'py>,
+    l: &GeneralLearners,
+    x: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let x = states_arg("x", x, l)?;
+    let v = no_panic(|| l.advantage_ref(&x))?.map_err(value_error)?;
+    Ok(per_system(py, v))
+}
+
+/// The advantage (or Q) weights as matrices, (n_systems, n + m, n + m).
+fn advantage_matrices<'py>(py: Python<'py>, l: &GeneralLearners) -> Bound<'py, PyArray3<f64>> {
+    let (_, n, m) = dims(l);
+    matrices(py, l.wa(), n + m)
+}
+
+/// Sets the advantage (or Q) weights from matrices: the setter of the property `name`.
+fn set_advantage_matrices(
+    l: &mut GeneralLearners,
+    name: &'static str,
+    v: &Bound<'_, PyAny>,
+) -> PyResult<()> {
+    let (_, n, m) = dims(l);
+    let w = matrices_arg(name, v, l, n + m)?;
+    no_panic(|| l.set_advantage_matrices(name, &w))?.map_err(value_error)
+}
+
+fn repr(class: &str, l: &GeneralLearners) -> String {
+    format!(
+        "{class}(n_systems={}, system={}, steps={})",
+        l.n_systems(),
+        super::linear_quadratic::repr(&l.config().system),
+        l.steps()
+    )
+}
+
 macro_rules! shared_methods {
     ($t:ident, $name:literal) => {
         #[pymethods]
@@ -386,26 +497,17 @@ impl PyLqAdvantageUpdating {
         #[pyo3(from_py_with = super::args::seed)] seed: i128,
         maximizer: &str,
     ) -> PyResult<Self> {
-        let config = GeneralConfig {
-            algorithm: Algorithm::AdvantageUpdating,
-            n_systems: usize_arg("n_systems", n_systems, 1)?,
-            system: Arc::new(system.0.clone()),
+        let args = Args {
+            n_systems,
+            system: &system,
             alpha,
-            beta,
-            omega,
             reward_noise_std,
             explore_prob,
-            normalizations_per_step: usize_arg(
-                "normalizations_per_step",
-                normalizations_per_step,
-                0,
-            )?,
-            seed: seed_arg(seed)?,
-            maximizer: maximizer_arg(maximizer)?,
+            seed,
+            maximizer,
         };
-        GeneralLearners::new(config)
-            .map(|l| Self(Guarded::new("LQAdvantageUpdating", l)))
-            .map_err(value_error)
+        let advantage = (beta, omega, normalizations_per_step);
+        learners("LQAdvantageUpdating", args, Some(advantage)).map(Self)
     }
 
     /// Updates 11 and 12 (14 and 12 at dt = 0), then `normalizations_per_step` updates 13,
@@ -418,12 +520,7 @@ impl PyLqAdvantageUpdating {
         reward: &Bound<'_, PyAny>,
         x_next: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        let mut l = self.0.lock()?;
-        let x = states_arg("x", x, &l)?;
-        let u = actions_arg("u", u, &l)?;
-        let r = real_vector("reward", reward, l.n_systems())?;
-        let xn = x_next.map(|v| states_arg("x_next", v, &l)).transpose()?;
-        no_panic(|| l.update(&x, &u, &r, xn.as_deref()))?.map_err(value_error)
+        update(&mut *self.0.lock()?, x, u, reward, x_next)
     }
     /// One normalizing update (13) for every system at the given states and actions.
     fn normalize(&self, x: &Bound<'_, PyAny>, u: &Bound<'_, PyAny>) -> PyResult<()> {
@@ -450,10 +547,7 @@ impl PyLqAdvantageUpdating {
         x: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let (x, u) = (states_arg("x", x, &l)?, actions_arg("u", u, &l)?);
-        let v = no_panic(|| l.advantage(&x, &u))?.map_err(value_error)?;
-        Ok(per_system(py, v))
+        advantage(py, &*self.0.lock()?, x, u)
     }
     /// A_ref(x) (eq. 10): A at the greedy action, for every system, (n_systems,).
     fn advantage_ref<'py>(
@@ -461,10 +555,7 @@ impl PyLqAdvantageUpdating {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let x = states_arg("x", x, &l)?;
-        let v = no_panic(|| l.advantage_ref(&x))?.map_err(value_error)?;
-        Ok(per_system(py, v))
+        advantage_ref(py, &*self.0.lock()?, x)
     }
 
     /// The value weights as matrices: V(x) = x'Wv x, (n_systems, n, n).
@@ -483,16 +574,11 @@ impl PyLqAdvantageUpdating {
     /// The advantage weights as matrices: A(x, u) = z'Wa z, (n_systems, n + m, n + m).
     #[getter]
     fn advantage_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let l = self.0.lock()?;
-        let s = &l.config().system;
-        Ok(matrices(py, l.wa(), s.n_states() + s.n_actions()))
+        Ok(advantage_matrices(py, &*self.0.lock()?))
     }
     #[setter]
     fn set_advantage_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut l = self.0.lock()?;
-        let (_, n, m) = dims(&l);
-        let w = matrices_arg("advantage_matrices", v, &l, n + m)?;
-        no_panic(|| l.set_advantage_matrices("advantage_matrices", &w))?.map_err(value_error)
+        set_advantage_matrices(&mut *self.0.lock()?, "advantage_matrices", v)
     }
     #[getter]
     fn beta(&self) -> PyResult<f64> {
@@ -510,13 +596,7 @@ impl PyLqAdvantageUpdating {
         Ok(l.config().normalizations_per_step)
     }
     fn __repr__(&self) -> PyResult<String> {
-        let l = self.0.lock()?;
-        Ok(format!(
-            "LQAdvantageUpdating(n_systems={}, system={}, steps={})",
-            l.n_systems(),
-            super::linear_quadratic::repr(&l.config().system),
-            l.steps()
-        ))
+        Ok(repr("LQAdvantageUpdating", &*self.0.lock()?))
     }
 }
 shared_methods!(PyLqAdvantageUpdating, "LQAdvantageUpdating");
@@ -551,22 +631,16 @@ impl PyLqQLearning {
         #[pyo3(from_py_with = super::args::seed)] seed: i128,
         maximizer: &str,
     ) -> PyResult<Self> {
-        let config = GeneralConfig {
-            algorithm: Algorithm::QLearning,
-            n_systems: usize_arg("n_systems", n_systems, 1)?,
-            system: Arc::new(system.0.clone()),
+        let args = Args {
+            n_systems,
+            system: &system,
             alpha,
-            beta: 1.0,
-            omega: 1.0,
             reward_noise_std,
             explore_prob,
-            normalizations_per_step: 0,
-            seed: seed_arg(seed)?,
-            maximizer: maximizer_arg(maximizer)?,
+            seed,
+            maximizer,
         };
-        GeneralLearners::new(config)
-            .map(|l| Self(Guarded::new("LQQLearning", l)))
-            .map_err(value_error)
+        learners("LQQLearning", args, None).map(Self)
     }
 
     /// Eq. 7 for every system from the caller's transitions (the max at the greedy u').
@@ -577,12 +651,7 @@ impl PyLqQLearning {
         reward: &Bound<'_, PyAny>,
         x_next: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
-        let mut l = self.0.lock()?;
-        let x = states_arg("x", x, &l)?;
-        let u = actions_arg("u", u, &l)?;
-        let r = real_vector("reward", reward, l.n_systems())?;
-        let xn = states_arg("x_next", x_next, &l)?;
-        no_panic(|| l.update(&x, &u, &r, Some(&xn)))?.map_err(value_error)
+        update(&mut *self.0.lock()?, x, u, reward, Some(x_next))
     }
     /// Q(x, u) = z'Wq z for every system, (n_systems,).
     fn q_value<'py>(
@@ -591,10 +660,7 @@ impl PyLqQLearning {
         x: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let (x, u) = (states_arg("x", x, &l)?, actions_arg("u", u, &l)?);
-        let v = no_panic(|| l.advantage(&x, &u))?.map_err(value_error)?;
-        Ok(per_system(py, v))
+        advantage(py, &*self.0.lock()?, x, u)
     }
     /// Q at the greedy action for every system (the max of eq. 7), (n_systems,).
     fn max_q_value<'py>(
@@ -602,34 +668,20 @@ impl PyLqQLearning {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let x = states_arg("x", x, &l)?;
-        let v = no_panic(|| l.advantage_ref(&x))?.map_err(value_error)?;
-        Ok(per_system(py, v))
+        advantage_ref(py, &*self.0.lock()?, x)
     }
 
     /// The Q weights as matrices: Q(x, u) = z'Wq z, (n_systems, n + m, n + m).
     #[getter]
     fn q_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let l = self.0.lock()?;
-        let s = &l.config().system;
-        Ok(matrices(py, l.wa(), s.n_states() + s.n_actions()))
+        Ok(advantage_matrices(py, &*self.0.lock()?))
     }
     #[setter]
     fn set_q_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut l = self.0.lock()?;
-        let (_, n, m) = dims(&l);
-        let w = matrices_arg("q_matrices", v, &l, n + m)?;
-        no_panic(|| l.set_advantage_matrices("q_matrices", &w))?.map_err(value_error)
+        set_advantage_matrices(&mut *self.0.lock()?, "q_matrices", v)
     }
     fn __repr__(&self) -> PyResult<String> {
-        let l = self.0.lock()?;
-        Ok(format!(
-            "LQQLearning(n_systems={}, system={}, steps={})",
-            l.n_systems(),
-            super::linear_quadratic::repr(&l.config().system),
-            l.steps()
-        ))
+        Ok(repr("LQQLearning", &*self.0.lock()?))
     }
 }
 shared_methods!(PyLqQLearning, "LQQLearning");
