@@ -9,12 +9,13 @@ use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyByteArray, PyBytes, PyDict, PyTuple};
 
 use super::convert::{integer_arg, real_shaped, real_vector};
+use super::learners::{PyLearnResult, array, learn_loop, restore_error, result, state_tuple};
 use super::linear_quadratic::PyLinearQuadratic;
 use super::{Guarded, no_panic, value_error};
 use crate::general_learners::{
     Algorithm, GeneralConfig, GeneralLearners, Maximizer, matrix_of, n_weights,
 };
-use crate::learners::{SavedState, Stop};
+use crate::learners::SavedState;
 
 /// System-updates per call into the kernel between two checks for Ctrl-C: a chunk should
 /// take well under a second. The scalar kernel (larger systems) runs ~1e7 updates per second
@@ -54,7 +55,7 @@ fn learn(
     l: &mut GeneralLearners,
     max_steps: i128,
     tol: Option<f64>,
-) -> PyResult<Py<PyAny>> {
+) -> PyResult<PyLearnResult> {
     let max_steps = u64::try_from(max_steps).map_err(|_| {
         PyValueError::new_err(format!(
             "max_steps must be an integer >= 0, got {max_steps}"
@@ -67,31 +68,12 @@ fn learn(
     } else {
         CHUNK_UPDATES
     };
-    let chunk = (updates / l.n_systems() as u64).max(1);
-    let mut done = 0;
-    let mut learned = false;
-    while done < max_steps {
-        let (steps, stop) = py
-            .detach(|| super::no_panic(|| l.learn(chunk.min(max_steps - done), tol)))?
-            .map_err(value_error)?;
-        done += steps;
-        match stop {
-            Some(Stop::Learned) => {
-                learned = true;
-                break;
-            }
-            Some(Stop::Diverged) => break,
-            None => {}
-        }
-        py.check_signals()?;
-    }
-    let n_diverged = l.diverged().iter().filter(|&&d| d).count();
-    let cls = py
-        .import("advantage_updating._core")?
-        .getattr("LearnResult")?;
-    Ok(cls
-        .call1((done, learned, l.policy_error(), n_diverged > 0, n_diverged))?
-        .unbind())
+    // Chunks all of one size (unwatched): the kernel checks `tol` at every step.
+    let (done, learned) = learn_loop(py, updates, l.n_systems(), max_steps, false, |py, s| {
+        py.detach(|| super::no_panic(|| l.learn(s, tol)))?
+            .map_err(value_error)
+    })?;
+    Ok(result(done, learned, l.policy_error(), l.diverged()))
 }
 
 /// The symmetric matrices of each system's weights: (n_systems, k, k).
@@ -141,10 +123,6 @@ fn matrices_arg(
         &[l.n_systems(), k, k],
         "one symmetric matrix per system",
     )
-}
-
-fn per_system<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
-    v.into_pyarray(py)
 }
 
 /// `copyreg.__newobj_ex__`, looked up once: `__reduce__` calls the constructor with
@@ -297,7 +275,7 @@ fn advantage<'py>(
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (x, u) = (states_arg("x", x, l)?, actions_arg("u", u, l)?);
     let v = no_panic(|| l.advantage(&x, &u))?.map_err(value_error)?;
-    Ok(per_system(py, v))
+    Ok(array(py, v))
 }
 
 /// A (or Q) at the greedy action for every system, (n_systems,).
@@ -308,7 +286,7 @@ fn advantage_ref<'py>(
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let x = states_arg("x", x, l)?;
     let v = no_panic(|| l.advantage_ref(&x))?.map_err(value_error)?;
-    Ok(per_system(py, v))
+    Ok(array(py, v))
 }
 
 /// The advantage (or Q) weights as matrices, (n_systems, n + m, n + m).
@@ -360,15 +338,7 @@ macro_rules! shared_methods {
             }
 
             fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-                let l = self.0.lock()?;
-                let s = l.save();
-                (
-                    PyBytes::new(py, &s.weights),
-                    PyBytes::new(py, &s.diverged),
-                    PyBytes::new(py, &s.streams),
-                    s.steps_taken,
-                )
-                    .into_pyobject(py)
+                state_tuple(py, &self.0.lock()?.save())
             }
 
             /// Pickling by constructor arguments (keyword: `system` is keyword-only) and
@@ -387,8 +357,7 @@ macro_rules! shared_methods {
             fn __setstate__(&self, state: &Bound<'_, PyAny>) -> PyResult<()> {
                 let mut l = self.0.lock()?;
                 let saved = state_arg($name, state)?;
-                no_panic(|| l.restore(&saved))?
-                    .map_err(|e| PyValueError::new_err(format!(concat!($name, ": {}"), e)))
+                no_panic(|| l.restore(&saved))?.map_err(|e| restore_error($name, e))
             }
 
             /// Runs the protocol for up to `max_steps` time steps; with `tol`, stops at the
@@ -399,7 +368,7 @@ macro_rules! shared_methods {
                 py: Python<'_>,
                 #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
                 #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
-            ) -> PyResult<Py<PyAny>> {
+            ) -> PyResult<PyLearnResult> {
                 let mut guard = self.0.lock()?;
                 learn(py, &mut guard, max_steps, tol)
             }
@@ -441,26 +410,6 @@ macro_rules! shared_methods {
             fn system(&self) -> PyResult<PyLinearQuadratic> {
                 let l = self.0.lock()?;
                 Ok(PyLinearQuadratic((*l.config().system).clone()))
-            }
-            #[getter]
-            fn seed(&self) -> PyResult<u64> {
-                let l = self.0.lock()?;
-                Ok(l.config().seed)
-            }
-            #[getter]
-            fn alpha(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.config().alpha)
-            }
-            #[getter]
-            fn reward_noise_std(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.config().reward_noise_std)
-            }
-            #[getter]
-            fn explore_prob(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.config().explore_prob)
             }
             /// "linear" or "box": the reading of the maximum over actions.
             #[getter]
@@ -538,7 +487,7 @@ impl PyLqAdvantageUpdating {
         let l = self.0.lock()?;
         let x = states_arg("x", x, &l)?;
         let v = no_panic(|| l.value(&x))?.map_err(value_error)?;
-        Ok(per_system(py, v))
+        Ok(array(py, v))
     }
     /// A(x, u) = z'Wa z for every system, (n_systems,).
     fn advantage<'py>(
@@ -580,26 +529,13 @@ impl PyLqAdvantageUpdating {
     fn set_advantage_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
         set_advantage_matrices(&mut *self.0.lock()?, "advantage_matrices", v)
     }
-    #[getter]
-    fn beta(&self) -> PyResult<f64> {
-        let l = self.0.lock()?;
-        Ok(l.config().beta)
-    }
-    #[getter]
-    fn omega(&self) -> PyResult<f64> {
-        let l = self.0.lock()?;
-        Ok(l.config().omega)
-    }
-    #[getter]
-    fn normalizations_per_step(&self) -> PyResult<usize> {
-        let l = self.0.lock()?;
-        Ok(l.config().normalizations_per_step)
-    }
     fn __repr__(&self) -> PyResult<String> {
         Ok(repr("LQAdvantageUpdating", &*self.0.lock()?))
     }
 }
 shared_methods!(PyLqAdvantageUpdating, "LQAdvantageUpdating");
+super::config_getters!(PyLqAdvantageUpdating: alpha: f64, reward_noise_std: f64, explore_prob: f64,
+    seed: u64, beta: f64, omega: f64, normalizations_per_step: usize);
 
 impl PyLqAdvantageUpdating {
     /// The constructor's keyword arguments, for `__reduce__`.
@@ -685,6 +621,8 @@ impl PyLqQLearning {
     }
 }
 shared_methods!(PyLqQLearning, "LQQLearning");
+super::config_getters!(PyLqQLearning: alpha: f64, reward_noise_std: f64, explore_prob: f64,
+    seed: u64);
 
 impl PyLqQLearning {
     /// The constructor's keyword arguments, for `__reduce__`.

@@ -91,8 +91,25 @@ fn check_step_count(steps_taken: u64, more: u64, name: &str) -> PyResult<()> {
     }
 }
 
-fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
+/// A new float64 array of one value per system.
+pub(super) fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
     v.into_pyarray(py)
+}
+
+/// `__getstate__` of every learner: (weights, diverged, generators, steps).
+pub(super) fn state_tuple<'py>(py: Python<'py>, s: &SavedState) -> PyResult<Bound<'py, PyTuple>> {
+    (
+        PyBytes::new(py, &s.weights),
+        PyBytes::new(py, &s.diverged),
+        PyBytes::new(py, &s.streams),
+        s.steps_taken,
+    )
+        .into_pyobject(py)
+}
+
+/// `__setstate__`'s error for a state that a learner of `class` refused.
+pub(super) fn restore_error(class: &str, e: String) -> PyErr {
+    PyValueError::new_err(format!("{class}: {e}"))
 }
 
 fn tol_arg(tol: Option<f64>) -> PyResult<Option<f64>> {
@@ -110,7 +127,7 @@ fn tol_arg(tol: Option<f64>) -> PyResult<Option<f64>> {
     eq
 )]
 #[derive(Debug, Clone, PartialEq)]
-struct PyLearnResult {
+pub(super) struct PyLearnResult {
     /// Time steps run in this call (when the criterion was met, the step at which it was).
     steps: u64,
     /// Whether the criterion (mean |k_hat - k1| over all systems < tol) was met.
@@ -172,14 +189,15 @@ const FIRST_WATCHED_STEPS: u64 = 256;
 /// A watched run (`tol` given) computes a whole chunk before it looks for the stopping step
 /// (and then reruns up to it), so its chunks start small and double: a run that stops after
 /// s steps costs at most about 2s + 256 steps, not a full chunk of up to millions.
-fn learn_loop(
+pub(super) fn learn_loop(
     py: Python<'_>,
+    chunk_updates: u64,
     n_systems: usize,
     max_steps: u64,
     watched: bool,
     mut run: impl FnMut(Python<'_>, u64) -> PyResult<(u64, Option<Stop>)>,
 ) -> PyResult<(u64, bool)> {
-    let chunk = (CHUNK_UPDATES / n_systems as u64).max(1);
+    let chunk = (chunk_updates / n_systems as u64).max(1);
     let mut next = if watched {
         FIRST_WATCHED_STEPS.min(chunk)
     } else {
@@ -200,7 +218,12 @@ fn learn_loop(
     Ok((done, false))
 }
 
-fn result(steps: u64, learned: bool, policy_error: f64, diverged: &[bool]) -> PyLearnResult {
+pub(super) fn result(
+    steps: u64,
+    learned: bool,
+    policy_error: f64,
+    diverged: &[bool],
+) -> PyLearnResult {
     let n_diverged = diverged.iter().filter(|&&d| d).count();
     PyLearnResult {
         steps,
@@ -283,9 +306,11 @@ impl PyAdvantageUpdating {
         let mut guard = slf.get().0.lock()?;
         let l = &mut *guard;
         check_step_count(l.steps_taken(), max_steps, "max_steps")?;
-        let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, tol.is_some(), |py, s| {
-            py.detach(|| super::no_panic(|| l.learn(s, tol)))
-        })?;
+        let n = l.n_systems();
+        let (steps, learned) =
+            learn_loop(py, CHUNK_UPDATES, n, max_steps, tol.is_some(), |py, s| {
+                py.detach(|| super::no_panic(|| l.learn(s, tol)))
+            })?;
         Ok(result(steps, learned, l.policy_error(), &l.diverged))
     }
 
@@ -364,22 +389,6 @@ impl PyAdvantageUpdating {
         let l = self.0.lock()?;
         let x = array_arg("x", x, l.n_systems())?;
         Ok(array(py, l.advantage_ref(&x)))
-    }
-
-    #[getter]
-    fn beta(&self) -> PyResult<f64> {
-        let l = self.0.lock()?;
-        Ok(l.config().beta)
-    }
-    #[getter]
-    fn omega(&self) -> PyResult<f64> {
-        let l = self.0.lock()?;
-        Ok(l.config().omega)
-    }
-    #[getter]
-    fn normalizations_per_step(&self) -> PyResult<u32> {
-        let l = self.0.lock()?;
-        Ok(l.config().normalizations_per_step)
     }
 
     #[getter]
@@ -494,9 +503,11 @@ impl PyQLearning {
         let mut guard = slf.get().0.lock()?;
         let l = &mut *guard;
         check_step_count(l.steps_taken(), max_steps, "max_steps")?;
-        let (steps, learned) = learn_loop(py, l.n_systems(), max_steps, tol.is_some(), |py, s| {
-            py.detach(|| super::no_panic(|| l.learn(s, tol)))
-        })?;
+        let n = l.n_systems();
+        let (steps, learned) =
+            learn_loop(py, CHUNK_UPDATES, n, max_steps, tol.is_some(), |py, s| {
+                py.detach(|| super::no_panic(|| l.learn(s, tol)))
+            })?;
         Ok(result(steps, learned, l.policy_error(), &l.diverged))
     }
 
@@ -600,15 +611,7 @@ macro_rules! shared_learner_methods {
         #[pymethods]
         impl $class {
             fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-                let l = self.0.lock()?;
-                let s = l.save();
-                (
-                    PyBytes::new(py, &s.weights),
-                    PyBytes::new(py, &s.diverged),
-                    PyBytes::new(py, &s.streams),
-                    s.steps_taken,
-                )
-                    .into_pyobject(py)
+                state_tuple(py, &self.0.lock()?.save())
             }
             /// Pickling by constructor arguments and state, for every pickle protocol.
             fn __reduce__<'py>(
@@ -631,8 +634,7 @@ macro_rules! shared_learner_methods {
                     streams,
                     steps_taken,
                 };
-                l.restore(&saved)
-                    .map_err(|e| PyValueError::new_err(format!(concat!($name, ": {}"), e)))
+                l.restore(&saved).map_err(|e| restore_error($name, e))
             }
             #[pyo3(signature = (x, explore=false))]
             fn act<'py>(
@@ -686,36 +688,6 @@ macro_rules! shared_learner_methods {
                 Ok(l.n_systems())
             }
             #[getter]
-            fn dt(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.config().dt)
-            }
-            #[getter]
-            fn gamma(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.config().gamma)
-            }
-            #[getter]
-            fn alpha(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.config().alpha)
-            }
-            #[getter]
-            fn reward_noise_std(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.config().reward_noise_std)
-            }
-            #[getter]
-            fn explore_prob(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.config().explore_prob)
-            }
-            #[getter]
-            fn seed(&self) -> PyResult<u64> {
-                let l = self.0.lock()?;
-                Ok(l.config().seed)
-            }
-            #[getter]
             fn w2<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
                 let l = self.0.lock()?;
                 Ok(array(py, l.w2.clone()))
@@ -754,3 +726,7 @@ macro_rules! shared_learner_methods {
 
 shared_learner_methods!(PyAdvantageUpdating, "AdvantageUpdating");
 shared_learner_methods!(PyQLearning, "QLearning");
+super::config_getters!(PyAdvantageUpdating: dt: f64, gamma: f64, alpha: f64, reward_noise_std: f64,
+    explore_prob: f64, seed: u64, beta: f64, omega: f64, normalizations_per_step: u32);
+super::config_getters!(PyQLearning: dt: f64, gamma: f64, alpha: f64, reward_noise_std: f64,
+    explore_prob: f64, seed: u64);

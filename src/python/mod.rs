@@ -294,3 +294,21 @@ pub(crate) mod args {
         max_steps: integer_arg("max_steps") -> i128;
     }
 }
+
+/// Getters of a learner pyclass (a `Guarded` core in field 0) that return the fields of
+/// the same names of its configuration: the 1-D and the n-dimensional learners'
+/// configurations name them alike.
+macro_rules! config_getters {
+    ($class:ty: $($field:ident: $t:ty),* $(,)?) => {
+        #[pymethods]
+        impl $class {
+            $(
+                #[getter]
+                fn $field(&self) -> PyResult<$t> {
+                    Ok(self.0.lock()?.config().$field)
+                }
+            )*
+        }
+    };
+}
+pub(crate) use config_getters;
