@@ -9,12 +9,13 @@ use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyByteArray, PyBytes, PyDict, PyTuple};
 
 use super::convert::{integer_arg, real_shaped, real_vector};
+use super::learners::{PyLearnResult, array, learn_loop, restore_error, result, state_tuple};
 use super::linear_quadratic::PyLinearQuadratic;
 use super::{Guarded, no_panic, value_error};
 use crate::general_learners::{
     Algorithm, GeneralConfig, GeneralLearners, Maximizer, matrix_of, n_weights,
 };
-use crate::learners::{SavedState, Stop};
+use crate::learners::SavedState;
 
 /// System-updates per call into the kernel between two checks for Ctrl-C: a chunk should
 /// take well under a second. The scalar kernel (larger systems) runs ~1e7 updates per second
@@ -54,7 +55,7 @@ fn learn(
     l: &mut GeneralLearners,
     max_steps: i128,
     tol: Option<f64>,
-) -> PyResult<Py<PyAny>> {
+) -> PyResult<PyLearnResult> {
     let max_steps = u64::try_from(max_steps).map_err(|_| {
         PyValueError::new_err(format!(
             "max_steps must be an integer >= 0, got {max_steps}"
@@ -67,31 +68,12 @@ fn learn(
     } else {
         CHUNK_UPDATES
     };
-    let chunk = (updates / l.n_systems() as u64).max(1);
-    let mut done = 0;
-    let mut learned = false;
-    while done < max_steps {
-        let (steps, stop) = py
-            .detach(|| super::no_panic(|| l.learn(chunk.min(max_steps - done), tol)))?
-            .map_err(value_error)?;
-        done += steps;
-        match stop {
-            Some(Stop::Learned) => {
-                learned = true;
-                break;
-            }
-            Some(Stop::Diverged) => break,
-            None => {}
-        }
-        py.check_signals()?;
-    }
-    let n_diverged = l.diverged().iter().filter(|&&d| d).count();
-    let cls = py
-        .import("advantage_updating._core")?
-        .getattr("LearnResult")?;
-    Ok(cls
-        .call1((done, learned, l.policy_error(), n_diverged > 0, n_diverged))?
-        .unbind())
+    // Chunks all of one size (unwatched): the kernel checks `tol` at every step.
+    let (done, learned) = learn_loop(py, updates, l.n_systems(), max_steps, false, |py, s| {
+        py.detach(|| super::no_panic(|| l.learn(s, tol)))?
+            .map_err(value_error)
+    })?;
+    Ok(result(done, learned, l.policy_error(), l.diverged()))
 }
 
 /// The symmetric matrices of each system's weights: (n_systems, k, k).
@@ -141,10 +123,6 @@ fn matrices_arg(
         &[l.n_systems(), k, k],
         "one symmetric matrix per system",
     )
-}
-
-fn per_system<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
-    v.into_pyarray(py)
 }
 
 /// `copyreg.__newobj_ex__`, looked up once: `__reduce__` calls the constructor with
@@ -226,6 +204,117 @@ fn maximizer_name(m: Maximizer) -> &'static str {
     }
 }
 
+/// The arguments both constructors take.
+struct Args<'a> {
+    n_systems: i128,
+    system: &'a PyLinearQuadratic,
+    alpha: f64,
+    reward_noise_std: f64,
+    explore_prob: f64,
+    seed: i128,
+    maximizer: &'a str,
+}
+
+/// The learners of a constructor of `class`: advantage updating with `advantage` = (beta,
+/// omega, normalizations_per_step), Q-learning without. The arguments are checked in the
+/// constructors' order.
+fn learners(
+    class: &'static str,
+    a: Args<'_>,
+    advantage: Option<(f64, f64, i128)>,
+) -> PyResult<Guarded<GeneralLearners>> {
+    let n_systems = usize_arg("n_systems", a.n_systems, 1)?;
+    let (algorithm, beta, omega, normalizations_per_step) = match advantage {
+        Some((beta, omega, norms)) => (
+            Algorithm::AdvantageUpdating,
+            beta,
+            omega,
+            usize_arg("normalizations_per_step", norms, 0)?,
+        ),
+        None => (Algorithm::QLearning, 1.0, 1.0, 0),
+    };
+    let config = GeneralConfig {
+        algorithm,
+        n_systems,
+        system: Arc::new(a.system.0.clone()),
+        alpha: a.alpha,
+        beta,
+        omega,
+        reward_noise_std: a.reward_noise_std,
+        explore_prob: a.explore_prob,
+        normalizations_per_step,
+        seed: seed_arg(a.seed)?,
+        maximizer: maximizer_arg(a.maximizer)?,
+    };
+    GeneralLearners::new(config)
+        .map(|l| Guarded::new(class, l))
+        .map_err(value_error)
+}
+
+/// `update` of both classes (Q-learning always passes `x_next`).
+fn update(
+    l: &mut GeneralLearners,
+    x: &Bound<'_, PyAny>,
+    u: &Bound<'_, PyAny>,
+    reward: &Bound<'_, PyAny>,
+    x_next: Option<&Bound<'_, PyAny>>,
+) -> PyResult<()> {
+    let x = states_arg("x", x, l)?;
+    let u = actions_arg("u", u, l)?;
+    let r = real_vector("reward", reward, l.n_systems())?;
+    let xn = x_next.map(|v| states_arg("x_next", v, l)).transpose()?;
+    no_panic(|| l.update(&x, &u, &r, xn.as_deref()))?.map_err(value_error)
+}
+
+/// A(x, u) (or Q(x, u)) for every system, (n_systems,).
+fn advantage<'py>(
+    py: Python<'py>,
+    l: &GeneralLearners,
+    x: &Bound<'py, PyAny>,
+    u: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (x, u) = (states_arg("x", x, l)?, actions_arg("u", u, l)?);
+    let v = no_panic(|| l.advantage(&x, &u))?.map_err(value_error)?;
+    Ok(array(py, v))
+}
+
+/// A (or Q) at the greedy action for every system, (n_systems,).
+fn advantage_ref<'py>(
+    py: Python<'py>,
+    l: &GeneralLearners,
+    x: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let x = states_arg("x", x, l)?;
+    let v = no_panic(|| l.advantage_ref(&x))?.map_err(value_error)?;
+    Ok(array(py, v))
+}
+
+/// The advantage (or Q) weights as matrices, (n_systems, n + m, n + m).
+fn advantage_matrices<'py>(py: Python<'py>, l: &GeneralLearners) -> Bound<'py, PyArray3<f64>> {
+    let (_, n, m) = dims(l);
+    matrices(py, l.wa(), n + m)
+}
+
+/// Sets the advantage (or Q) weights from matrices: the setter of the property `name`.
+fn set_advantage_matrices(
+    l: &mut GeneralLearners,
+    name: &'static str,
+    v: &Bound<'_, PyAny>,
+) -> PyResult<()> {
+    let (_, n, m) = dims(l);
+    let w = matrices_arg(name, v, l, n + m)?;
+    no_panic(|| l.set_advantage_matrices(name, &w))?.map_err(value_error)
+}
+
+fn repr(class: &str, l: &GeneralLearners) -> String {
+    format!(
+        "{class}(n_systems={}, system={}, steps={})",
+        l.n_systems(),
+        super::linear_quadratic::repr(&l.config().system),
+        l.steps()
+    )
+}
+
 macro_rules! shared_methods {
     ($t:ident, $name:literal) => {
         #[pymethods]
@@ -249,15 +338,7 @@ macro_rules! shared_methods {
             }
 
             fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-                let l = self.0.lock()?;
-                let s = l.save();
-                (
-                    PyBytes::new(py, &s.weights),
-                    PyBytes::new(py, &s.diverged),
-                    PyBytes::new(py, &s.streams),
-                    s.steps_taken,
-                )
-                    .into_pyobject(py)
+                state_tuple(py, &self.0.lock()?.save())
             }
 
             /// Pickling by constructor arguments (keyword: `system` is keyword-only) and
@@ -276,8 +357,7 @@ macro_rules! shared_methods {
             fn __setstate__(&self, state: &Bound<'_, PyAny>) -> PyResult<()> {
                 let mut l = self.0.lock()?;
                 let saved = state_arg($name, state)?;
-                no_panic(|| l.restore(&saved))?
-                    .map_err(|e| PyValueError::new_err(format!(concat!($name, ": {}"), e)))
+                no_panic(|| l.restore(&saved))?.map_err(|e| restore_error($name, e))
             }
 
             /// Runs the protocol for up to `max_steps` time steps; with `tol`, stops at the
@@ -288,7 +368,7 @@ macro_rules! shared_methods {
                 py: Python<'_>,
                 #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
                 #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
-            ) -> PyResult<Py<PyAny>> {
+            ) -> PyResult<PyLearnResult> {
                 let mut guard = self.0.lock()?;
                 learn(py, &mut guard, max_steps, tol)
             }
@@ -331,26 +411,6 @@ macro_rules! shared_methods {
                 let l = self.0.lock()?;
                 Ok(PyLinearQuadratic((*l.config().system).clone()))
             }
-            #[getter]
-            fn seed(&self) -> PyResult<u64> {
-                let l = self.0.lock()?;
-                Ok(l.config().seed)
-            }
-            #[getter]
-            fn alpha(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.config().alpha)
-            }
-            #[getter]
-            fn reward_noise_std(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.config().reward_noise_std)
-            }
-            #[getter]
-            fn explore_prob(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.config().explore_prob)
-            }
             /// "linear" or "box": the reading of the maximum over actions.
             #[getter]
             fn maximizer(&self) -> PyResult<&'static str> {
@@ -386,26 +446,17 @@ impl PyLqAdvantageUpdating {
         #[pyo3(from_py_with = super::args::seed)] seed: i128,
         maximizer: &str,
     ) -> PyResult<Self> {
-        let config = GeneralConfig {
-            algorithm: Algorithm::AdvantageUpdating,
-            n_systems: usize_arg("n_systems", n_systems, 1)?,
-            system: Arc::new(system.0.clone()),
+        let args = Args {
+            n_systems,
+            system: &system,
             alpha,
-            beta,
-            omega,
             reward_noise_std,
             explore_prob,
-            normalizations_per_step: usize_arg(
-                "normalizations_per_step",
-                normalizations_per_step,
-                0,
-            )?,
-            seed: seed_arg(seed)?,
-            maximizer: maximizer_arg(maximizer)?,
+            seed,
+            maximizer,
         };
-        GeneralLearners::new(config)
-            .map(|l| Self(Guarded::new("LQAdvantageUpdating", l)))
-            .map_err(value_error)
+        let advantage = (beta, omega, normalizations_per_step);
+        learners("LQAdvantageUpdating", args, Some(advantage)).map(Self)
     }
 
     /// Updates 11 and 12 (14 and 12 at dt = 0), then `normalizations_per_step` updates 13,
@@ -418,12 +469,7 @@ impl PyLqAdvantageUpdating {
         reward: &Bound<'_, PyAny>,
         x_next: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        let mut l = self.0.lock()?;
-        let x = states_arg("x", x, &l)?;
-        let u = actions_arg("u", u, &l)?;
-        let r = real_vector("reward", reward, l.n_systems())?;
-        let xn = x_next.map(|v| states_arg("x_next", v, &l)).transpose()?;
-        no_panic(|| l.update(&x, &u, &r, xn.as_deref()))?.map_err(value_error)
+        update(&mut *self.0.lock()?, x, u, reward, x_next)
     }
     /// One normalizing update (13) for every system at the given states and actions.
     fn normalize(&self, x: &Bound<'_, PyAny>, u: &Bound<'_, PyAny>) -> PyResult<()> {
@@ -441,7 +487,7 @@ impl PyLqAdvantageUpdating {
         let l = self.0.lock()?;
         let x = states_arg("x", x, &l)?;
         let v = no_panic(|| l.value(&x))?.map_err(value_error)?;
-        Ok(per_system(py, v))
+        Ok(array(py, v))
     }
     /// A(x, u) = z'Wa z for every system, (n_systems,).
     fn advantage<'py>(
@@ -450,10 +496,7 @@ impl PyLqAdvantageUpdating {
         x: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let (x, u) = (states_arg("x", x, &l)?, actions_arg("u", u, &l)?);
-        let v = no_panic(|| l.advantage(&x, &u))?.map_err(value_error)?;
-        Ok(per_system(py, v))
+        advantage(py, &*self.0.lock()?, x, u)
     }
     /// A_ref(x) (eq. 10): A at the greedy action, for every system, (n_systems,).
     fn advantage_ref<'py>(
@@ -461,10 +504,7 @@ impl PyLqAdvantageUpdating {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let x = states_arg("x", x, &l)?;
-        let v = no_panic(|| l.advantage_ref(&x))?.map_err(value_error)?;
-        Ok(per_system(py, v))
+        advantage_ref(py, &*self.0.lock()?, x)
     }
 
     /// The value weights as matrices: V(x) = x'Wv x, (n_systems, n, n).
@@ -483,43 +523,19 @@ impl PyLqAdvantageUpdating {
     /// The advantage weights as matrices: A(x, u) = z'Wa z, (n_systems, n + m, n + m).
     #[getter]
     fn advantage_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let l = self.0.lock()?;
-        let s = &l.config().system;
-        Ok(matrices(py, l.wa(), s.n_states() + s.n_actions()))
+        Ok(advantage_matrices(py, &*self.0.lock()?))
     }
     #[setter]
     fn set_advantage_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut l = self.0.lock()?;
-        let (_, n, m) = dims(&l);
-        let w = matrices_arg("advantage_matrices", v, &l, n + m)?;
-        no_panic(|| l.set_advantage_matrices("advantage_matrices", &w))?.map_err(value_error)
-    }
-    #[getter]
-    fn beta(&self) -> PyResult<f64> {
-        let l = self.0.lock()?;
-        Ok(l.config().beta)
-    }
-    #[getter]
-    fn omega(&self) -> PyResult<f64> {
-        let l = self.0.lock()?;
-        Ok(l.config().omega)
-    }
-    #[getter]
-    fn normalizations_per_step(&self) -> PyResult<usize> {
-        let l = self.0.lock()?;
-        Ok(l.config().normalizations_per_step)
+        set_advantage_matrices(&mut *self.0.lock()?, "advantage_matrices", v)
     }
     fn __repr__(&self) -> PyResult<String> {
-        let l = self.0.lock()?;
-        Ok(format!(
-            "LQAdvantageUpdating(n_systems={}, system={}, steps={})",
-            l.n_systems(),
-            repr_system(&l),
-            l.steps()
-        ))
+        Ok(repr("LQAdvantageUpdating", &*self.0.lock()?))
     }
 }
 shared_methods!(PyLqAdvantageUpdating, "LQAdvantageUpdating");
+super::config_getters!(PyLqAdvantageUpdating: alpha: f64, reward_noise_std: f64, explore_prob: f64,
+    seed: u64, beta: f64, omega: f64, normalizations_per_step: usize);
 
 impl PyLqAdvantageUpdating {
     /// The constructor's keyword arguments, for `__reduce__`.
@@ -551,22 +567,16 @@ impl PyLqQLearning {
         #[pyo3(from_py_with = super::args::seed)] seed: i128,
         maximizer: &str,
     ) -> PyResult<Self> {
-        let config = GeneralConfig {
-            algorithm: Algorithm::QLearning,
-            n_systems: usize_arg("n_systems", n_systems, 1)?,
-            system: Arc::new(system.0.clone()),
+        let args = Args {
+            n_systems,
+            system: &system,
             alpha,
-            beta: 1.0,
-            omega: 1.0,
             reward_noise_std,
             explore_prob,
-            normalizations_per_step: 0,
-            seed: seed_arg(seed)?,
-            maximizer: maximizer_arg(maximizer)?,
+            seed,
+            maximizer,
         };
-        GeneralLearners::new(config)
-            .map(|l| Self(Guarded::new("LQQLearning", l)))
-            .map_err(value_error)
+        learners("LQQLearning", args, None).map(Self)
     }
 
     /// Eq. 7 for every system from the caller's transitions (the max at the greedy u').
@@ -577,12 +587,7 @@ impl PyLqQLearning {
         reward: &Bound<'_, PyAny>,
         x_next: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
-        let mut l = self.0.lock()?;
-        let x = states_arg("x", x, &l)?;
-        let u = actions_arg("u", u, &l)?;
-        let r = real_vector("reward", reward, l.n_systems())?;
-        let xn = states_arg("x_next", x_next, &l)?;
-        no_panic(|| l.update(&x, &u, &r, Some(&xn)))?.map_err(value_error)
+        update(&mut *self.0.lock()?, x, u, reward, Some(x_next))
     }
     /// Q(x, u) = z'Wq z for every system, (n_systems,).
     fn q_value<'py>(
@@ -591,10 +596,7 @@ impl PyLqQLearning {
         x: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let (x, u) = (states_arg("x", x, &l)?, actions_arg("u", u, &l)?);
-        let v = no_panic(|| l.advantage(&x, &u))?.map_err(value_error)?;
-        Ok(per_system(py, v))
+        advantage(py, &*self.0.lock()?, x, u)
     }
     /// Q at the greedy action for every system (the max of eq. 7), (n_systems,).
     fn max_q_value<'py>(
@@ -602,37 +604,25 @@ impl PyLqQLearning {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let x = states_arg("x", x, &l)?;
-        let v = no_panic(|| l.advantage_ref(&x))?.map_err(value_error)?;
-        Ok(per_system(py, v))
+        advantage_ref(py, &*self.0.lock()?, x)
     }
 
     /// The Q weights as matrices: Q(x, u) = z'Wq z, (n_systems, n + m, n + m).
     #[getter]
     fn q_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let l = self.0.lock()?;
-        let s = &l.config().system;
-        Ok(matrices(py, l.wa(), s.n_states() + s.n_actions()))
+        Ok(advantage_matrices(py, &*self.0.lock()?))
     }
     #[setter]
     fn set_q_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut l = self.0.lock()?;
-        let (_, n, m) = dims(&l);
-        let w = matrices_arg("q_matrices", v, &l, n + m)?;
-        no_panic(|| l.set_advantage_matrices("q_matrices", &w))?.map_err(value_error)
+        set_advantage_matrices(&mut *self.0.lock()?, "q_matrices", v)
     }
     fn __repr__(&self) -> PyResult<String> {
-        let l = self.0.lock()?;
-        Ok(format!(
-            "LQQLearning(n_systems={}, system={}, steps={})",
-            l.n_systems(),
-            repr_system(&l),
-            l.steps()
-        ))
+        Ok(repr("LQQLearning", &*self.0.lock()?))
     }
 }
 shared_methods!(PyLqQLearning, "LQQLearning");
+super::config_getters!(PyLqQLearning: alpha: f64, reward_noise_std: f64, explore_prob: f64,
+    seed: u64);
 
 impl PyLqQLearning {
     /// The constructor's keyword arguments, for `__reduce__`.
@@ -640,17 +630,6 @@ impl PyLqQLearning {
         let l = self.0.lock()?;
         shared_kwargs(py, &l)
     }
-}
-
-fn repr_system(l: &GeneralLearners) -> String {
-    let s = &l.config().system;
-    format!(
-        "LinearQuadratic(n_states={}, n_actions={}, dt={}, gamma={})",
-        s.n_states(),
-        s.n_actions(),
-        s.dt(),
-        s.gamma()
-    )
 }
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
