@@ -20,12 +20,12 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
-import subprocess  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from advantage_updating import AdvantageUpdating, QLearning, discount_integrals  # noqa: E402
+from advantage_updating.reproduce import cpu_model  # noqa: E402
 
 DT, GAMMA, RATE, P = 0.03, 0.9, 0.3, 0.5
 
@@ -107,17 +107,6 @@ def rates(runs, repeats):
             run(steps)
             best[i] = min(best[i], time.perf_counter() - t)
     return [n * steps / b for (_, n, steps), b in zip(runs, best, strict=True)]
-
-
-def cpu_model():
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name"):
-                return line.split(":", 1)[1].strip()
-    except (OSError, subprocess.CalledProcessError):
-        pass
-    return platform.processor() or "unknown"
 
 
 def main():

@@ -35,13 +35,13 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from advantage_updating import LinearQuadratic, LQAdvantageUpdating, LQQLearning  # noqa: E402
+from advantage_updating.reproduce import cpu_model  # noqa: E402
 
 DT, GAMMA, P = 0.03, 0.9, 0.5
 AU_RATE, Q_RATE = 0.03, 0.3
@@ -269,17 +269,6 @@ def rates(runs, repeats):
             best[i] = min(best[i], time.perf_counter() - t)
             diverged[i] = max(diverged[i], n_diverged())
     return [n * steps / b for (_, n, steps), b in zip(runs, best, strict=True)], diverged
-
-
-def cpu_model():
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name"):
-                return line.split(":", 1)[1].strip()
-    except (OSError, subprocess.CalledProcessError):
-        pass
-    return platform.processor() or "unknown"
 
 
 def check(n=100, seeds=(0, 1, 2), tol=0.05, max_steps=20_000):
