@@ -32,6 +32,10 @@ pub struct LqEnvConfig {
 
 /// The largest default bound: beyond it float32 observations would lose the box.
 const MAX_DEFAULT_BOUND: f64 = 1e30;
+/// The longest episode whose default x_bound is computed (step by step, about 0.1 us a
+/// step): beyond it the caller gives x_bound, rather than wait minutes in a constructor
+/// that Ctrl-C cannot interrupt.
+const MAX_BOUND_STEPS: u64 = 100_000_000;
 
 /// The largest |x_i| reachable within `steps` steps from an initial state with every
 /// |x_i| <= `init_max` under actions in [-1, 1]^m: max over k <= steps of
@@ -46,11 +50,17 @@ fn reachable_bound(system: &LinearQuadratic, init_max: f64, steps: u64) -> Optio
             .fold(0.0, f64::max)
     };
     let mut power = nalgebra::DMatrix::<f64>::identity(ad.nrows(), ad.ncols());
+    // Products into buffers made once (the same gemm that `*` calls, so the same bits):
+    // an allocation a step was most of the cost of a long episode.
+    let mut next = power.clone();
+    let mut power_bd = nalgebra::DMatrix::<f64>::zeros(bd.nrows(), bd.ncols());
     let mut input_sum = 0.0;
     let mut best = init_max;
     for _ in 0..steps {
-        input_sum += inf_norm(&(&power * bd));
-        power = ad * power;
+        power_bd.gemm(1.0, &power, bd, 0.0);
+        input_sum += inf_norm(&power_bd);
+        next.gemm(1.0, ad, &power, 0.0);
+        std::mem::swap(&mut power, &mut next);
         let bound = inf_norm(&power) * init_max + input_sum;
         best = best.max(bound);
         if best.is_nan() || best > MAX_DEFAULT_BOUND {
@@ -138,6 +148,17 @@ impl LqEnvConfig {
             }
             (None, Some(n)) => {
                 let steps = n;
+                if steps > MAX_BOUND_STEPS {
+                    return Err(ParamError::new(
+                        "x_bound",
+                        format!(
+                            "the default x_bound, the largest state reachable in an episode, \
+                             is computed step by step, and an episode here is {steps} steps \
+                             (more than {MAX_BOUND_STEPS}): give x_bound, or a shorter \
+                             episode_time or a longer dt"
+                        ),
+                    ));
+                }
                 let b = reachable_bound(&system, init_max, steps).ok_or_else(|| {
                     ParamError::new(
                         "x_bound",
@@ -334,14 +355,16 @@ impl VecLqEnv {
                 "num_envs must be an integer >= 1, got 0",
             ));
         }
-        let envs = (0..num_envs)
-            .map(|i| LqEnvState::new(&config, seed.wrapping_add(i as u64)))
-            .collect();
+        // num_envs is the caller's: a size that cannot be allocated is a MemoryError, not
+        // an abort (the environments' own state vectors are small once these fit).
+        let mut envs = crate::memory::try_with_capacity("num_envs", num_envs)?;
+        let status = crate::memory::try_filled("num_envs", num_envs, Status::NeedsReset)?;
+        envs.extend((0..num_envs).map(|i| LqEnvState::new(&config, seed.wrapping_add(i as u64))));
         Ok(Self {
             obs_bound: float32_bound(config.x_bound),
             config,
             envs,
-            status: vec![Status::NeedsReset; num_envs],
+            status,
             mode,
         })
     }
@@ -534,6 +557,35 @@ mod tests {
     fn config(preset: Preset, noise: f64) -> LqEnvConfig {
         let system = Arc::new(preset.build(0.03, 0.9).unwrap());
         LqEnvConfig::new(system, noise, -1.0, 1.0, Some(10.0), None, None).unwrap()
+    }
+
+    #[test]
+    fn an_episode_too_long_to_bound_asks_for_x_bound() {
+        let system = Arc::new(Preset::DoubleIntegrator.build(1e-9, 0.9).unwrap());
+        let e =
+            LqEnvConfig::new(system.clone(), 0.0, -1.0, 1.0, Some(10.0), None, None).unwrap_err();
+        assert!(
+            e.name == "x_bound" && e.message.contains("give x_bound"),
+            "{e:?}"
+        );
+        // With x_bound it is fine.
+        assert!(LqEnvConfig::new(system, 0.0, -1.0, 1.0, Some(10.0), Some(50.0), None).is_ok());
+    }
+
+    #[test]
+    fn a_batch_that_cannot_be_allocated_is_an_error_not_an_abort() {
+        for n in [usize::MAX, 1 << 40] {
+            let made = VecLqEnv::new(
+                config(Preset::DoubleIntegrator, 0.0),
+                n,
+                AutoresetMode::NextStep,
+                0,
+            );
+            let Err(e) = made else {
+                panic!("num_envs = {n} was accepted");
+            };
+            assert!(e.out_of_memory && e.name == "num_envs", "{e:?}");
+        }
     }
 
     #[test]

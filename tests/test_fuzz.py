@@ -108,6 +108,16 @@ def check(call: Callable[[], Any]) -> Any:
     # Anything else (OverflowError, SystemError, pyo3's PanicException, ...) fails the test.
 
 
+def check_size(call: Callable[[], Any]) -> Any:
+    """As :func:`check`, also allowing the MemoryError of a size that cannot be allocated,
+    said before allocating it."""
+    try:
+        return check(call)
+    except MemoryError as e:
+        assert "needs more memory than can be allocated" in str(e), e
+        return None
+
+
 def assert_finite(*values: Any) -> None:
     for v in values:
         assert np.all(np.isfinite(v)), v
@@ -271,6 +281,153 @@ def test_learners(cls: Any, n_systems: Any, kwargs: Any, data: Any) -> None:
             if (r := check(call)) is not None:
                 assert_finite(r)
     assert learners.policy_gains.shape == (n,)
+
+
+def matrices(k: int, j: int) -> st.SearchStrategy[Any]:
+    """k x j matrices: valid-looking small ones, symmetric PSD ones, or anything."""
+    small = hnp.arrays(np.float64, (k, j), elements=st.floats(-2.0, 2.0))
+    return st.one_of(small, small, shaped(), scalars)
+
+
+@FUZZ
+@given(
+    n=st.integers(1, 3),
+    m=st.integers(1, 2),
+    data=st.data(),
+    dt=mostly(small_dt, scalars),
+    gamma=mostly(unit, scalars),
+)
+def test_linear_quadratic(n: int, m: int, data: Any, dt: Any, gamma: Any) -> None:
+    a, b = data.draw(matrices(n, n)), data.draw(matrices(n, m))
+    q = data.draw(st.one_of(st.just(np.eye(n)), matrices(n, n)))
+    r = data.draw(st.one_of(st.just(np.eye(m)), matrices(m, m)))
+    s = check(lambda: au.LinearQuadratic(a, b, q, r, dt=dt, gamma=gamma))
+    if s is None:
+        return
+    assert_finite(s.K, s.P, s.S, s.Ad, s.Bd, s.reward_matrix)
+    x, u = data.draw(arrays(n)), data.draw(arrays(m))
+    for call in (
+        lambda: s.policy(x),
+        lambda: s.value(x),
+        lambda: s.advantage(x, u),
+        lambda: s.q_value(x, u),
+        lambda: s.reward(x, u),
+        lambda: s.step(x, u),
+    ):
+        if (out := check(call)) is not None:
+            assert_finite(*(out if isinstance(out, tuple) else (out,)))
+
+
+LQ_SYSTEMS = [
+    au.LinearQuadratic.preset("paper", dt=0.1),
+    au.LinearQuadratic.preset("double_integrator", dt=0.03),
+    au.LinearQuadratic.preset("paper", dt=0.0),
+    au.LinearQuadratic.preset("random", n_states=3, n_actions=2, seed=1, dt=0.1),
+]
+LQ_LEARNER_ARGS = {
+    "alpha": mostly(unit, scalars),
+    "reward_noise_std": mostly(st.floats(0.0, 2.0), scalars),
+    "explore_prob": mostly(st.floats(0.0, 1.0), scalars),
+    "seed": mostly(st.integers(0, 2**64 - 1), seeds),
+    "maximizer": st.one_of(st.sampled_from(["linear", "linear", "box"]), junk),
+}
+LQ_AU_ARGS = {
+    **LQ_LEARNER_ARGS,
+    "beta": mostly(unit, scalars),
+    "omega": mostly(unit, scalars),
+    "normalizations_per_step": mostly(st.integers(0, 3), sizes),
+}
+
+
+@FUZZ
+@given(
+    cls=st.sampled_from([au.LQAdvantageUpdating, au.LQQLearning]),
+    system=st.sampled_from(LQ_SYSTEMS),
+    n_systems=mostly(st.integers(1, 5), sizes),
+    kwargs=st.data(),
+    data=st.data(),
+)
+def test_lq_learners(cls: Any, system: Any, n_systems: Any, kwargs: Any, data: Any) -> None:
+    args = LQ_AU_ARGS if cls is au.LQAdvantageUpdating else LQ_LEARNER_ARGS
+    kw = kwargs.draw(st.fixed_dictionaries({}, optional=args))
+    learners = check_size(lambda: cls(n_systems, system=system, **kw))
+    if learners is None:
+        return
+    k, n, m = learners.n_systems, system.n_states, system.n_actions
+    steps = data.draw(st.one_of(st.integers(-2, 40), st.integers(2**64, 2**70), junk))
+    tol = data.draw(st.one_of(st.none(), scalars))
+    if (r := check(lambda: learners.learn(steps, tol=tol))) is not None:
+        assert r.steps <= steps
+        assert math.isfinite(r.policy_error) or r.diverged
+    rows = st.one_of(hnp.arrays(np.float64, (k, n), elements=st.floats(-1.5, 1.5)), shaped())
+    acts = st.one_of(hnp.arrays(np.float64, (k, m), elements=st.floats(-1.0, 1.0)), shaped())
+    x, x_next = data.draw(rows), data.draw(rows)
+    u, reward = data.draw(acts), data.draw(arrays(k))
+    calls = [
+        lambda: learners.act(x, explore=True),
+        lambda: learners.act(x),
+        lambda: learners.update(x, u, reward, x_next),
+        lambda: learners.update(x, u, reward, None),
+    ]
+    if cls is au.LQAdvantageUpdating:
+        calls += [
+            lambda: learners.normalize(x, u),
+            lambda: learners.value(x),
+            lambda: learners.advantage(x, u),
+            lambda: learners.advantage_ref(x),
+            lambda: setattr(learners, "value_matrices", data.draw(shaped())),
+        ]
+    else:
+        calls += [
+            lambda: learners.q_value(x, u),
+            lambda: setattr(learners, "q_matrices", data.draw(shaped())),
+        ]
+    for call in calls:
+        if (r := check(call)) is not None:
+            assert_finite(r)
+    assert learners.policy_gains.shape == (k, m, n)
+    assert math.isfinite(learners.policy_error) or learners.diverged.any()
+
+
+LQ_ENV_ARGS = {
+    "system": st.one_of(
+        st.sampled_from(["double_integrator", "paper", "random"]), st.sampled_from(LQ_SYSTEMS), junk
+    ),
+    "dt": mostly(st.none() | small_dt.filter(bool), scalars),
+    "n_states": mostly(st.integers(1, 3), sizes),
+    "n_actions": mostly(st.integers(1, 2), sizes),
+    "system_seed": mostly(st.integers(0, 5), seeds),
+    "reward_noise_std": mostly(st.floats(0.0, 2.0), scalars),
+    "episode_time": mostly(st.none() | st.floats(0.0, 5.0), scalars),
+    "max_episode_steps": mostly(st.none() | st.integers(1, 10), sizes),
+}
+
+
+@FUZZ
+@given(
+    num_envs=mostly(st.integers(1, 4), sizes),
+    kwargs=st.fixed_dictionaries({}, optional=LQ_ENV_ARGS),
+    seed=seeds,
+    data=st.data(),
+)
+def test_lq_envs(num_envs: Any, kwargs: dict[str, Any], seed: Any, data: Any) -> None:
+    single = check(lambda: au.LinearQuadraticEnv(**kwargs))
+    vec = check_size(lambda: au.LinearQuadraticVectorEnv(num_envs, **kwargs))
+    for env in (single, vec):
+        if env is None:
+            continue
+        check(lambda env=env: env.reset(seed=seed))
+        env.reset(seed=0)
+        shape = env.action_space.shape
+        for a in data.draw(
+            st.lists(st.one_of(hnp.arrays(np.float64, shape), arrays()), max_size=3)
+        ):
+            out = check(lambda a=a, env=env: env.step(a))
+            if out is not None:
+                obs, reward, terminated, truncated, _ = out
+                assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
+                if env is single and (terminated or truncated):
+                    env.reset()
 
 
 sb3 = pytest.importorskip("stable_baselines3")

@@ -28,7 +28,7 @@ from advantage_updating._core import (
     LinearQuadraticVectorEnvCore,
 )
 from advantage_updating.env import _SEED_LIMIT, _float32_bound, _frame, _real, _seed64
-from advantage_updating.vector import _autoreset_mode
+from advantage_updating.vector import _MAX_ENVS, _autoreset_mode
 
 __all__ = ["LinearQuadraticEnv", "LinearQuadraticVectorEnv"]
 
@@ -340,8 +340,8 @@ class LinearQuadraticVectorEnv(_Problem, VectorEnv[np.ndarray, np.ndarray, np.nd
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral):
             raise TypeError(f"num_envs must be an int, got {type(num_envs).__name__}")
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs}")
+        if not 1 <= num_envs <= _MAX_ENVS:
+            raise ValueError(f"num_envs must be an integer in [1, 2**32 - 1], got {num_envs}")
         max_steps = _int_or_none("max_episode_steps", max_episode_steps)
         if max_steps is not None and max_steps < 1:
             raise ValueError(
