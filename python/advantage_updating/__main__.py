@@ -177,8 +177,9 @@ def _add_lq(
         "lq",
         help="Figure 2 for n-dimensional systems (the double integrator, a random 4x2 system)",
         description="Steps to learn against dt for both algorithms, with the paper's rate "
-        "search, on the double integrator (and its variant whose optimal action stays in the "
-        "box) and a random 4-state, 2-input system, under the linear reading; and the "
+        "search, on two decoupled copies of the paper's system, the double integrator (and "
+        "its variant whose optimal action stays in the box) and a random 4-state, 2-input "
+        "system, under the linear reading; and the "
         "mean-field stability of each learner's fixed point. Writes lq_figure2.csv, "
         "lq_stability.csv, lq_figure2.png and lq.md (a report section).",
     )

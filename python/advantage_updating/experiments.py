@@ -26,8 +26,9 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -106,9 +107,6 @@ COLUMNS = (
 #: first, and advantage updating's beta as a multiple of its rate last.
 LQ_COLUMNS = ("system", *COLUMNS, "beta_ratio")
 
-_DI_A = ((0.0, 1.0), (0.0, 0.0))
-_DI_B = ((0.0,), (1.0,))
-
 #: The n-dimensional systems the experiments know by name: (what it is, its constructor
 #: from (dt, gamma)). ``system=None`` everywhere means the paper's own 1-D learners.
 LQ_SYSTEMS: dict[str, tuple[str, Callable[[float, float], LinearQuadratic]]] = {
@@ -136,8 +134,8 @@ LQ_SYSTEMS: dict[str, tuple[str, Callable[[float, float], LinearQuadratic]]] = {
     "double_integrator_r20": (
         "the double integrator with the action cost R = 20, r = -(x1^2 + x2^2 + 20 u^2): "
         "its optimal action stays in [-1, 1] on the protocol's states, as the paper's does",
-        lambda dt, gamma: LinearQuadratic(
-            _DI_A, _DI_B, ((1.0, 0.0), (0.0, 1.0)), ((20.0,),), dt=dt, gamma=gamma
+        lambda dt, gamma: _with_action_cost(
+            LinearQuadratic.preset("double_integrator", dt=dt, gamma=gamma), 20.0
         ),
     ),
     "random_4x2": (
@@ -147,6 +145,11 @@ LQ_SYSTEMS: dict[str, tuple[str, Callable[[float, float], LinearQuadratic]]] = {
         ),
     ),
 }
+
+
+def _with_action_cost(s: LinearQuadratic, scale: float) -> LinearQuadratic:
+    """The system ``s`` with its action cost R scaled by ``scale``."""
+    return LinearQuadratic(s.A, s.B, s.Q, scale * s.R, s.N, dt=s.dt, gamma=s.gamma)
 
 
 def lq_system(name: str, dt: float, gamma: float = 0.9) -> LinearQuadratic:
@@ -199,12 +202,6 @@ def default_max_steps(algorithm: str, dt: float) -> int:
 #: A learning rate: one number (alpha for Q-learning; alpha = beta = omega for advantage
 #: updating, as in the paper) or a mapping of the algorithm's rate names to values.
 Rates = float | Mapping[str, float]
-
-
-def _beta_ratio(ratio: float) -> float:
-    if not (isinstance(ratio, int | float) and math.isfinite(ratio) and ratio > 0):
-        raise ValueError(f"beta_ratio must be a finite number > 0, got {ratio!r}")
-    return float(ratio)
 
 
 def _rates(algorithm: str, rates: Rates) -> dict[str, float]:
@@ -283,6 +280,11 @@ class _Setting:
     divergence_bound: float | None = None
     system: str | None = None
     beta_ratio: float = 1.0
+
+    def __post_init__(self) -> None:
+        r = self.beta_ratio
+        if not (isinstance(r, int | float) and math.isfinite(r) and r > 0):
+            raise ValueError(f"beta_ratio must be a finite number > 0, got {r!r}")
 
     def measure(self, rates: Rates, max_steps: int) -> tuple[int | None, int]:
         """(steps to learn or None, how many systems diverged)."""
@@ -474,7 +476,7 @@ def search_learning_rate(
         maximizer,
         divergence_bound,
         system,
-        _beta_ratio(beta_ratio),
+        beta_ratio,
     )
     budget = default_max_steps(algorithm, dt) if max_steps is None else max_steps
     # rate -> (steps to learn or None, systems diverged, the step budget it ran with)
@@ -615,7 +617,7 @@ def _run_case(case: Case) -> dict[str, Any]:
         case.maximizer,
         case.divergence_bound,
         case.system,
-        _beta_ratio(case.beta_ratio),
+        case.beta_ratio,
     )
     if case.rate is None:
         found = search_learning_rate(
@@ -726,8 +728,7 @@ def run_cases(
     ``progress`` is called with each finished row.
     """
     chains = [(c,) if isinstance(c, Case) else tuple(c) for c in cases]
-    own = executor is None
-    if own:
+    if executor is None:
         jobs = min(jobs or os.cpu_count() or 1, max(len(chains), 1))
         if jobs == 1:
             rows = []
@@ -737,28 +738,40 @@ def run_cases(
                     if progress:
                         progress(row)
             return rows
-        executor = ProcessPoolExecutor(
-            max_workers=jobs, initializer=_init_worker, initargs=(os.getpid(),)
-        )
-    assert executor is not None
+        with _local_pool(jobs) as pool:
+            return _collect(pool, chains, progress)
+    return _collect(executor, chains, progress)
+
+
+def _collect(
+    executor: Executor,
+    chains: Sequence[tuple[Case, ...]],
+    progress: Callable[[dict[str, Any]], None] | None,
+) -> list[dict[str, Any]]:
+    futures = [executor.submit(_run_chain, c) for c in chains]
+    rows = []
+    for f in futures:
+        for row in f.result():
+            rows.append(row)
+            if progress:
+                progress(row)
+    return rows
+
+
+@contextmanager
+def _local_pool(jobs: int) -> Iterator[ProcessPoolExecutor]:
+    """A process pool of ``jobs`` workers that die with this process and, on Ctrl-C or a
+    failure, are killed at once rather than waited for (they may be minutes into a case)."""
+    executor = ProcessPoolExecutor(
+        max_workers=jobs, initializer=_init_worker, initargs=(os.getpid(),)
+    )
     try:
-        futures = [executor.submit(_run_chain, c) for c in chains]
-        rows = []
-        for f in futures:
-            for row in f.result():
-                rows.append(row)
-                if progress:
-                    progress(row)
-        return rows
+        yield executor
     except BaseException:
-        if own:
-            # Ctrl-C or a failure: the workers may be minutes into a case; stop them now
-            # rather than waiting for them at exit.
-            _kill_workers(executor)
+        _kill_workers(executor)
         raise
     finally:
-        if own:
-            executor.shutdown(wait=True, cancel_futures=True)
+        executor.shutdown(wait=True, cancel_futures=True)
 
 
 def _init_worker(parent: int) -> None:

@@ -29,7 +29,7 @@ import shutil
 import statistics
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -209,7 +209,7 @@ def run_preset(
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Runs a preset and writes :data:`OUTPUTS` into ``out`` (checked writable before any
     computing; the old files are replaced only once all new ones are written)."""
-    from advantage_updating.reproduce import _no_interrupt, cpu_model, prepare_output
+    from advantage_updating.reproduce import _commit, cpu_model, prepare_output
 
     try:
         spec = PRESETS[preset]
@@ -222,14 +222,11 @@ def run_preset(
         chains = figure2_cases(spec)
         jobs_ = stability_rows(spec)
         n = min(jobs or os.cpu_count() or 1, len(chains) + len(jobs_))
-        executor: Executor = ProcessPoolExecutor(
-            max_workers=n, initializer=experiments._init_worker, initargs=(os.getpid(),)
-        )
-        try:
-            futures = {executor.submit(experiments._run_chain, c): "chain" for c in chains}
-            futures.update({executor.submit(_stability_row, *j): "stability" for j in jobs_})
-            rows: list[dict[str, Any]] = []
-            stab: list[dict[str, Any]] = []
+        rows: list[dict[str, Any]] = []
+        stab: list[dict[str, Any]] = []
+        with experiments._local_pool(n) as pool:
+            futures = {pool.submit(experiments._run_chain, c): "chain" for c in chains}
+            futures.update({pool.submit(_stability_row, *j): "stability" for j in jobs_})
             for f in as_completed(futures):
                 if futures[f] == "chain":
                     done = f.result()
@@ -246,11 +243,6 @@ def run_preset(
                     stab.append(st)
                     if progress:
                         progress(f"mean field: {st['system']} dt={st['dt']:g} {st['variant']}")
-        except BaseException:
-            experiments._kill_workers(executor)
-            raise
-        finally:
-            executor.shutdown(wait=True, cancel_futures=True)
         seconds = time.perf_counter() - start
         order = {name: i for i, name in enumerate(spec.systems)}
         labels = [v[0] for v in LEARNERS]
@@ -275,9 +267,7 @@ def run_preset(
             f"analyses in {seconds:.0f} s wall on {n} processes ({cpu_model()})."
         )
         (staging / "lq.md").write_text(report(rows, stab, spec, header))
-        with _no_interrupt():
-            for name in OUTPUTS:
-                os.replace(staging / name, out_path / name)
+        _commit(staging, out_path, OUTPUTS)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return rows, stab
@@ -321,7 +311,7 @@ def _of(rows: Sequence[dict[str, Any]], name: str, label: str) -> list[dict[str,
     ]
 
 
-def _learned_text(label: str, mine: Sequence[dict[str, Any]], rel_tol: float) -> str:
+def _learned_text(label: str, mine: Sequence[dict[str, Any]]) -> str:
     dts = sorted({r["dt"] for r in mine}, reverse=True)
     steps = {dt: _median_steps([r for r in mine if r["dt"] == dt]) for dt in dts}
     learned = [dt for dt in dts if steps[dt] is not None]
@@ -337,15 +327,13 @@ def _learned_text(label: str, mine: Sequence[dict[str, Any]], rel_tol: float) ->
     return text + "."
 
 
-def _answer(
-    name: str, rows: Sequence[dict[str, Any]], stab: Sequence[dict[str, Any]], rel_tol: float
-) -> str:
+def _answer(name: str, rows: Sequence[dict[str, Any]], stab: Sequence[dict[str, Any]]) -> str:
     """One system's answer, every number from ``rows`` and ``stab``."""
     text = [f"**{name}** ({LQ_SYSTEMS[name][0]})."]
     for label, _, _ in LEARNERS:
         mine = _of(rows, name, label)
         if mine:
-            text.append(_learned_text(label[0].upper() + label[1:], mine, rel_tol))
+            text.append(_learned_text(label[0].upper() + label[1:], mine))
     au, q = _of(rows, name, LEARNERS[0][0]), _of(rows, name, "Q-learning")
     both = sorted(
         {a["dt"] for a in au if a["learned"] and a["dt"] > 0}
@@ -404,7 +392,7 @@ def report(
         "",
     ]
     for name in preset.systems:
-        lines += [_answer(name, rows, stab, preset.rel_tol), ""]
+        lines += [_answer(name, rows, stab), ""]
     lines += [
         "The mean field: for small rates the learners follow dw/dt = G(w), G their expected "
         "update (`advantage_updating.meanfield`). Where the optimal action stays in the box "

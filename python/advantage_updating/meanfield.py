@@ -32,6 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from advantage_updating._core import LinearQuadratic
+from advantage_updating.experiments import _algorithm
 
 __all__ = [
     "Stability",
@@ -77,12 +78,6 @@ def _features(z: _F) -> _F:
 
 def _form(m: _F, z: _F) -> _F:
     return ((z @ m) * z).sum(axis=1)
-
-
-def _algorithm(name: str) -> str:
-    from advantage_updating.experiments import _algorithm as canonical
-
-    return canonical(name)
 
 
 def optimal_weights(system: LinearQuadratic, algorithm: str) -> _F:
@@ -175,6 +170,19 @@ def _rates(algorithm: str, rates: Mapping[str, float] | None) -> tuple[float, ..
     return values
 
 
+def _setup(
+    system: LinearQuadratic,
+    algorithm: str,
+    rates: Mapping[str, float] | None,
+    n_samples: int,
+    seed: int,
+    explore_prob: float,
+) -> tuple[str, _Sample, tuple[float, ...]]:
+    """The canonical algorithm name, the fixed sample and the rates of a public call."""
+    algorithm = _algorithm(algorithm)
+    return algorithm, _Sample(system, n_samples, seed, explore_prob), _rates(algorithm, rates)
+
+
 def expected_update(
     system: LinearQuadratic,
     algorithm: str,
@@ -187,9 +195,8 @@ def expected_update(
 ) -> _F:
     """G(w): the mean of one time step's updates at ``weights``, with ``rates`` (default all
     1; e.g. ``{"beta": 0.1}`` for a value rate a tenth of alpha)."""
-    algorithm = _algorithm(algorithm)
-    sample = _Sample(system, n_samples, seed, explore_prob)
-    return sample.update(_check(sample, algorithm, weights), algorithm, _rates(algorithm, rates))
+    algorithm, sample, r = _setup(system, algorithm, rates, n_samples, seed, explore_prob)
+    return sample.update(_check(sample, algorithm, weights), algorithm, r)
 
 
 def _check(sample: _Sample, algorithm: str, weights: npt.ArrayLike) -> _F:
@@ -231,10 +238,8 @@ def jacobian(
     explore_prob: float = 0.5,
 ) -> _F:
     """dG/dw at ``weights`` by central differences on the fixed sample."""
-    algorithm = _algorithm(algorithm)
-    sample = _Sample(system, n_samples, seed, explore_prob)
-    w = _check(sample, algorithm, weights)
-    return _jacobian(sample, algorithm, w, _rates(algorithm, rates), central=True)
+    algorithm, sample, r = _setup(system, algorithm, rates, n_samples, seed, explore_prob)
+    return _jacobian(sample, algorithm, _check(sample, algorithm, weights), r, central=True)
 
 
 def _newton(
@@ -276,12 +281,9 @@ def fixed_point(
     iterations: int = 30,
 ) -> tuple[_F, float]:
     """A zero of G by Newton's method from ``start`` (default w*): (weights, max |G| there)."""
-    algorithm = _algorithm(algorithm)
-    sample = _Sample(system, n_samples, seed, explore_prob)
+    algorithm, sample, r = _setup(system, algorithm, rates, n_samples, seed, explore_prob)
     w0 = optimal_weights(system, algorithm) if start is None else start
-    return _newton(
-        sample, algorithm, _check(sample, algorithm, w0), _rates(algorithm, rates), iterations
-    )
+    return _newton(sample, algorithm, _check(sample, algorithm, w0), r, iterations)
 
 
 def _gain(w: _F, n: int, m: int) -> _F:
@@ -322,9 +324,7 @@ def stability(
     explore_prob: float = 0.5,
 ) -> Stability:
     """The optimum's and the learners' fixed point's stability under the mean-field ODE."""
-    algorithm = _algorithm(algorithm)
-    sample = _Sample(system, n_samples, seed, explore_prob)
-    r = _rates(algorithm, rates)
+    algorithm, sample, r = _setup(system, algorithm, rates, n_samples, seed, explore_prob)
     w_star = optimal_weights(system, algorithm)
     scale = max(1.0, float(np.abs(w_star).max()))
     clipped = float(np.mean(np.abs(sample.x @ system.K.T).max(axis=1) > 1.0))
@@ -334,7 +334,12 @@ def stability(
     n, m = system.n_states, system.n_actions
     try:
         gain_error = float(np.linalg.norm(_gain(w_fp, n, m) - system.K) / np.linalg.norm(system.K))
-        eig_fp = np.linalg.eigvals(_jacobian(sample, algorithm, w_fp, r, central=True))
+        # Where Newton took no step (w* is the fixed point), its Jacobian is the one above.
+        eig_fp = (
+            eig_star
+            if w_fp is w_star
+            else np.linalg.eigvals(_jacobian(sample, algorithm, w_fp, r, central=True))
+        )
         max_fp = float(eig_fp.real.max())
     except np.linalg.LinAlgError:
         gain_error, max_fp = float("inf"), float("nan")

@@ -167,9 +167,11 @@ def plot_lq_figure2(
     extra = {"marker": "^", "color": "C2", "linestyle": ":"}
     for ax, name in zip(axes, systems, strict=True):
         for alg, ratio in learners:
-            style = dict(_STYLE[alg]) if ratio == 1.0 else {**extra, "label": ""}
-            if ratio != 1.0:
-                style["label"] = f"advantage updating, beta = {ratio:g} alpha"
+            style = (
+                _STYLE[alg]
+                if ratio == 1.0
+                else {**extra, "label": f"advantage updating, beta = {ratio:g} alpha"}
+            )
             these = [
                 r
                 for r in rows

@@ -145,12 +145,12 @@ def _no_interrupt() -> Iterator[None]:
             signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-def _commit(staging: Path, out: Path) -> None:
-    """Moves every file of ``staging`` into ``out`` and removes the run's other outputs
+def _commit(staging: Path, out: Path, outputs: Sequence[str] = OUTPUTS) -> None:
+    """Moves every file of ``staging`` into ``out`` and removes the run's other ``outputs``
     left from an earlier run, as one step that Ctrl-C cannot cut."""
     written = {p.name for p in staging.iterdir()}
     with _no_interrupt():
-        for name in OUTPUTS:
+        for name in outputs:
             if name in written:
                 os.replace(staging / name, out / name)
             else:
