@@ -234,8 +234,9 @@ def run_preset(
                     for row in done:
                         if progress:
                             steps = row["steps_to_learn"]
+                            who = _label(row["algorithm"], row["beta_ratio"])
                             progress(
-                                f"{row['system']} {row['algorithm']} dt={row['dt']:g}: "
+                                f"{row['system']} {who} dt={row['dt']:g}: "
                                 + (f"{steps} steps" if row["learned"] else "not learned")
                             )
                 else:
