@@ -1,9 +1,9 @@
 """Speed of the n-dimensional Rust learners against a plain vectorized NumPy version of the
 same protocol.
 
-`LQAdvantageUpdating` and `LQQLearning` (src/general_learners.rs) and `NumpyLQLearner`, the
-same n-dimensional protocol written with NumPy arrays for n systems at once, run side by side
-in one process, single thread, timed in turns, on the double integrator
+`AdvantageUpdating` and `QLearning` with `system=` (src/general_learners.rs) and
+`NumpyLQLearner`, the same n-dimensional protocol written with NumPy arrays for n systems at
+once, run side by side in one process, single thread, timed in turns, on the double integrator
 (``LinearQuadratic.preset("double_integrator", dt=0.03, gamma=0.9)``, n = 2 states, m = 1
 action). Per time step and system: x uniform in [-1, 1]^n, an exploration coin and an action
 uniform in [-1, 1]^m (drawn whether or not the coin explores, as the Rust kernel does), the
@@ -40,7 +40,7 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from advantage_updating import LinearQuadratic, LQAdvantageUpdating, LQQLearning  # noqa: E402
+from advantage_updating import AdvantageUpdating, LinearQuadratic, QLearning  # noqa: E402
 from advantage_updating.reproduce import cpu_model  # noqa: E402
 
 DT, GAMMA, P = 0.03, 0.9, 0.5
@@ -247,10 +247,10 @@ class NumpyLQLearner:
 
 def rust_learner(system, n, advantage, seed=0):
     if advantage:
-        return LQAdvantageUpdating(
+        return AdvantageUpdating(
             n, system=system, alpha=AU_RATE, beta=AU_RATE, omega=AU_RATE, explore_prob=P, seed=seed
         )
-    return LQQLearning(n, system=system, alpha=Q_RATE, explore_prob=P, seed=seed)
+    return QLearning(n, system=system, alpha=Q_RATE, explore_prob=P, seed=seed)
 
 
 def rates(runs, repeats):

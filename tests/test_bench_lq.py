@@ -2,7 +2,7 @@
 
 What is checked: on the paper's system (dt = 0.1) the NumPy advantage-updating and
 Q-learning versions learn to mean ||K_hat - K|| < 0.05 in about as many steps as the Rust
-`LQAdvantageUpdating` / `LQQLearning`; one NumPy Q-learning update on given weights and a
+`AdvantageUpdating` / `QLearning`; one NumPy Q-learning update on given weights and a
 given transition is eq. 7 worked out by hand with `LinearQuadratic`'s own `step`, `reward`,
 `q_value` and `value`; one NumPy advantage update (11, 12, 13) on the paper's system is the
 1-D Rust `AdvantageUpdating`'s; the exact optimum is a fixed point of both NumPy learners.
@@ -20,8 +20,7 @@ import pytest
 from advantage_updating import (
     AdvantageUpdating,
     LinearQuadratic,
-    LQAdvantageUpdating,
-    LQQLearning,
+    QLearning,
 )
 
 BENCH = Path(__file__).resolve().parents[1] / "benches" / "bench_lq_learners.py"
@@ -70,9 +69,9 @@ def test_the_numpy_learners_learn_the_papers_system(advantage: bool) -> None:
     assert ours.policy_error() < 0.05
     if advantage:
         rate = bench.AU_RATE
-        rust = LQAdvantageUpdating(50, system=paper, alpha=rate, beta=rate, omega=rate)
+        rust = AdvantageUpdating(50, system=paper, alpha=rate, beta=rate, omega=rate)
     else:
-        rust = LQQLearning(50, system=paper, alpha=bench.Q_RATE)
+        rust = QLearning(50, system=paper, alpha=bench.Q_RATE)
     result = rust.learn(5_000, tol=0.05)
     assert result.learned, result
     # Different random numbers, the same algorithm: ~880 (AU) and ~440 (Q) steps each.

@@ -341,14 +341,14 @@ LQ_AU_ARGS = {
 
 @FUZZ
 @given(
-    cls=st.sampled_from([au.LQAdvantageUpdating, au.LQQLearning]),
+    cls=st.sampled_from([au.AdvantageUpdating, au.QLearning]),
     system=st.sampled_from(LQ_SYSTEMS),
     n_systems=mostly(st.integers(1, 5), sizes),
     kwargs=st.data(),
     data=st.data(),
 )
 def test_lq_learners(cls: Any, system: Any, n_systems: Any, kwargs: Any, data: Any) -> None:
-    args = LQ_AU_ARGS if cls is au.LQAdvantageUpdating else LQ_LEARNER_ARGS
+    args = LQ_AU_ARGS if cls is au.AdvantageUpdating else LQ_LEARNER_ARGS
     kw = kwargs.draw(st.fixed_dictionaries({}, optional=args))
     learners = check_size(lambda: cls(n_systems, system=system, **kw))
     if learners is None:
@@ -369,7 +369,7 @@ def test_lq_learners(cls: Any, system: Any, n_systems: Any, kwargs: Any, data: A
         lambda: learners.update(x, u, reward, x_next),
         lambda: learners.update(x, u, reward, None),
     ]
-    if cls is au.LQAdvantageUpdating:
+    if cls is au.AdvantageUpdating:
         calls += [
             lambda: learners.normalize(x, u),
             lambda: learners.value(x),

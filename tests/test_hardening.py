@@ -136,7 +136,7 @@ def _array_arguments() -> list[tuple[str, Callable[[Any], Any]]]:
         return lambda v: setattr(learner, name, v)
 
     lq = au.LinearQuadratic.preset("double_integrator", dt=0.1)
-    lq_au, lq_q = au.LQAdvantageUpdating(2, system=lq), au.LQQLearning(2, system=lq)
+    lq_au, lq_q = au.AdvantageUpdating(2, system=lq), au.QLearning(2, system=lq)
     xs, us = np.zeros((2, 2)), np.zeros((2, 1))
 
     return [
@@ -320,7 +320,7 @@ def _busy_errors(
     return errors
 
 
-@pytest.mark.parametrize("cls", [au.LQAdvantageUpdating, au.LQQLearning])
+@pytest.mark.parametrize("cls", [au.AdvantageUpdating, au.QLearning])
 def test_an_lq_learner_in_use_by_another_thread_says_so(cls: type) -> None:
     system = au.LinearQuadratic.preset("double_integrator", dt=0.03)
     n = 5_000
@@ -338,7 +338,7 @@ def test_an_lq_learner_in_use_by_another_thread_says_so(cls: type) -> None:
         "__getstate__": learners.__getstate__,
         "__setstate__": lambda: learners.__setstate__(state),
     }
-    if cls is au.LQAdvantageUpdating:
+    if cls is au.AdvantageUpdating:
         mats = learners.advantage_matrices
         probes.update(
             {
@@ -368,7 +368,7 @@ def test_an_lq_learner_in_use_by_another_thread_says_so(cls: type) -> None:
         assert e is not None and "in use by another thread" in str(e), (name, e)
         assert cls.__name__ in str(e), name
     # And the object is still whole afterwards.
-    assert learners.steps >= 3_000 and learners.learn(1).steps == 1
+    assert learners.steps_taken >= 3_000 and learners.learn(1).steps == 1
 
 
 def test_a_vector_env_in_use_by_another_thread_says_so() -> None:

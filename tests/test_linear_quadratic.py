@@ -304,7 +304,7 @@ def test_readme_example() -> None:
     namespace: dict = {}
     for code in blocks:
         exec(code, namespace)
-    assert namespace["learners"].steps > 0
+    assert namespace["learners"].steps_taken > 0
     lq = namespace["lq"]
     np.testing.assert_array_equal(lq.Ad, [[1.0, 0.1], [0.0, 1.0]])
     k = LinearQuadratic(A=[[0.0]], B=[[1.0]], Q=[[1.0]], R=[[1.0]], dt=0.03).K

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from advantage_updating import (
+    AdvantageUpdating,
     LinearQuadratic,
-    LQAdvantageUpdating,
-    LQQLearning,
+    QLearning,
     experiments,
     lq,
     meanfield,
@@ -44,13 +44,13 @@ def test_make_learner_builds_the_n_dimensional_learners() -> None:
     au = experiments.make_learner(
         "au", 0.1, {"alpha": 0.2, "beta": 0.1}, system="double_integrator", maximizer="linear"
     )
-    assert isinstance(au, LQAdvantageUpdating)
+    assert isinstance(au, AdvantageUpdating)
     assert (au.alpha, au.beta, au.omega) == (0.2, 0.1, 0.3)
     assert au.system.n_states == 2
     q = experiments.make_learner(
         "q", 0.1, 0.5, n_systems=7, system="random_4x2", seed=3, maximizer="linear"
     )
-    assert isinstance(q, LQQLearning) and q.n_systems == 7 and q.seed == 3
+    assert isinstance(q, QLearning) and q.n_systems == 7 and q.seed == 3
     with pytest.raises(ValueError, match="divergence_bound must be None with a system"):
         experiments.make_learner("q", 0.1, 0.5, system="paper", divergence_bound=1e6)
 
@@ -313,7 +313,7 @@ def test_beta_ratio_sets_advantage_updatings_value_rate() -> None:
     (row,) = experiments.run_cases([case], jobs=1)
     assert row["beta_ratio"] == 0.1
     # The same run by hand: alpha = omega = 0.3, beta = 0.03.
-    by_hand = LQAdvantageUpdating(
+    by_hand = AdvantageUpdating(
         10, system=lq_system("paper", 0.1), alpha=0.3, beta=0.03, omega=0.3, maximizer="linear"
     ).learn(3_000, tol=0.05)
     assert row["steps_to_learn"] == (by_hand.steps if by_hand.learned else None)

@@ -1,4 +1,4 @@
-"""The n-dimensional learners (LQAdvantageUpdating, LQQLearning) on LinearQuadratic systems.
+"""The n-dimensional learners (AdvantageUpdating, QLearning) on LinearQuadratic systems.
 
 What is checked: on the paper's system (n = m = 1) both learn like the 1-D classes; on
 systems whose optimal action stays inside the box on the protocol's states they learn to
@@ -25,8 +25,7 @@ import pytest
 from advantage_updating import (
     AdvantageUpdating,
     LinearQuadratic,
-    LQAdvantageUpdating,
-    LQQLearning,
+    QLearning,
 )
 
 
@@ -37,17 +36,17 @@ def double_integrator(dt: float, r: float = 20.0) -> LinearQuadratic:
 
 def test_the_papers_system_learns_as_the_1d_learners_do() -> None:
     paper = LinearQuadratic.preset("paper", dt=0.01)
-    ours = LQAdvantageUpdating(100, system=paper).learn(10_000, tol=0.01)
+    ours = AdvantageUpdating(100, system=paper).learn(10_000, tol=0.01)
     theirs = AdvantageUpdating(100, dt=0.01).learn(10_000, tol=0.01)
     assert ours.learned and theirs.learned
     # Different random numbers, the same arithmetic: 1-D learners take ~190 steps here.
     assert 0.7 < ours.steps / theirs.steps < 1.3, (ours.steps, theirs.steps)
-    q = LQQLearning(100, system=paper).learn(100_000, tol=0.01)
+    q = QLearning(100, system=paper).learn(100_000, tol=0.01)
     assert q.learned and q.steps > 3 * ours.steps
 
 
 def test_continuous_time_advantage_updating() -> None:
-    ours = LQAdvantageUpdating(50, system=LinearQuadratic.preset("paper", dt=0.0))
+    ours = AdvantageUpdating(50, system=LinearQuadratic.preset("paper", dt=0.0))
     result = ours.learn(10_000, tol=0.01)
     assert result.learned, result
     np.testing.assert_allclose(ours.policy_gains[:, 0, 0], ours.system.K[0, 0], atol=0.1)
@@ -55,7 +54,7 @@ def test_continuous_time_advantage_updating() -> None:
 
 def test_q_learning_learns_the_double_integrator() -> None:
     s = double_integrator(0.1)
-    q = LQQLearning(20, system=s, alpha=0.3)
+    q = QLearning(20, system=s, alpha=0.3)
     result = q.learn(50_000, tol=0.05)
     assert result.learned and not result.diverged, result
     gains = q.policy_gains
@@ -66,7 +65,7 @@ def test_q_learning_learns_the_double_integrator() -> None:
 
 def test_advantage_updating_learns_two_decoupled_copies_of_the_papers_system() -> None:
     s = LinearQuadratic(np.zeros((2, 2)), np.eye(2), np.eye(2), np.eye(2), dt=0.1)
-    au = LQAdvantageUpdating(20, system=s, alpha=0.03, beta=0.03, omega=0.03)
+    au = AdvantageUpdating(20, system=s, alpha=0.03, beta=0.03, omega=0.03)
     result = au.learn(50_000, tol=0.05)
     assert result.learned, result
     assert au.advantage_matrices.shape == (20, 4, 4)
@@ -77,31 +76,31 @@ def test_advantage_updating_learns_two_decoupled_copies_of_the_papers_system() -
 
 def test_the_box_reading_learns_the_papers_system() -> None:
     paper = LinearQuadratic.preset("paper", dt=0.1)
-    au = LQAdvantageUpdating(20, system=paper, maximizer="box")
+    au = AdvantageUpdating(20, system=paper, maximizer="box")
     assert au.maximizer == "box" and au.learn(10_000, tol=0.05).learned
-    assert LQQLearning(20, system=paper, maximizer="box").learn(10_000, tol=0.05).learned
+    assert QLearning(20, system=paper, maximizer="box").learn(10_000, tol=0.05).learned
     two = LinearQuadratic(np.zeros((2, 2)), np.eye(2), np.eye(2), np.eye(2))
     with pytest.raises(ValueError, match="needs a single action"):
-        LQAdvantageUpdating(system=two, maximizer="box")
-    with pytest.raises(ValueError, match="maximizer must be 'linear' or 'box'"):
-        LQQLearning(system=paper, maximizer="vertex")
+        AdvantageUpdating(system=two, maximizer="box")
+    with pytest.raises(ValueError, match="maximizer must be 'box' or 'linear'"):
+        QLearning(system=paper, maximizer="vertex")
 
 
 def test_numbers_depend_on_seed_and_index_only() -> None:
     s = double_integrator(0.03)
-    a = LQAdvantageUpdating(6, system=s, seed=3)
+    a = AdvantageUpdating(6, system=s, seed=3)
     a.learn(200)
-    b = LQAdvantageUpdating(4, system=s, seed=3)
+    b = AdvantageUpdating(4, system=s, seed=3)
     for _ in range(4):
         b.learn(50)
     np.testing.assert_array_equal(a.advantage_matrices[:4], b.advantage_matrices)
     np.testing.assert_array_equal(a.value_matrices[:4], b.value_matrices)
-    assert a.steps == b.steps == 200
-    q1 = LQQLearning(3, system=s, seed=3)
-    q2 = LQQLearning(3, system=s, seed=3)
+    assert a.steps_taken == b.steps_taken == 200
+    q1 = QLearning(3, system=s, seed=3)
+    q2 = QLearning(3, system=s, seed=3)
     # Q-learners start from the advantage learners' A weights.
     np.testing.assert_array_equal(
-        q1.q_matrices, LQAdvantageUpdating(3, system=s, seed=3).advantage_matrices
+        q1.q_matrices, AdvantageUpdating(3, system=s, seed=3).advantage_matrices
     )
     q1.learn(100)
     q2.learn(100)
@@ -111,17 +110,75 @@ def test_numbers_depend_on_seed_and_index_only() -> None:
 def test_bad_input_is_refused() -> None:
     s = double_integrator(0.1)
     with pytest.raises(ValueError, match="alpha must be a finite number > 0"):
-        LQAdvantageUpdating(system=s, alpha=0.0)
+        AdvantageUpdating(system=s, alpha=0.0)
     with pytest.raises(ValueError, match="n_systems must be an integer >= 1"):
-        LQQLearning(0, system=s)
+        QLearning(0, system=s)
     with pytest.raises(ValueError, match="no continuous-time form"):
-        LQQLearning(system=double_integrator(0.0))
+        QLearning(system=double_integrator(0.0))
     with pytest.raises(TypeError):
-        LQAdvantageUpdating(10)  # type: ignore[call-arg]
+        AdvantageUpdating(10, system="double_integrator")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="tol must be"):
-        LQAdvantageUpdating(system=s).learn(10, tol=-1.0)
+        AdvantageUpdating(system=s).learn(10, tol=-1.0)
     with pytest.raises(ValueError, match="max_steps"):
-        LQAdvantageUpdating(system=s).learn(-1)
+        AdvantageUpdating(system=s).learn(-1)
+
+
+@pytest.mark.parametrize("cls", [AdvantageUpdating, QLearning])
+def test_one_class_learns_the_papers_system_or_a_linear_quadratic_one(cls: Any) -> None:
+    s = double_integrator(0.1)
+    paper, general = cls(3), cls(3, system=s)
+    # The 1-D defaults are the paper's; with a system, dt and gamma are the system's.
+    assert (paper.dt, paper.gamma, paper.maximizer, paper.system) == (0.03, 0.9, "box", None)
+    assert (general.dt, general.gamma, general.maximizer) == (0.1, 0.9, "linear")
+    assert general.system == s and general.divergence_bound is None
+    assert paper.policy_gains.shape == (3,) and general.policy_gains.shape == (3, 1, 2)
+    assert paper.act(np.zeros(3)).shape == (3,) and general.act(np.zeros((3, 2))).shape == (3, 1)
+    assert "system=LinearQuadratic(n_states=2" in repr(general) and "dt=0.03" in repr(paper)
+    for name in ("dt", "gamma"):
+        with pytest.raises(ValueError, match=f"{name} must be None with system="):
+            cls(system=s, **{name: 0.1})
+    with pytest.raises(ValueError, match="divergence_bound must be None with system="):
+        cls(system=s, divergence_bound=10.0)
+    # What only the 1-D system has says so, and hasattr is False for it.
+    for name in ("k1", "w2", "w3", "w4") + (("w1",) if cls is AdvantageUpdating else ()):
+        assert hasattr(paper, name) and not hasattr(general, name)
+        with pytest.raises(AttributeError, match="belongs to the paper's 1-D system"):
+            getattr(general, name)
+        if name != "k1":
+            with pytest.raises(AttributeError, match="belongs to the paper's 1-D system"):
+                setattr(general, name, np.zeros(3))
+
+
+def test_the_1d_weights_as_matrices() -> None:
+    au, q = AdvantageUpdating(4, divergence_bound=10.0), QLearning(4)
+    au.learn(50)
+    q.learn(50)
+    a = au.advantage_matrices
+    np.testing.assert_array_equal(a[:, 0, 0], au.w2)
+    np.testing.assert_array_equal(a[:, 0, 1] + a[:, 1, 0], au.w3)
+    np.testing.assert_array_equal(a[:, 1, 1], au.w4)
+    np.testing.assert_array_equal(au.value_matrices[:, 0, 0], au.w1)
+    np.testing.assert_array_equal(q.q_matrices[:, 1, 1], q.w4)
+    x, u = np.linspace(-1, 1, 4), np.linspace(1, -1, 4)
+    z = np.stack([x, u], axis=1)
+    np.testing.assert_allclose(au.advantage(x, u), np.einsum("si,sij,sj->s", z, a, z), rtol=1e-14)
+    # Set, the matrices give the weights of their quadratic forms, all or nothing.
+    m = np.array([[[-1.0, 0.25], [0.25, -2.0]]] * 4)
+    au.advantage_matrices = m
+    q.q_matrices = m
+    for learner in (au, q):
+        assert (learner.w2 == -1.0).all() and (learner.w3 == 0.5).all()
+        assert (learner.w4 == -2.0).all()
+    au.value_matrices = np.full((4, 1, 1), -0.5)
+    assert (au.w1 == -0.5).all()
+    before = au.advantage_matrices
+    with pytest.raises(ValueError, match="symmetric"):
+        au.advantage_matrices = np.array([[[-1.0, 0.0], [1.0, -2.0]]] * 4)
+    with pytest.raises(ValueError, match="divergence_bound"):
+        au.advantage_matrices = m * 100
+    with pytest.raises(ValueError, match="shape"):
+        au.value_matrices = np.zeros((4, 2, 2))
+    np.testing.assert_array_equal(au.advantage_matrices, before)
 
 
 # --- Plain NumPy versions of the updates, on upper-triangle weights -------------------------
@@ -232,7 +289,7 @@ SYSTEMS = {
 def set_random_weights(learner: Any, rng: np.random.Generator, count: int) -> None:
     s = learner.system
     n, m = s.n_states, s.n_actions
-    if isinstance(learner, LQAdvantageUpdating):
+    if isinstance(learner, AdvantageUpdating):
         learner.advantage_matrices = random_symmetric(rng, count, n + m, m)
         g = rng.normal(size=(count, n, n))
         learner.value_matrices = g + g.transpose(0, 2, 1)
@@ -256,7 +313,7 @@ def test_update_is_updates_11_and_12_or_14_and_12(name: str, dt: float) -> None:
     rng = np.random.default_rng(1)
     s = SYSTEMS[name](dt)
     n, m, count, alpha, beta = s.n_states, s.n_actions, 30, 0.3, 0.7
-    au = LQAdvantageUpdating(count, system=s, alpha=alpha, beta=beta, normalizations_per_step=0)
+    au = AdvantageUpdating(count, system=s, alpha=alpha, beta=beta, normalizations_per_step=0)
     for _ in range(3):
         set_random_weights(au, rng, count)
         wa = [weights_of(a) for a in au.advantage_matrices]
@@ -269,7 +326,7 @@ def test_update_is_updates_11_and_12_or_14_and_12(name: str, dt: float) -> None:
                 weights_of(au.advantage_matrices[i]), want_a, rtol=TOL, atol=TOL
             )
             np.testing.assert_allclose(weights_of(au.value_matrices[i]), want_v, rtol=TOL, atol=TOL)
-    assert au.steps == 3 and not au.diverged.any()
+    assert au.steps_taken == 3 and not au.diverged.any()
 
 
 @pytest.mark.parametrize("maximizer", ["linear", "box"])
@@ -277,10 +334,10 @@ def test_update_follows_the_maximizer(maximizer: str) -> None:
     rng = np.random.default_rng(2)
     s = SYSTEMS["double_integrator"](0.05)
     count = 40
-    au = LQAdvantageUpdating(
+    au = AdvantageUpdating(
         count, system=s, alpha=0.2, beta=0.4, normalizations_per_step=0, maximizer=maximizer
     )
-    q = LQQLearning(count, system=s, alpha=0.6, maximizer=maximizer)
+    q = QLearning(count, system=s, alpha=0.6, maximizer=maximizer)
     set_random_weights(au, rng, count)
     # Some systems convex in u, where the readings differ.
     mats = au.advantage_matrices
@@ -306,7 +363,7 @@ def test_update_is_eq_7(name: str, dt: float) -> None:
     rng = np.random.default_rng(3)
     s = SYSTEMS[name](dt)
     n, m, count, alpha = s.n_states, s.n_actions, 30, 0.45
-    q = LQQLearning(count, system=s, alpha=alpha)
+    q = QLearning(count, system=s, alpha=alpha)
     for _ in range(3):
         set_random_weights(q, rng, count)
         wq = [weights_of(a) for a in q.q_matrices]
@@ -315,7 +372,7 @@ def test_update_is_eq_7(name: str, dt: float) -> None:
         for i in range(count):
             want = eq7(wq[i], x[i], u[i], r[i], xn[i], s, alpha)
             np.testing.assert_allclose(weights_of(q.q_matrices[i]), want, rtol=TOL, atol=TOL)
-    assert q.steps == 3
+    assert q.steps_taken == 3
 
 
 @pytest.mark.parametrize("name", list(SYSTEMS))
@@ -323,7 +380,7 @@ def test_normalize_is_update_13(name: str) -> None:
     rng = np.random.default_rng(4)
     s = SYSTEMS[name](0.03)
     n, m, count, omega = s.n_states, s.n_actions, 30, 0.6
-    au = LQAdvantageUpdating(count, system=s, omega=omega)
+    au = AdvantageUpdating(count, system=s, omega=omega)
     set_random_weights(au, rng, count)
     wa = [weights_of(a) for a in au.advantage_matrices]
     v_before = au.value_matrices
@@ -333,7 +390,7 @@ def test_normalize_is_update_13(name: str) -> None:
         want = eq13(wa[i], x[i], u[i], omega)
         np.testing.assert_allclose(weights_of(au.advantage_matrices[i]), want, rtol=TOL, atol=TOL)
     np.testing.assert_array_equal(au.value_matrices, v_before)  # 13 leaves V alone
-    assert au.steps == 0  # a normalizing update is not a time step
+    assert au.steps_taken == 0  # a normalizing update is not a time step
 
 
 def test_update_makes_the_normalizing_updates_after_11_and_12() -> None:
@@ -342,8 +399,8 @@ def test_update_makes_the_normalizing_updates_after_11_and_12() -> None:
     rng = np.random.default_rng(5)
     s = SYSTEMS["double_integrator"](0.1)
     count = 50
-    a = LQAdvantageUpdating(count, system=s, alpha=0.1, normalizations_per_step=0)
-    b = LQAdvantageUpdating(count, system=s, alpha=0.1, normalizations_per_step=50)
+    a = AdvantageUpdating(count, system=s, alpha=0.1, normalizations_per_step=0)
+    b = AdvantageUpdating(count, system=s, alpha=0.1, normalizations_per_step=50)
     set_random_weights(a, rng, count)
     b.advantage_matrices, b.value_matrices = a.advantage_matrices, a.value_matrices
     x, u, r, xn = transitions(rng, count, 2, 1)
@@ -359,8 +416,8 @@ def test_act_and_the_values_are_the_numpy_ones(name: str) -> None:
     rng = np.random.default_rng(6)
     s = SYSTEMS[name](0.03)
     n, m, count = s.n_states, s.n_actions, 60
-    au = LQAdvantageUpdating(count, system=s)
-    q = LQQLearning(count, system=s)
+    au = AdvantageUpdating(count, system=s)
+    q = QLearning(count, system=s)
     set_random_weights(au, rng, count)
     q.q_matrices = au.advantage_matrices
     x, u, _, _ = transitions(rng, count, n, m)
@@ -386,18 +443,18 @@ def test_act_explores_from_its_own_stream() -> None:
     s = SYSTEMS["random_3x2"](0.03)
     count = 500
     x = np.random.default_rng(7).uniform(-1, 1, (count, 3))
-    never = LQAdvantageUpdating(count, system=s, explore_prob=0.0)
+    never = AdvantageUpdating(count, system=s, explore_prob=0.0)
     np.testing.assert_array_equal(never.act(x, explore=True), never.act(x))
-    always = LQAdvantageUpdating(count, system=s, explore_prob=1.0)
+    always = AdvantageUpdating(count, system=s, explore_prob=1.0)
     u = always.act(x, explore=True)
     assert np.all(np.abs(u) <= 1) and np.all(u != always.act(x))
     assert abs(np.mean(u)) < 0.05 and abs(np.mean(u**2) - 1 / 3) < 0.03
-    half = LQQLearning(count, system=s, explore_prob=0.5)
+    half = QLearning(count, system=s, explore_prob=0.5)
     changed = np.any(half.act(x, explore=True) != half.act(x), axis=1)
     assert 0.4 < changed.mean() < 0.6
     # act draws from a stream of its own: learn's numbers do not change.
-    a = LQAdvantageUpdating(5, system=s, seed=2)
-    b = LQAdvantageUpdating(5, system=s, seed=2)
+    a = AdvantageUpdating(5, system=s, seed=2)
+    b = AdvantageUpdating(5, system=s, seed=2)
     a.act(x[:5], explore=True)
     a.learn(50)
     b.learn(50)
@@ -407,7 +464,7 @@ def test_act_explores_from_its_own_stream() -> None:
 def test_update_from_the_systems_own_transitions_learns() -> None:
     # The caller-driven loop of the protocol: act (exploring), step the system, update.
     s = double_integrator(0.1)
-    q = LQQLearning(10, system=s, alpha=0.3, seed=1)
+    q = QLearning(10, system=s, alpha=0.3, seed=1)
     rng = np.random.default_rng(8)
     for _ in range(20_000):
         x = rng.uniform(-1, 1, (10, 2))
@@ -415,12 +472,12 @@ def test_update_from_the_systems_own_transitions_learns() -> None:
         xn, r = s.step(x, u)
         q.update(x, u, r, xn)
     assert q.policy_error < 0.1, q.policy_error
-    assert q.steps == 20_000
+    assert q.steps_taken == 20_000
 
 
 def test_a_diverging_system_is_restored_and_frozen() -> None:
     s = SYSTEMS["double_integrator"](0.1)
-    au = LQAdvantageUpdating(4, system=s, seed=1)
+    au = AdvantageUpdating(4, system=s, seed=1)
     au.learn(30)
     a0, v0 = au.advantage_matrices, au.value_matrices
     x = np.full((4, 2), 0.5)
@@ -436,7 +493,7 @@ def test_a_diverging_system_is_restored_and_frozen() -> None:
     au.normalize(x, np.ones((4, 1)))
     au.learn(10)
     np.testing.assert_array_equal(au.advantage_matrices[2], a0[2])
-    q = LQQLearning(2, system=s)
+    q = QLearning(2, system=s)
     x = np.array([[1e200, 0.0], [0.1, 0.2]])
     q.update(x, np.zeros((2, 1)), np.zeros(2), x)
     assert q.diverged.tolist() == [True, False] and np.all(np.isfinite(q.q_matrices))
@@ -444,8 +501,8 @@ def test_a_diverging_system_is_restored_and_frozen() -> None:
 
 def test_weight_setters_take_symmetric_finite_matrices_all_or_nothing() -> None:
     s = SYSTEMS["double_integrator"](0.1)
-    au = LQAdvantageUpdating(3, system=s)
-    q = LQQLearning(3, system=s)
+    au = AdvantageUpdating(3, system=s)
+    q = QLearning(3, system=s)
     rng = np.random.default_rng(9)
     mats = random_symmetric(rng, 3, 3, 1)
     au.advantage_matrices = mats
@@ -487,11 +544,11 @@ def test_weight_setters_take_symmetric_finite_matrices_all_or_nothing() -> None:
 
 
 @pytest.mark.parametrize("how", ["deepcopy", *(f"pickle{p}" for p in range(6))])
-@pytest.mark.parametrize("cls", [LQAdvantageUpdating, LQQLearning])
+@pytest.mark.parametrize("cls", [AdvantageUpdating, QLearning])
 def test_pickled_learners_continue_bit_for_bit(cls: type, how: str) -> None:
     s = SYSTEMS["random_3x2"](0.05)
     kw: dict[str, Any] = {"alpha": 0.05, "reward_noise_std": 0.2, "explore_prob": 0.3}
-    if cls is LQAdvantageUpdating:
+    if cls is AdvantageUpdating:
         kw.update(beta=0.05, omega=0.1, normalizations_per_step=2)
     a = cls(6, system=s, seed=8, **kw)
     a.learn(100)
@@ -505,7 +562,7 @@ def test_pickled_learners_continue_bit_for_bit(cls: type, how: str) -> None:
     assert type(b) is cls and b.system == a.system and repr(b) == repr(a)
     for name in ("n_systems", "seed", "alpha", "reward_noise_std", "explore_prob", "maximizer"):
         assert getattr(b, name) == getattr(a, name), name
-    assert b.steps == a.steps == 101
+    assert b.steps_taken == a.steps_taken == 101
     ra, rb = a.learn(100), b.learn(100)
     assert ra == rb
     assert state_bits(a) == state_bits(b)
@@ -513,28 +570,28 @@ def test_pickled_learners_continue_bit_for_bit(cls: type, how: str) -> None:
     b.update(x, u, r, xn)
     np.testing.assert_array_equal(a.act(x, explore=True), b.act(x, explore=True))
     assert state_bits(a) == state_bits(b)
-    if cls is LQAdvantageUpdating:
+    if cls is AdvantageUpdating:
         assert (b.beta, b.omega, b.normalizations_per_step) == (0.05, 0.1, 2)
         np.testing.assert_array_equal(a.value_matrices, b.value_matrices)
 
 
 def test_the_box_reading_and_frozen_systems_survive_pickling() -> None:
     s = LinearQuadratic.preset("paper", dt=0.1)
-    a = LQAdvantageUpdating(3, system=s, maximizer="box")
+    a = AdvantageUpdating(3, system=s, maximizer="box")
     x = np.array([[0.5], [1e200], [0.1]])
     a.update(x, np.zeros((3, 1)), np.zeros(3), x)
     b = pickle.loads(pickle.dumps(a))
     assert b.maximizer == "box" and b.diverged.tolist() == [False, True, False]
 
 
-@pytest.mark.parametrize("cls", [LQAdvantageUpdating, LQQLearning])
+@pytest.mark.parametrize("cls", [AdvantageUpdating, QLearning])
 def test_bad_states_are_refused_and_change_nothing(cls: type) -> None:
     s = SYSTEMS["double_integrator"](0.1)
     learner = cls(4, system=s, seed=3)
     learner.learn(10)
     weights, flags, streams, steps = learner.__getstate__()
     before = learner.__getstate__()
-    per_system = 6 + (3 if cls is LQAdvantageUpdating else 0)
+    per_system = 6 + (3 if cls is AdvantageUpdating else 0)
     assert len(weights) == 8 * 4 * per_system and len(streams) == 4 * 5 * 32
     nan = bytearray(weights)
     nan[8:16] = np.float64(np.nan).tobytes()
@@ -542,7 +599,7 @@ def test_bad_states_are_refused_and_change_nothing(cls: type) -> None:
     inf[-8:] = np.float64(-np.inf).tobytes()
     zero = bytearray(streams)
     zero[32:64] = bytes(32)
-    other = LQQLearning if cls is LQAdvantageUpdating else LQAdvantageUpdating
+    other = QLearning if cls is AdvantageUpdating else AdvantageUpdating
     for state, match in [
         (cls(5, system=s).__getstate__(), "n_systems = 4"),
         (other(4, system=s).__getstate__(), "does not fit"),
@@ -583,7 +640,7 @@ def test_bad_states_are_refused_and_change_nothing(cls: type) -> None:
     learner.learn(3)
     x = np.zeros((4, 2))
     learner.update(x, np.zeros((4, 1)), np.zeros(4), x)
-    assert learner.steps == 2**64 - 1
+    assert learner.steps_taken == 2**64 - 1
     with pytest.raises(ValueError, match=r"update: .* overflow"):
         learner.update(x, np.zeros((4, 1)), np.zeros(4), x)
 
@@ -591,7 +648,7 @@ def test_bad_states_are_refused_and_change_nothing(cls: type) -> None:
 # --- Bad input to the caller-driven API ----------------------------------------------------
 
 
-@pytest.mark.parametrize("cls", [LQAdvantageUpdating, LQQLearning])
+@pytest.mark.parametrize("cls", [AdvantageUpdating, QLearning])
 def test_bad_arrays_are_refused_naming_the_argument(cls: type) -> None:
     s = SYSTEMS["random_3x2"](0.1)
     learner = cls(4, system=s)
@@ -625,7 +682,7 @@ def test_bad_arrays_are_refused_naming_the_argument(cls: type) -> None:
     ]:
         with pytest.raises(err, match=match):
             call()
-    if cls is LQAdvantageUpdating:
+    if cls is AdvantageUpdating:
         calls = [
             (lambda: learner.normalize(x, u * 3 - 2), ValueError, "u must be in the action"),
             (lambda: learner.normalize(x, u[:2]), ValueError, "u must have shape"),
@@ -650,15 +707,15 @@ def test_bad_arrays_are_refused_naming_the_argument(cls: type) -> None:
     assert state_bits(learner) == before
     # Integer arrays, other float dtypes and nested lists are real numbers.
     learner.update(x.astype(np.int32), u.astype(np.float32).tolist(), [0, 1, 0, 1], xn)
-    assert learner.steps == 1
+    assert learner.steps_taken == 1
 
 
 def test_continuous_time_update_takes_no_transition() -> None:
     s = SYSTEMS["double_integrator"](0.0)
-    au = LQAdvantageUpdating(3, system=s)
+    au = AdvantageUpdating(3, system=s)
     x, u, r = np.zeros((3, 2)), np.zeros((3, 1)), np.zeros(3)
     with pytest.raises(ValueError, match="x_next must be None at dt = 0"):
         au.update(x, u, r, x)
     au.update(x, u, r)
     au.update(x, u, r, None)
-    assert au.steps == 2
+    assert au.steps_taken == 2

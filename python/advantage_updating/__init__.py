@@ -9,8 +9,6 @@ from advantage_updating._core import (
     AdvantageUpdating,
     LearnResult,
     LinearQuadratic,
-    LQAdvantageUpdating,
-    LQQLearning,
     LQRSolution,
     QLearning,
     __version__,
@@ -24,8 +22,6 @@ from advantage_updating.vector import LQRVectorEnv
 __all__ = [
     "DT_MAX",
     "AdvantageUpdating",
-    "LQAdvantageUpdating",
-    "LQQLearning",
     "LQREnv",
     "LQRSolution",
     "LQRVectorEnv",

@@ -9,8 +9,6 @@ __all__ = [
     "DT_MAX",
     "LQ_MAX_DIM",
     "AdvantageUpdating",
-    "LQAdvantageUpdating",
-    "LQQLearning",
     "LQREnvCore",
     "LQRSolution",
     "LQRVectorEnvCore",
@@ -245,11 +243,13 @@ class LearnResult:
 
 @final
 class AdvantageUpdating:
-    """``n_systems`` independent advantage-updating learners (Baird 1994, eq. 10-14).
+    """``n_systems`` independent advantage-updating learners (Baird 1994, eq. 10-14), of the
+    paper's 1-D system or, with ``system=``, of any ``LinearQuadratic`` one.
 
-    Each system has V(x) = w1 x^2 and A(x, u) = w2 x^2 + w3 x u + w4 u^2, weights initialised
-    uniform in [-1e-4, 1e-4]; a ``QLearning`` with the same ``seed`` starts from the same
-    A weights and sees the same states, exploration coins, exploratory actions and noise.
+    On the paper's system (the default), each learner has V(x) = w1 x^2 and
+    A(x, u) = w2 x^2 + w3 x u + w4 u^2, weights initialised uniform in [-1e-4, 1e-4]; a
+    ``QLearning`` with the same ``seed`` starts from the same A weights and sees the same
+    states, exploration coins, exploratory actions and noise.
 
     ``learn`` runs the paper's protocol, every system at once, one time step after another:
     draw x uniform in [-1, 1]; with probability ``explore_prob`` a uniform action in
@@ -292,13 +292,28 @@ class AdvantageUpdating:
     2 k / ceil(explore_prob 2^32) - 1), and one output per normalizing update for its state
     and action: uniform on 2^32 levels, finer than a float32 uniform's 2^24, for half the
     generator work of one output per number.
+
+    With ``system=LinearQuadratic(...)`` (n states, m actions) the same algorithm learns that
+    system, in kernels of their own: V(x) = x'Wv x and A(x, u) = z'Wa z with z = (x, u),
+    every weight of the symmetric matrices (the features z_i z_j, i <= j: the paper's w1..w4
+    when n = m = 1) learned by updates 11 (14 at dt = 0), 12 and 13; x uniform in
+    [-1, 1]^n, actions uniform in [-1, 1]^m on exploring steps; the greedy action the linear
+    reading u = clip(-Wa_uu^-1 Wa_ux x) to [-1, 1]^m by default (``"box"``, the true maximum,
+    for m = 1 only); the criterion the mean over systems of ||K_hat - K||_F with
+    K_hat = Wa_uu^-1 Wa_ux. Then dt and gamma are the system's (pass None), there is no
+    ``divergence_bound`` (the paper's rule only), batched arguments hold one row per system
+    (x: (n_systems, n), u: (n_systems, m), reward: (n_systems,)), ``act`` returns
+    (n_systems, m) and ``policy_gains`` (n_systems, m, n), and the 1-D-only attributes
+    (w1..w4, k1) raise AttributeError: use ``value_matrices``, ``advantage_matrices`` and
+    ``system.K``. Its random streams are its own (one 64-bit output per number), so with
+    n = m = 1 it does the 1-D kernels' arithmetic on other random numbers.
     """
 
     def __new__(
         cls,
         n_systems: int = 100,
-        dt: float = 0.03,
-        gamma: float = 0.9,
+        dt: float | None = None,
+        gamma: float | None = None,
         alpha: float = 0.3,
         beta: float = 0.3,
         omega: float = 0.3,
@@ -306,9 +321,14 @@ class AdvantageUpdating:
         explore_prob: float = 0.5,
         normalizations_per_step: int = 1,
         seed: int = 0,
-        maximizer: _Maximizer = "box",
+        maximizer: _Maximizer | None = None,
         divergence_bound: float | None = None,
-    ) -> AdvantageUpdating: ...
+        *,
+        system: LinearQuadratic | None = None,
+    ) -> AdvantageUpdating:
+        """``dt=None`` and ``gamma=None`` are the paper's 0.03 and 0.9 (with ``system``, the
+        system's: they must then be None); ``maximizer=None`` is ``"box"`` on the paper's
+        system and ``"linear"`` with ``system``."""
     def learn(self, max_steps: int, tol: float | None = None) -> LearnResult:
         """Runs up to ``max_steps`` time steps of the protocol for every system.
 
@@ -339,7 +359,7 @@ class AdvantageUpdating:
         [-1, 1], or the linear policy's clipped action); with ``explore``, a uniform action
         with probability ``explore_prob`` instead."""
     def value(self, x: _ArrayLike) -> _F64Array:
-        """V(x) = w1 x^2 for every system."""
+        """V(x) = w1 x^2 (x'Wv x) for every system."""
     def advantage(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array:
         """A(x, u) for every system."""
     def advantage_ref(self, x: _ArrayLike) -> _F64Array:
@@ -347,11 +367,13 @@ class AdvantageUpdating:
         (the max over u in [-1, 1] for ``"box"``)."""
     @property
     def policy_gains(self) -> _F64Array:
-        """k_hat = w3 / (2 w4) for every system (the policy u = -k_hat x)."""
+        """k_hat = w3 / (2 w4) for every system (the policy u = -k_hat x): (n_systems,); with
+        ``system``, K_hat = Wa_uu^-1 Wa_ux, (n_systems, m, n)."""
     @property
     def policy_error(self) -> float:
         """Mean |k_hat - k1| over all systems (the paper's criterion); +inf if a system has
-        diverged or some k_hat is infinite or undefined (w4 = 0); never NaN."""
+        diverged or some k_hat is infinite or undefined (w4 = 0); never NaN. With ``system``,
+        the mean ||K_hat - K||_F over the systems that have not diverged."""
     @property
     def steps_taken(self) -> int: ...
     @property
@@ -365,7 +387,10 @@ class AdvantageUpdating:
         """The reading of the greedy action: "box" or "linear"."""
     @property
     def k1(self) -> float:
-        """The exact optimal gain for (dt, gamma)."""
+        """The exact optimal gain for (dt, gamma) (the paper's system only)."""
+    @property
+    def system(self) -> LinearQuadratic | None:
+        """The ``LinearQuadratic`` system learned, or None for the paper's built-in one."""
     @property
     def n_systems(self) -> int: ...
     @property
@@ -402,8 +427,28 @@ class AdvantageUpdating:
     def w4(self) -> _F64Array: ...
     @w4.setter
     def w4(self, value: _ArrayLike) -> None: ...
-    def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int]]: ...
-    def __getstate__(self) -> tuple[bytes, bytes, bytes, int]: ...
+    @property
+    def value_matrices(self) -> npt.NDArray[np.float64]:
+        """Wv of every system, V(x) = x'Wv x: (n_systems, n, n), (n_systems, 1, 1) holding w1
+        on the paper's system. Settable: finite matrices, each symmetric to 1e-10 times its
+        largest entry (ValueError otherwise), within any divergence bound, all or nothing;
+        the weights kept are those of the quadratic form."""
+    @value_matrices.setter
+    def value_matrices(self, value: _ArrayLike) -> None: ...
+    @property
+    def advantage_matrices(self) -> npt.NDArray[np.float64]:
+        """Wa of every system, A(x, u) = z'Wa z: (n_systems, n + m, n + m), on the paper's
+        system [[w2, w3/2], [w3/2, w4]]; settable as ``value_matrices``."""
+    @advantage_matrices.setter
+    def advantage_matrices(self, value: _ArrayLike) -> None: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int]]:
+        """Pickling (every protocol) by the constructor's arguments (keywords, ``system``
+        included, for a ``LinearQuadratic`` system) and ``__getstate__``."""
+    def __getstate__(self) -> tuple[bytes, bytes, bytes, int]:
+        """(weights, diverged flags, generator states, steps): the weights as little-endian
+        float64 (w1, w2, w3, w4, each for every system; with ``system``, Wa's then Wv's
+        upper-triangle weights, system after system); one byte per flag; 32 bytes per
+        generator, 5 per system."""
     def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None:
         """Restores a pickled state, all or nothing, with the checks the constructor and the
         weight setters make (finite weights within any divergence bound, flags 0 or 1, no
@@ -411,7 +456,9 @@ class AdvantageUpdating:
 
 @final
 class QLearning:
-    """``n_systems`` independent Q-learners (eq. 7) with Q(x, u) = w2 x^2 + w3 x u + w4 u^2.
+    """``n_systems`` independent Q-learners (eq. 7) with Q(x, u) = w2 x^2 + w3 x u + w4 u^2,
+    of the paper's 1-D system or, with ``system=``, of any ``LinearQuadratic`` one with dt > 0
+    (Q(x, u) = z'Wq z, as ``AdvantageUpdating`` describes for A).
 
     Same protocol, initial weights, random streams and divergence handling as
     ``AdvantageUpdating`` with the same ``seed`` (the paper's fair comparison), with one
@@ -427,15 +474,18 @@ class QLearning:
     def __new__(
         cls,
         n_systems: int = 100,
-        dt: float = 0.03,
-        gamma: float = 0.9,
+        dt: float | None = None,
+        gamma: float | None = None,
         alpha: float = 1.0,
         reward_noise_std: float = 0.0,
         explore_prob: float = 0.5,
         seed: int = 0,
-        maximizer: _Maximizer = "box",
+        maximizer: _Maximizer | None = None,
         divergence_bound: float | None = None,
-    ) -> QLearning: ...
+        *,
+        system: LinearQuadratic | None = None,
+    ) -> QLearning:
+        """Defaults as ``AdvantageUpdating``'s: the paper's dt and gamma, or the system's."""
     def learn(self, max_steps: int, tol: float | None = None) -> LearnResult:
         """Runs up to ``max_steps`` time steps of the protocol (see ``AdvantageUpdating``)."""
     def update(self, x: _ArrayLike, u: _ArrayLike, reward: _ArrayLike, x_next: _ArrayLike) -> None:
@@ -463,6 +513,8 @@ class QLearning:
     @property
     def k1(self) -> float: ...
     @property
+    def system(self) -> LinearQuadratic | None: ...
+    @property
     def n_systems(self) -> int: ...
     @property
     def dt(self) -> float: ...
@@ -488,6 +540,12 @@ class QLearning:
     def w4(self) -> _F64Array: ...
     @w4.setter
     def w4(self, value: _ArrayLike) -> None: ...
+    @property
+    def q_matrices(self) -> npt.NDArray[np.float64]:
+        """Wq of every system, Q(x, u) = z'Wq z: (n_systems, n + m, n + m), on the paper's
+        system [[w2, w3/2], [w3/2, w4]]; settable as ``AdvantageUpdating.value_matrices``."""
+    @q_matrices.setter
+    def q_matrices(self, value: _ArrayLike) -> None: ...
     def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int]]: ...
     def __getstate__(self) -> tuple[bytes, bytes, bytes, int]: ...
     def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None: ...
@@ -661,203 +719,3 @@ class LinearQuadraticVectorEnvCore:
     def x_bound(self) -> float: ...
     @property
     def obs_bound(self) -> float: ...
-
-_LQState = tuple[bytes, bytes, bytes, int]
-
-@final
-class LQAdvantageUpdating:
-    """``n_systems`` advantage-updating learners of one ``LinearQuadratic`` system.
-
-    V(x) = x'Wv x and A(x, u) = z'Wa z, z = (x, u), every weight of the symmetric matrices
-    learned by updates 11 (14 at dt = 0), 12 and 13; the greedy action is the linear reading
-    u = clip(-Wa_uu^-1 Wa_ux x) to [-1, 1]^m; the criterion is the mean over systems of
-    ||K_hat - K||_F with K_hat = Wa_uu^-1 Wa_ux.
-
-    Besides ``learn`` (the paper's protocol), the learners can be driven by the caller, as
-    ``AdvantageUpdating`` can: ``update`` and ``normalize`` apply the paper's updates to given
-    transitions, ``act`` gives the greedy (or exploring) actions, and ``value``,
-    ``advantage`` and ``advantage_ref`` evaluate the approximators. Batched arguments hold
-    one row per system: x and x_next of shape (n_systems, n), u (n_systems, m), reward
-    (n_systems,); u must lie in [-1, 1]^m.
-
-    Randomness: system i's numbers depend on ``seed`` and i only. Its streams: the initial
-    weights, the protocol's states, coins and actions, the normalizing updates (of ``learn``
-    and of ``update``), the reward noise, and ``act``'s exploration, each its own
-    Xoshiro256++ stream, so that ``update`` and ``act`` never shift what ``learn`` draws.
-
-    Divergence: a system whose weights become non-finite after a time step, an ``update`` or
-    a ``normalize`` has that step undone and is frozen (marked in ``diverged``, skipped by
-    every later update); the criterion leaves it out.
-    """
-
-    def __new__(
-        cls,
-        n_systems: int = 100,
-        *,
-        system: LinearQuadratic,
-        alpha: float = 0.3,
-        beta: float = 0.3,
-        omega: float = 0.3,
-        reward_noise_std: float = 0.0,
-        explore_prob: float = 0.5,
-        normalizations_per_step: int = 1,
-        seed: int = 0,
-        maximizer: str = "linear",
-    ) -> LQAdvantageUpdating: ...
-    def learn(self, max_steps: int, tol: float | None = None) -> LearnResult: ...
-    def update(
-        self,
-        x: _ArrayLike,
-        u: _ArrayLike,
-        reward: _ArrayLike,
-        x_next: _ArrayLike | None = None,
-    ) -> None:
-        """One learning update per system from the caller's transitions: update 11,
-        A(x,u) <-alpha- A_ref_old(x) + [R_dt + gamma^dt V(x_next) - V(x)] / dt (update 14 at
-        dt = 0: A_ref_old(x) + r + ln(gamma) V(x) + dV/dt, dV/dt = V'(x)(Ax + Bu)), then
-        update 12, V(x) <-beta- V(x) + [A_ref_new(x) - A_ref_old(x)] / alpha, then
-        ``normalizations_per_step`` normalizing updates 13 at states and actions uniform in
-        [-1, 1] drawn from each system's normalizing stream (as ``learn`` makes them).
-
-        x, x_next: (n_systems, n); u: (n_systems, m) in [-1, 1]; reward: (n_systems,), R_dt
-        for dt > 0 (as ``LinearQuadratic.step`` returns it) and the rate r(x, u) at dt = 0,
-        where ``x_next`` must be None (it is required for dt > 0). A_ref is A at the greedy
-        action under ``maximizer``, as in ``learn``. A system whose weights become
-        non-finite is restored and frozen; frozen systems are skipped. Counts as one step.
-        """
-    def normalize(self, x: _ArrayLike, u: _ArrayLike) -> None:
-        """One normalizing update 13, A(x,u) <-omega- A(x,u) - A_ref(x), per system at the
-        given states (n_systems, n) and actions (n_systems, m) in [-1, 1]. Not a step."""
-    def act(self, x: _ArrayLike, explore: bool = False) -> _F64Array:
-        """Each system's greedy action at its state (x: (n_systems, n)), (n_systems, m):
-        u = clip(-Wa_uu^-1 Wa_ux x) to [-1, 1]^m (the box maximum for ``"box"``). With
-        ``explore``, per system a coin and then m actions uniform in [-1, 1] from its own
-        ``act`` stream (drawn whether or not the coin explores); with probability
-        ``explore_prob`` the uniform action replaces the greedy one."""
-    def value(self, x: _ArrayLike) -> _F64Array:
-        """V(x) = x'Wv x for every system, (n_systems,)."""
-    def advantage(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array:
-        """A(x, u) = z'Wa z, z = (x, u), for every system, (n_systems,)."""
-    def advantage_ref(self, x: _ArrayLike) -> _F64Array:
-        """A_ref(x) (eq. 10): A at the greedy action under ``maximizer``, for every system,
-        (n_systems,)."""
-    @property
-    def policy_gains(self) -> npt.NDArray[np.float64]:
-        """K_hat of every system, (n_systems, m, n)."""
-    @property
-    def policy_error(self) -> float: ...
-    @property
-    def diverged(self) -> _BoolArray: ...
-    @property
-    def steps(self) -> int: ...
-    @property
-    def n_systems(self) -> int: ...
-    @property
-    def system(self) -> LinearQuadratic: ...
-    @property
-    def seed(self) -> int: ...
-    @property
-    def alpha(self) -> float: ...
-    @property
-    def beta(self) -> float: ...
-    @property
-    def omega(self) -> float: ...
-    @property
-    def reward_noise_std(self) -> float: ...
-    @property
-    def explore_prob(self) -> float: ...
-    @property
-    def normalizations_per_step(self) -> int: ...
-    @property
-    def maximizer(self) -> str:
-        """``"linear"`` (u = clip(-Wa_uu^-1 Wa_ux x)) or ``"box"`` (the maximum over
-        [-1, 1], m = 1 only)."""
-    @property
-    def value_matrices(self) -> npt.NDArray[np.float64]:
-        """Wv of every system, (n_systems, n, n). Settable: finite matrices, each symmetric to
-        1e-10 times its largest entry (ValueError otherwise), all or nothing; the weights
-        kept are those of the quadratic form x'Wv x."""
-    @value_matrices.setter
-    def value_matrices(self, value: _ArrayLike) -> None: ...
-    @property
-    def advantage_matrices(self) -> npt.NDArray[np.float64]:
-        """Wa of every system, (n_systems, n + m, n + m); settable as ``value_matrices``."""
-    @advantage_matrices.setter
-    def advantage_matrices(self, value: _ArrayLike) -> None: ...
-    def __reduce__(self) -> tuple[Any, tuple[Any, ...], _LQState]:
-        """Pickling (every protocol) by the constructor's keyword arguments, the system
-        included, and ``__getstate__``."""
-    def __getstate__(self) -> _LQState:
-        """(weights, diverged flags, generator states, steps): Wa's then Wv's upper-triangle
-        weights as little-endian float64, system after system; one byte per flag; 32 bytes
-        per generator, 5 per system."""
-    def __setstate__(self, state: _LQState) -> None:
-        """Restores a ``__getstate__``, all or nothing: lengths that fit this learner,
-        finite weights, flags 0 or 1, no all-zero generator state; ValueError naming what
-        is wrong otherwise. A restored learner continues bit for bit."""
-
-@final
-class LQQLearning:
-    """``n_systems`` Q-learners (eq. 7) of one ``LinearQuadratic`` system (dt > 0), with
-    Q(x, u) = z'Wq z and the linear reading of the maximum.
-
-    Caller-driven API, random streams and divergence as ``LQAdvantageUpdating``'s (the same
-    seed gives the same initial A/Q weights, states, coins, actions and noise).
-    """
-
-    def __new__(
-        cls,
-        n_systems: int = 100,
-        *,
-        system: LinearQuadratic,
-        alpha: float = 1.0,
-        reward_noise_std: float = 0.0,
-        explore_prob: float = 0.5,
-        seed: int = 0,
-        maximizer: str = "linear",
-    ) -> LQQLearning: ...
-    def learn(self, max_steps: int, tol: float | None = None) -> LearnResult: ...
-    def update(self, x: _ArrayLike, u: _ArrayLike, reward: _ArrayLike, x_next: _ArrayLike) -> None:
-        """One Q-learning update (eq. 7) per system from the caller's transitions:
-        Q(x,u) <-alpha- R_dt + gamma^dt max_u' Q(x_next, u'), the max at the greedy u' under
-        ``maximizer``. x, x_next: (n_systems, n); u: (n_systems, m) in [-1, 1]; reward:
-        (n_systems,), R_dt. Divergence as in ``LQAdvantageUpdating.update``; one step."""
-    def act(self, x: _ArrayLike, explore: bool = False) -> _F64Array:
-        """Each system's greedy action, (n_systems, m), or with ``explore`` a uniform action
-        with probability ``explore_prob`` (see ``LQAdvantageUpdating.act``)."""
-    def q_value(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array:
-        """Q(x, u) = z'Wq z for every system, (n_systems,)."""
-    def max_q_value(self, x: _ArrayLike) -> _F64Array:
-        """Q at the greedy action under ``maximizer`` for every system: the max of eq. 7."""
-    @property
-    def policy_gains(self) -> npt.NDArray[np.float64]: ...
-    @property
-    def policy_error(self) -> float: ...
-    @property
-    def diverged(self) -> _BoolArray: ...
-    @property
-    def steps(self) -> int: ...
-    @property
-    def n_systems(self) -> int: ...
-    @property
-    def system(self) -> LinearQuadratic: ...
-    @property
-    def seed(self) -> int: ...
-    @property
-    def alpha(self) -> float: ...
-    @property
-    def reward_noise_std(self) -> float: ...
-    @property
-    def explore_prob(self) -> float: ...
-    @property
-    def maximizer(self) -> str: ...
-    @property
-    def q_matrices(self) -> npt.NDArray[np.float64]:
-        """Wq of every system, (n_systems, n + m, n + m); settable as
-        ``LQAdvantageUpdating.value_matrices``."""
-    @q_matrices.setter
-    def q_matrices(self, value: _ArrayLike) -> None: ...
-    def __reduce__(self) -> tuple[Any, tuple[Any, ...], _LQState]: ...
-    def __getstate__(self) -> _LQState:
-        """As ``LQAdvantageUpdating.__getstate__``, with Wq's weights only."""
-    def __setstate__(self, state: _LQState) -> None: ...

@@ -36,8 +36,6 @@ from typing import Any
 from advantage_updating._core import (
     AdvantageUpdating,
     LinearQuadratic,
-    LQAdvantageUpdating,
-    LQQLearning,
     QLearning,
 )
 
@@ -229,22 +227,22 @@ def make_learner(
     maximizer: str = "box",
     divergence_bound: float | None = None,
     system: str | None = None,
-) -> AdvantageUpdating | QLearning | LQAdvantageUpdating | LQQLearning:
+) -> AdvantageUpdating | QLearning:
     """A batch of ``n_systems`` learners with the given learning ``rates``.
 
     Rates a mapping leaves out keep the learner's defaults. ``system``: None for the paper's
-    1-D learners, or a name from :data:`LQ_SYSTEMS` for the n-dimensional ones
-    (``LQAdvantageUpdating``, ``LQQLearning``), which have no ``divergence_bound``.
+    1-D learners, or a name from :data:`LQ_SYSTEMS` for learners of that
+    ``LinearQuadratic`` system (``system=``), which have no ``divergence_bound``.
     """
     algorithm = _algorithm(algorithm)
+    cls = AdvantageUpdating if algorithm == "advantage_updating" else QLearning
     if system is not None:
         if divergence_bound is not None:
             raise ValueError(
                 "divergence_bound must be None with a system: the n-dimensional learners "
                 f"follow the paper (only non-finite weights diverge), got {divergence_bound!r}"
             )
-        lq = LQAdvantageUpdating if algorithm == "advantage_updating" else LQQLearning
-        return lq(
+        return cls(
             n_systems,
             system=lq_system(system, dt, gamma),
             reward_noise_std=reward_noise_std,
@@ -252,7 +250,6 @@ def make_learner(
             maximizer=maximizer,
             **_rates(algorithm, rates),
         )
-    cls = AdvantageUpdating if algorithm == "advantage_updating" else QLearning
     return cls(
         n_systems=n_systems,
         dt=dt,

@@ -5,11 +5,11 @@ systems other than a simple LQR problem". This experiment measures it the way th
 measured its own system: 100 learners of each algorithm on one system (see
 :data:`advantage_updating.experiments.LQ_SYSTEMS`: the double integrator, the same with an
 action cost that keeps its optimal action in the box, and a random 4-state, 2-input system),
-the paper's protocol in n dimensions (``LQAdvantageUpdating``, ``LQQLearning``: states
-uniform in [-1, 1]^n, the linear reading of the greedy action), the paper's rate search
-(alpha = beta = omega for advantage updating, one significant digit; two for Q-learning),
-and steps to learn against dt. The criterion is the mean over the learners of
-||K_hat - K||_F below ``rel_tol`` ||K||_F (1%, as the paper's 0.01 is of k1 ~ 0.94).
+the paper's protocol in n dimensions (``AdvantageUpdating`` and ``QLearning`` with
+``system=``: states uniform in [-1, 1]^n, the linear reading of the greedy action), the
+paper's rate search (alpha = beta = omega for advantage updating, one significant digit;
+two for Q-learning), and steps to learn against dt. The criterion is the mean over the
+learners of ||K_hat - K||_F below ``rel_tol`` ||K||_F (1%, as the paper's 0.01 is of k1 ~ 0.94).
 
 Next to it, :mod:`advantage_updating.meanfield` says why an algorithm does or does not
 learn a system: whether the exact optimum is a fixed point of the learners' expected update

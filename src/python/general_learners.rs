@@ -1,17 +1,20 @@
-//! Bindings of the n-dimensional learners (`crate::general_learners`).
+//! The n-dimensional half of the learner classes (`crate::general_learners`): what
+//! `AdvantageUpdating` and `QLearning` do when they learn a `LinearQuadratic` system
+//! (`system=`). Each function takes the core, converts and checks the arguments, and
+//! returns numpy arrays; `learners` dispatches to them.
 
 use std::sync::Arc;
 
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
+use numpy::{IntoPyArray, PyArray1, PyArray3};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyByteArray, PyBytes, PyDict, PyTuple};
 
 use super::convert::{integer_arg, real_shaped, real_vector};
-use super::learners::{PyLearnResult, array, learn_loop, restore_error, result, state_tuple};
+use super::learners::{PyLearnResult, array, learn_loop, result};
 use super::linear_quadratic::PyLinearQuadratic;
-use super::{Guarded, no_panic, value_error};
+use super::{no_panic, value_error};
 use crate::general_learners::{
     Algorithm, GeneralConfig, GeneralLearners, Maximizer, matrix_of, n_weights,
 };
@@ -35,22 +38,12 @@ fn usize_arg(name: &str, v: i128, min: usize) -> PyResult<usize> {
         })
 }
 
-fn maximizer_arg(name: &str) -> PyResult<Maximizer> {
-    match name {
-        "linear" => Ok(Maximizer::Linear),
-        "box" => Ok(Maximizer::Box),
-        _ => Err(PyValueError::new_err(format!(
-            "maximizer must be 'linear' or 'box', got {name:?}"
-        ))),
-    }
-}
-
 fn seed_arg(v: i128) -> PyResult<u64> {
     u64::try_from(v)
         .map_err(|_| PyValueError::new_err(format!("seed must be in [0, 2**64), got {v}")))
 }
 
-fn learn(
+pub(super) fn learn(
     py: Python<'_>,
     l: &mut GeneralLearners,
     max_steps: i128,
@@ -77,7 +70,7 @@ fn learn(
 }
 
 /// The symmetric matrices of each system's weights: (n_systems, k, k).
-fn matrices<'py>(py: Python<'py>, w: &[f64], k: usize) -> Bound<'py, PyArray3<f64>> {
+pub(super) fn matrices<'py>(py: Python<'py>, w: &[f64], k: usize) -> Bound<'py, PyArray3<f64>> {
     let per = n_weights(k);
     let systems = w.len().checked_div(per).unwrap_or(0);
     let mut out = numpy::ndarray::Array3::zeros((systems, k, k));
@@ -111,23 +104,23 @@ fn actions_arg(name: &str, ob: &Bound<'_, PyAny>, l: &GeneralLearners) -> PyResu
 }
 
 /// Symmetric k x k matrices, one per system.
-fn matrices_arg(
+pub(super) fn matrices_arg(
     name: &str,
     ob: &Bound<'_, PyAny>,
-    l: &GeneralLearners,
+    n_systems: usize,
     k: usize,
 ) -> PyResult<Vec<f64>> {
     real_shaped(
         name,
         ob,
-        &[l.n_systems(), k, k],
+        &[n_systems, k, k],
         "one symmetric matrix per system",
     )
 }
 
 /// `copyreg.__newobj_ex__`, looked up once: `__reduce__` calls the constructor with
 /// keyword arguments through it (`system` is keyword-only), for every pickle protocol.
-fn newobj_ex(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+pub(super) fn newobj_ex(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
     static NEWOBJ_EX: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
     NEWOBJ_EX
         .get_or_try_init(py, || {
@@ -137,7 +130,10 @@ fn newobj_ex(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
 }
 
 /// The keyword arguments of both constructors, from a learner's configuration.
-fn shared_kwargs<'py>(py: Python<'py>, l: &GeneralLearners) -> PyResult<Bound<'py, PyDict>> {
+pub(super) fn shared_kwargs<'py>(
+    py: Python<'py>,
+    l: &GeneralLearners,
+) -> PyResult<Bound<'py, PyDict>> {
     let c = l.config();
     let kw = PyDict::new(py);
     kw.set_item("n_systems", c.n_systems)?;
@@ -153,7 +149,7 @@ fn shared_kwargs<'py>(py: Python<'py>, l: &GeneralLearners) -> PyResult<Bound<'p
 /// A state from `__getstate__`: (weights, diverged, generators, steps), the first three
 /// bytes (or bytearray), the last an integer in [0, 2**64); TypeError or ValueError naming
 /// what is wrong otherwise. Its content is checked by `GeneralLearners::restore`.
-fn state_arg(class: &str, state: &Bound<'_, PyAny>) -> PyResult<SavedState> {
+pub(super) fn state_arg(class: &str, state: &Bound<'_, PyAny>) -> PyResult<SavedState> {
     let shape = || {
         PyTypeError::new_err(format!(
             "{class}: state must be a tuple (weights: bytes, diverged: bytes, generators: \
@@ -197,32 +193,28 @@ fn state_arg(class: &str, state: &Bound<'_, PyAny>) -> PyResult<SavedState> {
     })
 }
 
-fn maximizer_name(m: Maximizer) -> &'static str {
+pub(super) fn maximizer_name(m: Maximizer) -> &'static str {
     match m {
         Maximizer::Linear => "linear",
         Maximizer::Box => "box",
     }
 }
 
-/// The arguments both constructors take.
-struct Args<'a> {
-    n_systems: i128,
-    system: &'a PyLinearQuadratic,
-    alpha: f64,
-    reward_noise_std: f64,
-    explore_prob: f64,
-    seed: i128,
-    maximizer: &'a str,
+/// The arguments both constructors take, in their order.
+pub(super) struct Args<'a> {
+    pub n_systems: i128,
+    pub system: &'a PyLinearQuadratic,
+    pub alpha: f64,
+    pub reward_noise_std: f64,
+    pub explore_prob: f64,
+    pub seed: i128,
+    pub maximizer: Maximizer,
 }
 
-/// The learners of a constructor of `class`: advantage updating with `advantage` = (beta,
-/// omega, normalizations_per_step), Q-learning without. The arguments are checked in the
+/// The learners of a constructor: advantage updating with `advantage` = (beta, omega,
+/// normalizations_per_step), Q-learning without. The arguments are checked in the
 /// constructors' order.
-fn learners(
-    class: &'static str,
-    a: Args<'_>,
-    advantage: Option<(f64, f64, i128)>,
-) -> PyResult<Guarded<GeneralLearners>> {
+pub(super) fn new(a: Args<'_>, advantage: Option<(f64, f64, i128)>) -> PyResult<GeneralLearners> {
     let n_systems = usize_arg("n_systems", a.n_systems, 1)?;
     let (algorithm, beta, omega, normalizations_per_step) = match advantage {
         Some((beta, omega, norms)) => (
@@ -244,15 +236,13 @@ fn learners(
         explore_prob: a.explore_prob,
         normalizations_per_step,
         seed: seed_arg(a.seed)?,
-        maximizer: maximizer_arg(a.maximizer)?,
+        maximizer: a.maximizer,
     };
-    GeneralLearners::new(config)
-        .map(|l| Guarded::new(class, l))
-        .map_err(value_error)
+    GeneralLearners::new(config).map_err(value_error)
 }
 
 /// `update` of both classes (Q-learning always passes `x_next`).
-fn update(
+pub(super) fn update(
     l: &mut GeneralLearners,
     x: &Bound<'_, PyAny>,
     u: &Bound<'_, PyAny>,
@@ -266,8 +256,46 @@ fn update(
     no_panic(|| l.update(&x, &u, &r, xn.as_deref()))?.map_err(value_error)
 }
 
+/// One normalizing update (13) for every system at the given states and actions.
+pub(super) fn normalize(
+    l: &mut GeneralLearners,
+    x: &Bound<'_, PyAny>,
+    u: &Bound<'_, PyAny>,
+) -> PyResult<()> {
+    let x = states_arg("x", x, l)?;
+    let u = actions_arg("u", u, l)?;
+    no_panic(|| l.normalize(&x, &u))?.map_err(value_error)
+}
+
+/// Each system's greedy (or exploring) action, (n_systems, m).
+pub(super) fn act<'py>(
+    py: Python<'py>,
+    l: &mut GeneralLearners,
+    x: &Bound<'py, PyAny>,
+    explore: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (ns, _, m) = dims(l);
+    let x = states_arg("x", x, l)?;
+    let u = no_panic(|| l.act(&x, explore))?.map_err(value_error)?;
+    Ok(numpy::ndarray::Array2::from_shape_vec((ns, m), u)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?
+        .into_pyarray(py)
+        .into_any())
+}
+
+/// V(x) = x'Wv x for every system, (n_systems,).
+pub(super) fn value<'py>(
+    py: Python<'py>,
+    l: &GeneralLearners,
+    x: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let x = states_arg("x", x, l)?;
+    let v = no_panic(|| l.value(&x))?.map_err(value_error)?;
+    Ok(array(py, v))
+}
+
 /// A(x, u) (or Q(x, u)) for every system, (n_systems,).
-fn advantage<'py>(
+pub(super) fn advantage<'py>(
     py: Python<'py>,
     l: &GeneralLearners,
     x: &Bound<'py, PyAny>,
@@ -279,7 +307,7 @@ fn advantage<'py>(
 }
 
 /// A (or Q) at the greedy action for every system, (n_systems,).
-fn advantage_ref<'py>(
+pub(super) fn advantage_ref<'py>(
     py: Python<'py>,
     l: &GeneralLearners,
     x: &Bound<'py, PyAny>,
@@ -289,351 +317,45 @@ fn advantage_ref<'py>(
     Ok(array(py, v))
 }
 
+/// K_hat = Wa_uu^-1 Wa_ux of every system, (n_systems, m, n).
+pub(super) fn policy_gains<'py>(py: Python<'py>, l: &GeneralLearners) -> Bound<'py, PyAny> {
+    let (ns, n, m) = dims(l);
+    numpy::ndarray::Array3::from_shape_vec((ns, m, n), l.policy_gains())
+        .expect("policy_gains has n_systems * m * n entries")
+        .into_pyarray(py)
+        .into_any()
+}
+
+/// The value weights as matrices, (n_systems, n, n).
+pub(super) fn value_matrices<'py>(
+    py: Python<'py>,
+    l: &GeneralLearners,
+) -> Bound<'py, PyArray3<f64>> {
+    matrices(py, l.wv(), dims(l).1)
+}
+
+/// Sets the value weights from matrices (`value_matrices`' setter).
+pub(super) fn set_value_matrices(l: &mut GeneralLearners, v: &Bound<'_, PyAny>) -> PyResult<()> {
+    let w = matrices_arg("value_matrices", v, l.n_systems(), dims(l).1)?;
+    no_panic(|| l.set_value_matrices(&w))?.map_err(value_error)
+}
+
 /// The advantage (or Q) weights as matrices, (n_systems, n + m, n + m).
-fn advantage_matrices<'py>(py: Python<'py>, l: &GeneralLearners) -> Bound<'py, PyArray3<f64>> {
+pub(super) fn advantage_matrices<'py>(
+    py: Python<'py>,
+    l: &GeneralLearners,
+) -> Bound<'py, PyArray3<f64>> {
     let (_, n, m) = dims(l);
     matrices(py, l.wa(), n + m)
 }
 
 /// Sets the advantage (or Q) weights from matrices: the setter of the property `name`.
-fn set_advantage_matrices(
+pub(super) fn set_advantage_matrices(
     l: &mut GeneralLearners,
     name: &'static str,
     v: &Bound<'_, PyAny>,
 ) -> PyResult<()> {
-    let (_, n, m) = dims(l);
-    let w = matrices_arg(name, v, l, n + m)?;
+    let (ns, n, m) = dims(l);
+    let w = matrices_arg(name, v, ns, n + m)?;
     no_panic(|| l.set_advantage_matrices(name, &w))?.map_err(value_error)
-}
-
-fn repr(class: &str, l: &GeneralLearners) -> String {
-    format!(
-        "{class}(n_systems={}, system={}, steps={})",
-        l.n_systems(),
-        super::linear_quadratic::repr(&l.config().system),
-        l.steps()
-    )
-}
-
-macro_rules! shared_methods {
-    ($t:ident, $name:literal) => {
-        #[pymethods]
-        impl $t {
-            /// Each system's greedy action at its state, (n_systems, m); with `explore`,
-            /// uniform in [-1, 1]^m with probability `explore_prob` (from the `act` stream).
-            #[pyo3(signature = (x, explore=false))]
-            fn act<'py>(
-                &self,
-                py: Python<'py>,
-                x: &Bound<'py, PyAny>,
-                explore: bool,
-            ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-                let mut l = self.0.lock()?;
-                let (ns, _, m) = dims(&l);
-                let x = states_arg("x", x, &l)?;
-                let u = no_panic(|| l.act(&x, explore))?.map_err(value_error)?;
-                Ok(numpy::ndarray::Array2::from_shape_vec((ns, m), u)
-                    .map_err(|e| PyValueError::new_err(e.to_string()))?
-                    .into_pyarray(py))
-            }
-
-            fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-                state_tuple(py, &self.0.lock()?.save())
-            }
-
-            /// Pickling by constructor arguments (keyword: `system` is keyword-only) and
-            /// state, for every pickle protocol.
-            #[allow(clippy::type_complexity)]
-            fn __reduce__<'py>(
-                slf: &Bound<'py, Self>,
-            ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>, Bound<'py, PyTuple>)> {
-                let py = slf.py();
-                let this = slf.get();
-                let kwargs = this.constructor_kwargs(py)?;
-                let args = (slf.get_type(), PyTuple::empty(py), kwargs).into_pyobject(py)?;
-                Ok((newobj_ex(py)?, args, this.__getstate__(py)?))
-            }
-
-            fn __setstate__(&self, state: &Bound<'_, PyAny>) -> PyResult<()> {
-                let mut l = self.0.lock()?;
-                let saved = state_arg($name, state)?;
-                no_panic(|| l.restore(&saved))?.map_err(|e| restore_error($name, e))
-            }
-
-            /// Runs the protocol for up to `max_steps` time steps; with `tol`, stops at the
-            /// first step at which mean ||K_hat - K||_F < tol or a system diverged.
-            #[pyo3(signature = (max_steps, tol=None))]
-            fn learn(
-                &self,
-                py: Python<'_>,
-                #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
-                #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
-            ) -> PyResult<PyLearnResult> {
-                let mut guard = self.0.lock()?;
-                learn(py, &mut guard, max_steps, tol)
-            }
-
-            /// K_hat = Wa_uu^-1 Wa_ux of every system: (n_systems, m, n).
-            #[getter]
-            fn policy_gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-                let l = self.0.lock()?;
-                let s = &l.config().system;
-                let (n, m) = (s.n_states(), s.n_actions());
-                Ok(
-                    numpy::ndarray::Array3::from_shape_vec((l.n_systems(), m, n), l.policy_gains())
-                        .expect("shape")
-                        .into_pyarray(py),
-                )
-            }
-            /// Mean ||K_hat - K||_F over the systems that have not diverged (never NaN).
-            #[getter]
-            fn policy_error(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.policy_error())
-            }
-            #[getter]
-            fn diverged<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<bool>>> {
-                let l = self.0.lock()?;
-                Ok(l.diverged().to_vec().into_pyarray(py))
-            }
-            #[getter]
-            fn steps(&self) -> PyResult<u64> {
-                let l = self.0.lock()?;
-                Ok(l.steps())
-            }
-            #[getter]
-            fn n_systems(&self) -> PyResult<usize> {
-                let l = self.0.lock()?;
-                Ok(l.n_systems())
-            }
-            #[getter]
-            fn system(&self) -> PyResult<PyLinearQuadratic> {
-                let l = self.0.lock()?;
-                Ok(PyLinearQuadratic((*l.config().system).clone()))
-            }
-            /// "linear" or "box": the reading of the maximum over actions.
-            #[getter]
-            fn maximizer(&self) -> PyResult<&'static str> {
-                let l = self.0.lock()?;
-                Ok(maximizer_name(l.config().maximizer))
-            }
-        }
-    };
-}
-
-/// `n_systems` advantage-updating learners of one `LinearQuadratic` system.
-#[pyclass(
-    frozen,
-    name = "LQAdvantageUpdating",
-    module = "advantage_updating._core"
-)]
-struct PyLqAdvantageUpdating(Guarded<GeneralLearners>);
-
-#[pymethods]
-impl PyLqAdvantageUpdating {
-    #[new]
-    #[pyo3(signature = (n_systems=100, *, system, alpha=0.3, beta=0.3, omega=0.3, reward_noise_std=0.0, explore_prob=0.5, normalizations_per_step=1, seed=0, maximizer="linear"))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
-        system: PyRef<'_, PyLinearQuadratic>,
-        #[pyo3(from_py_with = super::args::alpha)] alpha: f64,
-        #[pyo3(from_py_with = super::args::beta)] beta: f64,
-        #[pyo3(from_py_with = super::args::omega)] omega: f64,
-        #[pyo3(from_py_with = super::args::reward_noise_std)] reward_noise_std: f64,
-        #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
-        #[pyo3(from_py_with = super::args::normalizations_per_step)] normalizations_per_step: i128,
-        #[pyo3(from_py_with = super::args::seed)] seed: i128,
-        maximizer: &str,
-    ) -> PyResult<Self> {
-        let args = Args {
-            n_systems,
-            system: &system,
-            alpha,
-            reward_noise_std,
-            explore_prob,
-            seed,
-            maximizer,
-        };
-        let advantage = (beta, omega, normalizations_per_step);
-        learners("LQAdvantageUpdating", args, Some(advantage)).map(Self)
-    }
-
-    /// Updates 11 and 12 (14 and 12 at dt = 0), then `normalizations_per_step` updates 13,
-    /// for every system from the caller's transitions.
-    #[pyo3(signature = (x, u, reward, x_next=None))]
-    fn update(
-        &self,
-        x: &Bound<'_, PyAny>,
-        u: &Bound<'_, PyAny>,
-        reward: &Bound<'_, PyAny>,
-        x_next: Option<&Bound<'_, PyAny>>,
-    ) -> PyResult<()> {
-        update(&mut *self.0.lock()?, x, u, reward, x_next)
-    }
-    /// One normalizing update (13) for every system at the given states and actions.
-    fn normalize(&self, x: &Bound<'_, PyAny>, u: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut l = self.0.lock()?;
-        let x = states_arg("x", x, &l)?;
-        let u = actions_arg("u", u, &l)?;
-        no_panic(|| l.normalize(&x, &u))?.map_err(value_error)
-    }
-    /// V(x) = x'Wv x for every system, (n_systems,).
-    fn value<'py>(
-        &self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let x = states_arg("x", x, &l)?;
-        let v = no_panic(|| l.value(&x))?.map_err(value_error)?;
-        Ok(array(py, v))
-    }
-    /// A(x, u) = z'Wa z for every system, (n_systems,).
-    fn advantage<'py>(
-        &self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-        u: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        advantage(py, &*self.0.lock()?, x, u)
-    }
-    /// A_ref(x) (eq. 10): A at the greedy action, for every system, (n_systems,).
-    fn advantage_ref<'py>(
-        &self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        advantage_ref(py, &*self.0.lock()?, x)
-    }
-
-    /// The value weights as matrices: V(x) = x'Wv x, (n_systems, n, n).
-    #[getter]
-    fn value_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let l = self.0.lock()?;
-        Ok(matrices(py, l.wv(), l.config().system.n_states()))
-    }
-    #[setter]
-    fn set_value_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut l = self.0.lock()?;
-        let n = l.config().system.n_states();
-        let w = matrices_arg("value_matrices", v, &l, n)?;
-        no_panic(|| l.set_value_matrices(&w))?.map_err(value_error)
-    }
-    /// The advantage weights as matrices: A(x, u) = z'Wa z, (n_systems, n + m, n + m).
-    #[getter]
-    fn advantage_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        Ok(advantage_matrices(py, &*self.0.lock()?))
-    }
-    #[setter]
-    fn set_advantage_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        set_advantage_matrices(&mut *self.0.lock()?, "advantage_matrices", v)
-    }
-    fn __repr__(&self) -> PyResult<String> {
-        Ok(repr("LQAdvantageUpdating", &*self.0.lock()?))
-    }
-}
-shared_methods!(PyLqAdvantageUpdating, "LQAdvantageUpdating");
-super::config_getters!(PyLqAdvantageUpdating: alpha: f64, reward_noise_std: f64, explore_prob: f64,
-    seed: u64, beta: f64, omega: f64, normalizations_per_step: usize);
-
-impl PyLqAdvantageUpdating {
-    /// The constructor's keyword arguments, for `__reduce__`.
-    fn constructor_kwargs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let l = self.0.lock()?;
-        let kw = shared_kwargs(py, &l)?;
-        let c = l.config();
-        kw.set_item("beta", c.beta)?;
-        kw.set_item("omega", c.omega)?;
-        kw.set_item("normalizations_per_step", c.normalizations_per_step)?;
-        Ok(kw)
-    }
-}
-
-/// `n_systems` Q-learners of one `LinearQuadratic` system.
-#[pyclass(frozen, name = "LQQLearning", module = "advantage_updating._core")]
-struct PyLqQLearning(Guarded<GeneralLearners>);
-
-#[pymethods]
-impl PyLqQLearning {
-    #[new]
-    #[pyo3(signature = (n_systems=100, *, system, alpha=1.0, reward_noise_std=0.0, explore_prob=0.5, seed=0, maximizer="linear"))]
-    fn new(
-        #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
-        system: PyRef<'_, PyLinearQuadratic>,
-        #[pyo3(from_py_with = super::args::alpha)] alpha: f64,
-        #[pyo3(from_py_with = super::args::reward_noise_std)] reward_noise_std: f64,
-        #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
-        #[pyo3(from_py_with = super::args::seed)] seed: i128,
-        maximizer: &str,
-    ) -> PyResult<Self> {
-        let args = Args {
-            n_systems,
-            system: &system,
-            alpha,
-            reward_noise_std,
-            explore_prob,
-            seed,
-            maximizer,
-        };
-        learners("LQQLearning", args, None).map(Self)
-    }
-
-    /// Eq. 7 for every system from the caller's transitions (the max at the greedy u').
-    fn update(
-        &self,
-        x: &Bound<'_, PyAny>,
-        u: &Bound<'_, PyAny>,
-        reward: &Bound<'_, PyAny>,
-        x_next: &Bound<'_, PyAny>,
-    ) -> PyResult<()> {
-        update(&mut *self.0.lock()?, x, u, reward, Some(x_next))
-    }
-    /// Q(x, u) = z'Wq z for every system, (n_systems,).
-    fn q_value<'py>(
-        &self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-        u: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        advantage(py, &*self.0.lock()?, x, u)
-    }
-    /// Q at the greedy action for every system (the max of eq. 7), (n_systems,).
-    fn max_q_value<'py>(
-        &self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        advantage_ref(py, &*self.0.lock()?, x)
-    }
-
-    /// The Q weights as matrices: Q(x, u) = z'Wq z, (n_systems, n + m, n + m).
-    #[getter]
-    fn q_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        Ok(advantage_matrices(py, &*self.0.lock()?))
-    }
-    #[setter]
-    fn set_q_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
-        set_advantage_matrices(&mut *self.0.lock()?, "q_matrices", v)
-    }
-    fn __repr__(&self) -> PyResult<String> {
-        Ok(repr("LQQLearning", &*self.0.lock()?))
-    }
-}
-shared_methods!(PyLqQLearning, "LQQLearning");
-super::config_getters!(PyLqQLearning: alpha: f64, reward_noise_std: f64, explore_prob: f64,
-    seed: u64);
-
-impl PyLqQLearning {
-    /// The constructor's keyword arguments, for `__reduce__`.
-    fn constructor_kwargs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let l = self.0.lock()?;
-        shared_kwargs(py, &l)
-    }
-}
-
-pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_class::<PyLqAdvantageUpdating>()?;
-    m.add_class::<PyLqQLearning>()?;
-    Ok(())
 }

@@ -1,11 +1,14 @@
 //! Bindings of the batched learners (`crate::learners`).
 
-use numpy::{IntoPyArray, PyArray1};
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use numpy::{IntoPyArray, PyArray1, PyArray3};
+use pyo3::exceptions::{PyAttributeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyTuple};
+use pyo3::types::{PyBytes, PyDict, PyTuple};
 
-use super::{Guarded, value_error};
+use super::general_learners as general;
+use super::linear_quadratic::PyLinearQuadratic;
+use super::{Guarded, no_panic, value_error};
+use crate::general_learners::{GeneralLearners, Maximizer, weights_from_matrices};
 use crate::learners::{
     self, AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, Reading, SavedState, Stop,
 };
@@ -73,6 +76,24 @@ fn maximizer_arg(ob: &Bound<'_, PyAny>) -> PyResult<Reading> {
         ))
     })?;
     Reading::parse(&name).map_err(value_error)
+}
+
+/// `maximizer=None` (the default: "box" for the paper's system, "linear" for a
+/// `LinearQuadratic` one) or a reading.
+fn opt_maximizer_arg(ob: &Bound<'_, PyAny>) -> PyResult<Option<Reading>> {
+    if ob.is_none() {
+        Ok(None)
+    } else {
+        maximizer_arg(ob).map(Some)
+    }
+}
+
+fn opt_dt_arg(ob: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    super::convert::opt_real_arg("dt", ob)
+}
+
+fn opt_gamma_arg(ob: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    super::convert::opt_real_arg("gamma", ob)
 }
 
 fn divergence_bound_arg(ob: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
@@ -234,32 +255,136 @@ pub(super) fn result(
     }
 }
 
+/// The paper's time step and discount (notes section 5): the 1-D learners' defaults.
+const PAPER_DT: f64 = 0.03;
+const PAPER_GAMMA: f64 = 0.9;
+
+/// What a learner class holds: the paper's 1-D system with its own kernels (the default),
+/// or the n-dimensional learners of a `LinearQuadratic` system (`system=`). One class for
+/// both, as the paper has one algorithm for both: every method dispatches, and the few
+/// attributes that only the 1-D system has (w1..w4, k1) say so on the other.
+// One per Python object, so the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
+enum Core<P> {
+    Paper(P),
+    General(GeneralLearners),
+}
+
+impl<P> Core<P> {
+    /// The 1-D core, or the AttributeError of a 1-D-only attribute `what` (with the
+    /// n-dimensional attribute to use `instead`).
+    fn paper(&self, class: &str, what: &str, instead: &str) -> PyResult<&P> {
+        match self {
+            Core::Paper(p) => Ok(p),
+            Core::General(_) => Err(paper_only(class, what, instead)),
+        }
+    }
+
+    fn paper_mut(&mut self, class: &str, what: &str, instead: &str) -> PyResult<&mut P> {
+        match self {
+            Core::Paper(p) => Ok(p),
+            Core::General(_) => Err(paper_only(class, what, instead)),
+        }
+    }
+}
+
+fn paper_only(class: &str, what: &str, instead: &str) -> PyErr {
+    PyAttributeError::new_err(format!(
+        "{class}.{what} belongs to the paper's 1-D system; this learner learns a \
+         LinearQuadratic system (system=): use {instead}"
+    ))
+}
+
+/// The 1-D arguments that `system=` leaves no meaning: a `LinearQuadratic` carries its own
+/// dt and gamma, and its learners have the paper's divergence rule only.
+fn check_general_args(
+    dt: Option<f64>,
+    gamma: Option<f64>,
+    divergence_bound: Option<f64>,
+) -> PyResult<()> {
+    for (name, v) in [("dt", dt), ("gamma", gamma)] {
+        if v.is_some() {
+            return Err(PyValueError::new_err(format!(
+                "{name} must be None with system=: the system carries its own {name} \
+                 (LinearQuadratic(..., {name}=...))"
+            )));
+        }
+    }
+    if divergence_bound.is_some() {
+        return Err(PyValueError::new_err(
+            "divergence_bound must be None with system=: learners of a LinearQuadratic \
+             system diverge only when a weight becomes non-finite (the paper's rule)",
+        ));
+    }
+    Ok(())
+}
+
+/// The n-dimensional learners' reading: "linear" unless "box" is asked for.
+fn general_maximizer(m: Option<Reading>) -> Maximizer {
+    match m {
+        Some(Reading::Box) => Maximizer::Box,
+        Some(Reading::Linear) | None => Maximizer::Linear,
+    }
+}
+
+/// The 1-D weights as matrices: V's (n_systems, 1, 1) from [w1], A's or Q's
+/// (n_systems, 2, 2) from [w2, w3, w4] (w3 x u is the off-diagonal pair of z'Wz).
+fn paper_matrices<'py>(py: Python<'py>, w: &[&Vec<f64>]) -> Bound<'py, PyArray3<f64>> {
+    let n = w[0].len();
+    let per_system: Vec<f64> = (0..n).flat_map(|i| w.iter().map(move |w| w[i])).collect();
+    let k = if w.len() == 1 { 1 } else { 2 };
+    general::matrices(py, &per_system, k)
+}
+
+/// The 1-D weights of a matrices setter: symmetric matrices as `paper_matrices` gives them,
+/// their weights finite and within the learner's divergence bound; `count` vectors
+/// ([w1] or [w2, w3, w4]).
+fn paper_weights_of(
+    name: &'static str,
+    v: &Bound<'_, PyAny>,
+    n: usize,
+    count: usize,
+    bound: Option<f64>,
+) -> PyResult<Vec<Vec<f64>>> {
+    let k = if count == 1 { 1 } else { 2 };
+    let m = general::matrices_arg(name, v, n, k)?;
+    let w = no_panic(|| weights_from_matrices(name, &m, n, k))?.map_err(value_error)?;
+    if let Some(b) = bound.filter(|&b| !w.iter().all(|w| w.abs() <= b)) {
+        return Err(PyValueError::new_err(format!(
+            "{name} must be within divergence_bound: every weight |w| <= {b:e}"
+        )));
+    }
+    Ok((0..count)
+        .map(|j| w.iter().skip(j).step_by(count).copied().collect())
+        .collect())
+}
+
 /// `n_systems` independent advantage-updating learners (see the stub for the docs).
 #[pyclass(
     frozen,
     name = "AdvantageUpdating",
     module = "advantage_updating._core"
 )]
-struct PyAdvantageUpdating(Guarded<AdvantageUpdating>);
+struct PyAdvantageUpdating(Guarded<Core<AdvantageUpdating>>);
 
 #[pymethods]
 impl PyAdvantageUpdating {
     #[new]
     #[pyo3(signature = (
-        n_systems=100, dt=0.03, gamma=0.9, alpha=0.3, beta=0.3, omega=0.3,
+        n_systems=100, dt=None, gamma=None, alpha=0.3, beta=0.3, omega=0.3,
         reward_noise_std=0.0, explore_prob=0.5, normalizations_per_step=1, seed=0,
-        maximizer=Reading::Box, divergence_bound=None
+        maximizer=None, divergence_bound=None, *, system=None
     ))]
     #[pyo3(
-        text_signature = "(n_systems=100, dt=0.03, gamma=0.9, alpha=0.3, beta=0.3, \
+        text_signature = "(n_systems=100, dt=None, gamma=None, alpha=0.3, beta=0.3, \
         omega=0.3, reward_noise_std=0.0, explore_prob=0.5, normalizations_per_step=1, seed=0, \
-        maximizer='box', divergence_bound=None)"
+        maximizer=None, divergence_bound=None, *, system=None)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
         #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
-        #[pyo3(from_py_with = super::args::dt)] dt: f64,
-        #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
+        #[pyo3(from_py_with = opt_dt_arg)] dt: Option<f64>,
+        #[pyo3(from_py_with = opt_gamma_arg)] gamma: Option<f64>,
         #[pyo3(from_py_with = super::args::alpha)] alpha: f64,
         #[pyo3(from_py_with = super::args::beta)] beta: f64,
         #[pyo3(from_py_with = super::args::omega)] omega: f64,
@@ -267,51 +392,46 @@ impl PyAdvantageUpdating {
         #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
         #[pyo3(from_py_with = super::args::normalizations_per_step)] normalizations_per_step: i128,
         #[pyo3(from_py_with = super::args::seed)] seed: i128,
-        #[pyo3(from_py_with = maximizer_arg)] maximizer: Reading,
+        #[pyo3(from_py_with = opt_maximizer_arg)] maximizer: Option<Reading>,
         #[pyo3(from_py_with = divergence_bound_arg)] divergence_bound: Option<f64>,
+        system: Option<PyRef<'_, PyLinearQuadratic>>,
     ) -> PyResult<Self> {
-        let config = AdvantageConfig {
-            n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
-            dt,
-            gamma,
-            alpha,
-            beta,
-            omega,
-            reward_noise_std,
-            explore_prob,
-            normalizations_per_step: int_arg(
-                "normalizations_per_step",
-                normalizations_per_step,
-                0,
-                1000,
-            )? as u32,
-            seed: int_arg("seed", seed, 0, u64::MAX)?,
-            maximizer,
-            divergence_bound,
+        let core = if let Some(system) = system {
+            check_general_args(dt, gamma, divergence_bound)?;
+            let args = general::Args {
+                n_systems,
+                system: &system,
+                alpha,
+                reward_noise_std,
+                explore_prob,
+                seed,
+                maximizer: general_maximizer(maximizer),
+            };
+            let advantage = (beta, omega, normalizations_per_step);
+            Core::General(general::new(args, Some(advantage))?)
+        } else {
+            let config = AdvantageConfig {
+                n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
+                dt: dt.unwrap_or(PAPER_DT),
+                gamma: gamma.unwrap_or(PAPER_GAMMA),
+                alpha,
+                beta,
+                omega,
+                reward_noise_std,
+                explore_prob,
+                normalizations_per_step: int_arg(
+                    "normalizations_per_step",
+                    normalizations_per_step,
+                    0,
+                    1000,
+                )? as u32,
+                seed: int_arg("seed", seed, 0, u64::MAX)?,
+                maximizer: maximizer.unwrap_or(Reading::Box),
+                divergence_bound,
+            };
+            Core::Paper(AdvantageUpdating::new(config).map_err(value_error)?)
         };
-        AdvantageUpdating::new(config)
-            .map(|l| Self(Guarded::new("AdvantageUpdating", l)))
-            .map_err(value_error)
-    }
-
-    #[pyo3(signature = (max_steps, tol=None))]
-    fn learn(
-        slf: &Bound<'_, Self>,
-        py: Python<'_>,
-        #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
-        #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
-    ) -> PyResult<PyLearnResult> {
-        let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
-        let tol = tol_arg(tol)?;
-        let mut guard = slf.get().0.lock()?;
-        let l = &mut *guard;
-        check_step_count(l.steps_taken(), max_steps, "max_steps")?;
-        let n = l.n_systems();
-        let (steps, learned) =
-            learn_loop(py, CHUNK_UPDATES, n, max_steps, tol.is_some(), |py, s| {
-                py.detach(|| super::no_panic(|| l.learn(s, tol)))
-            })?;
-        Ok(result(steps, learned, l.policy_error(), &l.diverged))
+        Ok(Self(Guarded::new("AdvantageUpdating", core)))
     }
 
     #[pyo3(signature = (x, u, reward, x_next=None))]
@@ -322,7 +442,11 @@ impl PyAdvantageUpdating {
         reward: &Bound<'_, PyAny>,
         x_next: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        let mut l = self.0.lock()?;
+        let mut guard = self.0.lock()?;
+        let l = match &mut *guard {
+            Core::Paper(l) => l,
+            Core::General(g) => return general::update(g, x, u, reward, x_next),
+        };
         let n = l.n_systems();
         check_step_count(l.steps_taken(), 1, "update")?;
         let x = array_arg("x", x, n)?;
@@ -350,7 +474,11 @@ impl PyAdvantageUpdating {
     }
 
     fn normalize(&self, x: &Bound<'_, PyAny>, u: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut l = self.0.lock()?;
+        let mut guard = self.0.lock()?;
+        let l = match &mut *guard {
+            Core::Paper(l) => l,
+            Core::General(g) => return general::normalize(g, x, u),
+        };
         let n = l.n_systems();
         let x = array_arg("x", x, n)?;
         let u = array_arg("u", u, n)?;
@@ -364,9 +492,10 @@ impl PyAdvantageUpdating {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let x = array_arg("x", x, l.n_systems())?;
-        Ok(array(py, l.value(&x)))
+        match &*self.0.lock()? {
+            Core::Paper(l) => Ok(array(py, l.value(&array_arg("x", x, l.n_systems())?))),
+            Core::General(g) => general::value(py, g, x),
+        }
     }
 
     fn advantage<'py>(
@@ -375,10 +504,14 @@ impl PyAdvantageUpdating {
         x: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let n = l.n_systems();
-        let (x, u) = (array_arg("x", x, n)?, array_arg("u", u, n)?);
-        Ok(array(py, l.advantage(&x, &u)))
+        match &*self.0.lock()? {
+            Core::Paper(l) => {
+                let n = l.n_systems();
+                let (x, u) = (array_arg("x", x, n)?, array_arg("u", u, n)?);
+                Ok(array(py, l.advantage(&x, &u)))
+            }
+            Core::General(g) => general::advantage(py, g, x, u),
+        }
     }
 
     fn advantage_ref<'py>(
@@ -386,129 +519,274 @@ impl PyAdvantageUpdating {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let x = array_arg("x", x, l.n_systems())?;
-        Ok(array(py, l.advantage_ref(&x)))
+        match &*self.0.lock()? {
+            Core::Paper(l) => Ok(array(
+                py,
+                l.advantage_ref(&array_arg("x", x, l.n_systems())?),
+            )),
+            Core::General(g) => general::advantage_ref(py, g, x),
+        }
     }
 
     #[getter]
     fn w1<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let l = self.0.lock()?;
+        let l = l.paper("AdvantageUpdating", "w1", "value_matrices")?;
         Ok(array(py, l.w1.clone()))
     }
     #[setter]
     fn set_w1(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
         let mut l = self.0.lock()?;
+        let l = l.paper_mut("AdvantageUpdating", "w1", "value_matrices")?;
         l.w1 = weights_arg("w1", v, l.n_systems(), l.divergence_bound())?;
         Ok(())
     }
 
+    /// V's weights as matrices, V(x) = x'Wv x: (n_systems, n, n) (n = 1 for the paper's).
+    #[getter]
+    fn value_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        Ok(match &*self.0.lock()? {
+            Core::Paper(l) => paper_matrices(py, &[&l.w1]),
+            Core::General(g) => general::value_matrices(py, g),
+        })
+    }
+    #[setter]
+    fn set_value_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        match &mut *self.0.lock()? {
+            Core::Paper(l) => {
+                let (n, b) = (l.n_systems(), l.divergence_bound());
+                let mut w = paper_weights_of("value_matrices", v, n, 1, b)?;
+                l.w1 = w.swap_remove(0);
+                Ok(())
+            }
+            Core::General(g) => general::set_value_matrices(g, v),
+        }
+    }
+
+    /// A's weights as matrices, A(x, u) = z'Wa z with z = (x, u).
+    #[getter]
+    fn advantage_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        Ok(match &*self.0.lock()? {
+            Core::Paper(l) => paper_matrices(py, &[&l.w2, &l.w3, &l.w4]),
+            Core::General(g) => general::advantage_matrices(py, g),
+        })
+    }
+    #[setter]
+    fn set_advantage_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        set_a_or_q_matrices(&mut *self.0.lock()?, "advantage_matrices", v)
+    }
+
+    #[getter]
+    fn beta(&self) -> PyResult<f64> {
+        Ok(match &*self.0.lock()? {
+            Core::Paper(l) => l.config().beta,
+            Core::General(g) => g.config().beta,
+        })
+    }
+    #[getter]
+    fn omega(&self) -> PyResult<f64> {
+        Ok(match &*self.0.lock()? {
+            Core::Paper(l) => l.config().omega,
+            Core::General(g) => g.config().omega,
+        })
+    }
+    #[getter]
+    fn normalizations_per_step(&self) -> PyResult<u64> {
+        Ok(match &*self.0.lock()? {
+            Core::Paper(l) => l.config().normalizations_per_step.into(),
+            Core::General(g) => g.config().normalizations_per_step as u64,
+        })
+    }
+
     fn __repr__(&self) -> PyResult<String> {
-        let l = self.0.lock()?;
-        let c = l.config();
-        Ok(format!(
-            "AdvantageUpdating(n_systems={}, dt={}, gamma={}, alpha={}, beta={}, omega={}, \
-             reward_noise_std={}, explore_prob={}, normalizations_per_step={}, seed={}, \
-             maximizer='{}', divergence_bound={}) after {} steps",
-            c.n_systems,
-            c.dt,
-            c.gamma,
-            c.alpha,
-            c.beta,
-            c.omega,
-            c.reward_noise_std,
-            c.explore_prob,
-            c.normalizations_per_step,
-            c.seed,
-            c.maximizer.name(),
-            bound_repr(c.divergence_bound),
-            l.steps_taken()
-        ))
+        Ok(match &*self.0.lock()? {
+            Core::Paper(l) => {
+                let c = l.config();
+                format!(
+                    "AdvantageUpdating(n_systems={}, dt={}, gamma={}, alpha={}, beta={}, \
+                     omega={}, reward_noise_std={}, explore_prob={}, normalizations_per_step={}, \
+                     seed={}, maximizer='{}', divergence_bound={}) after {} steps",
+                    c.n_systems,
+                    c.dt,
+                    c.gamma,
+                    c.alpha,
+                    c.beta,
+                    c.omega,
+                    c.reward_noise_std,
+                    c.explore_prob,
+                    c.normalizations_per_step,
+                    c.seed,
+                    c.maximizer.name(),
+                    bound_repr(c.divergence_bound),
+                    l.steps_taken()
+                )
+            }
+            Core::General(g) => {
+                let c = g.config();
+                format!(
+                    "AdvantageUpdating(n_systems={}, alpha={}, beta={}, omega={}, \
+                     reward_noise_std={}, explore_prob={}, normalizations_per_step={}, seed={}, \
+                     maximizer='{}', system={}) after {} steps",
+                    c.n_systems,
+                    c.alpha,
+                    c.beta,
+                    c.omega,
+                    c.reward_noise_std,
+                    c.explore_prob,
+                    c.normalizations_per_step,
+                    c.seed,
+                    general::maximizer_name(c.maximizer),
+                    super::linear_quadratic::repr(&c.system),
+                    g.steps()
+                )
+            }
+        })
     }
 }
 
 impl PyAdvantageUpdating {
-    /// The constructor's arguments, for `__reduce__`.
-    fn constructor_args<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let l = self.0.lock()?;
-        let c = l.config();
-        (
-            c.n_systems,
-            c.dt,
-            c.gamma,
-            c.alpha,
-            c.beta,
-            c.omega,
-            c.reward_noise_std,
-            c.explore_prob,
-            c.normalizations_per_step,
-            c.seed,
-            c.maximizer.name(),
-            c.divergence_bound,
-        )
-            .into_pyobject(py)
+    /// The constructor's arguments, for `__reduce__`: positional for the paper's system (as
+    /// earlier versions pickled them), keywords with `system` (it is keyword-only).
+    fn constructor_args<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyTuple>, Option<Bound<'py, PyDict>>)> {
+        match &*self.0.lock()? {
+            Core::Paper(l) => {
+                let c = l.config();
+                let args = (
+                    c.n_systems,
+                    c.dt,
+                    c.gamma,
+                    c.alpha,
+                    c.beta,
+                    c.omega,
+                    c.reward_noise_std,
+                    c.explore_prob,
+                    c.normalizations_per_step,
+                    c.seed,
+                    c.maximizer.name(),
+                    c.divergence_bound,
+                );
+                Ok((args.into_pyobject(py)?, None))
+            }
+            Core::General(g) => {
+                let kw = general::shared_kwargs(py, g)?;
+                let c = g.config();
+                kw.set_item("beta", c.beta)?;
+                kw.set_item("omega", c.omega)?;
+                kw.set_item("normalizations_per_step", c.normalizations_per_step)?;
+                Ok((PyTuple::empty(py), Some(kw)))
+            }
+        }
+    }
+}
+
+/// Sets A's (or Q's) weights from matrices: the setter of the property `name`.
+fn set_a_or_q_matrices<P: PaperQuadratic>(
+    core: &mut Core<P>,
+    name: &'static str,
+    v: &Bound<'_, PyAny>,
+) -> PyResult<()> {
+    match core {
+        Core::Paper(l) => {
+            let (n, b) = (l.n_systems(), l.divergence_bound());
+            let w = paper_weights_of(name, v, n, 3, b)?;
+            let [w2, w3, w4] = l.quadratic_weights();
+            for (dst, src) in [w2, w3, w4].into_iter().zip(w) {
+                *dst = src;
+            }
+            Ok(())
+        }
+        Core::General(g) => general::set_advantage_matrices(g, name, v),
+    }
+}
+
+/// The 1-D learners' A (or Q) weights w2, w3, w4, which both cores name alike.
+trait PaperQuadratic {
+    fn n_systems(&self) -> usize;
+    fn divergence_bound(&self) -> Option<f64>;
+    fn quadratic_weights(&mut self) -> [&mut Vec<f64>; 3];
+}
+
+impl PaperQuadratic for AdvantageUpdating {
+    fn n_systems(&self) -> usize {
+        AdvantageUpdating::n_systems(self)
+    }
+    fn divergence_bound(&self) -> Option<f64> {
+        AdvantageUpdating::divergence_bound(self)
+    }
+    fn quadratic_weights(&mut self) -> [&mut Vec<f64>; 3] {
+        [&mut self.w2, &mut self.w3, &mut self.w4]
+    }
+}
+
+impl PaperQuadratic for QLearning {
+    fn n_systems(&self) -> usize {
+        QLearning::n_systems(self)
+    }
+    fn divergence_bound(&self) -> Option<f64> {
+        QLearning::divergence_bound(self)
+    }
+    fn quadratic_weights(&mut self) -> [&mut Vec<f64>; 3] {
+        [&mut self.w2, &mut self.w3, &mut self.w4]
     }
 }
 
 /// `n_systems` independent Q-learners (see the stub for the docs).
 #[pyclass(frozen, name = "QLearning", module = "advantage_updating._core")]
-struct PyQLearning(Guarded<QLearning>);
+struct PyQLearning(Guarded<Core<QLearning>>);
 
 #[pymethods]
 impl PyQLearning {
     #[new]
     #[pyo3(signature = (
-        n_systems=100, dt=0.03, gamma=0.9, alpha=1.0, reward_noise_std=0.0,
-        explore_prob=0.5, seed=0, maximizer=Reading::Box, divergence_bound=None
+        n_systems=100, dt=None, gamma=None, alpha=1.0, reward_noise_std=0.0,
+        explore_prob=0.5, seed=0, maximizer=None, divergence_bound=None, *, system=None
     ))]
-    #[pyo3(text_signature = "(n_systems=100, dt=0.03, gamma=0.9, alpha=1.0, \
-        reward_noise_std=0.0, explore_prob=0.5, seed=0, maximizer='box', divergence_bound=None)")]
+    #[pyo3(text_signature = "(n_systems=100, dt=None, gamma=None, alpha=1.0, \
+        reward_noise_std=0.0, explore_prob=0.5, seed=0, maximizer=None, divergence_bound=None, \
+        *, system=None)")]
     #[allow(clippy::too_many_arguments)]
     fn new(
         #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
-        #[pyo3(from_py_with = super::args::dt)] dt: f64,
-        #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
+        #[pyo3(from_py_with = opt_dt_arg)] dt: Option<f64>,
+        #[pyo3(from_py_with = opt_gamma_arg)] gamma: Option<f64>,
         #[pyo3(from_py_with = super::args::alpha)] alpha: f64,
         #[pyo3(from_py_with = super::args::reward_noise_std)] reward_noise_std: f64,
         #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
         #[pyo3(from_py_with = super::args::seed)] seed: i128,
-        #[pyo3(from_py_with = maximizer_arg)] maximizer: Reading,
+        #[pyo3(from_py_with = opt_maximizer_arg)] maximizer: Option<Reading>,
         #[pyo3(from_py_with = divergence_bound_arg)] divergence_bound: Option<f64>,
+        system: Option<PyRef<'_, PyLinearQuadratic>>,
     ) -> PyResult<Self> {
-        let config = QLearningConfig {
-            n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
-            dt,
-            gamma,
-            alpha,
-            reward_noise_std,
-            explore_prob,
-            seed: int_arg("seed", seed, 0, u64::MAX)?,
-            maximizer,
-            divergence_bound,
+        let core = if let Some(system) = system {
+            check_general_args(dt, gamma, divergence_bound)?;
+            let args = general::Args {
+                n_systems,
+                system: &system,
+                alpha,
+                reward_noise_std,
+                explore_prob,
+                seed,
+                maximizer: general_maximizer(maximizer),
+            };
+            Core::General(general::new(args, None)?)
+        } else {
+            let config = QLearningConfig {
+                n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
+                dt: dt.unwrap_or(PAPER_DT),
+                gamma: gamma.unwrap_or(PAPER_GAMMA),
+                alpha,
+                reward_noise_std,
+                explore_prob,
+                seed: int_arg("seed", seed, 0, u64::MAX)?,
+                maximizer: maximizer.unwrap_or(Reading::Box),
+                divergence_bound,
+            };
+            Core::Paper(QLearning::new(config).map_err(value_error)?)
         };
-        QLearning::new(config)
-            .map(|l| Self(Guarded::new("QLearning", l)))
-            .map_err(value_error)
-    }
-
-    #[pyo3(signature = (max_steps, tol=None))]
-    fn learn(
-        slf: &Bound<'_, Self>,
-        py: Python<'_>,
-        #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
-        #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
-    ) -> PyResult<PyLearnResult> {
-        let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
-        let tol = tol_arg(tol)?;
-        let mut guard = slf.get().0.lock()?;
-        let l = &mut *guard;
-        check_step_count(l.steps_taken(), max_steps, "max_steps")?;
-        let n = l.n_systems();
-        let (steps, learned) =
-            learn_loop(py, CHUNK_UPDATES, n, max_steps, tol.is_some(), |py, s| {
-                py.detach(|| super::no_panic(|| l.learn(s, tol)))
-            })?;
-        Ok(result(steps, learned, l.policy_error(), &l.diverged))
+        Ok(Self(Guarded::new("QLearning", core)))
     }
 
     fn update(
@@ -518,7 +796,11 @@ impl PyQLearning {
         reward: &Bound<'_, PyAny>,
         x_next: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
-        let mut l = self.0.lock()?;
+        let mut guard = self.0.lock()?;
+        let l = match &mut *guard {
+            Core::Paper(l) => l,
+            Core::General(g) => return general::update(g, x, u, reward, Some(x_next)),
+        };
         let n = l.n_systems();
         check_step_count(l.steps_taken(), 1, "update")?;
         let x = array_arg("x", x, n)?;
@@ -536,10 +818,14 @@ impl PyQLearning {
         x: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let n = l.n_systems();
-        let (x, u) = (array_arg("x", x, n)?, array_arg("u", u, n)?);
-        Ok(array(py, l.q_value(&x, &u)))
+        match &*self.0.lock()? {
+            Core::Paper(l) => {
+                let n = l.n_systems();
+                let (x, u) = (array_arg("x", x, n)?, array_arg("u", u, n)?);
+                Ok(array(py, l.q_value(&x, &u)))
+            }
+            Core::General(g) => general::advantage(py, g, x, u),
+        }
     }
 
     fn max_q_value<'py>(
@@ -547,48 +833,88 @@ impl PyQLearning {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.0.lock()?;
-        let x = array_arg("x", x, l.n_systems())?;
-        Ok(array(py, l.max_q_value(&x)))
+        match &*self.0.lock()? {
+            Core::Paper(l) => Ok(array(py, l.max_q_value(&array_arg("x", x, l.n_systems())?))),
+            Core::General(g) => general::advantage_ref(py, g, x),
+        }
+    }
+
+    /// Q's weights as matrices, Q(x, u) = z'Wq z with z = (x, u).
+    #[getter]
+    fn q_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        Ok(match &*self.0.lock()? {
+            Core::Paper(l) => paper_matrices(py, &[&l.w2, &l.w3, &l.w4]),
+            Core::General(g) => general::advantage_matrices(py, g),
+        })
+    }
+    #[setter]
+    fn set_q_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        set_a_or_q_matrices(&mut *self.0.lock()?, "q_matrices", v)
     }
 
     fn __repr__(&self) -> PyResult<String> {
-        let l = self.0.lock()?;
-        let c = l.config();
-        Ok(format!(
-            "QLearning(n_systems={}, dt={}, gamma={}, alpha={}, reward_noise_std={}, \
-             explore_prob={}, seed={}, maximizer='{}', divergence_bound={}) after {} steps",
-            c.n_systems,
-            c.dt,
-            c.gamma,
-            c.alpha,
-            c.reward_noise_std,
-            c.explore_prob,
-            c.seed,
-            c.maximizer.name(),
-            bound_repr(c.divergence_bound),
-            l.steps_taken()
-        ))
+        Ok(match &*self.0.lock()? {
+            Core::Paper(l) => {
+                let c = l.config();
+                format!(
+                    "QLearning(n_systems={}, dt={}, gamma={}, alpha={}, reward_noise_std={}, \
+                     explore_prob={}, seed={}, maximizer='{}', divergence_bound={}) after {} \
+                     steps",
+                    c.n_systems,
+                    c.dt,
+                    c.gamma,
+                    c.alpha,
+                    c.reward_noise_std,
+                    c.explore_prob,
+                    c.seed,
+                    c.maximizer.name(),
+                    bound_repr(c.divergence_bound),
+                    l.steps_taken()
+                )
+            }
+            Core::General(g) => {
+                let c = g.config();
+                format!(
+                    "QLearning(n_systems={}, alpha={}, reward_noise_std={}, explore_prob={}, \
+                     seed={}, maximizer='{}', system={}) after {} steps",
+                    c.n_systems,
+                    c.alpha,
+                    c.reward_noise_std,
+                    c.explore_prob,
+                    c.seed,
+                    general::maximizer_name(c.maximizer),
+                    super::linear_quadratic::repr(&c.system),
+                    g.steps()
+                )
+            }
+        })
     }
 }
 
 impl PyQLearning {
-    /// The constructor's arguments, for `__reduce__`.
-    fn constructor_args<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let l = self.0.lock()?;
-        let c = l.config();
-        (
-            c.n_systems,
-            c.dt,
-            c.gamma,
-            c.alpha,
-            c.reward_noise_std,
-            c.explore_prob,
-            c.seed,
-            c.maximizer.name(),
-            c.divergence_bound,
-        )
-            .into_pyobject(py)
+    /// The constructor's arguments, for `__reduce__` (as `PyAdvantageUpdating`'s).
+    fn constructor_args<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyTuple>, Option<Bound<'py, PyDict>>)> {
+        match &*self.0.lock()? {
+            Core::Paper(l) => {
+                let c = l.config();
+                let args = (
+                    c.n_systems,
+                    c.dt,
+                    c.gamma,
+                    c.alpha,
+                    c.reward_noise_std,
+                    c.explore_prob,
+                    c.seed,
+                    c.maximizer.name(),
+                    c.divergence_bound,
+                );
+                Ok((args.into_pyobject(py)?, None))
+            }
+            Core::General(g) => Ok((PyTuple::empty(py), Some(general::shared_kwargs(py, g)?))),
+        }
     }
 }
 
@@ -603,38 +929,66 @@ fn bound_repr(b: Option<f64>) -> String {
     b.map_or_else(|| "None".into(), |b| b.to_string())
 }
 
-/// The methods both learner classes share, read from fields and methods of the same names
-/// on their cores (`AdvantageUpdating`, `QLearning`); each class adds its own in its main
-/// `#[pymethods]` block.
+/// The methods both learner classes share. Their 1-D cores (`AdvantageUpdating`,
+/// `QLearning`) name their fields and methods alike, and the n-dimensional core is the same
+/// type for both; each class adds its own methods in its main `#[pymethods]` block.
 macro_rules! shared_learner_methods {
     ($class:ty, $name:literal) => {
         #[pymethods]
         impl $class {
             fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-                state_tuple(py, &self.0.lock()?.save())
+                let saved = match &*self.0.lock()? {
+                    Core::Paper(l) => l.save(),
+                    Core::General(g) => g.save(),
+                };
+                state_tuple(py, &saved)
             }
             /// Pickling by constructor arguments and state, for every pickle protocol.
+            #[allow(clippy::type_complexity)]
             fn __reduce__<'py>(
                 slf: &Bound<'py, Self>,
             ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>, Bound<'py, PyTuple>)> {
                 let py = slf.py();
                 let this = slf.get();
-                Ok((
-                    slf.get_type().into_any(),
-                    this.constructor_args(py)?,
-                    this.__getstate__(py)?,
-                ))
+                let state = this.__getstate__(py)?;
+                Ok(match this.constructor_args(py)? {
+                    (args, None) => (slf.get_type().into_any(), args, state),
+                    (_, Some(kwargs)) => {
+                        let args =
+                            (slf.get_type(), PyTuple::empty(py), kwargs).into_pyobject(py)?;
+                        (general::newobj_ex(py)?, args, state)
+                    }
+                })
             }
-            fn __setstate__(&self, state: (Vec<u8>, Vec<u8>, Vec<u8>, u64)) -> PyResult<()> {
-                let mut l = self.0.lock()?;
-                let (weights, diverged, streams, steps_taken) = state;
-                let saved = SavedState {
-                    weights,
-                    diverged,
-                    streams,
-                    steps_taken,
+            fn __setstate__(&self, state: &Bound<'_, PyAny>) -> PyResult<()> {
+                let saved = general::state_arg($name, state)?;
+                let restored = match &mut *self.0.lock()? {
+                    Core::Paper(l) => no_panic(|| l.restore(&saved))?,
+                    Core::General(g) => no_panic(|| g.restore(&saved))?,
                 };
-                l.restore(&saved).map_err(|e| restore_error($name, e))
+                restored.map_err(|e| restore_error($name, e))
+            }
+            #[pyo3(signature = (max_steps, tol=None))]
+            fn learn(
+                &self,
+                py: Python<'_>,
+                #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
+                #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
+            ) -> PyResult<PyLearnResult> {
+                let mut guard = self.0.lock()?;
+                let l = match &mut *guard {
+                    Core::Paper(l) => l,
+                    Core::General(g) => return general::learn(py, g, max_steps, tol),
+                };
+                let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
+                let tol = tol_arg(tol)?;
+                check_step_count(l.steps_taken(), max_steps, "max_steps")?;
+                let n = l.n_systems();
+                let (steps, learned) =
+                    learn_loop(py, CHUNK_UPDATES, n, max_steps, tol.is_some(), |py, s| {
+                        py.detach(|| super::no_panic(|| l.learn(s, tol)))
+                    })?;
+                Ok(result(steps, learned, l.policy_error(), &l.diverged))
             }
             #[pyo3(signature = (x, explore=false))]
             fn act<'py>(
@@ -642,81 +996,152 @@ macro_rules! shared_learner_methods {
                 py: Python<'py>,
                 x: &Bound<'py, PyAny>,
                 explore: bool,
-            ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-                let mut l = self.0.lock()?;
-                let x = array_arg("x", x, l.n_systems())?;
-                Ok(array(py, l.act(&x, explore)))
+            ) -> PyResult<Bound<'py, PyAny>> {
+                match &mut *self.0.lock()? {
+                    Core::Paper(l) => {
+                        let x = array_arg("x", x, l.n_systems())?;
+                        Ok(array(py, l.act(&x, explore)).into_any())
+                    }
+                    Core::General(g) => general::act(py, g, x, explore),
+                }
             }
             #[getter]
-            fn policy_gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-                let l = self.0.lock()?;
-                Ok(array(py, l.policy_gains()))
+            fn policy_gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(l) => array(py, l.policy_gains()).into_any(),
+                    Core::General(g) => general::policy_gains(py, g),
+                })
             }
             #[getter]
             fn policy_error(&self) -> PyResult<f64> {
-                let l = self.0.lock()?;
-                Ok(l.policy_error())
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(l) => l.policy_error(),
+                    Core::General(g) => g.policy_error(),
+                })
             }
             #[getter]
             fn steps_taken(&self) -> PyResult<u64> {
-                let l = self.0.lock()?;
-                Ok(l.steps_taken())
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(l) => l.steps_taken(),
+                    Core::General(g) => g.steps(),
+                })
             }
             #[getter]
             fn diverged<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<bool>>> {
-                let l = self.0.lock()?;
-                Ok(l.diverged.clone().into_pyarray(py))
+                let flags = match &*self.0.lock()? {
+                    Core::Paper(l) => l.diverged.clone(),
+                    Core::General(g) => g.diverged().to_vec(),
+                };
+                Ok(flags.into_pyarray(py))
             }
             #[getter]
             fn divergence_bound(&self) -> PyResult<Option<f64>> {
-                let l = self.0.lock()?;
-                Ok(l.divergence_bound())
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(l) => l.divergence_bound(),
+                    Core::General(_) => None,
+                })
             }
             #[getter]
             fn maximizer(&self) -> PyResult<&'static str> {
-                let l = self.0.lock()?;
-                Ok(l.config().maximizer.name())
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(l) => l.config().maximizer.name(),
+                    Core::General(g) => general::maximizer_name(g.config().maximizer),
+                })
             }
             #[getter]
             fn k1(&self) -> PyResult<f64> {
                 let l = self.0.lock()?;
-                Ok(l.solution().k1)
+                Ok(l.paper($name, "k1", "system.K")?.solution().k1)
+            }
+            #[getter]
+            fn system(&self) -> PyResult<Option<PyLinearQuadratic>> {
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(_) => None,
+                    Core::General(g) => Some(PyLinearQuadratic((*g.config().system).clone())),
+                })
             }
             #[getter]
             fn n_systems(&self) -> PyResult<usize> {
-                let l = self.0.lock()?;
-                Ok(l.n_systems())
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(l) => l.n_systems(),
+                    Core::General(g) => g.n_systems(),
+                })
+            }
+            #[getter]
+            fn dt(&self) -> PyResult<f64> {
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(l) => l.config().dt,
+                    Core::General(g) => g.config().system.dt(),
+                })
+            }
+            #[getter]
+            fn gamma(&self) -> PyResult<f64> {
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(l) => l.config().gamma,
+                    Core::General(g) => g.config().system.gamma(),
+                })
+            }
+            #[getter]
+            fn alpha(&self) -> PyResult<f64> {
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(l) => l.config().alpha,
+                    Core::General(g) => g.config().alpha,
+                })
+            }
+            #[getter]
+            fn reward_noise_std(&self) -> PyResult<f64> {
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(l) => l.config().reward_noise_std,
+                    Core::General(g) => g.config().reward_noise_std,
+                })
+            }
+            #[getter]
+            fn explore_prob(&self) -> PyResult<f64> {
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(l) => l.config().explore_prob,
+                    Core::General(g) => g.config().explore_prob,
+                })
+            }
+            #[getter]
+            fn seed(&self) -> PyResult<u64> {
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(l) => l.config().seed,
+                    Core::General(g) => g.config().seed,
+                })
             }
             #[getter]
             fn w2<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
                 let l = self.0.lock()?;
-                Ok(array(py, l.w2.clone()))
+                Ok(array(py, l.paper($name, "w2", MATRICES)?.w2.clone()))
             }
             #[setter]
             fn set_w2(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
                 let mut l = self.0.lock()?;
+                let l = l.paper_mut($name, "w2", MATRICES)?;
                 l.w2 = weights_arg("w2", v, l.n_systems(), l.divergence_bound())?;
                 Ok(())
             }
             #[getter]
             fn w3<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
                 let l = self.0.lock()?;
-                Ok(array(py, l.w3.clone()))
+                Ok(array(py, l.paper($name, "w3", MATRICES)?.w3.clone()))
             }
             #[setter]
             fn set_w3(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
                 let mut l = self.0.lock()?;
+                let l = l.paper_mut($name, "w3", MATRICES)?;
                 l.w3 = weights_arg("w3", v, l.n_systems(), l.divergence_bound())?;
                 Ok(())
             }
             #[getter]
             fn w4<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
                 let l = self.0.lock()?;
-                Ok(array(py, l.w4.clone()))
+                Ok(array(py, l.paper($name, "w4", MATRICES)?.w4.clone()))
             }
             #[setter]
             fn set_w4(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
                 let mut l = self.0.lock()?;
+                let l = l.paper_mut($name, "w4", MATRICES)?;
                 l.w4 = weights_arg("w4", v, l.n_systems(), l.divergence_bound())?;
                 Ok(())
             }
@@ -724,9 +1149,8 @@ macro_rules! shared_learner_methods {
     };
 }
 
+/// Where an n-dimensional learner keeps what w2..w4 are on the paper's system.
+const MATRICES: &str = "advantage_matrices (q_matrices for Q-learning)";
+
 shared_learner_methods!(PyAdvantageUpdating, "AdvantageUpdating");
 shared_learner_methods!(PyQLearning, "QLearning");
-super::config_getters!(PyAdvantageUpdating: dt: f64, gamma: f64, alpha: f64, reward_noise_std: f64,
-    explore_prob: f64, seed: u64, beta: f64, omega: f64, normalizations_per_step: u32);
-super::config_getters!(PyQLearning: dt: f64, gamma: f64, alpha: f64, reward_noise_std: f64,
-    explore_prob: f64, seed: u64);

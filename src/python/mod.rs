@@ -256,7 +256,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     lqr::register(m)?;
     linear_quadratic::register(m)?;
     lq_env::register(m)?;
-    general_learners::register(m)?;
     env::register(m)?;
     learners::register(m)?;
     vector_env::register(m)?;
@@ -294,21 +293,3 @@ pub(crate) mod args {
         max_steps: integer_arg("max_steps") -> i128;
     }
 }
-
-/// Getters of a learner pyclass (a `Guarded` core in field 0) that return the fields of
-/// the same names of its configuration: the 1-D and the n-dimensional learners'
-/// configurations name them alike.
-macro_rules! config_getters {
-    ($class:ty: $($field:ident: $t:ty),* $(,)?) => {
-        #[pymethods]
-        impl $class {
-            $(
-                #[getter]
-                fn $field(&self) -> PyResult<$t> {
-                    Ok(self.0.lock()?.config().$field)
-                }
-            )*
-        }
-    };
-}
-pub(crate) use config_getters;
