@@ -268,6 +268,11 @@ def test_learners(cls: Any, n_systems: Any, kwargs: Any, data: Any) -> None:
             else learners.q_value(x, u)
         ),
         lambda: setattr(learners, "w2", x),
+        lambda: setattr(
+            learners,
+            "advantage_matrices" if isinstance(learners, au.AdvantageUpdating) else "q_matrices",
+            data.draw(st.one_of(hnp.arrays(np.float64, (n, 2, 2)), shaped())),
+        ),
     ):
         if (r := check(call)) is not None:
             assert_finite(r)
@@ -330,6 +335,10 @@ LQ_LEARNER_ARGS = {
     "explore_prob": mostly(st.floats(0.0, 1.0), scalars),
     "seed": mostly(st.integers(0, 2**64 - 1), seeds),
     "maximizer": st.one_of(st.sampled_from(["linear", "linear", "box"]), junk),
+    # The 1-D arguments a system carries itself: None, or refused with system=.
+    "dt": st.one_of(st.none(), small_dt, scalars),
+    "gamma": st.one_of(st.none(), unit, scalars),
+    "divergence_bound": st.one_of(st.none(), unit, scalars),
 }
 LQ_AU_ARGS = {
     **LQ_LEARNER_ARGS,

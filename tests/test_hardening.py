@@ -280,6 +280,12 @@ LEARNER_PROBES: dict[str, Callable[[Any], Any]] = {
     "learn": lambda learner: learner.learn(1),
     "a weight": lambda learner: learner.w2,
     "a setting": lambda learner: learner.dt,
+    "system": lambda learner: learner.system,
+    "weight matrices": lambda learner: (
+        learner.advantage_matrices
+        if isinstance(learner, au.AdvantageUpdating)
+        else learner.q_matrices
+    ),
     "policy_gains": lambda learner: learner.policy_gains,
     "act": lambda learner: learner.act(np.zeros(10_000)),
     "pickle": lambda learner: pickle.dumps(learner),
