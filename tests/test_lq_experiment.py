@@ -40,6 +40,25 @@ def test_every_named_system_builds_and_the_r20_variant_keeps_its_action_in_the_b
         lq_system("pendulum", 0.1)
 
 
+def test_the_random_system_in_the_box_is_the_one_its_rule_chooses() -> None:
+    """``random_4x2_r5``: the first seed and then the smallest c of ``RANDOM_ACTION_COSTS``
+    for which R = c I keeps -Kx in [-1, 1]^2 on [-1, 1]^4 (at dt = 0.1)."""
+
+    def in_box(seed: int, c: float, dt: float = 0.1) -> bool:
+        s = LinearQuadratic.preset("random", n_states=4, n_actions=2, seed=seed, dt=dt)
+        return bool(np.abs(experiments._with_action_cost(s, c).K).sum(axis=1).max() <= 1.0)
+
+    costs = experiments.RANDOM_ACTION_COSTS
+    first = next(seed for seed in range(30) if any(in_box(seed, c) for c in costs))
+    assert (first, next(c for c in costs if in_box(first, c))) == (7, 5)
+    chosen = lq_system("random_4x2_r5", 0.1)
+    ref = LinearQuadratic.preset("random", n_states=4, n_actions=2, seed=7, dt=0.1)
+    np.testing.assert_array_equal(chosen.A, ref.A)
+    np.testing.assert_array_equal(chosen.R, 5 * np.eye(2))
+    for dt in (0.0, 0.001, 0.1):
+        assert np.abs(lq_system("random_4x2_r5", dt).K).sum(axis=1).max() <= 1.0
+
+
 def test_make_learner_builds_the_n_dimensional_learners() -> None:
     au = experiments.make_learner(
         "au", 0.1, {"alpha": 0.2, "beta": 0.1}, system="double_integrator", maximizer="linear"

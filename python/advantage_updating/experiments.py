@@ -105,6 +105,10 @@ COLUMNS = (
 #: first, and advantage updating's beta as a multiple of its rate last.
 LQ_COLUMNS = ("system", *COLUMNS, "beta_ratio")
 
+#: The action costs c (R = c I) tried when choosing a random system whose optimal action
+#: stays in the box (``random_4x2_r5``; the rule is tested).
+RANDOM_ACTION_COSTS = (1, 2, 5, 10, 20, 50, 100)
+
 #: The n-dimensional systems the experiments know by name: (what it is, its constructor
 #: from (dt, gamma)). ``system=None`` everywhere means the paper's own 1-D learners.
 LQ_SYSTEMS: dict[str, tuple[str, Callable[[float, float], LinearQuadratic]]] = {
@@ -140,6 +144,16 @@ LQ_SYSTEMS: dict[str, tuple[str, Callable[[float, float], LinearQuadratic]]] = {
         "the random 4-state, 2-input preset (seed 0): A, B with N(0, 1/4) entries, Q = I, R = I",
         lambda dt, gamma: LinearQuadratic.preset(
             "random", n_states=4, n_actions=2, seed=0, dt=dt, gamma=gamma
+        ),
+    ),
+    "random_4x2_r5": (
+        "a random 4-state, 2-input system whose optimal action stays in the box: the random "
+        "preset's seed 7 with R = 5 I, the first seed of 0 to 29 for which some "
+        f"R = c I, c in {RANDOM_ACTION_COSTS}, keeps -Kx in [-1, 1]^2 on [-1, 1]^4 (the "
+        "smallest such c); seed 0's K keeps a row sum of |K| above 2.2 for every c",
+        lambda dt, gamma: _with_action_cost(
+            LinearQuadratic.preset("random", n_states=4, n_actions=2, seed=7, dt=dt, gamma=gamma),
+            5.0,
         ),
     ),
 }

@@ -86,7 +86,13 @@ PRESETS = {
         stability_samples=20_000,
     ),
     "default": LQPreset(
-        systems=("paper_2x", "double_integrator_r20", "double_integrator", "random_4x2"),
+        systems=(
+            "paper_2x",
+            "double_integrator_r20",
+            "random_4x2_r5",
+            "double_integrator",
+            "random_4x2",
+        ),
         dts=(0.1, 0.03, 0.01, 0.003, 0.001),
         au_max_steps=10_000,
         q_max_steps=20_000,
@@ -95,7 +101,13 @@ PRESETS = {
         stability_samples=20_000,
     ),
     "full": LQPreset(
-        systems=("paper_2x", "double_integrator_r20", "double_integrator", "random_4x2"),
+        systems=(
+            "paper_2x",
+            "double_integrator_r20",
+            "random_4x2_r5",
+            "double_integrator",
+            "random_4x2",
+        ),
         dts=(0.1, 0.03, 0.01, 0.003, 0.001, 3e-4),
         seeds=(0, 1, 2),
         au_max_steps=100_000,
@@ -335,18 +347,22 @@ def _answer(name: str, rows: Sequence[dict[str, Any]], stab: Sequence[dict[str, 
         mine = _of(rows, name, label)
         if mine:
             text.append(_learned_text(label[0].upper() + label[1:], mine))
-    au, q = _of(rows, name, LEARNERS[0][0]), _of(rows, name, "Q-learning")
-    both = sorted(
-        {a["dt"] for a in au if a["learned"] and a["dt"] > 0}
-        & {b["dt"] for b in q if b["learned"]},
-        reverse=True,
-    )
-    if both:
-        dt = both[-1]
-        ratio = _median_steps([r for r in q if r["dt"] == dt]) / _median_steps(  # type: ignore[operator]
-            [r for r in au if r["dt"] == dt]
+    q = _of(rows, name, "Q-learning")
+    for label, algorithm, _ in LEARNERS:
+        if algorithm != "advantage_updating":
+            continue
+        au = _of(rows, name, label)
+        both = sorted(
+            {a["dt"] for a in au if a["learned"] and a["dt"] > 0}
+            & {b["dt"] for b in q if b["learned"]},
+            reverse=True,
         )
-        text.append(f"At dt = {dt:g} Q-learning took {ratio:,.1f}x advantage updating's steps.")
+        if both:
+            dt = both[-1]
+            ratio = _median_steps([r for r in q if r["dt"] == dt]) / _median_steps(  # type: ignore[operator]
+                [r for r in au if r["dt"] == dt]
+            )
+            text.append(f"At dt = {dt:g} Q-learning took {ratio:,.1f}x the steps of {label}.")
     parts = []
     for label, _, _ in LEARNERS:
         mine = [st for st in stab if st["system"] == name and st["variant"] == label]
