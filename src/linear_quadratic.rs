@@ -560,7 +560,7 @@ impl LinearQuadratic {
             err(
                 "dt",
                 format!(
-                    "the discounted Riccati equation at dt = {dt} has no stabilizing solution \
+                    "the discounted Riccati equation at dt = {dt:?} has no stabilizing solution \
                      although the continuous-time problem is stabilizable and detectable: the \
                      sampled system loses one of them at this dt (dt times an oscillation \
                      frequency of A a multiple of pi, say); try another dt"

@@ -14,7 +14,10 @@ use crate::env::steps_for_time;
 use crate::linear_quadratic::LinearQuadratic;
 use crate::lqr::ParamError;
 use crate::rng::{self, Generator};
-use crate::vector_env::{AutoresetMode, Status, VecEnvError, float32_bound};
+use crate::vector_env::{
+    AutoresetMode, SavedLimits, Status, VecEnvError, VecEnvState, check_saved_env, float32_bound,
+    state_error,
+};
 
 /// What an environment is: validated once, shared by every copy.
 #[derive(Debug, Clone)]
@@ -392,6 +395,83 @@ impl VecLqEnv {
 
     pub fn seed(&mut self, i: usize, seed: u64) {
         self.envs[i].seed(seed);
+    }
+
+    /// Everything needed to continue exactly where the batch is, in the 1-D vector env's
+    /// format ([`VecEnvState`]): each environment's n coordinates, step count, status and
+    /// generator, one environment after another (`num_threads` is 1: it steps on one).
+    pub fn save(&self) -> VecEnvState {
+        VecEnvState {
+            x: self
+                .envs
+                .iter()
+                .flat_map(|e| e.x.iter().flat_map(|v| v.to_le_bytes()))
+                .collect(),
+            steps: self
+                .envs
+                .iter()
+                .flat_map(|e| e.steps.to_le_bytes())
+                .collect(),
+            status: self.status.iter().map(|&s| s as u8).collect(),
+            rng: self.envs.iter().flat_map(|e| rng::state(&e.rng)).collect(),
+            num_threads: 1,
+        }
+    }
+
+    /// Restores what [`Self::save`] gave, all or nothing, with the 1-D vector env's checks
+    /// (`vector_env::check_saved_env`): lengths that fit, finite states inside the bound
+    /// while an episode runs, step counts and statuses the batch could have reached, no
+    /// all-zero generator state.
+    pub fn restore(&mut self, saved: &VecEnvState) -> Result<(), ParamError> {
+        let (num, n) = (self.num_envs(), self.config.n_states());
+        for (name, len, per) in [
+            ("x", saved.x.len(), 8 * n),
+            ("steps", saved.steps.len(), 8),
+            ("status", saved.status.len(), 1),
+            ("rng", saved.rng.len(), 32),
+        ] {
+            if Some(len) != num.checked_mul(per) {
+                return Err(state_error(format!(
+                    "saved state does not fit num_envs = {num}: {name} has {len} bytes, \
+                     expected {per} per sub-environment"
+                )));
+            }
+        }
+        if saved.num_threads != 1 {
+            return Err(state_error(format!(
+                "saved state: num_threads must be 1, got {}",
+                saved.num_threads
+            )));
+        }
+        let word = |b: &[u8]| -> [u8; 8] { b.try_into().expect("8 bytes") };
+        let x: Vec<f64> = saved
+            .x
+            .chunks_exact(8)
+            .map(|b| f64::from_le_bytes(word(b)))
+            .collect();
+        let limits = SavedLimits {
+            x_bound: self.config.x_bound,
+            max_steps: self.config.max_episode_steps.unwrap_or(u64::MAX),
+            mode: self.mode,
+        };
+        let mut checked = Vec::with_capacity(num);
+        for i in 0..num {
+            let steps = u64::from_le_bytes(word(&saved.steps[8 * i..8 * (i + 1)]));
+            let st: [u8; 32] = saved.rng[32 * i..32 * (i + 1)]
+                .try_into()
+                .expect("32 bytes");
+            let xi = &x[i * n..(i + 1) * n];
+            let status = check_saved_env(i, saved.status[i], xi, steps, &st, limits)?;
+            checked.push((status, steps, st));
+        }
+        for (i, (status, steps, st)) in checked.into_iter().enumerate() {
+            let e = &mut self.envs[i];
+            e.x.copy_from_slice(&x[i * n..(i + 1) * n]);
+            e.steps = steps;
+            e.rng = rng::from_state(st);
+            self.status[i] = status;
+        }
+        Ok(())
     }
 
     /// Resets the environments selected by `mask` (all without one), from their own draws

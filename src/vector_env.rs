@@ -878,7 +878,7 @@ impl Status {
     }
 }
 
-fn state_error(message: String) -> ParamError {
+pub(crate) fn state_error(message: String) -> ParamError {
     ParamError::new("state", message)
 }
 
@@ -943,61 +943,15 @@ impl VecLqrEnv {
         let limit = self.config.max_episode_steps.unwrap_or(u64::MAX);
         let mut words: [Vec<u64>; 4] = std::array::from_fn(|_| Vec::with_capacity(n));
         for i in 0..n {
-            let bad =
-                |what: String| state_error(format!("saved state of sub-environment {i}: {what}"));
-            let s = Status::from_byte(saved.status[i]).ok_or_else(|| {
-                bad(format!(
-                    "status must be 0 (never reset), 1 (running) or 2 (done), got {}",
-                    saved.status[i]
-                ))
-            })?;
-            let (xi, si) = (x[i], steps[i]);
-            if !xi.is_finite() {
-                return Err(bad(format!("x must be finite, got {xi}")));
-            }
-            match s {
-                Status::NeedsReset if si != 0 => {
-                    return Err(bad(format!("never reset, so steps must be 0, got {si}")));
-                }
-                Status::Running if xi.abs() > bound => {
-                    return Err(bad(format!(
-                        "a running episode has |x| <= x_bound = {bound}, got x = {xi}"
-                    )));
-                }
-                Status::Running if si >= limit => {
-                    return Err(bad(format!(
-                        "a running episode has steps < max_episode_steps = {limit}, got {si}"
-                    )));
-                }
-                Status::Done if self.mode == AutoresetMode::SameStep => {
-                    return Err(bad(
-                        "in SameStep mode an episode is reset in the step that ends it, \
-                         so no sub-environment can be done"
-                            .to_string(),
-                    ));
-                }
-                Status::Done if !(1..=limit).contains(&si) => {
-                    return Err(bad(format!(
-                        "a finished episode has 1 <= steps <= max_episode_steps = {limit}, \
-                         got {si}"
-                    )));
-                }
-                Status::Done if xi.abs() <= bound && si < limit => {
-                    return Err(bad(format!(
-                        "a finished episode ended at the time limit ({limit} steps) or left \
-                         [-x_bound, x_bound]; got x = {xi} after {si} steps"
-                    )));
-                }
-                _ => {}
-            }
             let st: [u8; 32] = saved.rng[32 * i..32 * (i + 1)]
                 .try_into()
                 .expect("32 bytes");
-            if st.iter().all(|&b| b == 0) {
-                return Err(bad(
-                    "the generator state is all zeros, which Xoshiro256++ cannot leave".to_string(),
-                ));
-            }
+            let limits = SavedLimits {
+                x_bound: bound,
+                max_steps: limit,
+                mode: self.mode,
+            };
+            let s = check_saved_env(i, saved.status[i], &x[i..i + 1], steps[i], &st, limits)?;
             for (k, w) in words_of(&rng::from_state(st)).into_iter().enumerate() {
                 words[k].push(w);
             }
@@ -1010,6 +964,88 @@ impl VecLqrEnv {
         self.num_threads = saved.num_threads;
         Ok(())
     }
+}
+
+/// What a saved sub-environment is checked against: the batch's bound, step limit
+/// (u64::MAX without one) and autoreset mode.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SavedLimits {
+    pub x_bound: f64,
+    pub max_steps: u64,
+    pub mode: AutoresetMode,
+}
+
+/// The checks of a restore on sub-environment `i`'s saved status byte, state `x` (its
+/// coordinates), step count and generator state: the rules of [`VecLqrEnv::restore`],
+/// shared with the n-dimensional vector env. Returns its status.
+pub(crate) fn check_saved_env(
+    i: usize,
+    status: u8,
+    x: &[f64],
+    steps: u64,
+    rng_state: &[u8; 32],
+    limits: SavedLimits,
+) -> Result<Status, ParamError> {
+    let SavedLimits {
+        x_bound: bound,
+        max_steps: limit,
+        mode,
+    } = limits;
+    let bad = |what: String| state_error(format!("saved state of sub-environment {i}: {what}"));
+    let s = Status::from_byte(status).ok_or_else(|| {
+        bad(format!(
+            "status must be 0 (never reset), 1 (running) or 2 (done), got {status}"
+        ))
+    })?;
+    if let Some(v) = x.iter().find(|v| !v.is_finite()) {
+        return Err(bad(format!("x must be finite, got {v}")));
+    }
+    let outside = x.iter().find(|v| v.abs() > bound);
+    match s {
+        Status::NeedsReset if steps != 0 => {
+            return Err(bad(format!("never reset, so steps must be 0, got {steps}")));
+        }
+        Status::Running if outside.is_some() => {
+            return Err(bad(format!(
+                "a running episode has |x| <= x_bound = {bound}, got x = {}",
+                outside.copied().unwrap_or_default()
+            )));
+        }
+        Status::Running if steps >= limit => {
+            return Err(bad(format!(
+                "a running episode has steps < max_episode_steps = {limit}, got {steps}"
+            )));
+        }
+        Status::Done if mode == AutoresetMode::SameStep => {
+            return Err(bad(
+                "in SameStep mode an episode is reset in the step that ends it, so no \
+                 sub-environment can be done"
+                    .to_string(),
+            ));
+        }
+        Status::Done if !(1..=limit).contains(&steps) => {
+            return Err(bad(format!(
+                "a finished episode has 1 <= steps <= max_episode_steps = {limit}, got {steps}"
+            )));
+        }
+        Status::Done if outside.is_none() && steps < limit => {
+            return Err(bad(format!(
+                "a finished episode ended at the time limit ({limit} steps) or left \
+                 [-x_bound, x_bound]; got x = {} after {steps} steps",
+                match x {
+                    [v] => v.to_string(),
+                    _ => format!("{x:?}"),
+                }
+            )));
+        }
+        _ => {}
+    }
+    if rng_state.iter().all(|&b| b == 0) {
+        return Err(bad(
+            "the generator state is all zeros, which Xoshiro256++ cannot leave".to_string(),
+        ));
+    }
+    Ok(s)
 }
 
 fn check_len(name: &'static str, expected: usize, got: Option<usize>) -> Result<(), VecEnvError> {

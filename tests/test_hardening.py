@@ -404,3 +404,12 @@ def test_a_vector_env_in_use_by_another_thread_says_so() -> None:
 
         e = _busy_error(run, probe)
         assert e is not None and "in use by another thread" in str(e), e
+
+
+def test_a_tiny_dt_that_loses_stabilizability_is_named_briefly() -> None:
+    # Rust prints 1e-320 in full (320 digits) with Display; the message shows it as 1e-320.
+    raises(
+        ValueError,
+        r"^the discounted Riccati equation at dt = 1e-320 has no stabilizing solution",
+        lambda: au.LinearQuadratic.preset("double_integrator", dt=1e-320),
+    )

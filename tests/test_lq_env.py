@@ -20,6 +20,7 @@ from advantage_updating import (
     LinearQuadraticEnv,
     LinearQuadraticVectorEnv,
     LQREnv,
+    LQRVectorEnv,
 )
 
 # A random 3-state, 2-input system with short episodes (8 steps), a tight bound and noise,
@@ -316,3 +317,59 @@ def test_sac_learns_the_double_integrator() -> None:
     finally:
         torch.set_num_threads(threads)
     check_learned(lambda o: model.predict(o, deterministic=True)[0])
+
+
+ENV_KINDS = {
+    "LQREnv": lambda: LQREnv(episode_time=0.09),
+    "LQRVectorEnv": lambda: LQRVectorEnv(4, episode_time=0.09),
+    "LinearQuadraticEnv": lambda: LinearQuadraticEnv(**{**KW, "episode_time": 0.5}),
+    "LinearQuadraticVectorEnv": lambda: LinearQuadraticVectorEnv(4, **{**KW, "episode_time": 0.5}),
+}
+
+
+@pytest.mark.parametrize("protocol", range(pickle.HIGHEST_PROTOCOL + 1))
+@pytest.mark.parametrize("kind", list(ENV_KINDS))
+def test_every_environment_pickles_with_every_protocol_and_continues_exactly(
+    kind: str, protocol: int
+) -> None:
+    env = ENV_KINDS[kind]()
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    shape = env.action_space.shape
+
+    def action() -> np.ndarray:
+        return rng.uniform(-1, 1, shape).astype(np.float32)
+
+    vector = hasattr(env, "num_envs")
+
+    def step(e: Any, a: np.ndarray) -> Any:
+        out = e.step(a)
+        # A single environment is reset by its user after an episode ends.
+        return out + e.reset() if not vector and (out[2] or out[3]) else out
+
+    # Past the end of short episodes (3 and 2 steps), so that the state holds finished ones.
+    for _ in range(4):
+        step(env, action())
+    twin = pickle.loads(pickle.dumps(env, protocol=protocol))
+    for _ in range(5):
+        a = action()
+        assert_same(step(twin, a), step(env, a))
+
+
+def test_a_corrupt_vector_env_state_is_refused_and_changes_nothing() -> None:
+    env = LinearQuadraticVectorEnv(3, **KW)
+    env.reset(seed=0)
+    core = env._core
+    x, steps, status, rng, threads = core.__getstate__()
+    nan = np.array([np.nan], dtype="<f8").tobytes()
+    for bad, match in [
+        ((x[:-8], steps, status, rng, threads), "x has .* bytes"),
+        ((nan + x[8:], steps, status, rng, threads), "x must be finite"),
+        ((np.full(9, 1e9).tobytes(), steps, status, rng, threads), r"\|x\| <= x_bound"),
+        ((x, steps, b"\x03" + status[1:], rng, threads), "status must be 0"),
+        ((x, steps, status, bytes(32) + rng[32:], threads), "all zeros"),
+        ((x, steps, status, rng, 2), "num_threads must be 1"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            core.__setstate__(bad)
+    assert core.__getstate__() == (x, steps, status, rng, threads)

@@ -11,7 +11,7 @@ use super::linear_quadratic::PyLinearQuadratic;
 use super::value_error;
 use super::vector_env::vec_env_error;
 use crate::lq_env::{LqEnvConfig, LqEnvState, LqStepOutput, VecLqEnv};
-use crate::vector_env::AutoresetMode;
+use crate::vector_env::{AutoresetMode, VecEnvState};
 
 /// From this many sub-environments on, a step runs with the GIL released.
 const DETACH_MIN_ENVS: usize = 1 << 10;
@@ -166,6 +166,14 @@ impl PyLqEnvCore {
         )
     }
 
+    /// Pickling for every protocol: the constructor's arguments, then the state.
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        super::reduce_by_newargs(slf.as_any())
+    }
+
     fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         let (x, steps, rng) = self.env.state();
         (x, steps, PyBytes::new(py, &rng)).into_pyobject(py)
@@ -229,6 +237,75 @@ impl PyVecLqEnvCore {
             ),
             episode_time,
         })
+    }
+
+    /// The constructor's arguments, for pickling (the state then restores the generators).
+    #[allow(clippy::type_complexity)]
+    fn __getnewargs__(
+        &self,
+    ) -> PyResult<(
+        usize,
+        PyLinearQuadratic,
+        f64,
+        f64,
+        f64,
+        Option<f64>,
+        Option<f64>,
+        Option<u64>,
+        &'static str,
+        u64,
+    )> {
+        let env = self.env.lock()?;
+        let c = env.config();
+        Ok((
+            env.num_envs(),
+            PyLinearQuadratic((*c.system).clone()),
+            c.reward_noise_std,
+            c.init_low,
+            c.init_high,
+            self.episode_time,
+            Some(c.x_bound),
+            c.max_episode_steps,
+            env.mode().name(),
+            0,
+        ))
+    }
+
+    /// Pickling for every protocol: the constructor's arguments, then the state.
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        super::reduce_by_newargs(slf.as_any())
+    }
+
+    /// (x, steps, status, generators, threads) as `LQRVectorEnvCore`'s, x with n
+    /// coordinates per sub-environment.
+    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let s = self.env.lock()?.save();
+        (
+            PyBytes::new(py, &s.x),
+            PyBytes::new(py, &s.steps),
+            PyBytes::new(py, &s.status),
+            PyBytes::new(py, &s.rng),
+            s.num_threads,
+        )
+            .into_pyobject(py)
+    }
+
+    /// Restores a `__getstate__`, all or nothing, with the checks of constructed state.
+    fn __setstate__(&self, state: (Vec<u8>, Vec<u8>, Vec<u8>, Vec<u8>, usize)) -> PyResult<()> {
+        let (x, steps, status, rng, num_threads) = state;
+        self.env
+            .lock()?
+            .restore(&VecEnvState {
+                x,
+                steps,
+                status,
+                rng,
+                num_threads,
+            })
+            .map_err(value_error)
     }
 
     /// Restarts the generator of each sub-environment i with `mask[i]` from `seeds[i]`.

@@ -419,6 +419,14 @@ impl PyLqrVectorEnvCore {
         ))
     }
 
+    /// Pickling for every protocol: the constructor's arguments, then the state.
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        super::reduce_by_newargs(slf.as_any())
+    }
+
     fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         let s = self.env.lock()?.save();
         (
