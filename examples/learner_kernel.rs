@@ -49,7 +49,7 @@ fn main() {
                 for lo in (0..s).step_by(chunk as usize) {
                     l.learn(chunk.min(s - lo), None);
                 }
-                std::hint::black_box(&l.w3);
+                std::hint::black_box(l.w3());
             })
         }
         "q" => {
@@ -69,7 +69,7 @@ fn main() {
                 for lo in (0..s).step_by(chunk as usize) {
                     l.learn(chunk.min(s - lo), None);
                 }
-                std::hint::black_box(&l.w3);
+                std::hint::black_box(l.w3());
             })
         }
         other => panic!("unknown learner {other}: use au, q, au-linear or q-linear"),

@@ -51,7 +51,9 @@
 //! `learn` is called; a Q-learner and an advantage learner with the same seed start from the
 //! same A/Q weights and see the same states, coins, actions and noise. The streams are not
 //! the 1-D learners' (those draw two 32-bit uniforms per output): with n = m = 1 these
-//! learners do the same arithmetic on different random numbers.
+//! learners do the same arithmetic on different random numbers. The streams, weights,
+//! diverged flags and step count are a [`crate::batch::Batch`], as the 1-D learners' are:
+//! one place for the initial draw, the pickled state and the checks of a restore.
 //!
 //! # Kernels
 //! Systems with n <= 4 states and m <= 2 actions run through the column kernel of
@@ -68,10 +70,10 @@
 
 use std::sync::Arc;
 
+use crate::batch::{Batch, Layout, Split};
 use crate::learners::{
-    INIT_RANGE, N_STREAMS, STREAM_ACT, STREAM_INIT, STREAM_NOISE, STREAM_NORMALIZE,
-    STREAM_PROTOCOL, SavedState, Stop, check_explore_prob, check_n_systems, check_noise,
-    check_rate, check_tol, restore_state, save_state, system_streams,
+    N_STREAMS, STREAM_ACT, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, SavedState, Stop,
+    check_explore_prob, check_n_systems, check_noise, check_rate, check_tol,
 };
 use crate::linear_quadratic::LinearQuadratic;
 use crate::lqr::ParamError;
@@ -327,14 +329,9 @@ impl Greedy {
 #[derive(Debug, Clone)]
 pub struct GeneralLearners {
     config: GeneralConfig,
-    /// A's (or Q's) weights, `n_weights(n + m)` per system, system after system.
-    wa: Vec<f64>,
-    /// V's weights (advantage updating), `n_weights(n)` per system.
-    wv: Vec<f64>,
-    diverged: Vec<bool>,
-    streams: Vec<[Generator; N_STREAMS]>,
-    steps: u64,
-    bound: f64,
+    /// A's (or Q's) weights, `n_weights(n + m)` per system, then V's (advantage updating),
+    /// `n_weights(n)` per system (none for Q-learning), each system after system.
+    batch: Batch<2>,
     /// K row by row, for the criterion.
     k: Vec<f64>,
 }
@@ -362,43 +359,15 @@ impl GeneralLearners {
                 format!("maximizer='box' needs a single action (m = 1), the system has m = {m}"),
             ));
         }
-        let (na, nv) = (n_weights(n + m), n_weights(n));
-        let total = config
-            .n_systems
-            .checked_mul(na + nv)
-            .filter(|&t| t <= isize::MAX as usize / 8)
-            .ok_or_else(|| ParamError::new("n_systems", "n_systems is too large to allocate"))?;
-        let _ = total;
-        let mut st = system_streams(config.seed, config.n_systems)?;
         let au = config.algorithm == Algorithm::AdvantageUpdating;
-        let mut wa = Vec::new();
-        let mut wv = Vec::new();
-        wa.try_reserve_exact(config.n_systems * na)
-            .map_err(|_| ParamError::new("n_systems", "n_systems is too large to allocate"))?;
-        if au {
-            wv.try_reserve_exact(config.n_systems * nv)
-                .map_err(|_| ParamError::new("n_systems", "n_systems is too large to allocate"))?;
-        }
-        for g in st.iter_mut() {
-            let g = &mut g[STREAM_INIT];
-            for _ in 0..na {
-                wa.push(rng::uniform(g, -INIT_RANGE, INIT_RANGE));
-            }
-            if au {
-                for _ in 0..nv {
-                    wv.push(rng::uniform(g, -INIT_RANGE, INIT_RANGE));
-                }
-            }
-        }
+        let layout = Layout {
+            counts: [n_weights(n + m), if au { n_weights(n) } else { 0 }],
+            draw: [0, 1],
+        };
         let k = s.k().transpose().as_slice().to_vec();
         Ok(Self {
-            wa,
-            wv,
-            diverged: vec![false; config.n_systems],
-            streams: st,
-            steps: 0,
             // Only non-finite weights fail |w| <= f64::MAX.
-            bound: f64::MAX,
+            batch: Batch::new(config.seed, config.n_systems, layout, f64::MAX)?,
             k,
             config,
         })
@@ -408,26 +377,26 @@ impl GeneralLearners {
         &self.config
     }
     pub fn n_systems(&self) -> usize {
-        self.config.n_systems
+        self.batch.n_systems()
     }
     pub fn steps(&self) -> u64 {
-        self.steps
+        self.batch.steps()
     }
     pub fn diverged(&self) -> &[bool] {
-        &self.diverged
+        self.batch.diverged()
     }
     /// A's (or Q's) weights, system after system.
     pub fn wa(&self) -> &[f64] {
-        &self.wa
+        self.batch.weights(0)
     }
     /// V's weights, system after system (empty for Q-learning).
     pub fn wv(&self) -> &[f64] {
-        &self.wv
+        self.batch.weights(1)
     }
 
     /// Whether `more` steps fit the 64-bit step count (an error naming `name` if not).
     pub fn check_more_steps(&self, more: u64, name: &'static str) -> Result<(), ParamError> {
-        check_step_count(self.steps, more, name)
+        self.batch.check_more_steps(more, name)
     }
 
     fn dims(&self) -> (usize, usize) {
@@ -460,7 +429,7 @@ impl GeneralLearners {
         let mut out = vec![0.0; self.n_systems() * m * n];
         for i in 0..self.n_systems() {
             g.gain(
-                &self.wa[i * na..(i + 1) * na],
+                &self.wa()[i * na..(i + 1) * na],
                 &mut out[i * m * n..(i + 1) * m * n],
             );
         }
@@ -469,14 +438,7 @@ impl GeneralLearners {
 
     /// ||K_hat - K||_F of one system (+inf when undefined).
     fn gain_error(&self, g: &mut Greedy, wa: &[f64], scratch: &mut [f64]) -> f64 {
-        g.gain(wa, scratch);
-        let e = scratch
-            .iter()
-            .zip(&self.k)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f64>()
-            .sqrt();
-        if e.is_nan() { f64::INFINITY } else { e }
+        gain_error(&self.k, g, wa, scratch)
     }
 
     /// The criterion: mean ||K_hat - K||_F over the systems that have not diverged, summed
@@ -487,9 +449,10 @@ impl GeneralLearners {
         let mut g = Greedy::new(n, m);
         let mut scratch = vec![0.0; m * n];
         let (mut sum, mut count) = (0.0, 0usize);
+        let (wa, diverged) = (self.wa(), self.diverged());
         for i in 0..self.n_systems() {
-            if !self.diverged[i] {
-                sum += self.gain_error(&mut g, &self.wa[i * na..(i + 1) * na], &mut scratch);
+            if !diverged[i] {
+                sum += self.gain_error(&mut g, &wa[i * na..(i + 1) * na], &mut scratch);
                 count += 1;
             }
         }
@@ -512,7 +475,7 @@ impl GeneralLearners {
         if let Some(t) = tol {
             check_tol(t)?;
         }
-        check_step_count(self.steps, max_steps, "max_steps")?;
+        self.check_more_steps(max_steps, "max_steps")?;
         // The sizes with a column kernel (the same numbers, faster); the scalar loop below
         // runs the others.
         if let Some(done) = columns::learn(self, max_steps, tol) {
@@ -562,15 +525,21 @@ impl GeneralLearners {
         let mut y = vec![0.0; n];
         let mut undo = Undo::new(na, nv);
         let mut scratch = vec![0.0; m * n];
+        let bound = self.batch.bound();
         for step in 0..max_steps {
             let (mut sum, mut count, mut any_diverged) = (0.0, 0usize, false);
+            let Split {
+                weights: [all_wa, all_wv],
+                diverged,
+                streams,
+            } = self.batch.split_mut();
             for i in 0..self.config.n_systems {
-                if self.diverged[i] {
+                if diverged[i] {
                     any_diverged = true;
                     continue;
                 }
-                let (wa, wv) = undo.weights(i, au, &mut self.wa, &mut self.wv);
-                let st = &mut self.streams[i];
+                let (wa, wv) = undo.weights(i, au, all_wa, all_wv);
+                let st = &mut streams[i];
                 // The protocol's draws: x, the coin, the exploratory action.
                 let gp = &mut st[STREAM_PROTOCOL];
                 for v in z[..n].iter_mut() {
@@ -616,20 +585,20 @@ impl GeneralLearners {
                     let r = s.reward(x, u) + noise;
                     learn_q(&mut greedy, wa, &z, &mut zg, &y, r, g, alpha);
                 }
-                let within = |w: &[f64]| w.iter().all(|v| v.abs() <= self.bound);
+                let within = |w: &[f64]| w.iter().all(|v| v.abs() <= bound);
                 if !(within(wa) && within(wv)) {
                     undo.restore(wa, wv);
-                    self.diverged[i] = true;
+                    diverged[i] = true;
                     any_diverged = true;
                     continue;
                 }
                 if tol.is_some() {
-                    let wa = &self.wa[i * na..(i + 1) * na];
-                    sum += self.gain_error(&mut greedy, wa, &mut scratch);
+                    let wa = &all_wa[i * na..(i + 1) * na];
+                    sum += gain_error(&self.k, &mut greedy, wa, &mut scratch);
                     count += 1;
                 }
             }
-            self.steps += 1;
+            self.batch.add_steps(1);
             if let Some(t) = tol {
                 if any_diverged {
                     return Ok((step + 1, Some(Stop::Diverged)));
@@ -706,7 +675,7 @@ impl GeneralLearners {
     ) -> Result<(), ParamError> {
         let (n, m) = self.dims();
         let au = self.is_advantage();
-        check_step_count(self.steps, 1, "update")?;
+        self.check_more_steps(1, "update")?;
         self.check_rows("x", x, n, "state")?;
         self.check_rows("u", u, m, "action")?;
         check_actions("u", u)?;
@@ -755,11 +724,16 @@ impl GeneralLearners {
         let (mut z, mut zg, mut zn) = (vec![0.0; p], vec![0.0; p], vec![0.0; p]);
         let (mut d, mut sum, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         let mut undo = Undo::new(na, nv);
+        let Split {
+            weights: [all_wa, all_wv],
+            diverged,
+            streams,
+        } = self.batch.split_mut();
         for i in 0..self.config.n_systems {
-            if self.diverged[i] {
+            if diverged[i] {
                 continue;
             }
-            let (wa, wv) = undo.weights(i, au, &mut self.wa, &mut self.wv);
+            let (wa, wv) = undo.weights(i, au, all_wa, all_wv);
             let (xi, xn) = (&x[i * n..(i + 1) * n], &x_next[i * n..(i + 1) * n]);
             z[..n].copy_from_slice(xi);
             z[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
@@ -789,17 +763,17 @@ impl GeneralLearners {
                     r + ln_gamma * vx + bilinear(wv, xi, &y)
                 };
                 learn_advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, td, rates);
-                let gn = &mut self.streams[i][STREAM_NORMALIZE];
+                let gn = &mut streams[i][STREAM_NORMALIZE];
                 normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
             } else {
                 learn_q(&mut greedy, wa, &z, &mut zg, xn, r, g, alpha);
             }
             if !(all_finite(wa) && all_finite(wv)) {
                 undo.restore(wa, wv);
-                self.diverged[i] = true;
+                diverged[i] = true;
             }
         }
-        self.steps += 1;
+        self.batch.add_steps(1);
         Ok(())
     }
 
@@ -816,18 +790,23 @@ impl GeneralLearners {
         let omega = self.config.omega;
         let (mut zn, mut zg) = (vec![0.0; n + m], vec![0.0; n + m]);
         let mut saved = vec![0.0; na];
+        let Split {
+            weights: [all_wa, _],
+            diverged,
+            ..
+        } = self.batch.split_mut();
         for i in 0..self.config.n_systems {
-            if self.diverged[i] {
+            if diverged[i] {
                 continue;
             }
-            let wa = &mut self.wa[i * na..(i + 1) * na];
+            let wa = &mut all_wa[i * na..(i + 1) * na];
             saved.copy_from_slice(wa);
             zn[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
             zn[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
             normalize_at(&mut greedy, wa, &zn, &mut zg, omega);
             if !all_finite(wa) {
                 wa.copy_from_slice(&saved);
-                self.diverged[i] = true;
+                diverged[i] = true;
             }
         }
         Ok(())
@@ -845,11 +824,16 @@ impl GeneralLearners {
         let p = self.config.explore_prob;
         let mut zg = vec![0.0; n + m];
         let mut out = Vec::with_capacity(self.n_systems() * m);
+        let Split {
+            weights: [wa, _],
+            streams,
+            ..
+        } = self.batch.split_mut();
         for i in 0..self.config.n_systems {
             zg[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
-            greedy.action(&self.wa[i * na..(i + 1) * na], &mut zg);
+            greedy.action(&wa[i * na..(i + 1) * na], &mut zg);
             if explore {
-                let ga = &mut self.streams[i][STREAM_ACT];
+                let ga = &mut streams[i][STREAM_ACT];
                 let explores = rng::unit(ga) < p;
                 for v in zg[n..].iter_mut() {
                     let ue = rng::uniform(ga, -1.0, 1.0);
@@ -870,7 +854,7 @@ impl GeneralLearners {
         self.check_rows("x", x, n, "state")?;
         let nv = n_weights(n);
         Ok((0..self.n_systems())
-            .map(|i| quadratic(&self.wv[i * nv..(i + 1) * nv], &x[i * n..(i + 1) * n]))
+            .map(|i| quadratic(&self.wv()[i * nv..(i + 1) * nv], &x[i * n..(i + 1) * n]))
             .collect())
     }
 
@@ -885,7 +869,7 @@ impl GeneralLearners {
             .map(|i| {
                 z[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
                 z[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
-                quadratic(&self.wa[i * na..(i + 1) * na], &z)
+                quadratic(&self.wa()[i * na..(i + 1) * na], &z)
             })
             .collect())
     }
@@ -900,7 +884,7 @@ impl GeneralLearners {
         let mut zg = vec![0.0; n + m];
         Ok((0..self.n_systems())
             .map(|i| {
-                let wa = &self.wa[i * na..(i + 1) * na];
+                let wa = &self.wa()[i * na..(i + 1) * na];
                 zg[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
                 greedy.action(wa, &mut zg);
                 quadratic(wa, &zg)
@@ -916,7 +900,8 @@ impl GeneralLearners {
         matrices: &[f64],
     ) -> Result<(), ParamError> {
         let (n, m) = self.dims();
-        self.wa = weights_from_matrices(name, matrices, self.n_systems(), n + m)?;
+        let wa = weights_from_matrices(name, matrices, self.n_systems(), n + m)?;
+        self.batch.weights_mut(0).copy_from_slice(&wa);
         Ok(())
     }
 
@@ -924,32 +909,21 @@ impl GeneralLearners {
     pub fn set_value_matrices(&mut self, matrices: &[f64]) -> Result<(), ParamError> {
         self.require_advantage("value_matrices")?;
         let n = self.dims().0;
-        self.wv = weights_from_matrices("value_matrices", matrices, self.n_systems(), n)?;
+        let wv = weights_from_matrices("value_matrices", matrices, self.n_systems(), n)?;
+        self.batch.weights_mut(1).copy_from_slice(&wv);
         Ok(())
     }
 
     /// The mutable state, for pickling: A's (or Q's) weights then V's as little-endian f64,
     /// the diverged flags, the generators and the step count (the 1-D learners' format).
     pub fn save(&self) -> SavedState {
-        save_state(
-            &[&self.wa, &self.wv],
-            &self.diverged,
-            &self.streams,
-            self.steps,
-        )
+        self.batch.save()
     }
 
     /// Restores what [`Self::save`] gave, all or nothing: lengths that fit this learner,
     /// finite weights, flags 0 or 1, no all-zero generator state.
     pub fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
-        restore_state(
-            saved,
-            &mut [&mut self.wa, &mut self.wv],
-            &mut self.diverged,
-            &mut self.streams,
-            &mut self.steps,
-            f64::MAX,
-        )
+        self.batch.restore(saved)
     }
 }
 
@@ -1088,19 +1062,16 @@ fn check_actions(name: &'static str, u: &[f64]) -> Result<(), ParamError> {
     }
 }
 
-/// `more` steps must not wrap the 64-bit step count.
-fn check_step_count(steps: u64, more: u64, name: &'static str) -> Result<(), ParamError> {
-    if steps.checked_add(more).is_some() {
-        Ok(())
-    } else {
-        Err(ParamError::new(
-            name,
-            format!(
-                "{name}: the learner has taken {steps} steps, and {more} more would overflow \
-                 its 64-bit step count"
-            ),
-        ))
-    }
+/// ||K_hat - K||_F of one system (+inf when undefined), `k` being K row by row.
+fn gain_error(k: &[f64], g: &mut Greedy, wa: &[f64], scratch: &mut [f64]) -> f64 {
+    g.gain(wa, scratch);
+    let e = scratch
+        .iter()
+        .zip(k)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt();
+    if e.is_nan() { f64::INFINITY } else { e }
 }
 
 /// The rates of updates 11 (or 14) and 12.
@@ -1344,18 +1315,18 @@ mod tests {
             .collect();
         let wv: Vec<f64> = weights_of(sys.p()).iter().map(|v| -v).collect();
         for i in 0..3 {
-            l.wa[i * 6..(i + 1) * 6].copy_from_slice(&wa);
-            l.wv[i * 3..(i + 1) * 3].copy_from_slice(&wv);
+            l.batch.weights_mut(0)[i * 6..(i + 1) * 6].copy_from_slice(&wa);
+            l.batch.weights_mut(1)[i * 3..(i + 1) * 3].copy_from_slice(&wv);
         }
         l.learn(2000, None).unwrap();
         for i in 0..3 {
-            for (got, want) in l.wa[i * 6..(i + 1) * 6].iter().zip(&wa) {
+            for (got, want) in l.wa()[i * 6..(i + 1) * 6].iter().zip(&wa) {
                 assert!(
                     (got - want).abs() < 1e-12 * want.abs().max(1.0),
                     "{got} {want}"
                 );
             }
-            for (got, want) in l.wv[i * 3..(i + 1) * 3].iter().zip(&wv) {
+            for (got, want) in l.wv()[i * 3..(i + 1) * 3].iter().zip(&wv) {
                 assert!(
                     (got - want).abs() < 1e-12 * want.abs().max(1.0),
                     "{got} {want}"
@@ -1379,12 +1350,12 @@ mod tests {
         for _ in 0..3 {
             b.learn(100, None).unwrap();
         }
-        assert_eq!(a.wa, b.wa);
-        assert_eq!(a.wv, b.wv);
+        assert_eq!(a.wa(), b.wa());
+        assert_eq!(a.wv(), b.wv());
         let mut big = GeneralLearners::new(GeneralConfig { n_systems: 7, ..c }).unwrap();
         big.learn(300, None).unwrap();
         let na = n_weights(3);
-        assert_eq!(a.wa[..5 * na], big.wa[..5 * na]);
+        assert_eq!(a.wa()[..5 * na], big.wa()[..5 * na]);
     }
 
     /// The protocol's transition of every system for the next time step of `l`, drawn from
@@ -1400,14 +1371,14 @@ mod tests {
         g.box_max = l.config.maximizer == Maximizer::Box;
         let (mut xs, mut us, mut rs, mut xns, mut rates) = (vec![], vec![], vec![], vec![], vec![]);
         for i in 0..l.n_systems() {
-            let mut gp = l.streams[i][STREAM_PROTOCOL].clone();
+            let mut gp = l.batch.streams()[i][STREAM_PROTOCOL].clone();
             let mut z = vec![0.0; n + m];
             for v in z[..n].iter_mut() {
                 *v = rng::uniform(&mut gp, -1.0, 1.0);
             }
             let explores = rng::unit(&mut gp) < l.config.explore_prob;
             let ue: Vec<f64> = (0..m).map(|_| rng::uniform(&mut gp, -1.0, 1.0)).collect();
-            g.action(&l.wa[i * na..(i + 1) * na], &mut z);
+            g.action(&l.wa()[i * na..(i + 1) * na], &mut z);
             if explores {
                 z[n..].copy_from_slice(&ue);
             }
@@ -1467,23 +1438,23 @@ mod tests {
                 }
                 if alg == Algorithm::QLearning {
                     // The same arithmetic on the same numbers.
-                    assert_eq!(a.wa, b.wa);
+                    assert_eq!(a.wa(), b.wa());
                 } else {
                     // learn's temporal difference is written in the scaled model.
-                    assert_close(&a.wa, &b.wa, 1e-12);
-                    assert_close(&a.wv, &b.wv, 1e-12);
+                    assert_close(a.wa(), b.wa(), 1e-12);
+                    assert_close(a.wv(), b.wv(), 1e-12);
                 }
                 // The weights agree to rounding only: carry on from the same ones.
-                b.wa.clone_from(&a.wa);
-                b.wv.clone_from(&a.wv);
+                b.batch.weights_mut(0).copy_from_slice(a.wa());
+                b.batch.weights_mut(1).copy_from_slice(a.wv());
                 // update draws the normalizing updates as learn does, and nothing else.
                 for i in 0..6 {
-                    let st = |l: &GeneralLearners, k| rng::state(&l.streams[i][k]);
+                    let st = |l: &GeneralLearners, k| rng::state(&l.batch.streams()[i][k]);
                     assert_eq!(st(&a, STREAM_NORMALIZE), st(&b, STREAM_NORMALIZE));
                     assert_eq!(st(&b, STREAM_ACT), st(&a, STREAM_ACT));
                 }
                 // The protocol's draws were the caller's: move on to the next ones.
-                b.streams.clone_from(&a.streams);
+                b.batch.streams_mut().clone_from_slice(a.batch.streams());
             }
             assert_eq!(b.steps(), 70);
         }
@@ -1498,21 +1469,21 @@ mod tests {
             3,
         );
         let mut l = GeneralLearners::new(c).unwrap();
-        let (wa, wv) = (l.wa.clone(), l.wv.clone());
+        let (wa, wv) = (l.wa().to_vec(), l.wv().to_vec());
         let mut x = vec![0.5; 6];
         x[2] = 1e200; // system 1: x^2 x^2 overflows
         let (u, r) = (vec![0.1; 3], vec![-1.0; 3]);
         l.update(&x, &u, &r, Some(&x.clone())).unwrap();
         assert_eq!(l.diverged(), &[false, true, false]);
-        assert_eq!(l.wa[6..12], wa[6..12]);
-        assert_eq!(l.wv[3..6], wv[3..6]);
-        assert_ne!(l.wa[..6], wa[..6]);
+        assert_eq!(l.wa()[6..12], wa[6..12]);
+        assert_eq!(l.wv()[3..6], wv[3..6]);
+        assert_ne!(l.wa()[..6], wa[..6]);
         let before = l.save();
         let x = vec![0.3; 6];
         l.update(&x, &u, &r, Some(&x)).unwrap();
         let after = l.save();
         // The frozen system's weights and generators are untouched.
-        assert_eq!(l.wa[6..12], wa[6..12]);
+        assert_eq!(l.wa()[6..12], wa[6..12]);
         assert_eq!(before.streams[160..320], after.streams[160..320]);
         assert!(l.normalize(&[1e200; 6], &u).is_ok());
         assert!(l.diverged().iter().all(|&d| d));
@@ -1570,7 +1541,7 @@ mod tests {
         assert!(q.normalize(&x, &u).is_err() && q.value(&x).is_err());
         assert!(q.set_value_matrices(&[0.0; 8]).is_err());
         // A step count that one more update would wrap.
-        l.steps = u64::MAX;
+        l.batch.add_steps(u64::MAX);
         assert_eq!(name(l.update(&x, &u, &r, Some(&x)).unwrap_err()), "update");
         assert_eq!(name(l.learn(1, None).unwrap_err()), "max_steps");
         assert_eq!(l.learn(0, None).unwrap().0, 0);
@@ -1591,10 +1562,10 @@ mod tests {
         let mut g = Greedy::new(2, 1);
         for i in 0..400 {
             let mut z = [x[2 * i], x[2 * i + 1], 0.0];
-            g.action(&l.wa[i * 6..(i + 1) * 6], &mut z);
+            g.action(&l.wa()[i * 6..(i + 1) * 6], &mut z);
             assert_eq!(greedy[i], z[2]);
         }
-        let protocol = |l: &GeneralLearners| rng::state(&l.streams[7][STREAM_PROTOCOL]);
+        let protocol = |l: &GeneralLearners| rng::state(&l.batch.streams()[7][STREAM_PROTOCOL]);
         let p0 = protocol(&l);
         let explored = l.act(&x, true).unwrap();
         // act draws from its own stream only.
@@ -1634,8 +1605,8 @@ mod tests {
         let greedy = l.act(&x, false).unwrap();
         let at_greedy = l.advantage(&x, &greedy).unwrap();
         for i in 0..2 {
-            let mv = matrix_of(&l.wv[i * 3..(i + 1) * 3], 2);
-            let ma = matrix_of(&l.wa[i * 6..(i + 1) * 6], 3);
+            let mv = matrix_of(&l.wv()[i * 3..(i + 1) * 3], 2);
+            let ma = matrix_of(&l.wa()[i * 6..(i + 1) * 6], 3);
             let xv = nalgebra::DVector::from_column_slice(&x[2 * i..2 * i + 2]);
             let zv = nalgebra::DVector::from_column_slice(&[x[2 * i], x[2 * i + 1], u[i]]);
             assert!((v[i] - xv.dot(&(&mv * &xv))).abs() < 1e-15);
@@ -1658,8 +1629,8 @@ mod tests {
         two.extend(sym.iter().map(|v| -v));
         l.set_advantage_matrices("advantage_matrices", &two)
             .unwrap();
-        assert_eq!(l.wa[..6], [1.0, 4.0, 6.0, 4.0, 10.0, 6.0]);
-        assert_eq!(matrix_of(&l.wa[6..], 3), -matrix_of(&l.wa[..6], 3));
+        assert_eq!(&l.wa()[..6], [1.0, 4.0, 6.0, 4.0, 10.0, 6.0]);
+        assert_eq!(matrix_of(&l.wa()[6..], 3), -matrix_of(&l.wa()[..6], 3));
         let before = l.save();
         let mut asym = two.clone();
         asym[10] += 1e-6; // system 1, [0, 1]
@@ -1691,10 +1662,10 @@ mod tests {
         nearly[1] *= 1.0 + 1e-14;
         l.set_advantage_matrices("advantage_matrices", &nearly)
             .unwrap();
-        assert_eq!(l.wa[1], nearly[1] + nearly[3]);
+        assert_eq!(l.wa()[1], nearly[1] + nearly[3]);
         l.set_value_matrices(&[1.0, 0.5, 0.5, 2.0, 0.0, 0.0, 0.0, 0.0])
             .unwrap();
-        assert_eq!(l.wv, vec![1.0, 1.0, 2.0, 0.0, 0.0, 0.0]);
+        assert_eq!(l.wv(), vec![1.0, 1.0, 2.0, 0.0, 0.0, 0.0]);
     }
 
     #[test]
@@ -1711,7 +1682,7 @@ mod tests {
             assert_eq!(b.save(), saved);
             a.learn(100, None).unwrap();
             b.learn(100, None).unwrap();
-            assert_eq!((&a.wa, &a.wv, a.steps), (&b.wa, &b.wv, b.steps));
+            assert_eq!((a.wa(), a.wv(), a.steps()), (b.wa(), b.wv(), b.steps()));
             assert_eq!(a.act(&[0.2; 10], true), b.act(&[0.2; 10], true));
             let state = b.save();
             let mut short = saved.clone();

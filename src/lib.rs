@@ -1,6 +1,7 @@
 //! advantage-updating: Baird's advantage updating (1994) and Q-learning on the paper's
 //! linear quadratic regulator, as plain Rust. The Python bindings live in `python` alone.
 
+pub mod batch;
 pub mod env;
 pub mod general_learners;
 pub(crate) mod lanes;

@@ -28,6 +28,7 @@
 use super::{
     Algorithm, GeneralLearners, Maximizer, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL,
 };
+use crate::batch::Split;
 use crate::lanes::{self, BLOCK, Col, LANES, Words, frozen_mask};
 use crate::learners::Stop;
 use crate::rng::{self, Generator};
@@ -502,11 +503,11 @@ fn learn_sized<
         for i in 0..n_blocks {
             let range = block(i);
             let mut b = load_block::<NA, NV>(l, range.clone());
-            let streams = &mut l.streams[range.clone()];
+            let streams = &mut l.batch.streams_mut()[range.clone()];
             run::<N, M, P, NA, NV, AU, BOX>(level, &c, &mut b, streams, max_steps, noise_std, None);
             store_block(l, range.start, &b);
         }
-        l.steps += max_steps;
+        l.batch.add_steps(max_steps);
         return (max_steps, None);
     };
     // The criterion is over all systems after each step: every block stays in columns for
@@ -517,7 +518,7 @@ fn learn_sized<
     for step in 0..max_steps {
         let (mut sum, mut count, mut any_diverged) = (0.0, 0usize, false);
         for (i, b) in blocks.iter_mut().enumerate() {
-            let streams = &mut l.streams[block(i)];
+            let streams = &mut l.batch.streams_mut()[block(i)];
             run::<N, M, P, NA, NV, AU, BOX>(level, &c, b, streams, 1, noise_std, Some(&mut errors));
             // Summed in system order, as the scalar kernel does.
             for (j, &e) in errors[..b.len].iter().enumerate() {
@@ -529,7 +530,7 @@ fn learn_sized<
                 }
             }
         }
-        l.steps += 1;
+        l.batch.add_steps(1);
         if any_diverged {
             result = (step + 1, Some(Stop::Diverged));
             break;
@@ -594,12 +595,14 @@ fn load_block<const NA: usize, const NV: usize>(
 ) -> Block<NA, NV> {
     let len = range.len();
     let lanes = len.div_ceil(LANES) * LANES;
+    let batch = &l.batch;
+    let (wa, wv, diverged) = (batch.weights(0), batch.weights(1), batch.diverged());
     let mut b = Block {
         wa: [Col::splat(0.0); NA],
         wv: [Col::splat(0.0); NV],
         frozen: Col::splat(frozen_mask(true)),
-        gp: Words::load(&l.streams[range.clone()], STREAM_PROTOCOL),
-        gn: Words::load(&l.streams[range.clone()], STREAM_NORMALIZE),
+        gp: Words::load(&batch.streams()[range.clone()], STREAM_PROTOCOL),
+        gn: Words::load(&batch.streams()[range.clone()], STREAM_NORMALIZE),
         noise: Col::splat(0.0),
         len,
         lanes,
@@ -609,12 +612,12 @@ fn load_block<const NA: usize, const NV: usize>(
     for j in 0..lanes {
         let i = range.start + j.min(len - 1);
         for k in 0..NA {
-            b.wa[k][j] = l.wa[i * NA + k];
+            b.wa[k][j] = wa[i * NA + k];
         }
         for k in 0..NV {
-            b.wv[k][j] = l.wv[i * NV + k];
+            b.wv[k][j] = wv[i * NV + k];
         }
-        b.frozen[j] = frozen_mask(j >= len || l.diverged[i]);
+        b.frozen[j] = frozen_mask(j >= len || diverged[i]);
     }
     b
 }
@@ -624,17 +627,22 @@ fn store_block<const NA: usize, const NV: usize>(
     start: usize,
     b: &Block<NA, NV>,
 ) {
-    b.gp.store(&mut l.streams[start..start + b.len], STREAM_PROTOCOL);
-    b.gn.store(&mut l.streams[start..start + b.len], STREAM_NORMALIZE);
+    let Split {
+        weights: [wa, wv],
+        diverged,
+        streams,
+    } = l.batch.split_mut();
+    b.gp.store(&mut streams[start..start + b.len], STREAM_PROTOCOL);
+    b.gn.store(&mut streams[start..start + b.len], STREAM_NORMALIZE);
     for j in 0..b.len {
         let i = start + j;
         for k in 0..NA {
-            l.wa[i * NA + k] = b.wa[k][j];
+            wa[i * NA + k] = b.wa[k][j];
         }
         for k in 0..NV {
-            l.wv[i * NV + k] = b.wv[k][j];
+            wv[i * NV + k] = b.wv[k][j];
         }
-        l.diverged[i] = b.frozen[j] != 0;
+        diverged[i] = b.frozen[j] != 0;
     }
 }
 

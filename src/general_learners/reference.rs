@@ -1,11 +1,14 @@
 //! The scalar kernel of `GeneralLearners::learn` as it was before the column kernels, kept
 //! verbatim (with its helpers) as the oracle of the tests: every configuration, chunking
 //! and stopping rule must give the same bits through the fast kernels as through this one.
+//! (Its arithmetic is verbatim; only its access to the learners' state goes through
+//! [`crate::batch::Batch`] now.)
 
 use super::{
     Algorithm, GeneralLearners, Maximizer, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL,
     n_weights,
 };
+use crate::batch::Split;
 use crate::learners::{Stop, check_tol};
 use crate::lqr::ParamError;
 use crate::rng;
@@ -247,22 +250,28 @@ pub(super) fn learn_reference(
     let mut saved_v = vec![0.0; nv];
     let mut scratch = vec![0.0; m * n];
     let dot = |r: &[f64], v: &[f64]| r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
+    let bound = l.batch.bound();
     for step in 0..max_steps {
         let (mut sum, mut count, mut any_diverged) = (0.0, 0usize, false);
         for i in 0..l.config.n_systems {
-            if l.diverged[i] {
+            let Split {
+                weights: [all_wa, all_wv],
+                diverged,
+                streams,
+            } = l.batch.split_mut();
+            if diverged[i] {
                 any_diverged = true;
                 continue;
             }
-            let wa = &mut l.wa[i * na..(i + 1) * na];
+            let wa = &mut all_wa[i * na..(i + 1) * na];
             let wv = if au {
-                &mut l.wv[i * nv..(i + 1) * nv]
+                &mut all_wv[i * nv..(i + 1) * nv]
             } else {
-                &mut l.wv[0..0]
+                &mut all_wv[0..0]
             };
             saved_a.copy_from_slice(wa);
             saved_v[..wv.len()].copy_from_slice(wv);
-            let st = &mut l.streams[i];
+            let st = &mut streams[i];
             // The protocol's draws: x, the coin, the exploratory action.
             let gp = &mut st[STREAM_PROTOCOL];
             for v in z[..n].iter_mut() {
@@ -324,21 +333,21 @@ pub(super) fn learn_reference(
                 let delta = target - quadratic(wa, &z);
                 add_gradient(wa, &z, alpha * delta);
             }
-            let within = |w: &[f64]| w.iter().all(|v| v.abs() <= l.bound);
+            let within = |w: &[f64]| w.iter().all(|v| v.abs() <= bound);
             if !(within(wa) && within(wv)) {
                 wa.copy_from_slice(&saved_a);
                 wv.copy_from_slice(&saved_v[..wv.len()]);
-                l.diverged[i] = true;
+                diverged[i] = true;
                 any_diverged = true;
                 continue;
             }
             if tol.is_some() {
-                let wa = &l.wa[i * na..(i + 1) * na];
+                let wa = &l.wa()[i * na..(i + 1) * na];
                 sum += gain_error(l, &mut greedy, wa, &mut scratch);
                 count += 1;
             }
         }
-        l.steps += 1;
+        l.batch.add_steps(1);
         if let Some(t) = tol {
             if any_diverged {
                 return Ok((step + 1, Some(Stop::Diverged)));
@@ -392,11 +401,11 @@ mod tests {
     fn state(l: &GeneralLearners) -> State {
         let bits = |w: &[f64]| w.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         (
-            bits(&l.wa),
-            bits(&l.wv),
-            l.diverged.clone(),
-            l.steps,
-            l.streams.iter().flatten().map(rng::state).collect(),
+            bits(l.wa()),
+            bits(l.wv()),
+            l.diverged().to_vec(),
+            l.steps(),
+            l.batch.streams().iter().flatten().map(rng::state).collect(),
             l.policy_error().to_bits(),
         )
     }
@@ -534,7 +543,7 @@ mod tests {
         let (mut diverged, mut learned) = (0, 0);
         for (c, tol) in &cases {
             let (l, stops) = check(c, 150, &[1, 7, 50], *tol);
-            diverged += l.diverged.iter().any(|&d| d) as usize;
+            diverged += l.diverged().iter().any(|&d| d) as usize;
             learned += stops.contains(&Some(Stop::Learned)) as usize;
         }
         // Both ways of stopping are exercised.

@@ -6,12 +6,11 @@ use std::ops::Range;
 use super::{
     BlockState, Exploration, Kernel, Maximizer, N_STREAMS, Reading, STREAM_NORMALIZE,
     STREAM_PROTOCOL, SavedState, Stop, Watch, check_divergence_bound, check_explore_prob,
-    check_n_systems, check_noise, check_rate, drive_block, greedy, initial_weights, quadratic,
-    system_streams, weight_bound, within,
+    check_n_systems, check_noise, check_rate, drive_block, greedy, quadratic, weight_bound, within,
 };
+use crate::batch::{Batch, Layout, Split};
 use crate::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
-use crate::memory;
 use crate::rng::{self, Generator};
 
 /// What a batch of advantage-updating learners is.
@@ -271,13 +270,8 @@ pub struct AdvantageUpdating {
     config: AdvantageConfig,
     consts: Consts,
     solution: OptimalSolution,
-    pub w1: Vec<f64>,
-    pub w2: Vec<f64>,
-    pub w3: Vec<f64>,
-    pub w4: Vec<f64>,
-    pub diverged: Vec<bool>,
-    streams: Vec<[Generator; N_STREAMS]>,
-    steps_taken: u64,
+    /// w1, w2, w3, w4, one per system each.
+    batch: Batch<4>,
     /// The instruction set the kernel runs with (the same numbers at every level).
     pub(crate) level: Level,
 }
@@ -298,26 +292,17 @@ impl AdvantageUpdating {
             bound: weight_bound(c.divergence_bound),
             td: TdForm::new(&model, c.gamma),
         };
-        let mut streams = system_streams(c.seed, c.n_systems)?;
-        // A first, in the order Q-learning draws its Q weights, then V.
-        let mut w = initial_weights(&mut streams, 4)?.into_iter();
-        let (w2, w3, w4, w1) = (
-            w.next().unwrap_or_default(),
-            w.next().unwrap_or_default(),
-            w.next().unwrap_or_default(),
-            w.next().unwrap_or_default(),
-        );
+        // A first, in the order Q-learning draws its Q weights, then V; stored (and saved)
+        // in the order w1, w2, w3, w4.
+        let layout = Layout {
+            counts: [1; 4],
+            draw: [1, 2, 3, 0],
+        };
         Ok(Self {
             config: c,
             consts,
             solution,
-            w1,
-            w2,
-            w3,
-            w4,
-            diverged: memory::try_filled("n_systems", c.n_systems, false)?,
-            streams,
-            steps_taken: 0,
+            batch: Batch::new(c.seed, c.n_systems, layout, consts.bound)?,
             level: lanes::level(),
         })
     }
@@ -331,7 +316,7 @@ impl AdvantageUpdating {
     }
 
     pub fn n_systems(&self) -> usize {
-        self.config.n_systems
+        self.batch.n_systems()
     }
 
     /// The explicit divergence bound on |w|, if any (see the module docs of `learners`).
@@ -341,21 +326,64 @@ impl AdvantageUpdating {
 
     /// Whether `w` is a weight a system may hold: finite and within any divergence bound.
     pub fn admits(&self, w: f64) -> bool {
-        within(self.consts.bound, &[w])
+        self.batch.admits(w)
     }
 
     pub fn steps_taken(&self) -> u64 {
-        self.steps_taken
+        self.batch.steps()
+    }
+
+    /// Whether `more` steps fit the 64-bit step count (an error naming `name` if not).
+    pub fn check_more_steps(&self, more: u64, name: &'static str) -> Result<(), ParamError> {
+        self.batch.check_more_steps(more, name)
+    }
+
+    /// Which systems diverged (and are frozen).
+    pub fn diverged(&self) -> &[bool] {
+        self.batch.diverged()
+    }
+
+    pub fn w1(&self) -> &[f64] {
+        self.batch.weights(0)
+    }
+
+    pub fn w2(&self) -> &[f64] {
+        self.batch.weights(1)
+    }
+
+    pub fn w3(&self) -> &[f64] {
+        self.batch.weights(2)
+    }
+
+    pub fn w4(&self) -> &[f64] {
+        self.batch.weights(3)
+    }
+
+    /// w1 to change in place (one weight per system; the caller checks [`Self::admits`]).
+    pub fn w1_mut(&mut self) -> &mut [f64] {
+        self.batch.weights_mut(0)
+    }
+
+    pub fn w2_mut(&mut self) -> &mut [f64] {
+        self.batch.weights_mut(1)
+    }
+
+    pub fn w3_mut(&mut self) -> &mut [f64] {
+        self.batch.weights_mut(2)
+    }
+
+    pub fn w4_mut(&mut self) -> &mut [f64] {
+        self.batch.weights_mut(3)
     }
 
     /// k_hat = w3 / (2 w4) for every system.
     pub fn policy_gains(&self) -> Vec<f64> {
-        super::policy_gains(&self.w3, &self.w4)
+        super::policy_gains(self.w3(), self.w4())
     }
 
     /// Mean |k_hat - k1| over the systems that have not diverged ([`super::policy_error`]).
     pub fn policy_error(&self) -> f64 {
-        super::policy_error(&self.w3, &self.w4, &self.diverged, self.solution.k1)
+        super::policy_error(self.w3(), self.w4(), self.diverged(), self.solution.k1)
     }
 
     /// Runs up to `max_steps` protocol time steps (see [`super::run`]).
@@ -373,16 +401,21 @@ impl AdvantageUpdating {
             Reading::Box => update_systems::<false>,
             Reading::Linear => update_systems::<true>,
         };
+        let Split {
+            weights,
+            diverged,
+            streams,
+        } = self.batch.split_mut();
         run(
             self.level,
             &self.consts,
             self.config.normalizations_per_step,
             [x, u, r, x_next],
-            [&mut self.w1, &mut self.w2, &mut self.w3, &mut self.w4],
-            &mut self.diverged,
-            &mut self.streams,
+            weights,
+            diverged,
+            streams,
         );
-        self.steps_taken += 1;
+        self.batch.add_steps(1);
     }
 
     /// One normalizing update (13) for every system at the given states and actions.
@@ -391,36 +424,39 @@ impl AdvantageUpdating {
             Reading::Box => normalize_systems::<false>,
             Reading::Linear => normalize_systems::<true>,
         };
-        run(
-            self.level,
-            &self.consts,
-            [x, u],
-            [&mut self.w1, &mut self.w2, &mut self.w3, &mut self.w4],
-            &mut self.diverged,
-        );
+        let Split {
+            weights, diverged, ..
+        } = self.batch.split_mut();
+        run(self.level, &self.consts, [x, u], weights, diverged);
     }
 
     /// Each system's greedy action at its `x` (under the learner's reading), or, with
     /// `explore`, a uniform action with probability `explore_prob` instead.
     pub fn act(&mut self, x: &[f64], explore: bool) -> Vec<f64> {
         let p = self.config.explore_prob;
+        let Split {
+            weights: [_, w2, w3, w4],
+            streams,
+            ..
+        } = self.batch.split_mut();
         super::act(
             self.config.maximizer,
-            (&self.w2, &self.w3, &self.w4),
+            (w2, w3, w4),
             x,
-            explore.then_some((p, self.streams.as_mut_slice())),
+            explore.then_some((p, streams)),
         )
     }
 
     /// V(x) = w1 x^2 for every system.
     pub fn value(&self, x: &[f64]) -> Vec<f64> {
-        x.iter().zip(&self.w1).map(|(&x, &w)| w * x * x).collect()
+        x.iter().zip(self.w1()).map(|(&x, &w)| w * x * x).collect()
     }
 
     /// A(x, u) for every system.
     pub fn advantage(&self, x: &[f64], u: &[f64]) -> Vec<f64> {
+        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
         (0..x.len())
-            .map(|i| quadratic(self.w2[i], self.w3[i], self.w4[i], x[i], u[i]))
+            .map(|i| quadratic(w2[i], w3[i], w4[i], x[i], u[i]))
             .collect()
     }
 
@@ -428,45 +464,35 @@ impl AdvantageUpdating {
     /// linear policy's action under the linear reading.
     pub fn advantage_ref(&self, x: &[f64]) -> Vec<f64> {
         let r = self.config.maximizer;
+        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
         (0..x.len())
-            .map(|i| greedy(r, self.w2[i], self.w3[i], self.w4[i], x[i]).1)
+            .map(|i| greedy(r, w2[i], w3[i], w4[i], x[i]).1)
             .collect()
     }
 
     /// The mutable state (weights, diverged flags, generators, step count), for pickling.
+    /// The weights are saved in the order w1, w2, w3, w4.
     pub fn save(&self) -> SavedState {
-        super::save_state(
-            &[&self.w1, &self.w2, &self.w3, &self.w4],
-            &self.diverged,
-            &self.streams,
-            self.steps_taken,
-        )
+        self.batch.save()
     }
 
-    /// Restores what [`Self::save`] gave, all or nothing (see [`super::restore_state`]).
+    /// Restores what [`Self::save`] gave, all or nothing (see [`Batch::restore`]).
     pub fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
-        super::restore_state(
-            saved,
-            &mut [&mut self.w1, &mut self.w2, &mut self.w3, &mut self.w4],
-            &mut self.diverged,
-            &mut self.streams,
-            &mut self.steps_taken,
-            self.consts.bound,
-        )
+        self.batch.restore(saved)
     }
 }
 
 impl Kernel for AdvantageUpdating {
     fn n_systems(&self) -> usize {
-        self.config.n_systems
+        self.batch.n_systems()
     }
 
     fn any_diverged(&self) -> bool {
-        self.diverged.iter().any(|&d| d)
+        self.batch.any_diverged()
     }
 
     fn add_steps(&mut self, steps: u64) {
-        self.steps_taken += steps;
+        self.batch.add_steps(steps);
     }
 
     fn run_block(&mut self, range: Range<usize>, steps: usize, watch: Option<&mut Watch>) {
@@ -475,7 +501,12 @@ impl Kernel for AdvantageUpdating {
         let len = range.len();
         debug_assert!(len <= BLOCK);
         let lanes = len.next_multiple_of(LANES).min(BLOCK);
-        let streams = &mut self.streams[range.clone()];
+        let Split {
+            weights,
+            diverged,
+            streams,
+        } = self.batch.split_mut();
+        let streams = &mut streams[range.clone()];
         let mut b = Box::new(Block {
             w: [Col::splat(0.0); 4],
             frozen: Col::splat(0),
@@ -484,13 +515,10 @@ impl Kernel for AdvantageUpdating {
             noise: Col::splat(0.0),
             scratch: Scratch::new(),
         });
-        for (k, src) in [&self.w1, &self.w2, &self.w3, &self.w4]
-            .into_iter()
-            .enumerate()
-        {
+        for (k, src) in weights.iter().enumerate() {
             b.w[k][..len].copy_from_slice(&src[range.clone()]);
         }
-        for (f, &d) in b.frozen.iter_mut().zip(&self.diverged[range.clone()]) {
+        for (f, &d) in b.frozen.iter_mut().zip(&diverged[range.clone()]) {
             *f = frozen_mask(d);
         }
         // The padding systems len..lanes copy the last system, so that they compute on
@@ -523,13 +551,10 @@ impl Kernel for AdvantageUpdating {
         } = *b;
         gp.store(streams, STREAM_PROTOCOL);
         gn.store(streams, STREAM_NORMALIZE);
-        for (k, dst) in [&mut self.w1, &mut self.w2, &mut self.w3, &mut self.w4]
-            .into_iter()
-            .enumerate()
-        {
+        for (k, dst) in weights.into_iter().enumerate() {
             dst[range.clone()].copy_from_slice(&w[k][..len]);
         }
-        for (d, &f) in self.diverged[range].iter_mut().zip(frozen.iter()) {
+        for (d, &f) in diverged[range].iter_mut().zip(frozen.iter()) {
             *d = f != 0;
         }
     }
@@ -922,10 +947,10 @@ mod tests {
 
     fn set_optimal(l: &mut AdvantageUpdating) {
         let s = *l.solution();
-        l.w1.fill(-s.k2);
-        l.w2.fill(-s.k3 * s.k1 * s.k1);
-        l.w3.fill(-2.0 * s.k3 * s.k1);
-        l.w4.fill(-s.k3);
+        l.w1_mut().fill(-s.k2);
+        l.w2_mut().fill(-s.k3 * s.k1 * s.k1);
+        l.w3_mut().fill(-2.0 * s.k3 * s.k1);
+        l.w4_mut().fill(-s.k3);
     }
 
     #[test]
@@ -933,13 +958,13 @@ mod tests {
         for dt in [0.0, 0.03, 0.3] {
             let mut l = AdvantageUpdating::new(config(dt)).unwrap();
             set_optimal(&mut l);
-            let before = (l.w1.clone(), l.w2.clone(), l.w3.clone(), l.w4.clone());
+            let before = l.clone();
             l.learn(200, None);
             for (a, b) in [
-                (&l.w1, &before.0),
-                (&l.w2, &before.1),
-                (&l.w3, &before.2),
-                (&l.w4, &before.3),
+                (l.w1(), before.w1()),
+                (l.w2(), before.w2()),
+                (l.w3(), before.w3()),
+                (l.w4(), before.w4()),
             ] {
                 for (x, y) in a.iter().zip(b) {
                     assert!((x - y).abs() < 1e-12, "dt={dt}: {x} vs {y}");
@@ -967,8 +992,8 @@ mod tests {
         for _ in 0..3 {
             b.learn(100, Some(1e-300));
         }
-        assert_eq!(a.w3, b.w3);
-        assert_eq!(a.w1, b.w1);
+        assert_eq!(a.w3(), b.w3());
+        assert_eq!(a.w1(), b.w1());
         assert_eq!(a.steps_taken(), b.steps_taken());
     }
 
@@ -982,8 +1007,8 @@ mod tests {
             let (_, stop) = l.learn(1000, Some(0.01));
             assert_eq!(stop, Some(Stop::Diverged));
             l.learn(1000, None);
-            assert!(l.diverged.iter().all(|&d| d));
-            for w in [&l.w1, &l.w2, &l.w3, &l.w4] {
+            assert!(l.diverged().iter().all(|&d| d));
+            for w in [l.w1(), l.w2(), l.w3(), l.w4()] {
                 assert!(w.iter().all(|&v| l.admits(v)), "{bound:?}");
             }
             assert_eq!(l.policy_error(), f64::INFINITY);
@@ -1028,11 +1053,16 @@ mod tests {
         let frozen = 3;
         let reference = {
             let mut l = AdvantageUpdating::new(c).unwrap();
-            l.diverged[frozen] = true;
             let k = l.consts;
+            let Split {
+                weights: [w1, w2, w3, w4],
+                diverged,
+                streams,
+            } = l.batch.split_mut();
+            diverged[frozen] = true;
             for _ in 0..300 {
                 for i in (0..c.n_systems).filter(|&i| i != frozen) {
-                    let st = &mut l.streams[i];
+                    let st = &mut streams[i];
                     let g = &mut st[STREAM_PROTOCOL];
                     let r = rng::next(g);
                     let x = rng::symmetric_pair(r).0;
@@ -1043,7 +1073,7 @@ mod tests {
                     } else {
                         0.0
                     };
-                    let w = [l.w1[i], l.w2[i], l.w3[i], l.w4[i]];
+                    let w = [w1[i], w2[i], w3[i], w4[i]];
                     let u = if explore {
                         ue
                     } else {
@@ -1064,7 +1094,7 @@ mod tests {
                             k.normalize::<false>(w, xs, us)
                         };
                     }
-                    [l.w1[i], l.w2[i], l.w3[i], l.w4[i]] = w;
+                    [w1[i], w2[i], w3[i], w4[i]] = w;
                 }
             }
             l
@@ -1072,14 +1102,14 @@ mod tests {
         for level in levels {
             let mut l = AdvantageUpdating::new(c).unwrap();
             l.level = level;
-            l.diverged[frozen] = true;
+            l.batch.split_mut().diverged[frozen] = true;
             l.learn(300, None);
-            assert_eq!(l.diverged.iter().filter(|&&d| d).count(), 1);
+            assert_eq!(l.diverged().iter().filter(|&&d| d).count(), 1);
             let what = format!("{level:?} {c:?}");
-            assert_eq!(l.w1, reference.w1, "{what}");
-            assert_eq!(l.w2, reference.w2, "{what}");
-            assert_eq!(l.w3, reference.w3, "{what}");
-            assert_eq!(l.w4, reference.w4, "{what}");
+            assert_eq!(l.w1(), reference.w1(), "{what}");
+            assert_eq!(l.w2(), reference.w2(), "{what}");
+            assert_eq!(l.w3(), reference.w3(), "{what}");
+            assert_eq!(l.w4(), reference.w4(), "{what}");
             assert_eq!(l.save().streams, reference.save().streams, "{what}");
         }
     }

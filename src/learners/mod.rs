@@ -27,6 +27,10 @@
 //! advantage learner with the same seed start from the same A/Q weights (drawn first, in the
 //! order w2, w3, w4) and see the same states, coins, exploratory actions and noise.
 //!
+//! The streams, the weights, the diverged flags and the step count of a batch are kept by
+//! [`crate::batch::Batch`], shared with the n-dimensional learners, which also draws the
+//! initial weights and saves and restores the state for pickling.
+//!
 //! # Divergence
 //! The paper has no divergence rule, and by default neither do the learners: a system
 //! diverges only when an update leaves one of its weights non-finite, which can never come
@@ -394,25 +398,6 @@ pub(crate) fn system_streams(
     Ok(out)
 }
 
-/// Initial weights uniform in [-INIT_RANGE, INIT_RANGE], `count` of them per system, drawn
-/// in order from each system's stream 0: `out[j][i]` is weight j of system i. An error
-/// naming `n_systems` when they cannot be allocated.
-pub(crate) fn initial_weights(
-    streams: &mut [[Generator; N_STREAMS]],
-    count: usize,
-) -> Result<Vec<Vec<f64>>, ParamError> {
-    let mut out = Vec::with_capacity(count);
-    for _ in 0..count {
-        out.push(memory::try_with_capacity("n_systems", streams.len())?);
-    }
-    for s in streams.iter_mut() {
-        for w in out.iter_mut() {
-            w.push(rng::uniform(&mut s[STREAM_INIT], -INIT_RANGE, INIT_RANGE));
-        }
-    }
-    Ok(out)
-}
-
 /// What a kernel reports about one chunk when a stopping criterion is watched.
 pub(crate) struct Watch {
     /// err[s]: the sum over non-diverged systems of |k_hat - k1| after step s of the chunk,
@@ -613,99 +598,14 @@ pub(crate) fn act(
 
 /// A batch of learners' mutable state as bytes, for pickling (each learner's `save` and
 /// `restore`): its weights one after another as little-endian f64, its diverged flags one
-/// byte each, its generators ([`streams_to_bytes`]) and its step count.
+/// byte each, its generators ([`streams_to_bytes`]) and its step count. Made and checked by
+/// [`crate::batch::Batch::save`] and [`crate::batch::Batch::restore`].
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SavedState {
     pub weights: Vec<u8>,
     pub diverged: Vec<u8>,
     pub streams: Vec<u8>,
     pub steps_taken: u64,
-}
-
-/// The [`SavedState`] of a batch's parts.
-pub(crate) fn save_state(
-    weights: &[&Vec<f64>],
-    diverged: &[bool],
-    streams: &[[Generator; N_STREAMS]],
-    steps_taken: u64,
-) -> SavedState {
-    SavedState {
-        weights: weights
-            .iter()
-            .flat_map(|w| w.iter().flat_map(|v| v.to_le_bytes()))
-            .collect(),
-        diverged: diverged.iter().map(|&d| d as u8).collect(),
-        streams: streams_to_bytes(streams),
-        steps_taken,
-    }
-}
-
-/// Restores a batch's parts from `saved`, all or nothing, with the checks construction and
-/// the weight setters make: its lengths fit the batch's `diverged.len()` systems and its
-/// weight vectors (as long as they are now: one weight per system each for the 1-D learners,
-/// several for the n-dimensional ones), every weight is finite and within `bound` (the learner's
-/// [`weight_bound`]), every diverged flag is 0 or 1, and no generator state is all zeros
-/// (a Xoshiro256++ state that is never reached, and that `from_seed` would silently
-/// replace). On error, nothing is changed and the message says what is wrong.
-pub(crate) fn restore_state(
-    saved: &SavedState,
-    weights: &mut [&mut Vec<f64>],
-    diverged: &mut Vec<bool>,
-    streams: &mut Vec<[Generator; N_STREAMS]>,
-    steps_taken: &mut u64,
-    bound: f64,
-) -> Result<(), String> {
-    let n = diverged.len();
-    let total: usize = weights.iter().map(|w| w.len()).sum();
-    let (want_w, want_s) = (total * 8, n * N_STREAMS * 32);
-    if saved.weights.len() != want_w || saved.diverged.len() != n || saved.streams.len() != want_s {
-        return Err(format!(
-            "the state does not fit n_systems = {n}: expected {want_w} bytes of weights, {n} \
-             of flags and {want_s} of generators, got {}, {} and {}",
-            saved.weights.len(),
-            saved.diverged.len(),
-            saved.streams.len()
-        ));
-    }
-    let values: Vec<f64> = saved
-        .weights
-        .chunks_exact(8)
-        .map(|c| {
-            let mut b = [0u8; 8];
-            b.copy_from_slice(c);
-            f64::from_le_bytes(b)
-        })
-        .collect();
-    if let Some(v) = values.iter().find(|&&v| !within(bound, &[v])) {
-        return Err(if v.is_finite() {
-            format!("the state holds a weight {v:e} beyond divergence_bound = {bound:e}")
-        } else {
-            format!("the state holds a non-finite weight ({v})")
-        });
-    }
-    if let Some(b) = saved.diverged.iter().find(|&&b| b > 1) {
-        return Err(format!("the state holds a diverged flag {b}, not 0 or 1"));
-    }
-    if saved
-        .streams
-        .chunks_exact(32)
-        .any(|c| c.iter().all(|&b| b == 0))
-    {
-        return Err("the state holds an all-zero generator state, which no stream reaches".into());
-    }
-    let Some(restored) = streams_from_bytes(&saved.streams, n) else {
-        return Err("the state's generators do not fit".into());
-    };
-    let mut rest = &values[..];
-    for w in weights.iter_mut() {
-        let (head, tail) = rest.split_at(w.len());
-        **w = head.to_vec();
-        rest = tail;
-    }
-    *diverged = saved.diverged.iter().map(|&b| b != 0).collect();
-    *streams = restored;
-    *steps_taken = saved.steps_taken;
-    Ok(())
 }
 
 /// The generators of every system as bytes (N_STREAMS x 32 per system), for pickling.

@@ -6,12 +6,11 @@ use std::ops::Range;
 use super::{
     BlockState, Exploration, Kernel, Maximizer, N_STREAMS, Reading, STREAM_PROTOCOL, SavedState,
     Stop, Transition, Watch, check_divergence_bound, check_explore_prob, check_n_systems,
-    check_noise, check_rate, drive_block, greedy, initial_weights, quadratic, system_streams,
-    weight_bound, within,
+    check_noise, check_rate, drive_block, greedy, quadratic, weight_bound, within,
 };
+use crate::batch::{Batch, Layout, Split};
 use crate::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
-use crate::memory;
 use crate::rng::{self, Generator};
 
 /// What a batch of Q-learners is.
@@ -122,12 +121,8 @@ pub struct QLearning {
     config: QLearningConfig,
     consts: Consts,
     solution: OptimalSolution,
-    pub w2: Vec<f64>,
-    pub w3: Vec<f64>,
-    pub w4: Vec<f64>,
-    pub diverged: Vec<bool>,
-    streams: Vec<[Generator; N_STREAMS]>,
-    steps_taken: u64,
+    /// w2, w3, w4, one per system each.
+    batch: Batch<3>,
     /// The instruction set the kernel runs with (the same numbers at every level).
     pub(crate) level: Level,
 }
@@ -143,23 +138,15 @@ impl QLearning {
             alpha: c.alpha,
             bound: weight_bound(c.divergence_bound),
         };
-        let mut streams = system_streams(c.seed, c.n_systems)?;
-        let mut w = initial_weights(&mut streams, 3)?.into_iter();
-        let (w2, w3, w4) = (
-            w.next().unwrap_or_default(),
-            w.next().unwrap_or_default(),
-            w.next().unwrap_or_default(),
-        );
+        let layout = Layout {
+            counts: [1; 3],
+            draw: [0, 1, 2],
+        };
         Ok(Self {
             config: c,
             consts,
             solution,
-            w2,
-            w3,
-            w4,
-            diverged: memory::try_filled("n_systems", c.n_systems, false)?,
-            streams,
-            steps_taken: 0,
+            batch: Batch::new(c.seed, c.n_systems, layout, consts.bound)?,
             level: lanes::level(),
         })
     }
@@ -173,7 +160,7 @@ impl QLearning {
     }
 
     pub fn n_systems(&self) -> usize {
-        self.config.n_systems
+        self.batch.n_systems()
     }
 
     /// The explicit divergence bound on |w|, if any (see the module docs of `learners`).
@@ -183,19 +170,54 @@ impl QLearning {
 
     /// Whether `w` is a weight a system may hold: finite and within any divergence bound.
     pub fn admits(&self, w: f64) -> bool {
-        within(self.consts.bound, &[w])
+        self.batch.admits(w)
     }
 
     pub fn steps_taken(&self) -> u64 {
-        self.steps_taken
+        self.batch.steps()
+    }
+
+    /// Whether `more` steps fit the 64-bit step count (an error naming `name` if not).
+    pub fn check_more_steps(&self, more: u64, name: &'static str) -> Result<(), ParamError> {
+        self.batch.check_more_steps(more, name)
+    }
+
+    /// Which systems diverged (and are frozen).
+    pub fn diverged(&self) -> &[bool] {
+        self.batch.diverged()
+    }
+
+    pub fn w2(&self) -> &[f64] {
+        self.batch.weights(0)
+    }
+
+    pub fn w3(&self) -> &[f64] {
+        self.batch.weights(1)
+    }
+
+    pub fn w4(&self) -> &[f64] {
+        self.batch.weights(2)
+    }
+
+    /// w2 to change in place (one weight per system; the caller checks [`Self::admits`]).
+    pub fn w2_mut(&mut self) -> &mut [f64] {
+        self.batch.weights_mut(0)
+    }
+
+    pub fn w3_mut(&mut self) -> &mut [f64] {
+        self.batch.weights_mut(1)
+    }
+
+    pub fn w4_mut(&mut self) -> &mut [f64] {
+        self.batch.weights_mut(2)
     }
 
     pub fn policy_gains(&self) -> Vec<f64> {
-        super::policy_gains(&self.w3, &self.w4)
+        super::policy_gains(self.w3(), self.w4())
     }
 
     pub fn policy_error(&self) -> f64 {
-        super::policy_error(&self.w3, &self.w4, &self.diverged, self.solution.k1)
+        super::policy_error(self.w3(), self.w4(), self.diverged(), self.solution.k1)
     }
 
     pub fn learn(&mut self, max_steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
@@ -209,32 +231,41 @@ impl QLearning {
             Reading::Box => update_systems::<false>,
             Reading::Linear => update_systems::<true>,
         };
+        let Split {
+            weights, diverged, ..
+        } = self.batch.split_mut();
         run(
             self.level,
             &self.consts,
             [x, u, r, x_next],
-            [&mut self.w2, &mut self.w3, &mut self.w4],
-            &mut self.diverged,
+            weights,
+            diverged,
         );
-        self.steps_taken += 1;
+        self.batch.add_steps(1);
     }
 
     /// Each system's greedy action at its `x` (under the learner's reading), or, with
     /// `explore`, a uniform action with probability `explore_prob` instead.
     pub fn act(&mut self, x: &[f64], explore: bool) -> Vec<f64> {
         let p = self.config.explore_prob;
+        let Split {
+            weights: [w2, w3, w4],
+            streams,
+            ..
+        } = self.batch.split_mut();
         super::act(
             self.config.maximizer,
-            (&self.w2, &self.w3, &self.w4),
+            (w2, w3, w4),
             x,
-            explore.then_some((p, self.streams.as_mut_slice())),
+            explore.then_some((p, streams)),
         )
     }
 
     /// Q(x, u) for every system.
     pub fn q_value(&self, x: &[f64], u: &[f64]) -> Vec<f64> {
+        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
         (0..x.len())
-            .map(|i| quadratic(self.w2[i], self.w3[i], self.w4[i], x[i], u[i]))
+            .map(|i| quadratic(w2[i], w3[i], w4[i], x[i], u[i]))
             .collect()
     }
 
@@ -242,45 +273,35 @@ impl QLearning {
     /// action under the linear reading.
     pub fn max_q_value(&self, x: &[f64]) -> Vec<f64> {
         let r = self.config.maximizer;
+        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
         (0..x.len())
-            .map(|i| greedy(r, self.w2[i], self.w3[i], self.w4[i], x[i]).1)
+            .map(|i| greedy(r, w2[i], w3[i], w4[i], x[i]).1)
             .collect()
     }
 
     /// The mutable state (weights, diverged flags, generators, step count), for pickling.
+    /// The weights are saved in the order w2, w3, w4.
     pub fn save(&self) -> SavedState {
-        super::save_state(
-            &[&self.w2, &self.w3, &self.w4],
-            &self.diverged,
-            &self.streams,
-            self.steps_taken,
-        )
+        self.batch.save()
     }
 
-    /// Restores what [`Self::save`] gave, all or nothing (see [`super::restore_state`]).
+    /// Restores what [`Self::save`] gave, all or nothing (see [`Batch::restore`]).
     pub fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
-        super::restore_state(
-            saved,
-            &mut [&mut self.w2, &mut self.w3, &mut self.w4],
-            &mut self.diverged,
-            &mut self.streams,
-            &mut self.steps_taken,
-            self.consts.bound,
-        )
+        self.batch.restore(saved)
     }
 }
 
 impl Kernel for QLearning {
     fn n_systems(&self) -> usize {
-        self.config.n_systems
+        self.batch.n_systems()
     }
 
     fn any_diverged(&self) -> bool {
-        self.diverged.iter().any(|&d| d)
+        self.batch.any_diverged()
     }
 
     fn add_steps(&mut self, steps: u64) {
-        self.steps_taken += steps;
+        self.batch.add_steps(steps);
     }
 
     fn run_block(&mut self, range: Range<usize>, steps: usize, watch: Option<&mut Watch>) {
@@ -288,14 +309,19 @@ impl Kernel for QLearning {
         let len = range.len();
         debug_assert!(len <= BLOCK);
         let lanes = len.next_multiple_of(LANES).min(BLOCK);
-        let streams = &mut self.streams[range.clone()];
+        let Split {
+            weights,
+            diverged,
+            streams,
+        } = self.batch.split_mut();
+        let streams = &mut streams[range.clone()];
         let mut gp = Words::load(streams, STREAM_PROTOCOL);
         let mut w = [Col::splat(0.0); 3];
-        for (k, src) in [&self.w2, &self.w3, &self.w4].into_iter().enumerate() {
+        for (k, src) in weights.iter().enumerate() {
             w[k][..len].copy_from_slice(&src[range.clone()]);
         }
         let mut frozen = Col::splat(0u64);
-        for (f, &d) in frozen.iter_mut().zip(&self.diverged[range.clone()]) {
+        for (f, &d) in frozen.iter_mut().zip(&diverged[range.clone()]) {
             *f = frozen_mask(d);
         }
         // The padding systems len..lanes copy the last system, so that they compute on
@@ -336,13 +362,10 @@ impl Kernel for QLearning {
         run(self.level, &p, &mut b, streams, steps, watch);
         let Block { w, frozen, gp, .. } = *b;
         gp.store(streams, STREAM_PROTOCOL);
-        for (k, dst) in [&mut self.w2, &mut self.w3, &mut self.w4]
-            .into_iter()
-            .enumerate()
-        {
+        for (k, dst) in weights.into_iter().enumerate() {
             dst[range.clone()].copy_from_slice(&w[k][..len]);
         }
-        for (d, &f) in self.diverged[range].iter_mut().zip(frozen.iter()) {
+        for (d, &f) in diverged[range].iter_mut().zip(frozen.iter()) {
             *d = f != 0;
         }
     }
@@ -563,21 +586,21 @@ mod tests {
             divergence_bound: None,
         })
         .unwrap();
-        assert_eq!((&q.w2, &q.w3, &q.w4), (&a.w2, &a.w3, &a.w4));
-        assert!(q.w2.iter().chain(&a.w1).all(|w| w.abs() <= 1e-4));
-        assert_ne!(a.w1, a.w2);
+        assert_eq!((q.w2(), q.w3(), q.w4()), (a.w2(), a.w3(), a.w4()));
+        assert!(q.w2().iter().chain(a.w1()).all(|w| w.abs() <= 1e-4));
+        assert_ne!(a.w1(), a.w2());
     }
 
     #[test]
     fn the_optimum_is_a_fixed_point_of_the_protocol() {
         let mut l = QLearning::new(config(0.03)).unwrap();
         let s = *l.solution();
-        l.w2.fill(-(s.k2 + s.dt * s.k1 * s.k1 * s.k3));
-        l.w3.fill(-2.0 * s.dt * s.k1 * s.k3);
-        l.w4.fill(-s.dt * s.k3);
-        let before = l.w3.clone();
+        l.w2_mut().fill(-(s.k2 + s.dt * s.k1 * s.k1 * s.k3));
+        l.w3_mut().fill(-2.0 * s.dt * s.k1 * s.k3);
+        l.w4_mut().fill(-s.dt * s.k3);
+        let before = l.w3().to_vec();
         l.learn(200, None);
-        for (a, b) in l.w3.iter().zip(&before) {
+        for (a, b) in l.w3().iter().zip(&before) {
             assert!((a - b).abs() < 1e-12);
         }
     }
@@ -607,24 +630,29 @@ mod tests {
         let frozen = 3;
         let reference = {
             let mut l = QLearning::new(c).unwrap();
-            l.diverged[frozen] = true;
             let k = l.consts;
+            let Split {
+                weights: [w2, w3, w4],
+                diverged,
+                streams,
+            } = l.batch.split_mut();
+            diverged[frozen] = true;
             for _ in 0..300 {
                 for i in (0..c.n_systems).filter(|&i| i != frozen) {
-                    let st = &mut l.streams[i];
+                    let st = &mut streams[i];
                     let g = &mut st[STREAM_PROTOCOL];
                     let r = rng::next(g);
                     let x = rng::symmetric_pair(r).0;
                     let (explore, ue) = Exploration::new(c.explore_prob).draw(r);
                     let noise = c.reward_noise_std * rng::normal(&mut st[STREAM_NOISE]);
-                    let w = [l.w2[i], l.w3[i], l.w4[i]];
+                    let w = [w2[i], w3[i], w4[i]];
                     let u = if explore {
                         ue
                     } else {
                         greedy(maximizer, w[0], w[1], w[2], x).0
                     };
                     let (xn, r) = k.transition.step(x, u, u * u);
-                    [l.w2[i], l.w3[i], l.w4[i]] = match maximizer {
+                    [w2[i], w3[i], w4[i]] = match maximizer {
                         Reading::Box => k.learn::<false>(w, x, u, r + noise, xn),
                         Reading::Linear => k.learn::<true>(w, x, u, r + noise, xn),
                     };
@@ -635,12 +663,12 @@ mod tests {
         for level in [Level::Baseline, lanes::level()] {
             let mut l = QLearning::new(c).unwrap();
             l.level = level;
-            l.diverged[frozen] = true;
+            l.batch.split_mut().diverged[frozen] = true;
             l.learn(300, None);
-            assert_eq!(l.diverged.iter().filter(|&&d| d).count(), 1);
+            assert_eq!(l.diverged().iter().filter(|&&d| d).count(), 1);
             assert_eq!(
-                (&l.w2, &l.w3, &l.w4),
-                (&reference.w2, &reference.w3, &reference.w4)
+                (l.w2(), l.w3(), l.w4()),
+                (reference.w2(), reference.w3(), reference.w4())
             );
             assert_eq!(
                 l.save().streams,

@@ -311,7 +311,7 @@ impl PyAdvantageUpdating {
             learn_loop(py, CHUNK_UPDATES, n, max_steps, tol.is_some(), |py, s| {
                 py.detach(|| super::no_panic(|| l.learn(s, tol)))
             })?;
-        Ok(result(steps, learned, l.policy_error(), &l.diverged))
+        Ok(result(steps, learned, l.policy_error(), l.diverged()))
     }
 
     #[pyo3(signature = (x, u, reward, x_next=None))]
@@ -394,12 +394,13 @@ impl PyAdvantageUpdating {
     #[getter]
     fn w1<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let l = self.0.lock()?;
-        Ok(array(py, l.w1.clone()))
+        Ok(array(py, l.w1().to_vec()))
     }
     #[setter]
     fn set_w1(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
         let mut l = self.0.lock()?;
-        l.w1 = weights_arg("w1", v, l.n_systems(), l.divergence_bound())?;
+        let w = weights_arg("w1", v, l.n_systems(), l.divergence_bound())?;
+        l.w1_mut().copy_from_slice(&w);
         Ok(())
     }
 
@@ -508,7 +509,7 @@ impl PyQLearning {
             learn_loop(py, CHUNK_UPDATES, n, max_steps, tol.is_some(), |py, s| {
                 py.detach(|| super::no_panic(|| l.learn(s, tol)))
             })?;
-        Ok(result(steps, learned, l.policy_error(), &l.diverged))
+        Ok(result(steps, learned, l.policy_error(), l.diverged()))
     }
 
     fn update(
@@ -665,7 +666,7 @@ macro_rules! shared_learner_methods {
             #[getter]
             fn diverged<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<bool>>> {
                 let l = self.0.lock()?;
-                Ok(l.diverged.clone().into_pyarray(py))
+                Ok(l.diverged().to_vec().into_pyarray(py))
             }
             #[getter]
             fn divergence_bound(&self) -> PyResult<Option<f64>> {
@@ -690,34 +691,37 @@ macro_rules! shared_learner_methods {
             #[getter]
             fn w2<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
                 let l = self.0.lock()?;
-                Ok(array(py, l.w2.clone()))
+                Ok(array(py, l.w2().to_vec()))
             }
             #[setter]
             fn set_w2(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
                 let mut l = self.0.lock()?;
-                l.w2 = weights_arg("w2", v, l.n_systems(), l.divergence_bound())?;
+                let w = weights_arg("w2", v, l.n_systems(), l.divergence_bound())?;
+                l.w2_mut().copy_from_slice(&w);
                 Ok(())
             }
             #[getter]
             fn w3<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
                 let l = self.0.lock()?;
-                Ok(array(py, l.w3.clone()))
+                Ok(array(py, l.w3().to_vec()))
             }
             #[setter]
             fn set_w3(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
                 let mut l = self.0.lock()?;
-                l.w3 = weights_arg("w3", v, l.n_systems(), l.divergence_bound())?;
+                let w = weights_arg("w3", v, l.n_systems(), l.divergence_bound())?;
+                l.w3_mut().copy_from_slice(&w);
                 Ok(())
             }
             #[getter]
             fn w4<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
                 let l = self.0.lock()?;
-                Ok(array(py, l.w4.clone()))
+                Ok(array(py, l.w4().to_vec()))
             }
             #[setter]
             fn set_w4(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
                 let mut l = self.0.lock()?;
-                l.w4 = weights_arg("w4", v, l.n_systems(), l.divergence_bound())?;
+                let w = weights_arg("w4", v, l.n_systems(), l.divergence_bound())?;
+                l.w4_mut().copy_from_slice(&w);
                 Ok(())
             }
         }
