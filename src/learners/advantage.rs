@@ -926,7 +926,7 @@ fn commit<const FROZEN: bool>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learners::STREAM_NOISE;
+    use crate::learners::{INIT_RANGE, STREAM_INIT, STREAM_NOISE};
 
     pub(crate) fn config(dt: f64) -> AdvantageConfig {
         AdvantageConfig {
@@ -1143,6 +1143,23 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Each system draws A's weights first (as Q-learning does) and then V's, while pickles
+    /// hold them in the order w1, w2, w3, w4, as they always have.
+    #[test]
+    fn draws_w2_w3_w4_w1_and_saves_w1_w2_w3_w4() {
+        let l = AdvantageUpdating::new(config(0.03)).unwrap();
+        let mut g = crate::learners::system_streams(1, 1).unwrap()[0][STREAM_INIT].clone();
+        let drawn: Vec<f64> = (0..4)
+            .map(|_| rng::uniform(&mut g, -INIT_RANGE, INIT_RANGE))
+            .collect();
+        assert_eq!([l.w2()[0], l.w3()[0], l.w4()[0], l.w1()[0]], drawn[..]);
+        let bytes: Vec<u8> = [l.w1(), l.w2(), l.w3(), l.w4()]
+            .iter()
+            .flat_map(|w| w.iter().flat_map(|v| v.to_le_bytes()))
+            .collect();
+        assert_eq!(l.save().weights, bytes);
     }
 
     #[test]
