@@ -100,18 +100,6 @@ fn divergence_bound_arg(ob: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
     super::convert::opt_real_arg("divergence_bound", ob)
 }
 
-/// `max_steps` more time steps must not wrap the learner's step count.
-fn check_step_count(steps_taken: u64, more: u64, name: &str) -> PyResult<()> {
-    if steps_taken.checked_add(more).is_some() {
-        Ok(())
-    } else {
-        Err(PyValueError::new_err(format!(
-            "{name}: the learner has taken {steps_taken} steps, and {more} more would overflow \
-             its 64-bit step count"
-        )))
-    }
-}
-
 /// A new float64 array of one value per system.
 pub(super) fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
     v.into_pyarray(py)
@@ -329,7 +317,7 @@ fn general_maximizer(m: Option<Reading>) -> Maximizer {
 
 /// The 1-D weights as matrices: V's (n_systems, 1, 1) from [w1], A's or Q's
 /// (n_systems, 2, 2) from [w2, w3, w4] (w3 x u is the off-diagonal pair of z'Wz).
-fn paper_matrices<'py>(py: Python<'py>, w: &[&Vec<f64>]) -> Bound<'py, PyArray3<f64>> {
+fn paper_matrices<'py>(py: Python<'py>, w: &[&[f64]]) -> Bound<'py, PyArray3<f64>> {
     let n = w[0].len();
     let per_system: Vec<f64> = (0..n).flat_map(|i| w.iter().map(move |w| w[i])).collect();
     let k = if w.len() == 1 { 1 } else { 2 };
@@ -448,7 +436,7 @@ impl PyAdvantageUpdating {
             Core::General(g) => return general::update(g, x, u, reward, x_next),
         };
         let n = l.n_systems();
-        check_step_count(l.steps_taken(), 1, "update")?;
+        l.check_more_steps(1, "update").map_err(value_error)?;
         let x = array_arg("x", x, n)?;
         let u = array_arg("u", u, n)?;
         check_actions("u", &u)?;
@@ -532,13 +520,14 @@ impl PyAdvantageUpdating {
     fn w1<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let l = self.0.lock()?;
         let l = l.paper("AdvantageUpdating", "w1", "value_matrices")?;
-        Ok(array(py, l.w1.clone()))
+        Ok(array(py, l.w1().to_vec()))
     }
     #[setter]
     fn set_w1(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
         let mut l = self.0.lock()?;
         let l = l.paper_mut("AdvantageUpdating", "w1", "value_matrices")?;
-        l.w1 = weights_arg("w1", v, l.n_systems(), l.divergence_bound())?;
+        let w = weights_arg("w1", v, l.n_systems(), l.divergence_bound())?;
+        l.w1_mut().copy_from_slice(&w);
         Ok(())
     }
 
@@ -546,7 +535,7 @@ impl PyAdvantageUpdating {
     #[getter]
     fn value_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         Ok(match &*self.0.lock()? {
-            Core::Paper(l) => paper_matrices(py, &[&l.w1]),
+            Core::Paper(l) => paper_matrices(py, &[l.w1()]),
             Core::General(g) => general::value_matrices(py, g),
         })
     }
@@ -555,8 +544,8 @@ impl PyAdvantageUpdating {
         match &mut *self.0.lock()? {
             Core::Paper(l) => {
                 let (n, b) = (l.n_systems(), l.divergence_bound());
-                let mut w = paper_weights_of("value_matrices", v, n, 1, b)?;
-                l.w1 = w.swap_remove(0);
+                let w = paper_weights_of("value_matrices", v, n, 1, b)?;
+                l.w1_mut().copy_from_slice(&w[0]);
                 Ok(())
             }
             Core::General(g) => general::set_value_matrices(g, v),
@@ -567,7 +556,7 @@ impl PyAdvantageUpdating {
     #[getter]
     fn advantage_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         Ok(match &*self.0.lock()? {
-            Core::Paper(l) => paper_matrices(py, &[&l.w2, &l.w3, &l.w4]),
+            Core::Paper(l) => paper_matrices(py, &[l.w2(), l.w3(), l.w4()]),
             Core::General(g) => general::advantage_matrices(py, g),
         })
     }
@@ -692,9 +681,8 @@ fn set_a_or_q_matrices<P: PaperQuadratic>(
         Core::Paper(l) => {
             let (n, b) = (l.n_systems(), l.divergence_bound());
             let w = paper_weights_of(name, v, n, 3, b)?;
-            let [w2, w3, w4] = l.quadratic_weights();
-            for (dst, src) in [w2, w3, w4].into_iter().zip(w) {
-                *dst = src;
+            for (j, src) in w.iter().enumerate() {
+                l.quadratic_weights_mut(j).copy_from_slice(src);
             }
             Ok(())
         }
@@ -706,7 +694,8 @@ fn set_a_or_q_matrices<P: PaperQuadratic>(
 trait PaperQuadratic {
     fn n_systems(&self) -> usize;
     fn divergence_bound(&self) -> Option<f64>;
-    fn quadratic_weights(&mut self) -> [&mut Vec<f64>; 3];
+    /// w2, w3 or w4 (j = 0, 1, 2).
+    fn quadratic_weights_mut(&mut self, j: usize) -> &mut [f64];
 }
 
 impl PaperQuadratic for AdvantageUpdating {
@@ -716,8 +705,12 @@ impl PaperQuadratic for AdvantageUpdating {
     fn divergence_bound(&self) -> Option<f64> {
         AdvantageUpdating::divergence_bound(self)
     }
-    fn quadratic_weights(&mut self) -> [&mut Vec<f64>; 3] {
-        [&mut self.w2, &mut self.w3, &mut self.w4]
+    fn quadratic_weights_mut(&mut self, j: usize) -> &mut [f64] {
+        match j {
+            0 => self.w2_mut(),
+            1 => self.w3_mut(),
+            _ => self.w4_mut(),
+        }
     }
 }
 
@@ -728,8 +721,12 @@ impl PaperQuadratic for QLearning {
     fn divergence_bound(&self) -> Option<f64> {
         QLearning::divergence_bound(self)
     }
-    fn quadratic_weights(&mut self) -> [&mut Vec<f64>; 3] {
-        [&mut self.w2, &mut self.w3, &mut self.w4]
+    fn quadratic_weights_mut(&mut self, j: usize) -> &mut [f64] {
+        match j {
+            0 => self.w2_mut(),
+            1 => self.w3_mut(),
+            _ => self.w4_mut(),
+        }
     }
 }
 
@@ -802,7 +799,7 @@ impl PyQLearning {
             Core::General(g) => return general::update(g, x, u, reward, Some(x_next)),
         };
         let n = l.n_systems();
-        check_step_count(l.steps_taken(), 1, "update")?;
+        l.check_more_steps(1, "update").map_err(value_error)?;
         let x = array_arg("x", x, n)?;
         let u = array_arg("u", u, n)?;
         check_actions("u", &u)?;
@@ -843,7 +840,7 @@ impl PyQLearning {
     #[getter]
     fn q_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         Ok(match &*self.0.lock()? {
-            Core::Paper(l) => paper_matrices(py, &[&l.w2, &l.w3, &l.w4]),
+            Core::Paper(l) => paper_matrices(py, &[l.w2(), l.w3(), l.w4()]),
             Core::General(g) => general::advantage_matrices(py, g),
         })
     }
@@ -982,13 +979,14 @@ macro_rules! shared_learner_methods {
                 };
                 let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
                 let tol = tol_arg(tol)?;
-                check_step_count(l.steps_taken(), max_steps, "max_steps")?;
+                l.check_more_steps(max_steps, "max_steps")
+                    .map_err(value_error)?;
                 let n = l.n_systems();
                 let (steps, learned) =
                     learn_loop(py, CHUNK_UPDATES, n, max_steps, tol.is_some(), |py, s| {
                         py.detach(|| super::no_panic(|| l.learn(s, tol)))
                     })?;
-                Ok(result(steps, learned, l.policy_error(), &l.diverged))
+                Ok(result(steps, learned, l.policy_error(), l.diverged()))
             }
             #[pyo3(signature = (x, explore=false))]
             fn act<'py>(
@@ -1029,7 +1027,7 @@ macro_rules! shared_learner_methods {
             #[getter]
             fn diverged<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<bool>>> {
                 let flags = match &*self.0.lock()? {
-                    Core::Paper(l) => l.diverged.clone(),
+                    Core::Paper(l) => l.diverged().to_vec(),
                     Core::General(g) => g.diverged().to_vec(),
                 };
                 Ok(flags.into_pyarray(py))
@@ -1112,37 +1110,40 @@ macro_rules! shared_learner_methods {
             #[getter]
             fn w2<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
                 let l = self.0.lock()?;
-                Ok(array(py, l.paper($name, "w2", MATRICES)?.w2.clone()))
+                Ok(array(py, l.paper($name, "w2", MATRICES)?.w2().to_vec()))
             }
             #[setter]
             fn set_w2(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
                 let mut l = self.0.lock()?;
                 let l = l.paper_mut($name, "w2", MATRICES)?;
-                l.w2 = weights_arg("w2", v, l.n_systems(), l.divergence_bound())?;
+                let w = weights_arg("w2", v, l.n_systems(), l.divergence_bound())?;
+                l.w2_mut().copy_from_slice(&w);
                 Ok(())
             }
             #[getter]
             fn w3<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
                 let l = self.0.lock()?;
-                Ok(array(py, l.paper($name, "w3", MATRICES)?.w3.clone()))
+                Ok(array(py, l.paper($name, "w3", MATRICES)?.w3().to_vec()))
             }
             #[setter]
             fn set_w3(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
                 let mut l = self.0.lock()?;
                 let l = l.paper_mut($name, "w3", MATRICES)?;
-                l.w3 = weights_arg("w3", v, l.n_systems(), l.divergence_bound())?;
+                let w = weights_arg("w3", v, l.n_systems(), l.divergence_bound())?;
+                l.w3_mut().copy_from_slice(&w);
                 Ok(())
             }
             #[getter]
             fn w4<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
                 let l = self.0.lock()?;
-                Ok(array(py, l.paper($name, "w4", MATRICES)?.w4.clone()))
+                Ok(array(py, l.paper($name, "w4", MATRICES)?.w4().to_vec()))
             }
             #[setter]
             fn set_w4(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
                 let mut l = self.0.lock()?;
                 let l = l.paper_mut($name, "w4", MATRICES)?;
-                l.w4 = weights_arg("w4", v, l.n_systems(), l.divergence_bound())?;
+                let w = weights_arg("w4", v, l.n_systems(), l.divergence_bound())?;
+                l.w4_mut().copy_from_slice(&w);
                 Ok(())
             }
         }
