@@ -110,7 +110,7 @@ def rates(runs, repeats):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--updates", type=float, default=2e7, help="Rust system-updates per run")
     parser.add_argument("--repeats", type=int, default=5, help="rounds of timing (best kept)")
     args = parser.parse_args()

@@ -299,7 +299,7 @@ def check(n=100, seeds=(0, 1, 2), tol=0.05, max_steps=20_000):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--updates", type=float, default=2e7, help="Rust system-updates per run")
     parser.add_argument("--repeats", type=int, default=5, help="rounds of timing (best kept)")
     parser.add_argument(
