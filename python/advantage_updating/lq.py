@@ -75,6 +75,11 @@ class LQPreset:
     stability_samples: int = 50_000
 
 
+#: The systems of the default and full runs: two where the optimal action stays in the box
+#: and the paper's analysis does or does not cover the dynamics, a random one, and the two
+#: presets, where the box binds.
+SYSTEMS = ("paper_2x", "double_integrator_r20", "random_4x2_r5", "double_integrator", "random_4x2")
+
 PRESETS = {
     "quick": LQPreset(
         systems=("double_integrator_r20",),
@@ -86,13 +91,7 @@ PRESETS = {
         stability_samples=20_000,
     ),
     "default": LQPreset(
-        systems=(
-            "paper_2x",
-            "double_integrator_r20",
-            "random_4x2_r5",
-            "double_integrator",
-            "random_4x2",
-        ),
+        systems=SYSTEMS,
         dts=(0.1, 0.03, 0.01, 0.003, 0.001),
         au_max_steps=10_000,
         q_max_steps=20_000,
@@ -101,13 +100,7 @@ PRESETS = {
         stability_samples=20_000,
     ),
     "full": LQPreset(
-        systems=(
-            "paper_2x",
-            "double_integrator_r20",
-            "random_4x2_r5",
-            "double_integrator",
-            "random_4x2",
-        ),
+        systems=SYSTEMS,
         dts=(0.1, 0.03, 0.01, 0.003, 0.001, 3e-4),
         seeds=(0, 1, 2),
         au_max_steps=100_000,

@@ -131,14 +131,6 @@ impl PyLqrEnvCore {
         )
     }
 
-    /// Pickling for every protocol: the constructor's arguments, then the state.
-    #[allow(clippy::type_complexity)]
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-        super::reduce_by_newargs(slf.as_any())
-    }
-
     fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         let (x, steps, rng) = self.env.state();
         (x, steps, PyBytes::new(py, &rng)).into_pyobject(py)
@@ -157,3 +149,5 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyLqrEnvCore>()?;
     Ok(())
 }
+
+super::pickle_by_newargs!(PyLqrEnvCore);

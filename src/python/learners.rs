@@ -566,20 +566,6 @@ impl PyAdvantageUpdating {
     }
 
     #[getter]
-    fn beta(&self) -> PyResult<f64> {
-        Ok(match &*self.0.lock()? {
-            Core::Paper(l) => l.config().beta,
-            Core::General(g) => g.config().beta,
-        })
-    }
-    #[getter]
-    fn omega(&self) -> PyResult<f64> {
-        Ok(match &*self.0.lock()? {
-            Core::Paper(l) => l.config().omega,
-            Core::General(g) => g.config().omega,
-        })
-    }
-    #[getter]
     fn normalizations_per_step(&self) -> PyResult<u64> {
         Ok(match &*self.0.lock()? {
             Core::Paper(l) => l.config().normalizations_per_step.into(),
@@ -1080,34 +1066,6 @@ macro_rules! shared_learner_methods {
                 })
             }
             #[getter]
-            fn alpha(&self) -> PyResult<f64> {
-                Ok(match &*self.0.lock()? {
-                    Core::Paper(l) => l.config().alpha,
-                    Core::General(g) => g.config().alpha,
-                })
-            }
-            #[getter]
-            fn reward_noise_std(&self) -> PyResult<f64> {
-                Ok(match &*self.0.lock()? {
-                    Core::Paper(l) => l.config().reward_noise_std,
-                    Core::General(g) => g.config().reward_noise_std,
-                })
-            }
-            #[getter]
-            fn explore_prob(&self) -> PyResult<f64> {
-                Ok(match &*self.0.lock()? {
-                    Core::Paper(l) => l.config().explore_prob,
-                    Core::General(g) => g.config().explore_prob,
-                })
-            }
-            #[getter]
-            fn seed(&self) -> PyResult<u64> {
-                Ok(match &*self.0.lock()? {
-                    Core::Paper(l) => l.config().seed,
-                    Core::General(g) => g.config().seed,
-                })
-            }
-            #[getter]
             fn w2<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
                 let l = self.0.lock()?;
                 Ok(array(py, l.paper($name, "w2", MATRICES)?.w2().to_vec()))
@@ -1155,3 +1113,25 @@ const MATRICES: &str = "advantage_matrices (q_matrices for Q-learning)";
 
 shared_learner_methods!(PyAdvantageUpdating, "AdvantageUpdating");
 shared_learner_methods!(PyQLearning, "QLearning");
+
+/// Getters of the settings both cores' configurations name alike, with one type.
+macro_rules! config_getters {
+    ($class:ty: $($field:ident: $t:ty),* $(,)?) => {
+        #[pymethods]
+        impl $class {
+            $(
+                #[getter]
+                fn $field(&self) -> PyResult<$t> {
+                    Ok(match &*self.0.lock()? {
+                        Core::Paper(l) => l.config().$field,
+                        Core::General(g) => g.config().$field,
+                    })
+                }
+            )*
+        }
+    };
+}
+
+config_getters!(PyAdvantageUpdating: alpha: f64, reward_noise_std: f64, explore_prob: f64,
+    seed: u64, beta: f64, omega: f64);
+config_getters!(PyQLearning: alpha: f64, reward_noise_std: f64, explore_prob: f64, seed: u64);

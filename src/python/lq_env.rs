@@ -9,9 +9,9 @@ use pyo3::types::{PyBytes, PyTuple};
 
 use super::linear_quadratic::PyLinearQuadratic;
 use super::value_error;
-use super::vector_env::vec_env_error;
+use super::vector_env::{StateTuple, state_of, state_tuple, vec_env_error};
 use crate::lq_env::{LqEnvConfig, LqEnvState, LqStepOutput, VecLqEnv};
-use crate::vector_env::{AutoresetMode, VecEnvState};
+use crate::vector_env::AutoresetMode;
 
 /// From this many sub-environments on, a step runs with the GIL released.
 const DETACH_MIN_ENVS: usize = 1 << 10;
@@ -166,14 +166,6 @@ impl PyLqEnvCore {
         )
     }
 
-    /// Pickling for every protocol: the constructor's arguments, then the state.
-    #[allow(clippy::type_complexity)]
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-        super::reduce_by_newargs(slf.as_any())
-    }
-
     fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         let (x, steps, rng) = self.env.state();
         (x, steps, PyBytes::new(py, &rng)).into_pyobject(py)
@@ -271,40 +263,17 @@ impl PyVecLqEnvCore {
         ))
     }
 
-    /// Pickling for every protocol: the constructor's arguments, then the state.
-    #[allow(clippy::type_complexity)]
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-        super::reduce_by_newargs(slf.as_any())
-    }
-
     /// (x, steps, status, generators, threads) as `LQRVectorEnvCore`'s, x with n
     /// coordinates per sub-environment.
     fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let s = self.env.lock()?.save();
-        (
-            PyBytes::new(py, &s.x),
-            PyBytes::new(py, &s.steps),
-            PyBytes::new(py, &s.status),
-            PyBytes::new(py, &s.rng),
-            s.num_threads,
-        )
-            .into_pyobject(py)
+        state_tuple(py, &self.env.lock()?.save())
     }
 
     /// Restores a `__getstate__`, all or nothing, with the checks of constructed state.
-    fn __setstate__(&self, state: (Vec<u8>, Vec<u8>, Vec<u8>, Vec<u8>, usize)) -> PyResult<()> {
-        let (x, steps, status, rng, num_threads) = state;
+    fn __setstate__(&self, state: StateTuple) -> PyResult<()> {
         self.env
             .lock()?
-            .restore(&VecEnvState {
-                x,
-                steps,
-                status,
-                rng,
-                num_threads,
-            })
+            .restore(&state_of(state))
             .map_err(value_error)
     }
 
@@ -502,3 +471,5 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyVecLqEnvCore>()?;
     Ok(())
 }
+
+super::pickle_by_newargs!(PyLqEnvCore, PyVecLqEnvCore);

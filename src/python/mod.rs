@@ -60,19 +60,29 @@ pub(crate) fn no_panic<T>(f: impl FnOnce() -> T) -> PyResult<T> {
     })
 }
 
-/// `__reduce__` of an environment core that has `__getnewargs__` and `__getstate__`:
-/// (its type, those arguments, that state), which every pickle protocol can use (0 and 1
-/// do not call `__getnewargs__` themselves).
-#[allow(clippy::type_complexity)]
-pub(crate) fn reduce_by_newargs<'py>(
-    slf: &Bound<'py, PyAny>,
-) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-    Ok((
-        slf.get_type().into_any(),
-        slf.call_method0("__getnewargs__")?,
-        slf.call_method0("__getstate__")?,
-    ))
+/// `__reduce__` for pyclasses that have `__getnewargs__` and `__getstate__` (the
+/// environment cores): (the type, those arguments, that state), which every pickle
+/// protocol can use (0 and 1 do not call `__getnewargs__` themselves).
+macro_rules! pickle_by_newargs {
+    ($($class:ty),+) => {
+        $(
+            #[pymethods]
+            impl $class {
+                #[allow(clippy::type_complexity)]
+                fn __reduce__<'py>(
+                    slf: &Bound<'py, Self>,
+                ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+                    Ok((
+                        slf.get_type().into_any(),
+                        slf.call_method0("__getnewargs__")?,
+                        slf.call_method0("__getstate__")?,
+                    ))
+                }
+            }
+        )+
+    };
 }
+pub(crate) use pickle_by_newargs;
 
 /// The error for calling `class` while another thread is inside one of its methods that
 /// run without the GIL (a learner's `learn`, a large vector env step): see [`Guarded`].

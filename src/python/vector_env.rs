@@ -419,38 +419,41 @@ impl PyLqrVectorEnvCore {
         ))
     }
 
-    /// Pickling for every protocol: the constructor's arguments, then the state.
-    #[allow(clippy::type_complexity)]
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-        super::reduce_by_newargs(slf.as_any())
-    }
-
     fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let s = self.env.lock()?.save();
-        (
-            PyBytes::new(py, &s.x),
-            PyBytes::new(py, &s.steps),
-            PyBytes::new(py, &s.status),
-            PyBytes::new(py, &s.rng),
-            s.num_threads,
-        )
-            .into_pyobject(py)
+        state_tuple(py, &self.env.lock()?.save())
     }
 
-    fn __setstate__(&self, state: (Vec<u8>, Vec<u8>, Vec<u8>, Vec<u8>, usize)) -> PyResult<()> {
-        let (x, steps, status, rng, num_threads) = state;
+    fn __setstate__(&self, state: StateTuple) -> PyResult<()> {
         self.env
             .lock()?
-            .restore(&VecEnvState {
-                x,
-                steps,
-                status,
-                rng,
-                num_threads,
-            })
+            .restore(&state_of(state))
             .map_err(value_error)
+    }
+}
+
+/// `__getstate__` of both vector env cores: (x, steps, status, generators, threads).
+pub(super) fn state_tuple<'py>(py: Python<'py>, s: &VecEnvState) -> PyResult<Bound<'py, PyTuple>> {
+    (
+        PyBytes::new(py, &s.x),
+        PyBytes::new(py, &s.steps),
+        PyBytes::new(py, &s.status),
+        PyBytes::new(py, &s.rng),
+        s.num_threads,
+    )
+        .into_pyobject(py)
+}
+
+/// What `__setstate__` of both vector env cores takes: a `state_tuple`.
+pub(super) type StateTuple = (Vec<u8>, Vec<u8>, Vec<u8>, Vec<u8>, usize);
+
+pub(super) fn state_of(state: StateTuple) -> VecEnvState {
+    let (x, steps, status, rng, num_threads) = state;
+    VecEnvState {
+        x,
+        steps,
+        status,
+        rng,
+        num_threads,
     }
 }
 
@@ -458,3 +461,5 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyLqrVectorEnvCore>()?;
     Ok(())
 }
+
+super::pickle_by_newargs!(PyLqrVectorEnvCore);
