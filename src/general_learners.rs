@@ -334,6 +334,8 @@ pub struct GeneralLearners {
     batch: Batch<2>,
     /// K row by row, for the criterion.
     k: Vec<f64>,
+    /// The instruction set the column kernel runs with (the same numbers at every level).
+    pub(crate) level: crate::lanes::Level,
 }
 
 impl GeneralLearners {
@@ -370,6 +372,7 @@ impl GeneralLearners {
             batch: Batch::new(config.seed, config.n_systems, layout, f64::MAX)?,
             k,
             config,
+            level: crate::lanes::level(),
         })
     }
 

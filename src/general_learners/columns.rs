@@ -494,7 +494,7 @@ fn learn_sized<
     let c = consts::<N, M, P>(l, AU);
     let n_systems = l.config.n_systems;
     let noise_std = l.config.reward_noise_std;
-    let level = lanes::level();
+    let level = l.level;
     let block = |i: usize| i * BLOCK..n_systems.min((i + 1) * BLOCK);
     let n_blocks = n_systems.div_ceil(BLOCK);
     let Some(t) = tol else {

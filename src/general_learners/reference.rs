@@ -450,32 +450,60 @@ mod tests {
         chunks: &[u64],
         tol: Option<f64>,
     ) -> (GeneralLearners, Vec<Option<Stop>>) {
-        let mut want = GeneralLearners::new(c.clone()).unwrap();
-        let mut got = want.clone();
+        let start = GeneralLearners::new(c.clone()).unwrap();
+        let mut want = start.clone();
         let r = learn_reference(&mut want, steps, None).unwrap();
-        let mut done = 0;
-        for &k in chunks.iter().chain(std::iter::once(&u64::MAX)) {
-            let k = k.min(steps - done);
-            assert_eq!(got.learn(k, None).unwrap(), (k, None));
-            done += k;
-        }
         assert_eq!(r, (steps, None));
-        assert!(
-            state(&got) == state(&want),
-            "{c:?}: {steps} steps in {chunks:?}"
-        );
-        let mut stops = vec![];
+        let mut wanted = vec![];
         if let Some(t) = tol {
             // Continues from there, with the stopping rule, twice (a second call right
             // after a stop must also agree, e.g. right after a divergence).
             for _ in 0..2 {
                 let r = learn_reference(&mut want, steps, Some(t)).unwrap();
-                assert_eq!(got.learn(steps, Some(t)).unwrap(), r, "{c:?}: tol {t}");
-                stops.push(r.1);
-                assert!(state(&got) == state(&want), "{c:?}: tol {t}");
+                wanted.push((r, state(&want)));
             }
         }
-        (got, stops)
+        let mut out = None;
+        // The column kernel at every instruction set this CPU has: the same bits.
+        for level in levels() {
+            let mut got = start.clone();
+            got.level = level;
+            let mut done = 0;
+            for &k in chunks.iter().chain(std::iter::once(&u64::MAX)) {
+                let k = k.min(steps - done);
+                assert_eq!(got.learn(k, None).unwrap(), (k, None));
+                done += k;
+            }
+            let what = format!("{c:?} at {level:?}: {steps} steps in {chunks:?}");
+            let mut stops = vec![];
+            let mut plain = start.clone();
+            learn_reference(&mut plain, steps, None).unwrap();
+            assert!(state(&got) == state(&plain), "{what}");
+            if let Some(t) = tol {
+                for (r, st) in &wanted {
+                    assert_eq!(got.learn(steps, Some(t)).unwrap(), *r, "{what}: tol {t}");
+                    stops.push(r.1);
+                    assert!(state(&got) == *st, "{what}: tol {t}");
+                }
+            }
+            out = Some((got, stops));
+        }
+        out.expect("at least the baseline level")
+    }
+
+    /// The instruction sets this CPU can run (the baseline always).
+    fn levels() -> Vec<crate::lanes::Level> {
+        let mut levels = vec![crate::lanes::Level::Baseline];
+        #[cfg(target_arch = "x86_64")]
+        {
+            use crate::lanes::{self, Level};
+            match lanes::level() {
+                Level::Avx512 => levels.extend([Level::Avx2, Level::Avx512]),
+                Level::Avx2 => levels.push(Level::Avx2),
+                Level::Baseline => {}
+            }
+        }
+        levels
     }
 
     #[test]
