@@ -73,9 +73,8 @@ def _solve(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
-def _reproduce(args: argparse.Namespace) -> int:
-    from advantage_updating.reproduce import reproduce
-
+def _check_jobs(args: argparse.Namespace) -> None:
+    """--jobs >= 1, before any work; more than the cores only gets a note."""
     if args.jobs is not None and args.jobs < 1:
         raise _UserError(f"--jobs must be >= 1, got {args.jobs}")
     cores = os.cpu_count() or 1
@@ -85,6 +84,12 @@ def _reproduce(args: argparse.Namespace) -> int:
             "will share them (never more workers than cases are started)",
             file=sys.stderr,
         )
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from advantage_updating.reproduce import reproduce
+
+    _check_jobs(args)
     figures = ("1", "2") if args.figure == "all" else (args.figure,)
     start = time.perf_counter()
     print(
@@ -115,8 +120,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 def _deep(args: argparse.Namespace) -> int:
     from advantage_updating import deep
 
-    if args.jobs is not None and args.jobs < 1:
-        raise _UserError(f"--jobs must be >= 1, got {args.jobs}")
+    _check_jobs(args)
     specs = deep.runs(args.preset, args.seed)
     done = [0]
 
@@ -150,8 +154,7 @@ def _preset_options(cmd: argparse.ArgumentParser, full: str, out: str) -> None:
 def _lq(args: argparse.Namespace) -> int:
     from advantage_updating import lq
 
-    if args.jobs is not None and args.jobs < 1:
-        raise _UserError(f"--jobs must be >= 1, got {args.jobs}")
+    _check_jobs(args)
     start = time.perf_counter()
     print(
         f"lq: preset {args.preset}; writing to {args.out}/ when done", file=sys.stderr, flush=True
