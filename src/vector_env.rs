@@ -942,15 +942,15 @@ impl VecLqrEnv {
         let bound = self.config.x_bound;
         let limit = self.config.max_episode_steps.unwrap_or(u64::MAX);
         let mut words: [Vec<u64>; 4] = std::array::from_fn(|_| Vec::with_capacity(n));
+        let limits = SavedLimits {
+            x_bound: bound,
+            max_steps: limit,
+            mode: self.mode,
+        };
         for i in 0..n {
             let st: [u8; 32] = saved.rng[32 * i..32 * (i + 1)]
                 .try_into()
                 .expect("32 bytes");
-            let limits = SavedLimits {
-                x_bound: bound,
-                max_steps: limit,
-                mode: self.mode,
-            };
             let s = check_saved_env(i, saved.status[i], &x[i..i + 1], steps[i], &st, limits)?;
             for (k, w) in words_of(&rng::from_state(st)).into_iter().enumerate() {
                 words[k].push(w);

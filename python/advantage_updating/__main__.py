@@ -178,12 +178,12 @@ def _add_lq(
 ) -> argparse.ArgumentParser:
     cmd = sub.add_parser(
         "lq",
-        help="Figure 2 for n-dimensional systems (the double integrator, a random 4x2 system)",
+        help="Figure 2 for n-dimensional systems (the double integrator, random 4x2 systems)",
         description="Steps to learn against dt for both algorithms, with the paper's rate "
-        "search, on two decoupled copies of the paper's system, the double integrator (and "
-        "its variant whose optimal action stays in the box) and a random 4-state, 2-input "
-        "system, under the linear reading; and the "
-        "mean-field stability of each learner's fixed point. Writes lq_figure2.csv, "
+        "search, on two decoupled copies of the paper's system, the double integrator and a "
+        "random 4-state, 2-input system (each also in a variant whose optimal action stays "
+        "in the box), under the linear reading; and the mean-field stability of each "
+        "learner's fixed point. Writes lq_figure2.csv, "
         "lq_stability.csv, lq_figure2.png and lq.md (a report section).",
     )
     _preset_options(
