@@ -12,7 +12,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use _core::general_learners::{Algorithm, GeneralConfig, GeneralLearners, Maximizer};
-use _core::linear_quadratic::Preset;
+use _core::systems::Preset;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

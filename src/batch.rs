@@ -17,9 +17,9 @@
 //! and streams once per call or per block, so that the kernels' inner loops see the same
 //! slices they would see as fields of their own.
 
+use crate::error::ParamError;
 use crate::learners::{INIT_RANGE, system_streams, within};
 use crate::learners::{N_STREAMS, STREAM_INIT, SavedState, streams_from_bytes, streams_to_bytes};
-use crate::lqr::ParamError;
 use crate::memory;
 use crate::rng::{self, Generator};
 

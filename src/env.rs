@@ -5,8 +5,9 @@
 //! generator, seeded by `reset`, so that N of them stepped in one batch reproduce N
 //! separate environments number for number.
 
-use crate::lqr::{Lqr, ParamError};
+use crate::error::ParamError;
 use crate::rng::{self, Generator};
+use crate::systems::PaperSystem;
 
 /// What an environment is: validated once, shared by every copy.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,7 +52,7 @@ impl EnvConfig {
         x_bound: Option<f64>,
     ) -> Result<Self, ParamError> {
         // Validates dt and gamma with the model's own messages.
-        Lqr::new(dt, gamma)?;
+        PaperSystem::new(dt, gamma)?;
         if dt <= 0.0 {
             return Err(ParamError::new(
                 "dt",
@@ -197,7 +198,7 @@ impl EnvState {
     // Always inlined: the compiler otherwise left it as a call per sub-environment in the
     // batch step, which then spent about as long in calls as in arithmetic.
     #[inline(always)]
-    pub fn step(&mut self, config: &EnvConfig, model: &Lqr, u: f64) -> Step {
+    pub fn step(&mut self, config: &EnvConfig, model: &PaperSystem, u: f64) -> Step {
         let u = u.clamp(-1.0, 1.0);
         let (x, reward) = model.step(self.x, u);
         let noise = rng::normal(&mut self.rng);
@@ -227,20 +228,20 @@ impl EnvState {
 #[derive(Debug, Clone)]
 pub struct LqrEnv {
     pub config: EnvConfig,
-    model: Lqr,
+    model: PaperSystem,
     state: EnvState,
 }
 
 impl LqrEnv {
     pub fn new(config: EnvConfig, seed: u64) -> Self {
         Self {
-            model: Lqr::new(config.dt, config.gamma).expect("config is validated"),
+            model: PaperSystem::new(config.dt, config.gamma).expect("config is validated"),
             config,
             state: EnvState::new(seed),
         }
     }
 
-    pub fn model(&self) -> &Lqr {
+    pub fn model(&self) -> &PaperSystem {
         &self.model
     }
 

@@ -24,7 +24,7 @@
 //! normalizing stream.
 //!
 //! Update 11's temporal difference is written in the scaled model of
-//! `crate::linear_quadratic` (w = W/dt, y = (x' - x)/dt = a x + b u, d = (1 - g)/dt):
+//! `crate::systems` (w = W/dt, y = (x' - x)/dt = a x + b u, d = (1 - g)/dt):
 //! [R + g V(x') - V(x)] / dt = -z'wz - d V(x) + g (2 x'Wv y + dt y'Wv y), which loses nothing
 //! to cancellation at small dt and at dt = 0 is update 14's r + ln(gamma) V(x) + dV/dt.
 //! Reward noise of std s adds s N(0, 1) to R_dt (s N(0, 1)/dt to the difference), and at
@@ -71,13 +71,13 @@
 use std::sync::Arc;
 
 use crate::batch::{Batch, Layout, Split};
+use crate::error::ParamError;
 use crate::learners::{
     N_STREAMS, STREAM_ACT, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, SavedState, Stop,
     check_explore_prob, check_n_systems, check_noise, check_rate, check_tol,
 };
-use crate::linear_quadratic::LinearQuadratic;
-use crate::lqr::ParamError;
 use crate::rng::{self, Generator};
+use crate::systems::LinearQuadratic;
 
 /// Which of the paper's two algorithms.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -335,7 +335,7 @@ pub struct GeneralLearners {
     /// K row by row, for the criterion.
     k: Vec<f64>,
     /// The instruction set the column kernel runs with (the same numbers at every level).
-    pub(crate) level: crate::lanes::Level,
+    pub(crate) level: crate::rng::lanes::Level,
 }
 
 impl GeneralLearners {
@@ -372,7 +372,7 @@ impl GeneralLearners {
             batch: Batch::new(config.seed, config.n_systems, layout, f64::MAX)?,
             k,
             config,
-            level: crate::lanes::level(),
+            level: crate::rng::lanes::level(),
         })
     }
 
@@ -1201,7 +1201,7 @@ mod reference;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::linear_quadratic::Preset;
+    use crate::systems::Preset;
 
     fn config(algorithm: Algorithm, preset: Preset, dt: f64, n_systems: usize) -> GeneralConfig {
         GeneralConfig {

@@ -1,18 +1,21 @@
-//! advantage-updating: Baird's advantage updating (1994) and Q-learning on the paper's
-//! linear quadratic regulator, as plain Rust. The Python bindings live in `python` alone.
+//! advantage-updating: Baird's advantage updating (1994) and Q-learning on linear quadratic
+//! systems, the paper's one-dimensional regulator first among them, as plain Rust.
+//!
+//! The modules build on each other downwards: `systems` (the family of linear quadratic
+//! systems and their exact solutions; the paper's is the 1 x 1 one, in closed form) is used
+//! by `envs` (episodes of a system) and `learners` (batched learners of a system); `rng`,
+//! `memory` and `error` serve them all. The Python bindings live in `python` alone.
 
 pub mod batch;
 pub mod env;
+pub mod error;
 pub mod general_learners;
-pub(crate) mod lanes;
 pub mod learners;
-pub mod linear_quadratic;
 pub mod lq_env;
-pub mod lqr;
 pub mod memory;
 pub mod rng;
+pub mod systems;
 pub mod vector_env;
-pub mod ziggurat;
 
 #[cfg(feature = "python")]
 mod python;

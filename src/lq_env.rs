@@ -11,9 +11,9 @@
 use std::sync::Arc;
 
 use crate::env::steps_for_time;
-use crate::linear_quadratic::LinearQuadratic;
-use crate::lqr::ParamError;
+use crate::error::ParamError;
 use crate::rng::{self, Generator};
+use crate::systems::LinearQuadratic;
 use crate::vector_env::{
     AutoresetMode, SavedLimits, Status, VecEnvError, VecEnvState, check_saved_env, float32_bound,
     state_error,
@@ -632,7 +632,7 @@ impl VecLqEnv {
 mod tests {
     use super::*;
     use crate::env::{EnvConfig, LqrEnv};
-    use crate::linear_quadratic::Preset;
+    use crate::systems::Preset;
 
     fn config(preset: Preset, noise: f64) -> LqEnvConfig {
         let system = Arc::new(preset.build(0.03, 0.9).unwrap());

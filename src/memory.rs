@@ -2,7 +2,7 @@
 //! a size that cannot be allocated is an error naming the argument (`MemoryError` in
 //! Python, as numpy raises for an array that does not fit), never an abort of the process.
 
-use crate::lqr::ParamError;
+use crate::error::ParamError;
 
 /// An empty vector with room for exactly `n` elements, or an error naming `name` (whose
 /// value is `n`) when the allocator refuses.

@@ -17,11 +17,12 @@
 use std::fmt;
 
 use crate::env::EnvConfig;
-use crate::lanes;
-use crate::lqr::{Lqr, ParamError};
+use crate::error::ParamError;
 use crate::memory;
+use crate::rng::lanes;
+use crate::rng::ziggurat;
 use crate::rng::{self, Generator};
-use crate::ziggurat;
+use crate::systems::PaperSystem;
 
 /// gymnasium's `AutoresetMode`, named by its values ("NextStep", "SameStep", "Disabled").
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -176,7 +177,7 @@ pub fn float32_bound(x_bound: f64) -> f32 {
 pub struct VecLqrEnv {
     config: EnvConfig,
     // One model for the batch: per environment only the state is stored.
-    model: Lqr,
+    model: PaperSystem,
     mode: AutoresetMode,
     x: Vec<f64>,
     steps: Vec<u64>,
@@ -232,7 +233,7 @@ impl VecLqrEnv {
         let words = [word()?, word()?, word()?, word()?];
         let mut v = Self {
             config,
-            model: Lqr::new(config.dt, config.gamma)?,
+            model: PaperSystem::new(config.dt, config.gamma)?,
             mode,
             x: memory::try_filled("num_envs", num_envs, 0.0)?,
             steps: memory::try_filled("num_envs", num_envs, 0)?,
@@ -259,7 +260,7 @@ impl VecLqrEnv {
         self.mode
     }
 
-    pub fn model(&self) -> &Lqr {
+    pub fn model(&self) -> &PaperSystem {
         &self.model
     }
 
@@ -494,7 +495,7 @@ impl VecLqrEnv {
 /// The shared, read-only side of a batch step.
 struct Kernel<'a> {
     config: &'a EnvConfig,
-    model: &'a Lqr,
+    model: &'a PaperSystem,
     obs_bound: f32,
     level: lanes::Level,
 }
@@ -767,7 +768,7 @@ struct PassScratch {
 /// The step's constants, copied out of the batch so that the compiler sees they cannot
 /// change inside the loop.
 struct Consts {
-    model: Lqr,
+    model: PaperSystem,
     low: f64,
     high: f64,
     std: f64,

@@ -29,8 +29,8 @@ use super::{
     Algorithm, GeneralLearners, Maximizer, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL,
 };
 use crate::batch::Split;
-use crate::lanes::{self, BLOCK, Col, LANES, Words, frozen_mask};
 use crate::learners::Stop;
+use crate::rng::lanes::{self, BLOCK, Col, LANES, Words, frozen_mask};
 use crate::rng::{self, Generator};
 
 /// The per-run constants of the kernel, as fixed-size arrays.
@@ -650,7 +650,7 @@ fn store_block<const NA: usize, const NV: usize>(
 mod tests {
     use super::*;
     use crate::general_learners::GeneralConfig;
-    use crate::linear_quadratic::Preset;
+    use crate::systems::Preset;
     use std::sync::Arc;
 
     #[test]

@@ -9,8 +9,8 @@ use super::{
     n_weights,
 };
 use crate::batch::Split;
+use crate::error::ParamError;
 use crate::learners::{Stop, check_tol};
-use crate::lqr::ParamError;
 use crate::rng;
 use std::sync::Arc;
 
@@ -392,7 +392,7 @@ fn bilinear(w: &[f64], x: &[f64], y: &[f64]) -> f64 {
 mod tests {
     use super::*;
     use crate::general_learners::GeneralConfig;
-    use crate::linear_quadratic::{LinearQuadratic, Preset};
+    use crate::systems::{LinearQuadratic, Preset};
 
     /// Every piece of a batch's state, as bits: weights A and V, diverged flags, steps,
     /// generators and the criterion.
@@ -492,11 +492,11 @@ mod tests {
     }
 
     /// The instruction sets this CPU can run (the baseline always).
-    fn levels() -> Vec<crate::lanes::Level> {
-        let mut levels = vec![crate::lanes::Level::Baseline];
+    fn levels() -> Vec<crate::rng::lanes::Level> {
+        let mut levels = vec![crate::rng::lanes::Level::Baseline];
         #[cfg(target_arch = "x86_64")]
         {
-            use crate::lanes::{self, Level};
+            use crate::rng::lanes::{self, Level};
             match lanes::level() {
                 Level::Avx512 => levels.extend([Level::Avx2, Level::Avx512]),
                 Level::Avx2 => levels.push(Level::Avx2),

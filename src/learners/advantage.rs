@@ -9,9 +9,10 @@ use super::{
     check_n_systems, check_noise, check_rate, drive_block, greedy, quadratic, weight_bound, within,
 };
 use crate::batch::{Batch, Layout, Split};
-use crate::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
-use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
+use crate::error::ParamError;
+use crate::rng::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use crate::rng::{self, Generator};
+use crate::systems::{self, OptimalSolution, PaperSystem};
 
 /// What a batch of advantage-updating learners is.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -42,8 +43,8 @@ pub struct AdvantageConfig {
 impl AdvantageConfig {
     pub fn validate(self) -> Result<Self, ParamError> {
         check_n_systems(self.n_systems)?;
-        lqr::check_dt(self.dt)?;
-        lqr::check_gamma(self.gamma)?;
+        systems::check_dt(self.dt)?;
+        systems::check_gamma(self.gamma)?;
         check_rate("alpha", self.alpha)?;
         check_rate("beta", self.beta)?;
         check_rate("omega", self.omega)?;
@@ -100,7 +101,7 @@ struct TdForm {
 }
 
 impl TdForm {
-    fn new(model: &Lqr, gamma: f64) -> Self {
+    fn new(model: &PaperSystem, gamma: f64) -> Self {
         let dt = model.dt();
         let ln_gamma = gamma.ln();
         if dt == 0.0 {
@@ -279,7 +280,7 @@ pub struct AdvantageUpdating {
 impl AdvantageUpdating {
     pub fn new(config: AdvantageConfig) -> Result<Self, ParamError> {
         let c = config.validate()?;
-        let model = Lqr::new(c.dt, c.gamma)?;
+        let model = PaperSystem::new(c.dt, c.gamma)?;
         let solution = OptimalSolution::new(c.dt, c.gamma)?;
         let consts = Consts {
             continuous: c.dt == 0.0,
@@ -1121,13 +1122,13 @@ mod tests {
         let mut g = rng::generator(5);
         for dt in [0.0, 1e-3, 0.03, 0.3, 1.0] {
             let l = AdvantageUpdating::new(config(dt)).unwrap();
-            let (k, model) = (l.consts, Lqr::new(dt, 0.9).unwrap());
+            let (k, model) = (l.consts, PaperSystem::new(dt, 0.9).unwrap());
             for _ in 0..2000 {
                 let w: [f64; 4] = std::array::from_fn(|_| rng::uniform(&mut g, -3.0, 3.0));
                 let (x, u) = rng::pair(&mut g);
                 let noise = rng::uniform(&mut g, -0.5, 0.5);
                 let general = if dt == 0.0 {
-                    k.learn::<false>(w, x, u, Lqr::reward_rate(x, u) + noise, x)
+                    k.learn::<false>(w, x, u, PaperSystem::reward_rate(x, u) + noise, x)
                 } else {
                     let (x_next, r) = model.step(x, u);
                     k.learn::<false>(w, x, u, r + noise, x_next)

@@ -45,9 +45,10 @@ pub mod qlearning;
 
 use std::ops::Range;
 
-use crate::lqr::{Lqr, ParamError};
+use crate::error::ParamError;
 use crate::memory;
 use crate::rng::{self, Generator};
+use crate::systems::PaperSystem;
 
 pub use advantage::{AdvantageConfig, AdvantageUpdating};
 pub use qlearning::{QLearning, QLearningConfig};
@@ -110,7 +111,7 @@ pub(crate) const STREAM_ACT: usize = 4;
 /// Initial weights are uniform in [-INIT_RANGE, INIT_RANGE] (paper, section 5 of the notes).
 pub const INIT_RANGE: f64 = 1e-4;
 
-use crate::lanes::{self, BLOCK, LANES};
+use crate::rng::lanes::{self, BLOCK, LANES};
 
 /// w2 x^2 + w3 x u + w4 u^2, the paper's A(x, u) or Q(x, u), grouped as
 /// w2 (x x) + (w3 x) u + w4 (u u) so that the kernels share x x, w3 x and u u between the
@@ -202,7 +203,7 @@ pub fn greedy(reading: Reading, w2: f64, w3: f64, w4: f64, x: f64) -> (f64, f64)
 
 /// The exact transition of the LQR (eq. 17, 18) in the kernels' form: x' = x + dt u and
 /// R_dt = c0 y^2 + c1 u^2 with y = x + shift u, c0 = -dt J0 and c1 = -dt curvature, which is
-/// [`Lqr::step`]'s completed square with the constants folded and fused multiply-adds
+/// [`PaperSystem::step`]'s completed square with the constants folded and fused multiply-adds
 /// (equal to it up to rounding, with five operations fewer per step).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Transition {
@@ -213,7 +214,7 @@ pub(crate) struct Transition {
 }
 
 impl Transition {
-    pub fn new(model: &Lqr) -> Self {
+    pub fn new(model: &PaperSystem) -> Self {
         let dt = model.dt();
         Self {
             dt,

@@ -9,9 +9,10 @@ use super::{
     check_noise, check_rate, drive_block, greedy, quadratic, weight_bound, within,
 };
 use crate::batch::{Batch, Layout, Split};
-use crate::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
-use crate::lqr::{self, Lqr, OptimalSolution, ParamError};
+use crate::error::ParamError;
+use crate::rng::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use crate::rng::{self, Generator};
+use crate::systems::{self, OptimalSolution, PaperSystem};
 
 /// What a batch of Q-learners is.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,7 +34,7 @@ pub struct QLearningConfig {
 impl QLearningConfig {
     pub fn validate(self) -> Result<Self, ParamError> {
         check_n_systems(self.n_systems)?;
-        lqr::check_dt(self.dt)?;
+        systems::check_dt(self.dt)?;
         if self.dt == 0.0 {
             return Err(ParamError::new(
                 "dt",
@@ -42,7 +43,7 @@ impl QLearningConfig {
                  AdvantageUpdating, which learns at dt = 0 with update 14)",
             ));
         }
-        lqr::check_gamma(self.gamma)?;
+        systems::check_gamma(self.gamma)?;
         check_rate("alpha", self.alpha)?;
         check_noise(self.reward_noise_std)?;
         check_explore_prob(self.explore_prob)?;
@@ -130,7 +131,7 @@ pub struct QLearning {
 impl QLearning {
     pub fn new(config: QLearningConfig) -> Result<Self, ParamError> {
         let c = config.validate()?;
-        let model = Lqr::new(c.dt, c.gamma)?;
+        let model = PaperSystem::new(c.dt, c.gamma)?;
         let solution = OptimalSolution::new(c.dt, c.gamma)?;
         let consts = Consts {
             transition: Transition::new(&model),

@@ -13,7 +13,7 @@ use pyo3::types::{PyByteArray, PyBytes, PyDict, PyTuple};
 
 use super::convert::{integer_arg, real_shaped, real_vector};
 use super::learners::{PyLearnResult, array, learn_loop, result};
-use super::linear_quadratic::PyLinearQuadratic;
+use super::systems::linear_quadratic::PyLinearQuadratic;
 use super::{no_panic, value_error};
 use crate::general_learners::{
     Algorithm, GeneralConfig, GeneralLearners, Maximizer, matrix_of, n_weights,

@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyTuple};
 
 use super::general_learners as general;
-use super::linear_quadratic::PyLinearQuadratic;
+use super::systems::linear_quadratic::PyLinearQuadratic;
 use super::{Guarded, no_panic, value_error};
 use crate::general_learners::{GeneralLearners, Maximizer, weights_from_matrices};
 use crate::learners::{
@@ -611,7 +611,7 @@ impl PyAdvantageUpdating {
                     c.normalizations_per_step,
                     c.seed,
                     general::maximizer_name(c.maximizer),
-                    super::linear_quadratic::repr(&c.system),
+                    super::systems::linear_quadratic::repr(&c.system),
                     g.steps()
                 )
             }
@@ -866,7 +866,7 @@ impl PyQLearning {
                     c.explore_prob,
                     c.seed,
                     general::maximizer_name(c.maximizer),
-                    super::linear_quadratic::repr(&c.system),
+                    super::systems::linear_quadratic::repr(&c.system),
                     g.steps()
                 )
             }

@@ -7,7 +7,7 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple};
 
-use super::linear_quadratic::PyLinearQuadratic;
+use super::systems::linear_quadratic::PyLinearQuadratic;
 use super::value_error;
 use super::vector_env::{StateTuple, state_of, state_tuple, vec_env_error};
 use crate::lq_env::{LqEnvConfig, LqEnvState, LqStepOutput, VecLqEnv};

@@ -9,7 +9,7 @@ use numpy::IntoPyArray;
 use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 
-use crate::lqr::ParamError;
+use crate::error::ParamError;
 
 /// Above this many elements a kernel runs with the GIL released.
 const DETACH_MIN_LEN: usize = 1 << 14;
@@ -269,16 +269,14 @@ mod convert;
 mod env;
 mod general_learners;
 mod learners;
-mod linear_quadratic;
 mod lq_env;
-mod lqr;
+mod systems;
 mod vector_env;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    lqr::register(m)?;
-    linear_quadratic::register(m)?;
+    systems::register(m)?;
     lq_env::register(m)?;
     env::register(m)?;
     learners::register(m)?;

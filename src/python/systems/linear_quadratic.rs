@@ -1,4 +1,4 @@
-//! Bindings of the n-dimensional linear quadratic problem (`crate::linear_quadratic`).
+//! Bindings of the n-dimensional linear quadratic problem (`crate::systems::linear_quadratic`).
 
 use nalgebra::DMatrix;
 use ndarray::{ArrayD, IxDyn};
@@ -6,10 +6,10 @@ use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
-use super::{check_finite, into_py, value_error};
+use crate::python::{check_finite, into_py, value_error};
 
 type FloatArray<'py> = numpy::PyArrayLikeDyn<'py, f64, numpy::AllowTypeChange>;
-use crate::linear_quadratic::{self as lq, LinearQuadratic, Preset};
+use crate::systems::{self as lq, LinearQuadratic, Preset};
 
 /// Above this many states a batch evaluation runs with the GIL released.
 const DETACH_MIN_ROWS: usize = 1 << 12;
@@ -203,8 +203,8 @@ impl PyLinearQuadratic {
         Q: &Bound<'_, PyAny>,
         R: &Bound<'_, PyAny>,
         N: Option<&Bound<'_, PyAny>>,
-        #[pyo3(from_py_with = super::args::dt)] dt: f64,
-        #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
+        #[pyo3(from_py_with = crate::python::args::dt)] dt: f64,
+        #[pyo3(from_py_with = crate::python::args::gamma)] gamma: f64,
     ) -> PyResult<Self> {
         let n = N.map(|n| opt_matrix_arg("N", n)).transpose()?.flatten();
         LinearQuadratic::new(
@@ -226,8 +226,8 @@ impl PyLinearQuadratic {
     #[pyo3(signature = (name, *, dt=0.03, gamma=0.9, n_states=None, n_actions=None, seed=0))]
     fn preset(
         name: &str,
-        #[pyo3(from_py_with = super::args::dt)] dt: f64,
-        #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
+        #[pyo3(from_py_with = crate::python::args::dt)] dt: f64,
+        #[pyo3(from_py_with = crate::python::args::gamma)] gamma: f64,
         n_states: Option<usize>,
         n_actions: Option<usize>,
         seed: u64,
@@ -442,7 +442,7 @@ type NewArgs<'py> = (
 );
 
 /// `repr` of a system, also in the learners' reprs.
-pub(super) fn repr(s: &LinearQuadratic) -> String {
+pub(crate) fn repr(s: &LinearQuadratic) -> String {
     format!(
         "LinearQuadratic(n_states={}, n_actions={}, dt={}, gamma={})",
         s.n_states(),
@@ -452,7 +452,7 @@ pub(super) fn repr(s: &LinearQuadratic) -> String {
     )
 }
 
-pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("LQ_MAX_DIM", lq::MAX_DIM)?;
     m.add_class::<PyLinearQuadratic>()?;
     Ok(())

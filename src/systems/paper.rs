@@ -1,4 +1,5 @@
-//! The paper's benchmark: a one-dimensional linear quadratic regulator.
+//! The paper's benchmark, the 1 x 1 member of the family in closed form: a one-dimensional
+//! linear quadratic regulator.
 //!
 //! State `x`, action `u` in [-1, 1], dynamics dx/dt = u, reinforcement rate
 //! r(x, u) = -x^2 - u^2 (eq. 16), discount `gamma` per unit of time (eq. 17). A controller
@@ -11,71 +12,8 @@
 //! z >= 0, so writing every formula in terms of them removes both the 0/0 at dt = 0 and the
 //! cancellation of the closed forms near gamma = 1.
 
-use std::fmt;
-
-/// The largest time step accepted: beyond it dt^4 (in the Riccati coefficients) would
-/// approach the floating-point range, and no experiment needs steps that long.
-pub const DT_MAX: f64 = 1e6;
-
-/// An argument outside its accepted range. The message names the argument and the range.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ParamError {
-    pub name: &'static str,
-    pub message: String,
-    /// Whether the argument is valid but the memory it asks for cannot be allocated
-    /// (`MemoryError` in Python) rather than outside its range (`ValueError`).
-    pub out_of_memory: bool,
-}
-
-impl ParamError {
-    pub fn new(name: &'static str, message: impl Into<String>) -> Self {
-        Self {
-            name,
-            message: message.into(),
-            out_of_memory: false,
-        }
-    }
-
-    /// `name`'s value asks for more memory than can be allocated.
-    pub fn out_of_memory(name: &'static str, message: impl Into<String>) -> Self {
-        Self {
-            out_of_memory: true,
-            ..Self::new(name, message)
-        }
-    }
-}
-
-impl fmt::Display for ParamError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.message)
-    }
-}
-
-impl std::error::Error for ParamError {}
-
-/// Checks a time step: finite and in [0, DT_MAX].
-pub fn check_dt(dt: f64) -> Result<f64, ParamError> {
-    if dt.is_finite() && (0.0..=DT_MAX).contains(&dt) {
-        Ok(dt)
-    } else {
-        Err(ParamError::new(
-            "dt",
-            format!("dt must be a finite number in [0, {DT_MAX:e}], got {dt}"),
-        ))
-    }
-}
-
-/// Checks a discount factor: in (0, 1].
-pub fn check_gamma(gamma: f64) -> Result<f64, ParamError> {
-    if gamma > 0.0 && gamma <= 1.0 {
-        Ok(gamma)
-    } else {
-        Err(ParamError::new(
-            "gamma",
-            format!("gamma must be in (0, 1], got {gamma}"),
-        ))
-    }
-}
+use crate::error::ParamError;
+use crate::systems::{check_dt, check_gamma};
 
 /// J_k(z) = Int_0^1 s^k e^{-z s} ds for k = 0, 1, 2 and z >= 0.
 ///
@@ -180,7 +118,7 @@ pub fn discount_integrals(dt: f64, gamma: f64) -> Result<[f64; 3], ParamError> {
 /// The exact one-step model of the benchmark for a fixed (dt, gamma): the transition
 /// x' = x + dt u and the reinforcement R_dt(x, u) of eq. 18.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Lqr {
+pub struct PaperSystem {
     pub integrals: DiscountIntegrals,
     // R_dt(x, u) = -dt [ J0 (x + shift u)^2 + curvature u^2 ]: the completed square keeps
     // both terms non-negative, so R_dt is accurate even where its expanded form
@@ -189,7 +127,7 @@ pub struct Lqr {
     curvature: f64,
 }
 
-impl Lqr {
+impl PaperSystem {
     pub fn new(dt: f64, gamma: f64) -> Result<Self, ParamError> {
         let integrals = DiscountIntegrals::new(dt, gamma)?;
         let [j0, j1, j2] = integrals.j;
@@ -434,7 +372,7 @@ mod tests {
         for &dt in &[1e-6, 1e-3, 0.03, 0.3, 1.0, 10.0] {
             for &gamma in &[0.01, 0.5, 0.9, 0.999_999, 1.0] {
                 let s = OptimalSolution::new(dt, gamma).unwrap();
-                let m = Lqr::new(dt, gamma).unwrap();
+                let m = PaperSystem::new(dt, gamma).unwrap();
                 let g = m.step_discount();
                 let x = 0.7;
                 let q = |u: f64| {
@@ -460,7 +398,7 @@ mod tests {
     #[test]
     fn bad_parameters_are_errors() {
         for dt in [-1e-300, -1.0, f64::NAN, f64::INFINITY, 2e6] {
-            assert_eq!(Lqr::new(dt, 0.9).unwrap_err().name, "dt");
+            assert_eq!(PaperSystem::new(dt, 0.9).unwrap_err().name, "dt");
         }
         for gamma in [0.0, -0.1, 1.0 + 1e-15, f64::NAN, f64::INFINITY] {
             assert_eq!(OptimalSolution::new(0.1, gamma).unwrap_err().name, "gamma");
@@ -469,7 +407,7 @@ mod tests {
 
     #[test]
     fn step_at_zero_dt_is_the_identity() {
-        let m = Lqr::new(0.0, 0.9).unwrap();
+        let m = PaperSystem::new(0.0, 0.9).unwrap();
         assert_eq!(m.step(0.4, -1.0), (0.4, -0.0));
     }
 }

@@ -1,17 +1,17 @@
-//! Bindings of the benchmark's model and exact solution (`crate::lqr`).
+//! Bindings of the paper's system in closed form (`crate::systems::paper`).
 
 use pyo3::prelude::*;
 
-use super::{map1, map2, value_error};
-use crate::lqr::{self, Lqr, OptimalSolution};
+use crate::python::{map1, map2, value_error};
+use crate::systems::{self, OptimalSolution, PaperSystem};
 
 /// I_k = Int_0^dt tau^k gamma^tau dtau for k = 0, 1, 2 (the integrals of eq. 18).
 #[pyfunction]
 fn discount_integrals(
-    #[pyo3(from_py_with = super::args::dt)] dt: f64,
-    #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
+    #[pyo3(from_py_with = crate::python::args::dt)] dt: f64,
+    #[pyo3(from_py_with = crate::python::args::gamma)] gamma: f64,
 ) -> PyResult<(f64, f64, f64)> {
-    let [a, b, c] = lqr::discount_integrals(dt, gamma).map_err(value_error)?;
+    let [a, b, c] = systems::discount_integrals(dt, gamma).map_err(value_error)?;
     Ok((a, b, c))
 }
 
@@ -21,10 +21,10 @@ fn lqr_step<'py>(
     py: Python<'py>,
     x: &Bound<'py, PyAny>,
     u: &Bound<'py, PyAny>,
-    #[pyo3(from_py_with = super::args::dt)] dt: f64,
-    #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
+    #[pyo3(from_py_with = crate::python::args::dt)] dt: f64,
+    #[pyo3(from_py_with = crate::python::args::gamma)] gamma: f64,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-    let model = Lqr::new(dt, gamma).map_err(value_error)?;
+    let model = PaperSystem::new(dt, gamma).map_err(value_error)?;
     Ok((
         map2(py, "the next state x + dt u", x, u, |x, u| {
             model.step(x, u).0
@@ -43,8 +43,8 @@ impl PyLqrSolution {
     #[new]
     #[pyo3(signature = (dt, gamma))]
     fn new(
-        #[pyo3(from_py_with = super::args::dt)] dt: f64,
-        #[pyo3(from_py_with = super::args::gamma)] gamma: f64,
+        #[pyo3(from_py_with = crate::python::args::dt)] dt: f64,
+        #[pyo3(from_py_with = crate::python::args::gamma)] gamma: f64,
     ) -> PyResult<Self> {
         OptimalSolution::new(dt, gamma)
             .map(Self)
@@ -120,7 +120,7 @@ impl PyLqrSolution {
 }
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add("DT_MAX", lqr::DT_MAX)?;
+    m.add("DT_MAX", systems::DT_MAX)?;
     m.add_function(wrap_pyfunction!(discount_integrals, m)?)?;
     m.add_function(wrap_pyfunction!(lqr_step, m)?)?;
     m.add_class::<PyLqrSolution>()?;

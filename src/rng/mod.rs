@@ -4,6 +4,9 @@
 //! name, unlike `StdRng`, and its 32-byte state round-trips through [`state`] and
 //! [`from_state`] for pickling.
 
+pub(crate) mod lanes;
+pub mod ziggurat;
+
 use rand::{Rng, SeedableRng};
 pub use rand_xoshiro::Xoshiro256PlusPlus as Generator;
 

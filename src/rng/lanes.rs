@@ -169,7 +169,7 @@ macro_rules! multiversion {
     ($name:ident, $body:ident, [$(const $g:ident: $gt:ty),* $(,)?], ($($arg:ident: $ty:ty),* $(,)?)) => {
         #[allow(clippy::too_many_arguments)]
         pub(crate) fn $name<$(const $g: $gt),*>(
-            level: $crate::lanes::Level,
+            level: $crate::rng::lanes::Level,
             $($arg: $ty),*
         ) {
             #[cfg(target_arch = "x86_64")]
@@ -184,7 +184,7 @@ macro_rules! multiversion {
                 fn avx512<$(const $g: $gt),*>($($arg: $ty),*) {
                     $body::<$($g),*>($($arg),*)
                 }
-                use $crate::lanes::Level;
+                use $crate::rng::lanes::Level;
                 match level {
                     // SAFETY: `level()` returns these levels only when the CPU has them.
                     Level::Avx512 => return unsafe { avx512::<$($g),*>($($arg),*) },

@@ -1,0 +1,281 @@
+//! The exact optimal solution of a linear quadratic system: the discounted Riccati equation,
+//! solved in a form scaled by 1/dt that stays O(1) as dt -> 0 and is the continuous-time
+//! problem at dt = 0: w = W/dt, a = (Ad - I)/dt, b = Bd/dt and d = (1 - gamma^dt)/dt tend to
+//! the cost matrix M = [[Q, N], [N', R]], A, B and ln(1/gamma). The Riccati equation divided
+//! by dt,
+//!
+//!   0 = w_xx - d P + g (a'P + P a + dt a'P a) - L' S^-1 L,
+//!   S = w_uu + g dt b'P b,   L = w_ux + g b'P Ad,   K = S^-1 L,   g = gamma^dt,
+//!
+//! is the discrete Riccati equation for dt > 0 and the continuous one (with A shifted by
+//! ln(gamma)/2) at dt = 0, so one Newton iteration (Hewer's for dt > 0, Kleinman's at dt = 0)
+//! solves both without the cancellation the unscaled discrete equation suffers at small dt.
+//! Its starting gain comes from the structured doubling algorithm (dt > 0) or the matrix sign
+//! function of the Hamiltonian (dt = 0).
+
+use nalgebra::{DMatrix, DVector};
+
+use super::matrix::{eigenvalues, finite, symmetric};
+
+/// The discounted problem in the scaled form of the module docs.
+pub(super) struct Scaled<'a> {
+    pub n: usize,
+    pub m: usize,
+    pub w: &'a DMatrix<f64>,
+    pub a: DMatrix<f64>,
+    pub b: DMatrix<f64>,
+    pub ad: DMatrix<f64>,
+    pub dt: f64,
+    pub g: f64,
+    /// (1 - g) / dt, and ln(1/gamma) at dt = 0.
+    pub d: f64,
+    /// (1/g - 1) / dt, and ln(1/gamma) at dt = 0.
+    pub d_over_g: f64,
+}
+
+impl Scaled<'_> {
+    fn wxx(&self) -> DMatrix<f64> {
+        self.w.view((0, 0), (self.n, self.n)).into_owned()
+    }
+    fn wux(&self) -> DMatrix<f64> {
+        self.w.view((self.n, 0), (self.m, self.n)).into_owned()
+    }
+    fn wuu(&self) -> DMatrix<f64> {
+        self.w.view((self.n, self.n), (self.m, self.m)).into_owned()
+    }
+
+    /// S and K = S^-1 L for a value matrix P.
+    fn gain(&self, p: &DMatrix<f64>) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+        let bp = self.b.transpose() * p;
+        let s = symmetric(&(self.wuu() + (self.g * self.dt) * &bp * &self.b));
+        let l = self.wux() + self.g * &bp * &self.ad;
+        let k = s.clone().cholesky()?.solve(&l);
+        finite(&k).then_some((k, s))
+    }
+
+    /// The Riccati residual (the module docs' equation) at P.
+    fn residual(&self, p: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+        let (k, s) = self.gain(p)?;
+        let at = self.a.transpose();
+        let r = self.wxx() - self.d * p
+            + self.g * (&at * p + p * &self.a + self.dt * &at * p * &self.a)
+            - k.transpose() * s * k;
+        Some(r)
+    }
+
+    /// The value matrix of the policy u = -Kx: the solution of
+    /// Z'wZ - d P + g (Ak'P + P Ak + dt Ak'P Ak) = 0, Ak = a - bK, Z = [I; -K],
+    /// solved as a linear system in the n^2 entries of P.
+    fn evaluate(&self, k: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+        let n = self.n;
+        let ak = &self.a - &self.b * k;
+        let mut z = DMatrix::zeros(n + self.m, n);
+        z.view_mut((0, 0), (n, n)).fill_with_identity();
+        z.view_mut((n, 0), (self.m, n)).copy_from(&(-k));
+        let cost = z.transpose() * self.w * &z;
+        // Column-major vec: entry (i, j) of P is P[i + n j]. The coefficient of P[k, l] in
+        // row (i, j) of the operator: -d [i=k][j=l] + g (Ak[k,i] [j=l] + [i=k] Ak[l,j]
+        // + dt Ak[k,i] Ak[l,j]).
+        let nn = n * n;
+        let mut op = DMatrix::zeros(nn, nn);
+        for j in 0..n {
+            for i in 0..n {
+                let row = i + n * j;
+                for l in 0..n {
+                    for kk in 0..n {
+                        let mut c = self.g * self.dt * ak[(kk, i)] * ak[(l, j)];
+                        if j == l {
+                            c += self.g * ak[(kk, i)];
+                        }
+                        if i == kk {
+                            c += self.g * ak[(l, j)];
+                            if j == l {
+                                c -= self.d;
+                            }
+                        }
+                        op[(row, kk + n * l)] = c;
+                    }
+                }
+            }
+        }
+        let rhs = DVector::from_iterator(nn, cost.iter().map(|v| -v));
+        let sol = op.lu().solve(&rhs)?;
+        let p = symmetric(&DMatrix::from_column_slice(n, n, sol.as_slice()));
+        finite(&p).then_some(p)
+    }
+
+    /// Whether u = -Kx keeps the discounted closed loop stable: for every eigenvalue lambda
+    /// of Ak, |1 + dt lambda|^2 g < 1, written as 2 Re(lambda) + dt |lambda|^2 < (1/g - 1)/dt
+    /// so that it holds its meaning (Re(lambda) < ln(1/gamma)/2) down to dt = 0.
+    fn stabilizes(&self, k: &DMatrix<f64>) -> bool {
+        let ak = &self.a - &self.b * k;
+        let scale = 1.0 + ak.norm() + self.d_over_g;
+        match eigenvalues(&ak) {
+            Some(ev) => ev
+                .iter()
+                .all(|l| 2.0 * l.re + self.dt * l.norm_sqr() - self.d_over_g < -1e-12 * scale),
+            None => false,
+        }
+    }
+
+    /// Hewer's / Kleinman's Newton iteration from a stabilizing gain, until the value matrix
+    /// stops changing (or its change stops shrinking, at the rounding floor).
+    fn newton(&self, k0: DMatrix<f64>) -> Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
+        let mut k = k0;
+        let mut p = self.evaluate(&k)?;
+        let mut last_change = f64::INFINITY;
+        for _ in 0..100 {
+            let (k_new, _) = self.gain(&p)?;
+            let p_new = self.evaluate(&k_new)?;
+            let change = (&p_new - &p).norm();
+            let size = p_new.norm();
+            let shrinking = change < 0.5 * last_change;
+            if change <= 1e-15 * size || !shrinking {
+                if change <= last_change {
+                    p = p_new;
+                    k = k_new;
+                }
+                break;
+            }
+            last_change = change;
+            p = p_new;
+            k = k_new;
+        }
+        let _ = k;
+        let (k, s) = self.gain(&p)?;
+        Some((k, p, s))
+    }
+
+    /// A starting value matrix from the structured doubling algorithm (Chu, Fan and Lin, 2005)
+    /// applied to the unscaled discrete Riccati equation with the cross term eliminated;
+    /// dt > 0 only.
+    fn doubling(&self) -> Option<DMatrix<f64>> {
+        let (n, dt, g) = (self.n, self.dt, self.g);
+        let wuu = self.wuu() * dt;
+        let wux = self.wux() * dt;
+        let bd = &self.b * dt;
+        let chol = wuu.clone().cholesky()?;
+        let sg = g.sqrt();
+        let mut ak = (&self.ad - &bd * chol.solve(&wux)) * sg;
+        let mut gk = symmetric(&(g * &bd * chol.solve(&bd.transpose())));
+        let mut hk = symmetric(&((self.wxx() * dt) - wux.transpose() * chol.solve(&wux)));
+        let eye = DMatrix::<f64>::identity(n, n);
+        for _ in 0..200 {
+            let lu = (&eye + &gk * &hk).lu();
+            let t = lu.solve(&ak)?;
+            let u = lu.solve(&(&gk * ak.transpose()))?;
+            let h_new = symmetric(&(&hk + ak.transpose() * &hk * &t));
+            let g_new = symmetric(&(&gk + &ak * u));
+            let a_new = &ak * t;
+            if !(finite(&h_new) && finite(&g_new) && finite(&a_new)) {
+                return None;
+            }
+            let done = (&h_new - &hk).norm() <= 1e-14 * h_new.norm();
+            (ak, gk, hk) = (a_new, g_new, h_new);
+            if done {
+                return Some(hk);
+            }
+        }
+        None
+    }
+}
+
+/// The continuous-time starting value matrix (dt = 0, or a fallback for tiny dt > 0): the
+/// stable invariant subspace of the Hamiltonian of the discounted problem, from the matrix
+/// sign function (Newton's iteration with determinant scaling).
+fn sign_function_start(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    nn: &DMatrix<f64>,
+    rate: f64,
+) -> Option<DMatrix<f64>> {
+    let n = a.nrows();
+    let chol = r.clone().cholesky()?;
+    let at = a - b * chol.solve(&nn.transpose()) - DMatrix::identity(n, n) * (0.5 * rate);
+    let gm = b * chol.solve(&b.transpose());
+    let qt = q - nn * chol.solve(&nn.transpose());
+    let mut h = DMatrix::zeros(2 * n, 2 * n);
+    h.view_mut((0, 0), (n, n)).copy_from(&at);
+    h.view_mut((0, n), (n, n)).copy_from(&(-&gm));
+    h.view_mut((n, 0), (n, n)).copy_from(&(-&qt));
+    h.view_mut((n, n), (n, n)).copy_from(&(-at.transpose()));
+    let mut z = h;
+    let mut converged = false;
+    let mut scaled = true;
+    for _ in 0..100 {
+        let lu = z.clone().lu();
+        let zi = lu.try_inverse()?;
+        let mu = if scaled {
+            // |det Z|^(-1/2n), from the logarithms of U's diagonal.
+            let u = lu.u();
+            let log_det: f64 = u.diagonal().iter().map(|v| v.abs().ln()).sum();
+            (-log_det / (2 * n) as f64).exp()
+        } else {
+            1.0
+        };
+        let z_new = (&z * mu + zi / mu) * 0.5;
+        if !finite(&z_new) {
+            return None;
+        }
+        let change = (&z_new - &z).norm() / z_new.norm();
+        z = z_new;
+        if change < 1e-2 {
+            scaled = false;
+        }
+        if change < 1e-13 {
+            converged = true;
+            break;
+        }
+    }
+    if !converged {
+        return None;
+    }
+    // (sign(H) + I) [I; P] = 0: [W12; W22 + I] P = -[W11 + I; W21], by least squares.
+    let mut lhs = DMatrix::zeros(2 * n, n);
+    let mut rhs = DMatrix::zeros(2 * n, n);
+    lhs.view_mut((0, 0), (n, n))
+        .copy_from(&z.view((0, n), (n, n)));
+    lhs.view_mut((n, 0), (n, n))
+        .copy_from(&(z.view((n, n), (n, n)) + DMatrix::identity(n, n)));
+    rhs.view_mut((0, 0), (n, n))
+        .copy_from(&(-(z.view((0, 0), (n, n)) + DMatrix::identity(n, n))));
+    rhs.view_mut((n, 0), (n, n))
+        .copy_from(&(-z.view((n, 0), (n, n))));
+    let p = lhs.svd(true, true).solve(&rhs, 1e-14).ok()?;
+    let p = symmetric(&p);
+    finite(&p).then_some(p)
+}
+
+/// K, P and S from Newton's iteration, started from the doubling algorithm (dt > 0) or the
+/// sign function (dt = 0, or dt > 0 when doubling does not give a stabilizing start).
+pub(super) fn solve(
+    scaled: &Scaled<'_>,
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    nn: &DMatrix<f64>,
+    rate: f64,
+) -> Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
+    let start = |p: Option<DMatrix<f64>>| {
+        let k = scaled.gain(&p?)?.0;
+        scaled.stabilizes(&k).then_some(k)
+    };
+    let k0 = if scaled.dt > 0.0 {
+        start(scaled.doubling())
+    } else {
+        None
+    };
+    let k0 = k0.or_else(|| start(sign_function_start(a, b, q, r, nn, rate)))?;
+    let (k, p, s) = scaled.newton(k0)?;
+    if !scaled.stabilizes(&k) {
+        return None;
+    }
+    // The residual relative to the size of its terms: a solution of the equation, not only
+    // the end of an iteration.
+    let res = scaled.residual(&p)?;
+    let size = scaled.w.norm() + p.norm() * (scaled.d + 2.0 * scaled.a.norm() + 1.0);
+    (res.norm() <= 1e-8 * size).then_some((k, p, s))
+}
