@@ -173,8 +173,9 @@ MATH_LEFT = """(() => {
 })()"""
 
 
-def check_page(page: Page, url: str, shot: Path, *, math: bool, extra: str | None = None,
-               what: str = "") -> list[str]:
+def check_page(
+    page: Page, url: str, shot: Path, *, math: bool, extra: str | None = None, what: str = ""
+) -> list[str]:
     page.open(url)
     failures = []
     if math:
@@ -213,8 +214,16 @@ def main() -> int:
     with (
         tempfile.TemporaryDirectory() as profile,
         process(
-            [sys.executable, "-m", "http.server", str(http_port), "--bind", "127.0.0.1",
-             "--directory", str(site)]
+            [
+                sys.executable,
+                "-m",
+                "http.server",
+                str(http_port),
+                "--bind",
+                "127.0.0.1",
+                "--directory",
+                str(site),
+            ]
         ),
         process(
             [

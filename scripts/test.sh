@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Every test, from a fresh clone: sets up .venv (Python dependencies and a release build of
-# the extension, via scripts/setup.sh), then runs the linters, cargo test, and pytest over
-# tests/ and the notebooks (nbmake).
+# the extension, via scripts/setup.sh, with the test and docs extras), then runs the linters,
+# cargo test, pytest over tests/ and the notebooks (nbmake), and builds and checks the
+# documentation site (scripts/docs.sh: mkdocs build --strict and headless Chromium).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh test
+bash scripts/setup.sh test,docs
 export PATH="$PWD/.venv/bin:$PATH"
 # pyo3's build script must see the venv's interpreter for the `python` feature.
 export PYO3_PYTHON="$PWD/.venv/bin/python"
@@ -22,3 +23,6 @@ echo "== pytest (tests and notebooks)"
 paths=(tests)
 compgen -G "notebooks/*.ipynb" >/dev/null && paths+=(notebooks)
 pytest "${paths[@]}" --nbmake -p no:cacheprovider "$@"
+
+echo "== docs (mkdocs build --strict, headless Chromium)"
+bash scripts/docs.sh

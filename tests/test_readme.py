@@ -4,8 +4,8 @@
   checked here to be, verbatim, in ``.ci/run``.
 - Its Python examples run here, statement by statement; a statement whose comment is a
   Python literal (``sol.k1, sol.k2, sol.k3  # (0.93537, 0.94874, 1.02709)``) must give that
-  value, to the digits shown. The stable-baselines3 example trains PPO, so it runs in CI
-  only (``CI=true``), and must learn: the gain within 0.2 of k1, as the README says.
+  value, to the digits shown. (The stable-baselines3 example that trains PPO moved to the
+  documentation site; ``tests/test_docs.py`` runs every page's blocks the same way.)
 - "Build and install a wheel" is run as written, in a fresh clone, by
   ``scripts/test_wheel.sh`` (which ``.ci/run`` runs), and the tests of the compiled core
   and of what a wheel must get right then run against the wheel it installed.
@@ -17,8 +17,10 @@ tests from a copy, against the installed wheel).
 from __future__ import annotations
 
 import ast
+import contextlib
 import math
 import re
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -43,12 +45,32 @@ def block_with(lang: str, needle: str) -> str:
 
 def close(value: Any, shown: Any) -> bool:
     """Whether ``value`` matches ``shown`` to the digits the README shows."""
-    if isinstance(shown, tuple):
+    if isinstance(shown, (tuple, list)):  # a list: an array's rows (``.K  # [[0.93537]]``)
+        value = list(value)
         return len(value) == len(shown) and all(map(close, value, shown))
     if isinstance(shown, float):
         digits = len(repr(shown).split(".")[-1]) if "." in repr(shown) else 0
         return math.isclose(float(value), shown, abs_tol=0.5 * 10.0**-digits + 1e-12)
     return value == shown
+
+
+@contextlib.contextmanager
+def one_torch_thread(code: str) -> Iterator[None]:
+    """For a block that trains with stable-baselines3: one torch thread, as the tests of the
+    deep learners use (on a loaded 2-core machine a second thread makes a small network ten
+    times slower), given back afterwards. Other blocks run as they are."""
+    if "advantage_updating.sb3" not in code and "stable_baselines3" not in code:
+        yield
+        return
+    pytest.importorskip("stable_baselines3")
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def run_block(code: str) -> dict[str, Any]:
@@ -89,19 +111,16 @@ def test_the_quick_start_runs_as_written() -> None:
     assert ns["result"].learned
 
 
-@pytest.mark.ci
-def test_the_stable_baselines3_example_learns() -> None:
-    pytest.importorskip("stable_baselines3")
-    import torch
+def test_every_python_block_runs_as_written() -> None:
+    # The quick start above, the n-dimensional and the DAU examples: every block.
+    for code in blocks("python"):
+        with one_torch_thread(code):
+            run_block(code)
 
-    threads = torch.get_num_threads()  # the example sets it; give it back afterwards
-    try:
-        ns = run_block(block_with("python", "PPO"))
-    finally:
-        torch.set_num_threads(threads)
-    k1 = ns["venv"].env.solution.k1
-    gain = -float(ns["u"][0, 0]) / 0.5
-    assert abs(gain - k1) < 0.2, (gain, k1)
+
+def test_the_front_page_is_short() -> None:
+    # A front page (issue 19): the manual is the site, docs/.
+    assert len(README.read_text()) <= 12_000
 
 
 def test_the_wheel_commands_are_what_test_wheel_runs() -> None:
