@@ -100,3 +100,13 @@ def test_the_cli_page_is_generated_from_the_parser() -> None:
     for option in ("`--quick`", "`--full`", "`--maximizer`", "`--dt-min`", "`--gamma`"):
         assert option in text
     assert hook.MARKER in (DOCS / "cli.md").read_text()
+
+
+def test_every_public_name_has_its_reference_entry() -> None:
+    import advantage_updating
+
+    api = "\n".join(p.read_text() for p in (DOCS / "api").glob("*.md"))
+    entries = set(re.findall(r"^::: (\S+)$", api, flags=re.MULTILINE))
+    names = {f"advantage_updating.{n}" for n in advantage_updating.__all__ if n != "__version__"}
+    modules = {f"advantage_updating.{m}" for m in ("sb3", "wrappers", "experiments", "meanfield")}
+    assert names | modules <= entries, sorted((names | modules) - entries)
