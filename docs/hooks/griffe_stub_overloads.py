@@ -7,13 +7,24 @@ has its reference entry with both signatures.
 And a compiled class's stub declares its constructor as `__new__` (pyo3's `#[new]`), while
 mkdocstrings shows a class's signature from `__init__`: a stub class with a `__new__` and no
 `__init__` gets an `__init__` of the same parameters (less `cls`), so that its entry shows
-how to construct it."""
+how to construct it.
+
+And the docstrings' Sphinx roles (``:class:`~advantage_updating.LQREnv```, ``:func:`x```),
+which Markdown would show as written, are shown as code: ``LQREnv``, ``x``."""
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import griffe
+
+ROLE = re.compile(r":(?:func|class|meth|attr|data|mod|exc|obj|const):`(~?)([^`]+)`")
+
+
+def _role(m: re.Match[str]) -> str:
+    target = m.group(2)
+    return f"`{target.rsplit('.', 1)[-1] if m.group(1) else target}`"
 
 
 class StubOverloads(griffe.Extension):
@@ -60,3 +71,7 @@ class StubOverloads(griffe.Extension):
             parent=cls,
         )
         cls.set_member("__init__", init)
+
+    def on_instance(self, *, obj: griffe.Object, **kwargs: Any) -> None:
+        if obj.docstring is not None and ":" in obj.docstring.value:
+            obj.docstring.value = ROLE.sub(_role, obj.docstring.value)
