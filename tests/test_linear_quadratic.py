@@ -197,6 +197,34 @@ def test_small_dt_tends_to_continuous_time() -> None:
         assert rel(s.P, c.P) < 1e-13
 
 
+@pytest.mark.parametrize("preset", ["paper", "double_integrator"])
+@pytest.mark.parametrize("dt", [5e-324, 1e-322, 1e-320, 1e-300, 1e-250, 1e-200])
+def test_a_subnormal_or_tiny_dt_is_exact(preset: str, dt: float) -> None:
+    # dt ln(1/gamma) underflows there: the discount must not vanish (K was 1.0 for the
+    # paper's system at 5e-324, the undiscounted gain), and the doubling start, which needs
+    # log2(1/dt) iterations, must not leave Newton's iteration short of the solution.
+    s = LinearQuadratic.preset(preset, dt=dt)
+    k0 = LinearQuadratic.preset(preset, dt=0.0).K
+    assert rel(s.K, k0) < 1e-12
+    if preset == "paper":
+        assert rel(s.K[0, 0], au.LQRSolution(dt=dt, gamma=0.9).k1) < 1e-14
+
+
+def test_clustered_eigenvalues_match_scipy() -> None:
+    # A = -I with one input (13 unreachable but stable modes): was refused as "no stabilizing
+    # solution ... try another dt", because the real Schur form did not converge at one ulp.
+    n, dt, gamma = 14, 0.03, 0.9
+    s = LinearQuadratic(-np.eye(n), np.ones((n, 1)), np.eye(n), [[1.0]], dt=dt, gamma=gamma)
+    g = gamma**dt
+    w = s.reward_matrix
+    p = sl.solve_discrete_are(
+        math.sqrt(g) * s.Ad, math.sqrt(g) * s.Bd, w[:n, :n], w[n:, n:], s=w[:n, n:]
+    )
+    assert rel(s.P, p) < 1e-9
+    kc, *_ = control.dlqr(math.sqrt(g) * s.Ad, math.sqrt(g) * s.Bd, w[:n, :n], w[n:, n:], w[:n, n:])
+    assert rel(s.K, kc) < 1e-9
+
+
 def test_double_integrator_preset() -> None:
     s = LinearQuadratic.preset("double_integrator", dt=0.0, gamma=1.0)
     np.testing.assert_array_equal(s.A, [[0.0, 1.0], [0.0, 0.0]])

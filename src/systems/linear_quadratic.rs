@@ -150,7 +150,10 @@ impl LinearQuadratic {
         } = discretize(&a, &b, &q, &r, &nn, dt, rate)?;
         let z = dt * rate;
         let g = (-z).exp();
-        let (d, d_over_g) = if dt > 0.0 {
+        // (1 - g)/dt and (1/g - 1)/dt are rate (1 + O(z)); below the normal range z has lost
+        // digits (or is 0 at dt = 5e-324), and the quotients would be off by as much (d = 0
+        // there: the undiscounted problem), so there they are rate, exact to rounding.
+        let (d, d_over_g) = if z >= f64::MIN_POSITIVE {
             (-(-z).exp_m1() / dt, z.exp_m1() / dt)
         } else {
             (rate, rate)
@@ -353,7 +356,7 @@ impl LinearQuadratic {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::systems::{OptimalSolution, PaperSystem};
+    use crate::systems::{OptimalSolution, PaperSystem, Preset};
 
     fn m(rows: usize, cols: usize, v: &[f64]) -> DMatrix<f64> {
         DMatrix::from_row_slice(rows, cols, v)
@@ -503,5 +506,43 @@ mod tests {
             0.9,
         );
         assert_eq!(long.unwrap_err().name, "dt");
+    }
+
+    #[test]
+    fn a_subnormal_dt_is_the_continuous_problem() {
+        // z = dt ln(1/gamma) underflows below dt ~ 1e-307: the discount must not vanish.
+        for preset in [Preset::Paper, Preset::DoubleIntegrator] {
+            let k0 = preset.build(0.0, 0.9).unwrap().k().clone();
+            for dt in [5e-324, 1e-322, 1e-320, 1e-300, 1e-200, 1e-150] {
+                let k = preset.build(dt, 0.9).unwrap().k().clone();
+                assert!(
+                    (&k - &k0).amax() <= 1e-12 * k0.amax(),
+                    "{preset:?} dt = {dt:e}: K = {k} against {k0} at dt = 0"
+                );
+            }
+        }
+        let exact = OptimalSolution::new(5e-324, 0.9).unwrap();
+        let k = Preset::Paper.build(5e-324, 0.9).unwrap().k()[(0, 0)];
+        assert!(rel(k, exact.k1) < 1e-14, "{k} against {}", exact.k1);
+    }
+
+    #[test]
+    fn clustered_eigenvalues_are_solved() {
+        // A = -I with one input: 13 modes the input cannot reach, all stable, so the problem
+        // is stabilizable; Schur at one ulp does not deflate A - BK here.
+        let n = 14;
+        let s = LinearQuadratic::new(
+            -DMatrix::identity(n, n),
+            DMatrix::from_element(n, 1, 1.0),
+            DMatrix::identity(n, n),
+            DMatrix::identity(1, 1),
+            None,
+            0.03,
+            0.9,
+        )
+        .unwrap();
+        let k = s.k();
+        assert!(k.iter().all(|v| rel(*v, k[(0, 0)]) < 1e-12), "{k}");
+        assert!(k[(0, 0)] > 0.0);
     }
 }

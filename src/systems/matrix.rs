@@ -14,12 +14,20 @@ pub(super) fn finite(m: &DMatrix<f64>) -> bool {
     m.iter().all(|v| v.is_finite())
 }
 
+/// The eigenvalues of a real square matrix, from its real Schur form. QR iterations at a
+/// tolerance of one ulp can fail to deflate a matrix with clustered eigenvalues (a multiple of
+/// the identity plus a low-rank term: A = -I with one input, say); a slightly looser tolerance
+/// then still gives the eigenvalues to rounding.
 pub(super) fn eigenvalues(m: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     if m.nrows() == 0 {
         return Some(Vec::new());
     }
-    Schur::try_new(m.clone(), f64::EPSILON, 10_000)
-        .map(|s| s.complex_eigenvalues().iter().copied().collect())
+    [f64::EPSILON, 16.0 * f64::EPSILON, 1e-12]
+        .iter()
+        .find_map(|&eps| {
+            Schur::try_new(m.clone(), eps, 10_000)
+                .map(|s| s.complex_eigenvalues().iter().copied().collect())
+        })
 }
 
 /// The smallest singular value of a complex matrix with at least as many columns as rows

@@ -53,14 +53,22 @@ impl Scaled<'_> {
         finite(&k).then_some((k, s))
     }
 
-    /// The Riccati residual (the module docs' equation) at P.
-    fn residual(&self, p: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    /// The Riccati residual (the module docs' equation) at P, and the sum of its terms'
+    /// norms: the scale against which the residual is rounding, whatever the conditioning.
+    fn residual(&self, p: &DMatrix<f64>) -> Option<(DMatrix<f64>, f64)> {
         let (k, s) = self.gain(p)?;
         let at = self.a.transpose();
-        let r = self.wxx() - self.d * p
-            + self.g * (&at * p + p * &self.a + self.dt * &at * p * &self.a)
-            - k.transpose() * s * k;
-        Some(r)
+        let terms = [
+            self.wxx(),
+            -self.d * p,
+            self.g * (&at * p),
+            self.g * (p * &self.a),
+            self.g * self.dt * (&at * p * &self.a),
+            -(k.transpose() * s * k),
+        ];
+        let size = terms.iter().map(|t| t.norm()).sum();
+        let r = terms.into_iter().reduce(|acc, t| acc + t)?;
+        Some((r, size))
     }
 
     /// The value matrix of the policy u = -Kx: the solution of
@@ -248,8 +256,14 @@ fn sign_function_start(
     finite(&p).then_some(p)
 }
 
-/// K, P and S from Newton's iteration, started from the doubling algorithm (dt > 0) or the
-/// sign function (dt = 0, or dt > 0 when doubling does not give a stabilizing start).
+/// K, P and S from Newton's iteration, started from the doubling algorithm (dt > 0) and, when
+/// that start does not lead to a verified solution, from the sign function (dt = 0 always).
+///
+/// Both starts lead to the same solution when both succeed (the stabilizing solution is
+/// unique); the second is tried because each start fails somewhere: doubling needs about
+/// log2(1/dt) iterations and stops early at tiny dt with a start far from the solution, from
+/// which Newton's iteration stalls, and the sign function loses accuracy when the
+/// Hamiltonian has eigenvalues near the imaginary axis.
 pub(super) fn solve(
     scaled: &Scaled<'_>,
     a: &DMatrix<f64>,
@@ -259,23 +273,31 @@ pub(super) fn solve(
     nn: &DMatrix<f64>,
     rate: f64,
 ) -> Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
-    let start = |p: Option<DMatrix<f64>>| {
-        let k = scaled.gain(&p?)?.0;
-        scaled.stabilizes(&k).then_some(k)
+    let from = |p: Option<DMatrix<f64>>| {
+        let k0 = scaled.gain(&p?)?.0;
+        if !scaled.stabilizes(&k0) {
+            return None;
+        }
+        let (k, p, s) = scaled.newton(k0)?;
+        verified(scaled, &k, &p).then_some((k, p, s))
     };
-    let k0 = if scaled.dt > 0.0 {
-        start(scaled.doubling())
+    let doubled = if scaled.dt > 0.0 {
+        from(scaled.doubling())
     } else {
         None
     };
-    let k0 = k0.or_else(|| start(sign_function_start(a, b, q, r, nn, rate)))?;
-    let (k, p, s) = scaled.newton(k0)?;
-    if !scaled.stabilizes(&k) {
-        return None;
+    doubled.or_else(|| from(sign_function_start(a, b, q, r, nn, rate)))
+}
+
+/// Whether K and P solve the equation: u = -Kx stabilizes the discounted closed loop, and the
+/// residual is small relative to the size of its terms (a backward error: a solution of the
+/// equation, not only the end of an iteration, at any conditioning).
+fn verified(scaled: &Scaled<'_>, k: &DMatrix<f64>, p: &DMatrix<f64>) -> bool {
+    if !scaled.stabilizes(k) {
+        return false;
     }
-    // The residual relative to the size of its terms: a solution of the equation, not only
-    // the end of an iteration.
-    let res = scaled.residual(&p)?;
-    let size = scaled.w.norm() + p.norm() * (scaled.d + 2.0 * scaled.a.norm() + 1.0);
-    (res.norm() <= 1e-8 * size).then_some((k, p, s))
+    let Some((res, size)) = scaled.residual(p) else {
+        return false;
+    };
+    res.norm() <= 1e-8 * size
 }
