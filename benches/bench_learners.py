@@ -25,7 +25,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from advantage_updating import AdvantageUpdating, QLearning, discount_integrals  # noqa: E402
-from advantage_updating.reproduce import cpu_model  # noqa: E402
+from advantage_updating.experiments.reproduce import cpu_model  # noqa: E402
 
 DT, GAMMA, RATE, P = 0.03, 0.9, 0.3, 0.5
 

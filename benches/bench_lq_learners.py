@@ -41,7 +41,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from advantage_updating import AdvantageUpdating, LinearQuadratic, QLearning  # noqa: E402
-from advantage_updating.reproduce import cpu_model  # noqa: E402
+from advantage_updating.experiments.reproduce import cpu_model  # noqa: E402
 
 DT, GAMMA, P = 0.03, 0.9, 0.5
 AU_RATE, Q_RATE = 0.03, 0.3

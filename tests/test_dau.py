@@ -446,7 +446,7 @@ def test_the_deep_command_writes_its_tables_plots_and_report(tmp_path: Path) -> 
     import subprocess
     import sys
 
-    from advantage_updating import deep
+    from advantage_updating.experiments import deep
 
     out = tmp_path / "deep"
     proc = subprocess.run(
@@ -473,7 +473,7 @@ def test_the_deep_command_writes_its_tables_plots_and_report(tmp_path: Path) -> 
 
 def test_the_sweep_runs_on_a_dask_cluster_as_locally() -> None:
     distributed = pytest.importorskip("distributed")
-    from advantage_updating import deep
+    from advantage_updating.experiments import deep
 
     specs = [deep.Run("lqr", "dau", 0.1, 0, 2.0, 1), deep.Run("lqr", "ddpg", 0.1, 0, 2.0, 1)]
     with (

@@ -18,10 +18,9 @@ from advantage_updating import (
     LinearQuadratic,
     QLearning,
     experiments,
-    lq,
-    meanfield,
 )
-from advantage_updating.experiments import LQ_COLUMNS, Case, lq_system
+from advantage_updating.experiments import LQ_COLUMNS, Case, lq, lq_system, meanfield
+from advantage_updating.experiments.systems import _with_action_cost
 
 
 def test_every_named_system_builds_and_the_r20_variant_keeps_its_action_in_the_box() -> None:
@@ -46,7 +45,7 @@ def test_the_random_system_in_the_box_is_the_one_its_rule_chooses() -> None:
 
     def in_box(seed: int, c: float, dt: float = 0.1) -> bool:
         s = LinearQuadratic.preset("random", n_states=4, n_actions=2, seed=seed, dt=dt)
-        return bool(np.abs(experiments._with_action_cost(s, c).K).sum(axis=1).max() <= 1.0)
+        return bool(np.abs(_with_action_cost(s, c).K).sum(axis=1).max() <= 1.0)
 
     costs = experiments.RANDOM_ACTION_COSTS
     first = next(seed for seed in range(30) if any(in_box(seed, c) for c in costs))

@@ -16,7 +16,8 @@ import pytest
 from test_interrupt import default_sigint
 
 from advantage_updating import experiments as ex
-from advantage_updating import reproduce as rp
+from advantage_updating.experiments import _pool as pool
+from advantage_updating.experiments import reproduce as rp
 
 SMALL = {"n_systems": 20}
 
@@ -81,12 +82,12 @@ def test_a_chain_brackets_each_search_from_the_previous_optimum() -> None:
 def test_never_more_workers_than_cases(monkeypatch) -> None:
     made = []
 
-    class Spy(ex.ProcessPoolExecutor):
+    class Spy(pool.ProcessPoolExecutor):
         def __init__(self, max_workers=None, **kw):
             made.append(max_workers)
             super().__init__(max_workers=max_workers, **kw)
 
-    monkeypatch.setattr(ex, "ProcessPoolExecutor", Spy)
+    monkeypatch.setattr(pool, "ProcessPoolExecutor", Spy)
     cases = ex.figure2_cases(dts=(0.3,), continuous=False, **SMALL)
     ex.run_cases(cases, jobs=1000)
     assert made == [len(cases)]

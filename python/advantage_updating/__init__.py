@@ -1,9 +1,14 @@
 """Baird's advantage updating (1994) and Q-learning on the paper's exact LQR benchmark.
 
-The numerics live in the Rust extension :mod:`advantage_updating._core`; this package adds
-the gymnasium environment, experiments, plotting and the command line.
+The numerics live in the Rust extension :mod:`advantage_updating._core`; this package adds,
+each in its room: the gymnasium environments and the SB3 adapter
+(:mod:`advantage_updating.envs`), deep advantage updating (:mod:`advantage_updating.dau`),
+the experiments (:mod:`advantage_updating.experiments`), plotting
+(:mod:`advantage_updating.plotting`) and the command line (:mod:`advantage_updating.cli`).
+:mod:`advantage_updating.sb3` gathers the stable-baselines3 integration in one import.
 """
 
+from advantage_updating._compat import install as _install_former_paths
 from advantage_updating._core import (
     DT_MAX,
     AdvantageUpdating,
@@ -15,9 +20,12 @@ from advantage_updating._core import (
     discount_integrals,
     lqr_step,
 )
-from advantage_updating.env import LQREnv
-from advantage_updating.lq_env import LinearQuadraticEnv, LinearQuadraticVectorEnv
-from advantage_updating.vector import LQRVectorEnv
+from advantage_updating.envs import (
+    LinearQuadraticEnv,
+    LinearQuadraticVectorEnv,
+    LQREnv,
+    LQRVectorEnv,
+)
 
 __all__ = [
     "DT_MAX",
@@ -39,13 +47,13 @@ __all__ = [
 def _register() -> None:
     import gymnasium
 
-    from advantage_updating.env import ENV_ID
+    from advantage_updating.envs.single import ENTRY_POINT, ENV_ID, VECTOR_ENTRY_POINT
 
     if ENV_ID not in gymnasium.registry:
         gymnasium.register(
             id=ENV_ID,
-            entry_point="advantage_updating.env:LQREnv",
-            vector_entry_point="advantage_updating.vector:LQRVectorEnv",
+            entry_point=ENTRY_POINT,
+            vector_entry_point=VECTOR_ENTRY_POINT,
             # The env truncates its own episodes after a fixed physical time, whose number
             # of steps depends on dt; a step-count TimeLimit would not. Each env gives its
             # number of steps in its own spec (LQREnv.spec).
@@ -54,10 +62,11 @@ def _register() -> None:
     if "advantage_updating/LinearQuadratic-v0" not in gymnasium.registry:
         gymnasium.register(
             id="advantage_updating/LinearQuadratic-v0",
-            entry_point="advantage_updating.lq_env:LinearQuadraticEnv",
-            vector_entry_point="advantage_updating.lq_env:LinearQuadraticVectorEnv",
+            entry_point="advantage_updating.envs:LinearQuadraticEnv",
+            vector_entry_point="advantage_updating.envs:LinearQuadraticVectorEnv",
             max_episode_steps=None,
         )
 
 
 _register()
+_install_former_paths()

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from advantage_updating import experiments as ex
+from advantage_updating.experiments.learners import _maximizers
 
 __all__ = ["PRESETS", "Preset", "figure2_dts", "prepare_output", "report", "reproduce"]
 
@@ -255,7 +256,7 @@ def reproduce(
             raise ValueError(f"figure must be '1' or '2', got {fig!r}")
     if dt_min is not None and not (math.isfinite(dt_min) and 0 < dt_min <= 1):
         raise ValueError(f"--dt-min must be a time step in (0, 1], got {dt_min!r}")
-    readings = ex._maximizers(maximizers)
+    readings = _maximizers(maximizers)
     p = PRESETS[preset]
     dts = figure2_dts(p, dt_min)
     seeds = [seed + s for s in p.seeds]

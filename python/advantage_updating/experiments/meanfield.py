@@ -32,7 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from advantage_updating._core import LinearQuadratic
-from advantage_updating.experiments import _algorithm
+from advantage_updating.experiments.learners import _algorithm
 
 __all__ = [
     "Stability",

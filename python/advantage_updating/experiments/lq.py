@@ -36,8 +36,10 @@ from typing import Any
 
 import numpy as np
 
-from advantage_updating import experiments, meanfield
-from advantage_updating.experiments import LQ_COLUMNS, LQ_SYSTEMS, Case, lq_system
+from advantage_updating import experiments
+from advantage_updating.experiments import LQ_COLUMNS, LQ_SYSTEMS, Case, lq_system, meanfield
+from advantage_updating.experiments._pool import _local_pool
+from advantage_updating.experiments.cases import _run_chain
 
 __all__ = [
     "OUTPUTS",
@@ -214,7 +216,7 @@ def run_preset(
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Runs a preset and writes :data:`OUTPUTS` into ``out`` (checked writable before any
     computing; the old files are replaced only once all new ones are written)."""
-    from advantage_updating.reproduce import _commit, cpu_model, prepare_output
+    from advantage_updating.experiments.reproduce import _commit, cpu_model, prepare_output
 
     try:
         spec = PRESETS[preset]
@@ -229,8 +231,8 @@ def run_preset(
         n = min(jobs or os.cpu_count() or 1, len(chains) + len(jobs_))
         rows: list[dict[str, Any]] = []
         stab: list[dict[str, Any]] = []
-        with experiments._local_pool(n) as pool:
-            futures = {pool.submit(experiments._run_chain, c): "chain" for c in chains}
+        with _local_pool(n) as pool:
+            futures = {pool.submit(_run_chain, c): "chain" for c in chains}
             futures.update({pool.submit(_stability_row, *j): "stability" for j in jobs_})
             for f in as_completed(futures):
                 if futures[f] == "chain":

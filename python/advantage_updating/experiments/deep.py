@@ -127,7 +127,7 @@ def _make_env(run: Run) -> Any:
     if run.env == "pendulum":
         import gymnasium
 
-        from advantage_updating.wrappers import TimeStep
+        from advantage_updating.envs.wrappers import TimeStep
 
         return TimeStep(gymnasium.make("Pendulum-v1"), dt=run.dt)
     raise ValueError(f"env must be 'lqr' or 'pendulum', got {run.env!r}")
@@ -192,7 +192,7 @@ def _lqr_measure(model: Any, dt: float) -> dict[str, float]:
 def _pendulum_measure(model: Any, dt: float) -> dict[str, float]:
     import gymnasium
 
-    from advantage_updating.wrappers import TimeStep
+    from advantage_updating.envs.wrappers import TimeStep
 
     envs = [TimeStep(gymnasium.make("Pendulum-v1"), dt=dt) for _ in PENDULUM_EVAL_SEEDS]
     obs = np.stack([e.reset(seed=s)[0] for e, s in zip(envs, PENDULUM_EVAL_SEEDS, strict=True)])

@@ -1,0 +1,345 @@
+"""The command line: ``advantage-updating`` (or ``python -m advantage_updating``); its parser
+is :func:`build_parser`.
+
+User mistakes (bad options, an output folder that cannot be written) print one line and
+exit with status 2; Ctrl-C exits with status 130; neither prints a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from advantage_updating import LQRSolution, discount_integrals
+
+__all__ = ["build_parser", "main"]
+
+
+class _UserError(Exception):
+    """A mistake in the command's arguments, reported by its own parser."""
+
+
+def _discounted_return(k1: float, dt: float, gamma: float, x0: float) -> float:
+    """The discounted return of following pi*(x) = -k1 x from x0 with the exact step.
+
+    Each step is x' = x + dt u = (1 - dt k1) x and earns R_dt(x, -k1 x) = -c x^2 (eq. 18,
+    with the integrals I0, I1, I2 of ``discount_integrals``), so the return
+    Sum_i gamma^(i dt) R_i is the geometric series -c x0^2 / (1 - gamma^dt (1 - dt k1)^2).
+    It is summed in 50-digit decimal arithmetic: in float64, 1 - gamma^dt (1 - dt k1)^2
+    cancels to ~dt and a step-by-step sum of its ~1/dt terms loses ~1e-16 / dt.
+    """
+    import decimal
+
+    with decimal.localcontext() as ctx:
+        ctx.prec = 50
+        d = decimal.Decimal
+        i0, i1, i2 = (d(v) for v in discount_integrals(dt, gamma))
+        k, h = d(k1), d(dt)
+        c = i0 - 2 * i1 * k + (i0 + i2) * k * k
+        g = (d(gamma).ln() * h).exp()
+        s = 1 - h * k
+        return float(-c * d(x0) ** 2 / (1 - g * s * s))
+
+
+def _solve(args: argparse.Namespace) -> int:
+    dt, gamma = args.dt, args.gamma
+    s = LQRSolution(dt, gamma)
+    print(f"Exact optimal solution of the paper's LQR (dt = {dt:g}, gamma = {gamma:g}):")
+    print(f"  pi*(x) = -k1 x           k1 = {s.k1:.15g}")
+    print(f"  V*(x)  = -k2 x^2         k2 = {s.k2:.15g}")
+    print(f"  A*(x,u) = -k3 (k1 x + u)^2  k3 = {s.k3:.15g}")
+    c = LQRSolution(0.0, gamma)
+    print(f"  continuous time (dt = 0): k1 = k2 = {c.k1:.15g}, k3 = 1")
+    if dt == 0:
+        return 0
+    # The check: follow pi* with the exact step; the discounted return must be V*(x0).
+    x0 = 0.5
+    ret = _discounted_return(s.k1, dt, gamma, x0)
+    err = abs(ret - s.value(x0)) / abs(s.value(x0))
+    ok = err < 1e-12
+    print(
+        f"check: following pi* from x0 = {x0} with the exact step returns {ret:.15g} "
+        f"(its geometric series in 50-digit arithmetic), V*(x0) = {s.value(x0):.15g}, "
+        f"relative error {err:.1e}: {'OK' if ok else 'FAILED'}"
+    )
+    shrink = 1.0 - dt * s.k1
+    if 0.0 < shrink < 1.0:
+        n90 = math.ceil(math.log(0.1) / math.log(shrink))
+        print(f"pi* reduces x by 90% in {n90} time steps (the paper: 81 at dt = 0.03, gamma = 0.9)")
+    return 0 if ok else 1
+
+
+def _check_jobs(args: argparse.Namespace) -> None:
+    """--jobs >= 1, before any work; more than the cores only gets a note."""
+    if args.jobs is not None and args.jobs < 1:
+        raise _UserError(f"--jobs must be >= 1, got {args.jobs}")
+    cores = os.cpu_count() or 1
+    if args.jobs is not None and args.jobs > cores:
+        print(
+            f"note: --jobs {args.jobs} is more than this machine's {cores} cores; the runs "
+            "will share them (never more workers than cases are started)",
+            file=sys.stderr,
+        )
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from advantage_updating.experiments.reproduce import reproduce
+
+    _check_jobs(args)
+    figures = ("1", "2") if args.figure == "all" else (args.figure,)
+    start = time.perf_counter()
+    print(
+        f"reproduce: preset {args.preset}, figures {', '.join(figures)}, readings "
+        f"{args.maximizer}; writing to {args.out}/ when done",
+        file=sys.stderr,
+    )
+    try:
+        reproduce(
+            figures,
+            args.preset,
+            args.out,
+            jobs=args.jobs,
+            seed=args.seed,
+            maximizers=args.maximizer,
+            dt_min=args.dt_min,
+        )
+    except ValueError as e:
+        raise _UserError(str(e)) from None
+    out = Path(args.out)
+    print(f"wrote {out / 'report.md'} and", end=" ")
+    print(", ".join(f"figure{f}.csv/.png" for f in figures), f"in {out}/", end=" ")
+    print(f"({time.perf_counter() - start:.0f} s)")
+    print((out / "report.md").read_text().split("\n## ")[0])
+    return 0
+
+
+def _deep(args: argparse.Namespace) -> int:
+    from advantage_updating.experiments import deep
+
+    _check_jobs(args)
+    specs = deep.runs(args.preset, args.seed)
+    done = [0]
+
+    def progress(rows: list[dict[str, object]]) -> None:
+        done[0] += 1
+        r = rows[-1]
+        print(f"[{done[0]}/{len(specs)}] {r['env']} {r['algorithm']} dt={r['dt']} seed={r['seed']}")
+
+    start = time.perf_counter()
+    deep.run_preset(args.preset, args.out, jobs=args.jobs, seed=args.seed, progress=progress)
+    out = Path(args.out)
+    print(f"wrote deep.csv, deep_*.png and deep.md in {out}/ ({time.perf_counter() - start:.0f} s)")
+    print((out / "deep.md").read_text())
+    return 0
+
+
+def _preset_options(cmd: argparse.ArgumentParser, full: str, out: str) -> None:
+    """--quick / --full (else the default preset), --out and --jobs."""
+    size = cmd.add_mutually_exclusive_group()
+    size.add_argument(
+        "--quick", dest="preset", action="store_const", const="quick", help="a smoke test"
+    )
+    size.add_argument("--full", dest="preset", action="store_const", const="full", help=full)
+    cmd.set_defaults(preset="default")
+    cmd.add_argument("--out", default=out, help=f"output directory (default: {out})")
+    cmd.add_argument(
+        "--jobs", type=int, default=None, help="parallel processes (default: all cores)"
+    )
+
+
+def _lq(args: argparse.Namespace) -> int:
+    from advantage_updating.experiments import lq
+
+    _check_jobs(args)
+    start = time.perf_counter()
+    print(
+        f"lq: preset {args.preset}; writing to {args.out}/ when done", file=sys.stderr, flush=True
+    )
+
+    def progress(line: str) -> None:
+        print(f"[{time.perf_counter() - start:5.0f} s] {line}", file=sys.stderr, flush=True)
+
+    try:
+        lq.run_preset(args.preset, args.out, jobs=args.jobs, progress=progress)
+    except ValueError as e:
+        raise _UserError(str(e)) from None
+    out = Path(args.out)
+    print(f"wrote {', '.join(lq.OUTPUTS)} in {out}/ ({time.perf_counter() - start:.0f} s)")
+    print((out / "lq.md").read_text().split("\n## Steps to learn")[0])
+    return 0
+
+
+def _add_lq(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser],
+) -> argparse.ArgumentParser:
+    cmd = sub.add_parser(
+        "lq",
+        help="Figure 2 for n-dimensional systems (the double integrator, random 4x2 systems)",
+        description="Steps to learn against dt for both algorithms, with the paper's rate "
+        "search, on two decoupled copies of the paper's system, the double integrator and a "
+        "random 4-state, 2-input system (each also in a variant whose optimal action stays "
+        "in the box), under the linear reading; and the mean-field stability of each "
+        "learner's fixed point. Writes lq_figure2.csv, "
+        "lq_stability.csv, lq_figure2.png and lq.md (a report section).",
+    )
+    _preset_options(
+        cmd,
+        "three seeds, dt down to 3e-4, ten times advantage updating's step budget",
+        "results-lq",
+    )
+    cmd.set_defaults(run=_lq)
+    return cmd
+
+
+def _add_deep(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser],
+) -> argparse.ArgumentParser:
+    deep = sub.add_parser(
+        "deep",
+        help="deep advantage updating against SB3's DDPG and SAC at several dt (sb3 extra)",
+        description="Train DAU, DDPG and SAC on LQR-v0 (and, with --full, Pendulum-v1 "
+        "re-timed) at several time steps with the same budget of physical time; write "
+        "deep.csv, learning curves (PNG) and deep.md, a report section.",
+    )
+    _preset_options(
+        deep,
+        "three seeds, 120 s runs, and Pendulum-v1 (about 9 times the default's work)",
+        "results-deep",
+    )
+    deep.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    deep.set_defaults(run=_deep)
+    return deep
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser: ``advantage-updating`` and its subcommands (``reproduce``,
+    ``solve``, ``deep``, ``lq``), each a subparser of its one subparsers action."""
+    return _parser()[0]
+
+
+def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
+    """The parser and each subcommand's own (which reports that command's user errors)."""
+    parser = argparse.ArgumentParser(
+        prog="advantage-updating",
+        description="Baird's advantage updating (1994) on the paper's exact LQR benchmark.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    rep = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's Figures 1 and 2 (CSV tables, PNG plots, report.md)",
+        description="Reproduce the paper's Figures 1 and 2 under both readings of its greedy "
+        "action: learning-rate search for every configuration, CSV tables, PNG figures and a "
+        "markdown report comparing each of the paper's claims with the measurement.",
+    )
+    rep.add_argument(
+        "--figure",
+        choices=["1", "2", "all"],
+        default="all",
+        help="Figure 1 (steps to learn against reward noise), Figure 2 (against dt) or all "
+        "(default)",
+    )
+    size = rep.add_mutually_exclusive_group()
+    size.add_argument(
+        "--quick",
+        dest="preset",
+        action="store_const",
+        const="quick",
+        help="a reduced run for a first look (about 20 s on 2 cores)",
+    )
+    size.add_argument(
+        "--full",
+        dest="preset",
+        action="store_const",
+        const="full",
+        help="five seeds (two below dt = 1e-5), eight noise levels, dt down to 1e-7 (1e-5 "
+        "under the box reading, where Q-learning stops learning; see the README for its "
+        "wall time)",
+    )
+    rep.set_defaults(preset="default")
+    rep.add_argument(
+        "--maximizer",
+        choices=["box", "linear", "both"],
+        default="both",
+        help="the reading of the paper's greedy action: the true maximum over [-1, 1] (box), "
+        "the linear policy's clipped action (linear), or both (default)",
+    )
+    rep.add_argument(
+        "--dt-min",
+        type=float,
+        default=None,
+        metavar="DT",
+        help="extend Figure 2 by half decades down to DT (e.g. 3e-8, toward a measured "
+        "speed-up of 1,000,000; Q-learning's runs there take minutes each)",
+    )
+    rep.add_argument("--out", default="results", help="output directory (default: results)")
+    rep.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="parallel processes (default: all cores; never more than the cases)",
+    )
+    rep.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    rep.set_defaults(run=_reproduce)
+    solve = sub.add_parser(
+        "solve",
+        help="print the exact optimal solution and check it",
+        description="Print the exact optimal solution k1, k2, k3 for (dt, gamma) and check "
+        "it: the discounted return of following pi* equals V*.",
+    )
+    solve.add_argument("--dt", type=float, default=0.03, help="time step (default 0.03)")
+    solve.add_argument("--gamma", type=float, default=0.9, help="discount (default 0.9)")
+    solve.set_defaults(run=_solve)
+    deep = _add_deep(sub)
+    lq = _add_lq(sub)
+    return parser, {"reproduce": rep, "solve": solve, "deep": deep, "lq": lq}
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised where the program is so that cleanup runs as for Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise _Terminated
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser, commands = _parser()
+    args = parser.parse_args(argv)
+    own = commands[args.command]
+    # `kill` (a scheduler, a supervisor) stops a run as Ctrl-C does: workers stopped,
+    # staging folder removed, the previous results left in place.
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
+    try:
+        return _run(args, own)
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, old)
+
+
+def _run(args: argparse.Namespace, own: argparse.ArgumentParser) -> int:
+    try:
+        return int(args.run(args))
+    except _UserError as e:
+        own.error(str(e))
+    except ValueError as e:  # bad numbers for the solution (dt, gamma)
+        own.error(str(e))
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except _Terminated:
+        print("terminated", file=sys.stderr)
+        return 143
+    except BrokenPipeError:
+        # The reader went away (`... | head`): stop quietly, as Unix tools do.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+    return 2

@@ -1,0 +1,418 @@
+"""The :class:`DAU` algorithm: stable-baselines3's off-policy loop with deep advantage
+updating's update (see :mod:`advantage_updating.dau`)."""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any, ClassVar, Literal, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import get_action_dim
+from stable_baselines3.common.type_aliases import (
+    GymEnv,
+    MaybeCallback,
+    PyTorchObs,
+    Schedule,
+    TrainFreq,
+)
+from stable_baselines3.common.utils import FloatSchedule, polyak_update
+from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.td3.policies import Actor
+
+from advantage_updating.dau.policies import (
+    CnnPolicy,
+    Critic,
+    DAUPolicy,
+    MlpPolicy,
+    MultiInputPolicy,
+    ValueNetwork,
+)
+from advantage_updating.dau.timing import (
+    ACTOR_RATE_RATIO,
+    OrnsteinUhlenbeckNoise,
+    _PerStep,
+    _positive,
+    _Scaled,
+    update_schedule,
+)
+
+__all__ = ["DAU"]
+
+SelfDAU = TypeVar("SelfDAU", bound="DAU")
+
+RewardKind = Literal["integral", "rate"]
+
+
+def _env_dt(env: VecEnv) -> float | None:
+    """The ``dt`` attribute of the (first sub-) environment or one of its wrappers."""
+    try:
+        values = env.get_attr("dt", indices=[0])
+    except AttributeError:
+        return None
+    value = values[0] if values else None
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return float(value)
+    return None
+
+
+class DAU(OffPolicyAlgorithm):
+    """Deep advantage updating (Tallec, Blier and Ollivier 2019): V and A networks with A
+    scaled by 1/dt, every rate stated per second of physical time, so that one set of
+    hyperparameters learns alike at every time step dt. See the module docstring for the
+    update and the choices behind it.
+
+    :param policy: ``"MlpPolicy"``, ``"CnnPolicy"``, ``"MultiInputPolicy"`` or a
+        :class:`DAUPolicy` subclass.
+    :param env: the environment (or its id); Box or Discrete actions, any number of envs.
+    :param dt: seconds between decisions. Default: the env's ``dt`` attribute
+        (``env.unwrapped.dt`` or a wrapper's, as ``LQR-v0``, Pendulum-v1 and
+        :class:`~advantage_updating.wrappers.TimeStep` have); required when it has none.
+    :param gamma: discount per second of physical time, in (0, 1]; each step discounts by
+        gamma**dt.
+    :param reward: ``"integral"``: the env's reward is integrated over the step (``LQR-v0``,
+        ``TimeStep``); ``"rate"``: it is a reward per second, multiplied by dt here.
+    :param learning_rate: the critic's (V and A~) learning rate per second of physical time;
+        each gradient step uses ``learning_rate * seconds_per_update``. A float or a
+        schedule of the remaining progress, as in SB3.
+    :param actor_learning_rate: the actor's, likewise (default: ``learning_rate / 5``, the
+        authors' ratio: an actor as fast as the critic chases the early, wrong critic into
+        tanh saturation, where its gradient vanishes for good).
+    :param updates_per_second: gradient steps per second of physical time (sets
+        ``train_freq`` and ``gradient_steps`` when they are not given).
+    :param optimizer_time: seconds over which the default optimizer (Adam without
+        momentum) averages squared gradients.
+    :param exploration_std: stationary std of the Ornstein-Uhlenbeck exploration noise, in
+        the [-1, 1]-scaled action (Box, default 0.3) or in units of A, a reward per second
+        (Discrete, default 1.0).
+    :param exploration_time: its correlation time in seconds.
+    :param action_noise: an SB3 ``ActionNoise`` instead of the default noise above.
+    :param target_time: time constant in seconds of V's target network; 0 (default): no
+        target network, bootstrap from the current V.
+    :param train_freq, gradient_steps: as in SB3 (environment steps only); given, they
+        override ``updates_per_second``, and the learning rates still scale with the
+        physical time per update, dt * train_freq / gradient_steps.
+    :param learning_starts: environment steps before the first update (default: one second,
+        ceil(1 / dt)). There is no uniform-random warm-up: the policy and its noise act
+        from the start.
+    :param buffer_size, batch_size, replay_buffer_class, replay_buffer_kwargs,
+        optimize_memory_usage, stats_window_size, tensorboard_log, policy_kwargs, verbose,
+        seed, device: as in SB3's off-policy algorithms.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "CnnPolicy": CnnPolicy,
+        "MultiInputPolicy": MultiInputPolicy,
+    }
+    policy: DAUPolicy
+    actor: Actor | None
+    critic: Critic
+    value_target: ValueNetwork
+
+    def __init__(
+        self,
+        policy: str | type[DAUPolicy],
+        env: GymEnv | str,
+        dt: float | None = None,
+        gamma: float = 0.9,
+        reward: RewardKind = "integral",
+        learning_rate: float | Schedule = 0.1,
+        actor_learning_rate: float | Schedule | None = None,
+        optimizer_time: float = 1.0,
+        exploration_std: float | None = None,
+        exploration_time: float = 0.3,
+        target_time: float = 0.0,
+        buffer_size: int = 1_000_000,
+        updates_per_second: float = 50.0,
+        learning_starts: int | None = None,
+        batch_size: int = 256,
+        train_freq: int | None = None,
+        gradient_steps: int | None = None,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if isinstance(gamma, bool) or not isinstance(gamma, numbers.Real):
+            raise TypeError(f"gamma must be a real number, got {type(gamma).__name__}")
+        if not 0.0 < float(gamma) <= 1.0:
+            raise ValueError(f"gamma (per second) must be in (0, 1], got {gamma!r}")
+        if reward not in ("integral", "rate"):
+            raise ValueError(f"reward must be 'integral' or 'rate', got {reward!r}")
+        for name, value in (("train_freq", train_freq), ("gradient_steps", gradient_steps)):
+            if value is not None and (
+                isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1
+            ):
+                raise ValueError(
+                    f"{name} must be None or an int >= 1 (environment steps; DAU's rates are "
+                    f"per second, so episodes and -1 are not accepted), got {value!r}"
+                )
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size,
+            0,  # learning_starts, train_freq, gradient_steps, tau: set below from dt
+            batch_size,
+            0.0,
+            float(gamma),
+            1,
+            1,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            # A copy: _setup_model adds the optimizer's settings, not to the caller's dict.
+            policy_kwargs=None if policy_kwargs is None else dict(policy_kwargs),
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=(spaces.Box, spaces.Discrete),
+            support_multi_env=True,
+        )
+        self.reward = reward
+        self.actor_learning_rate = actor_learning_rate
+        self.optimizer_time = _positive("optimizer_time", optimizer_time)
+        self.exploration_std = (
+            None
+            if exploration_std is None
+            else _positive("exploration_std", exploration_std, allow_zero=True)
+        )
+        self.exploration_time = _positive("exploration_time", exploration_time)
+        self.target_time = _positive("target_time", target_time, allow_zero=True)
+        self.updates_per_second = _positive("updates_per_second", updates_per_second)
+        env_dt = _env_dt(self.env) if self.env is not None else None
+        if dt is None:
+            dt = env_dt
+        self.dt = None if dt is None else _positive("dt", dt)
+        if self.dt is not None:
+            if train_freq is None and gradient_steps is None:
+                train_freq, gradient_steps = update_schedule(self.dt, self.updates_per_second)
+            elif train_freq is None:
+                train_freq = 1
+            elif gradient_steps is None:
+                gradient_steps = max(1, round(self.updates_per_second * self.dt * train_freq))
+            self.train_freq = int(train_freq)
+            self.gradient_steps = int(gradient_steps)
+            self.learning_starts = (
+                math.ceil(1.0 / self.dt) if learning_starts is None else int(learning_starts)
+            )
+        if _init_setup_model:
+            if self.dt is None:
+                raise ValueError(
+                    "dt is required: the environment has no `dt` attribute (pass dt=, the "
+                    "seconds between decisions, or wrap it in advantage_updating.wrappers."
+                    "TimeStep)"
+                )
+            self._setup_model()
+
+    # -- set-up -----------------------------------------------------------------------
+
+    @property
+    def step_discount(self) -> float:
+        """gamma**dt: the discount per step."""
+        assert self.dt is not None
+        return float(self.gamma) ** self.dt
+
+    @property
+    def seconds_per_update(self) -> float:
+        """Physical time per gradient step: dt * train_freq / gradient_steps."""
+        assert self.dt is not None
+        freq = self.train_freq
+        if isinstance(freq, TrainFreq):
+            freq = freq.frequency
+        return self.dt * int(freq) / self.gradient_steps
+
+    def _setup_lr_schedule(self) -> None:
+        step = self.seconds_per_update
+        self.lr_schedule = _PerStep(FloatSchedule(self.learning_rate), step)
+        if self.actor_learning_rate is None:
+            critic = FloatSchedule(self.learning_rate)
+            actor: Schedule = _Scaled(critic, ACTOR_RATE_RATIO)
+        else:
+            actor = FloatSchedule(self.actor_learning_rate)
+        self.actor_lr_schedule = _PerStep(actor, step)
+
+    def _setup_model(self) -> None:
+        assert self.dt is not None
+        self._setup_lr_schedule()  # the actor's schedule, for the policy
+        kwargs = self.policy_kwargs
+        kwargs["actor_lr_schedule"] = self.actor_lr_schedule
+        if "optimizer_class" not in kwargs:
+            kwargs["optimizer_class"] = th.optim.Adam
+            kwargs["optimizer_kwargs"] = {
+                "betas": (0.0, math.exp(-self.seconds_per_update / self.optimizer_time)),
+                **(kwargs.get("optimizer_kwargs") or {}),
+            }
+        spu = self.seconds_per_update
+        self.tau = -math.expm1(-spu / self.target_time) if self.target_time > 0 else 1.0
+        super()._setup_model()  # calls our _setup_lr_schedule
+        del kwargs["actor_lr_schedule"]  # a callable, not a constructor argument to save
+        self._create_aliases()
+        if self.action_noise is None:
+            discrete = isinstance(self.action_space, spaces.Discrete)
+            size = (
+                int(self.action_space.n)  # type: ignore[attr-defined]
+                if discrete
+                else get_action_dim(self.action_space)
+            )
+            std = self.exploration_std
+            if std is None:
+                std = 1.0 if discrete else 0.3
+            self.action_noise = OrnsteinUhlenbeckNoise(size, self.dt, std, self.exploration_time)
+
+    def _create_aliases(self) -> None:
+        self.actor = self.policy.actor
+        self.critic = self.policy.critic
+        self.value_target = self.policy.value_target
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """As SB3's, and the new env's ``dt`` (when it has one) must be the model's."""
+        env = self._wrap_env(env, self.verbose)
+        env_dt = _env_dt(env)
+        if env_dt is not None and self.dt is not None and not math.isclose(env_dt, self.dt):
+            raise ValueError(
+                f"the env's dt ({env_dt:g}) is not the model's dt ({self.dt:g}); a model's "
+                "rates are set for its dt: create a new DAU for this env"
+            )
+        super().set_env(env, force_reset=force_reset)
+        assert self.env is not None
+        if isinstance(self.action_noise, VectorizedActionNoise) and (
+            len(self.action_noise.noises) != self.env.num_envs
+        ):
+            self.action_noise = self.action_noise.base_noise
+
+    # -- acting -----------------------------------------------------------------------
+
+    def _sample_action(
+        self,
+        learning_starts: int,
+        action_noise: ActionNoise | None = None,
+        n_envs: int = 1,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        assert self._last_obs is not None, "self._last_obs was not set"
+        if isinstance(self.action_space, spaces.Box):
+            unscaled, _ = self.predict(self._last_obs, deterministic=True)
+            scaled = self.policy.scale_action(unscaled)
+            if action_noise is not None:
+                scaled = np.clip(scaled + action_noise(), -1, 1)
+            return self.policy.unscale_action(scaled), scaled
+        # Discrete: argmax of A~ plus the noise, per env.
+        self.policy.set_training_mode(False)
+        obs, _ = self.policy.obs_to_tensor(self._last_obs)
+        with th.no_grad():
+            scores = self.policy.advantage_scores(obs).cpu().numpy()
+        if action_noise is not None:
+            scores = scores + np.reshape(action_noise(), (-1, scores.shape[1]))
+        action = scores.argmax(axis=1)
+        return action, action
+
+    # -- learning ---------------------------------------------------------------------
+
+    def train(self, gradient_steps: int, batch_size: int = 256) -> None:
+        assert self.dt is not None and self.replay_buffer is not None
+        self.policy.set_training_mode(True)
+        optimizers = [self.critic.optimizer]
+        self._update_learning_rate(self.critic.optimizer)
+        if self.actor is not None:
+            optimizers.append(self.actor.optimizer)
+            lr = self.actor_lr_schedule(self._current_progress_remaining)
+            for group in self.actor.optimizer.param_groups:
+                group["lr"] = lr
+        dt, g = self.dt, self.step_discount
+        critic_losses, actor_losses, values, advantages = [], [], [], []
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            reward = data.rewards if self.reward == "integral" else data.rewards * dt
+            with th.no_grad():
+                next_v = self._target_value(data.next_observations)
+                target = reward + (1.0 - data.dones) * g * next_v
+                if self.actor is not None:
+                    greedy = self.actor(data.observations)
+            v = self.critic.value(data.observations)
+            if self.actor is None:
+                scores = self.critic.advantage(data.observations)
+                adv = scores.gather(1, data.actions.long()) - scores.max(dim=1, keepdim=True)[0]
+            else:
+                adv = self.critic.advantage(data.observations, data.actions) - (
+                    self.critic.advantage(data.observations, greedy)
+                )
+            delta = (target - v) / dt - adv
+            critic_loss = (delta**2).mean()
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.critic.optimizer.step()
+            critic_losses.append(critic_loss.item())
+            values.append(v.mean().item())
+            advantages.append(adv.mean().item())
+
+            if self.actor is not None:
+                # Maximize A~(s, pi(s)): the advantage's gradient in the action, through pi.
+                actor_loss = -self.critic.advantage(
+                    data.observations, self.actor(data.observations)
+                ).mean()
+                self.actor.optimizer.zero_grad()
+                actor_loss.backward()
+                self.actor.optimizer.step()
+                actor_losses.append(actor_loss.item())
+
+            if self.tau < 1.0:
+                polyak_update(
+                    self.critic.value.parameters(), self.value_target.parameters(), self.tau
+                )
+
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
+        self.logger.record("train/value", float(np.mean(values)))
+        self.logger.record("train/advantage", float(np.mean(advantages)))
+        if actor_losses:
+            self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
+
+    def _target_value(self, obs: PyTorchObs) -> th.Tensor:
+        # Without a target network (tau = 1) the target is the current V itself.
+        return (self.value_target if self.tau < 1.0 else self.critic.value)(obs)
+
+    def learn(
+        self: SelfDAU,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "DAU",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfDAU:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor", "critic", "value_target"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts = ["policy", "critic.optimizer"]
+        if self.policy.actor is not None:
+            state_dicts.append("actor.optimizer")
+        return state_dicts, []

@@ -1,0 +1,53 @@
+"""The local worker pool of :func:`~advantage_updating.experiments.run_cases`: processes
+that die with their parent and are killed, not waited for, on Ctrl-C or a failure."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from collections.abc import Iterator
+from concurrent.futures import Executor, ProcessPoolExecutor
+from contextlib import contextmanager
+
+
+@contextmanager
+def _local_pool(jobs: int) -> Iterator[ProcessPoolExecutor]:
+    """A process pool of ``jobs`` workers that die with this process and, on Ctrl-C or a
+    failure, are killed at once rather than waited for (they may be minutes into a case)."""
+    executor = ProcessPoolExecutor(
+        max_workers=jobs, initializer=_init_worker, initargs=(os.getpid(),)
+    )
+    try:
+        yield executor
+    except BaseException:
+        _kill_workers(executor)
+        raise
+    finally:
+        executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _init_worker(parent: int) -> None:
+    """In a worker: Ctrl-C is the parent's to handle (it stops the workers itself), and on
+    Linux the worker is killed when its parent dies, however it dies (SIGKILL, say), rather
+    than computing on as an orphan for minutes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            pr_set_pdeathsig = 1
+            ctypes.CDLL(None).prctl(pr_set_pdeathsig, signal.SIGKILL)
+        except (OSError, AttributeError):
+            return
+        if os.getppid() != parent:  # the parent died before prctl
+            os._exit(1)
+
+
+def _kill_workers(executor: Executor) -> None:
+    kill = getattr(executor, "kill_workers", None)  # Python >= 3.14
+    if callable(kill):
+        kill()
+        return
+    for process in list((getattr(executor, "_processes", None) or {}).values()):
+        process.kill()
