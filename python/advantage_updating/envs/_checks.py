@@ -68,6 +68,17 @@ def init_range(value: object) -> tuple[float, float]:
     return real("init_range[0]", low), real("init_range[1]", high)
 
 
+def x0_option(options: dict[str, Any] | None) -> object:
+    """A single environment's ``reset`` options: its ``"x0"`` (None without one); any other
+    option is refused."""
+    if not options:
+        return None
+    unknown = set(options) - {"x0"}
+    if unknown:
+        raise ValueError(f"unknown reset options {sorted(unknown)}; the accepted option is 'x0'")
+    return options.get("x0")
+
+
 def render_mode(metadata: dict[str, Any], mode: object) -> None:
     """Refuses a render mode not in ``metadata["render_modes"]`` (None is always accepted)."""
     if mode is not None and mode not in metadata["render_modes"]:

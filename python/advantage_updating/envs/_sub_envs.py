@@ -223,15 +223,9 @@ class _SubEnvironments:
         ``indices``, in order, and of no other: its (observation, info)."""
         if seed is not None:
             seed = checks.seed64(seed)
-        x0 = None
-        if options:
-            unknown = set(options) - {"x0"}
-            if unknown:
-                raise ValueError(
-                    f"unknown reset options {sorted(unknown)}; the accepted option is 'x0'"
-                )
-            if options.get("x0") is not None:
-                x0 = self._x0(checks.real("options['x0']", options["x0"]))
+        x0 = checks.x0_option(options)
+        if x0 is not None:
+            x0 = self._x0(checks.real("options['x0']", x0))
         n = self.num_envs
         # One reset of the core for distinct indices; one per index when one repeats (each
         # reset of a sub-environment continues its stream, or restarts it from the seed).

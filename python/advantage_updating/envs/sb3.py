@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from advantage_updating.envs._checks import SEED_LIMIT, seed64
+from advantage_updating.envs._checks import SEED_LIMIT, seed64, x0_option
 from advantage_updating.envs.vector import LQRVectorEnv
 
 __all__ = ["LQRVecEnv", "make_vec_env"]
@@ -114,11 +114,7 @@ class LQRVecEnv(VecEnv):
         self, seeds: list[int | None], options: list[dict[str, Any]]
     ) -> np.ndarray:
         for o in options:
-            unknown = set(o) - {"x0"}
-            if unknown:
-                raise ValueError(
-                    f"unknown reset options {sorted(unknown)}; the accepted option is 'x0'"
-                )
+            x0_option(o)  # refuses any other option
         given = np.array([o.get("x0") is not None for o in options])
         x0 = np.array([float(o["x0"]) if g else 0.0 for o, g in zip(options, given, strict=True)])
         obs = np.empty((self.num_envs, 1), dtype=np.float32)

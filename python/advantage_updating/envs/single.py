@@ -66,15 +66,9 @@ class _SingleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             # Rust stream's seed from it.
             self._core.seed(int(self.np_random.integers(0, 2**63)))
         self._seeded = True
-        x0 = None
-        if options:
-            unknown = set(options) - {"x0"}
-            if unknown:
-                raise ValueError(
-                    f"unknown reset options {sorted(unknown)}; the accepted option is 'x0'"
-                )
-            if options.get("x0") is not None:
-                x0 = self._start(options["x0"])
+        x0 = checks.x0_option(options)
+        if x0 is not None:
+            x0 = self._start(x0)
         x = self._core.reset(x0)  # type: ignore[arg-type]
         self._needs_reset = False
         return self._observation(x), {"x": x}
