@@ -1,5 +1,6 @@
-"""Figure 2 beyond the paper (advantage_updating.lq), its mean-field analysis
-(advantage_updating.meanfield), and the n-dimensional systems in the experiments' API."""
+"""Figure 2 beyond the paper (advantage_updating.experiments.lq), its mean-field analysis
+(advantage_updating.experiments.meanfield), and the n-dimensional systems in the
+experiments' API."""
 
 from __future__ import annotations
 
