@@ -141,9 +141,12 @@ nav:
       - Learners: api/learners.md
       - Environments: api/environments.md
       - stable-baselines3: api/sb3.md
+      - Deep advantage updating: api/dau.md
       - Wrappers: api/wrappers.md
       - Experiments: api/experiments.md
+      - Reproduction, lq, deep: api/runs.md
       - Mean field: api/meanfield.md
+      - Plotting and the CLI: api/plotting.md
   - Results (raw reports):
       - Default reproduction: results/report.md
       - Full reproduction: results-full/report.md

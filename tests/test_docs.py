@@ -103,10 +103,35 @@ def test_the_cli_page_is_generated_from_the_parser() -> None:
 
 
 def test_every_public_name_has_its_reference_entry() -> None:
-    import advantage_updating
+    # Every (module, name) of the public API (tests/public_api.txt, which test_public_api.py
+    # holds to the package) is documented: as itself, in its module's entry, or where it is
+    # defined, or as the same object elsewhere (a re-export is documented once).
+    import importlib
 
     api = "\n".join(p.read_text() for p in (DOCS / "api").glob("*.md"))
     entries = set(re.findall(r"^::: (\S+)$", api, flags=re.MULTILINE))
-    names = {f"advantage_updating.{n}" for n in advantage_updating.__all__ if n != "__version__"}
-    modules = {f"advantage_updating.{m}" for m in ("sb3", "wrappers", "experiments", "meanfield")}
-    assert names | modules <= entries, sorted((names | modules) - entries)
+    listed = (ROOT / "tests" / "public_api.txt").read_text().splitlines()
+
+    def resolve(path: str) -> object:
+        try:
+            return importlib.import_module(path)
+        except ImportError:
+            parent, _, attr = path.rpartition(".")
+            return getattr(importlib.import_module(parent), attr)
+
+    documented = {id(resolve(e)) for e in entries}
+    missing = []
+    for line in listed:
+        if not line or line.startswith("#"):
+            continue
+        module, name = line.split()
+        if name == "__version__":
+            continue
+        obj = getattr(importlib.import_module(module), name)
+        places = {f"{module}.{name}", module}
+        home = getattr(obj, "__module__", None)
+        if isinstance(home, str):
+            places |= {home, f"{home}.{getattr(obj, '__qualname__', name)}"}
+        if not places & entries and id(obj) not in documented:
+            missing.append(f"{module}.{name}")
+    assert not missing, missing
