@@ -3,16 +3,15 @@
 
 use std::time::Instant;
 
-use _core::env::EnvConfig;
-use _core::vector_env::{AutoresetMode, StepOutput, VecLqrEnv};
+use _core::envs::{AutoresetMode, EpisodeConfig, PaperVectorEnv, StepOutput};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let n: usize = args.get(1).map_or(4096, |s| s.parse().unwrap());
     let steps: usize = args.get(2).map_or(2000, |s| s.parse().unwrap());
     let mode = AutoresetMode::from_name(args.get(3).map_or("NextStep", String::as_str)).unwrap();
-    let config = EnvConfig::new(0.03, 0.9, 0.1, -1.0, 1.0, Some(10.0), None).unwrap();
-    let mut env = VecLqrEnv::new(config, n, mode, 0).unwrap();
+    let config = EpisodeConfig::paper(0.03, 0.9, 0.1, -1.0, 1.0, Some(10.0), None, None).unwrap();
+    let mut env = PaperVectorEnv::new(config, n, mode, 0).unwrap();
     let (mut x, mut reward) = (vec![0.0; n], vec![0.0; n]);
     let (mut terminated, mut truncated) = (vec![false; n], vec![false; n]);
     let mut final_x = vec![0.0; n];

@@ -7,15 +7,13 @@
 //! `memory` and `error` serve them all. The Python bindings live in `python` alone.
 
 pub mod batch;
-pub mod env;
+pub mod envs;
 pub mod error;
 pub mod general_learners;
 pub mod learners;
-pub mod lq_env;
 pub mod memory;
 pub mod rng;
 pub mod systems;
-pub mod vector_env;
 
 #[cfg(feature = "python")]
 mod python;

@@ -266,21 +266,17 @@ pub(crate) fn into_py<'py>(py: Python<'py>, a: ArrayD<f64>) -> PyResult<Bound<'p
 }
 
 mod convert;
-mod env;
+mod envs;
 mod general_learners;
 mod learners;
-mod lq_env;
 mod systems;
-mod vector_env;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     systems::register(m)?;
-    lq_env::register(m)?;
-    env::register(m)?;
+    envs::register(m)?;
     learners::register(m)?;
-    vector_env::register(m)?;
     Ok(())
 }
 

@@ -1,5 +1,5 @@
-//! Bindings of the batch of environments (`crate::vector_env`): numpy arrays in, fresh
-//! numpy arrays out, one Rust loop per call.
+//! Bindings of the paper's 1-D batch (`crate::envs::paper_vector`): `LQRVectorEnvCore`,
+//! numpy arrays in, fresh numpy arrays out, one Rust loop per call.
 
 use numpy::npyffi::NPY_TYPES;
 use numpy::{
@@ -8,48 +8,24 @@ use numpy::{
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyTuple};
+use pyo3::types::PyTuple;
 
-use super::value_error;
-use crate::env::EnvConfig;
-use crate::vector_env::{AutoresetMode, StepOutput, VecEnvError, VecEnvState, VecLqrEnv};
+use super::super::value_error;
+use super::{Actions, batch_methods, config_getters, step_batch, vector_env_error};
+use crate::envs::{AutoresetMode, EpisodeConfig, PaperVectorEnv, StepOutput};
+use crate::systems::PaperSystem;
 
 /// From this many sub-environments on, a step runs with the GIL released. A step costs
 /// ~5 ns per sub-environment, so below this the release would cost more than it frees.
 const DETACH_MIN_ENVS: usize = 1 << 11;
 
-pub(super) fn vec_env_error(py: Python<'_>, e: VecEnvError) -> PyErr {
-    let message = e.to_string();
-    if let VecEnvError::NeedsReset { .. } = e {
-        // The exception gymnasium raises for stepping an environment that needs a reset.
-        match py
-            .import("gymnasium.error")
-            .and_then(|m| m.getattr("ResetNeeded"))
-            .and_then(|cls| cls.call1((message.clone(),)))
-        {
-            Ok(exc) => PyErr::from_value(exc),
-            // Without gymnasium's class, a RuntimeError; anything else (Ctrl-C while
-            // importing, say) propagates.
-            Err(err)
-                if err.is_instance_of::<pyo3::exceptions::PyImportError>(py)
-                    || err.is_instance_of::<pyo3::exceptions::PyAttributeError>(py) =>
-            {
-                pyo3::exceptions::PyRuntimeError::new_err(message)
-            }
-            Err(err) => err,
-        }
-    } else {
-        PyValueError::new_err(message)
-    }
-}
-
 /// Actions as agents send them: float32 (SB3, gymnasium's Box samples) or float64.
-enum Actions<'py> {
+enum ActionArray<'py> {
     F32(PyReadonlyArray1<'py, f32>),
     F64(PyReadonlyArray1<'py, f64>),
 }
 
-impl<'py> Actions<'py> {
+impl<'py> ActionArray<'py> {
     /// The actions `LQRVectorEnv` hands over (a 1-d float32 or float64 array in native byte
     /// order), told apart by dtype number: trying one typed extraction after another would
     /// format a dtype in the failed attempt's message, which runs Python code and would
@@ -89,14 +65,18 @@ type Bools<'py> = Bound<'py, PyArray1<bool>>;
 /// The state machine of `num_envs` environments; `LQRVectorEnv` is its gymnasium face.
 #[pyclass(frozen, name = "LQRVectorEnvCore", module = "advantage_updating._core")]
 struct PyLqrVectorEnvCore {
-    env: super::Guarded<VecLqrEnv>,
+    env: super::super::Guarded<PaperVectorEnv>,
     episode_time: Option<f64>,
 }
 
 impl PyLqrVectorEnvCore {
+    fn with_config<R>(&self, f: impl FnOnce(&EpisodeConfig<PaperSystem>) -> R) -> PyResult<R> {
+        Ok(f(self.env.lock()?.config()))
+    }
+
     /// The float32 observations, shape (n, 1), of the states in `x`.
     fn observations<'py>(
-        env: &VecLqrEnv,
+        env: &PaperVectorEnv,
         py: Python<'py>,
         x: &Bound<'py, PyArray1<f64>>,
     ) -> PyResult<Obs<'py>> {
@@ -130,7 +110,10 @@ impl PyLqrVectorEnvCore {
         autoreset_mode: &str,
         seed: u64,
     ) -> PyResult<Self> {
-        let mut config = EnvConfig::new(
+        // A step limit on top of the physical one, as gymnasium's TimeLimit adds; the
+        // observation box stays the one episode_time implies. Zero is refused here, after
+        // the configuration's own checks, with this core's message.
+        let config = EpisodeConfig::paper(
             dt,
             gamma,
             reward_noise_std,
@@ -138,46 +121,22 @@ impl PyLqrVectorEnvCore {
             init_high,
             episode_time,
             x_bound,
+            max_episode_steps.filter(|&n| n != 0),
         )
         .map_err(value_error)?;
-        if let Some(n) = max_episode_steps {
-            if n == 0 {
-                return Err(PyValueError::new_err(
-                    "max_episode_steps must be an integer >= 1 or None, got 0",
-                ));
-            }
-            // A step limit on top of the physical one, as gymnasium's TimeLimit adds; the
-            // observation box stays the one episode_time implies.
-            config.max_episode_steps = Some(config.max_episode_steps.map_or(n, |m| m.min(n)));
+        if max_episode_steps == Some(0) {
+            return Err(PyValueError::new_err(
+                "max_episode_steps must be an integer >= 1 or None, got 0",
+            ));
         }
         let mode = AutoresetMode::from_name(autoreset_mode).map_err(value_error)?;
         Ok(Self {
-            env: super::Guarded::new(
+            env: super::super::Guarded::new(
                 "LQRVectorEnv",
-                VecLqrEnv::new(config, num_envs, mode, seed).map_err(value_error)?,
+                PaperVectorEnv::new(config, num_envs, mode, seed).map_err(value_error)?,
             ),
             episode_time,
         })
-    }
-
-    /// Restarts the generator of each sub-environment i with `mask[i]` from `seeds[i]`.
-    fn seed(&self, seeds: PyReadonlyArray1<u64>, mask: PyReadonlyArray1<bool>) -> PyResult<()> {
-        let (seeds, mask) = (seeds.as_array(), mask.as_array());
-        let mut env = self.env.lock()?;
-        let n = env.num_envs();
-        if seeds.len() != n || mask.len() != n {
-            return Err(PyValueError::new_err(format!(
-                "seeds and mask must have one entry per sub-environment ({n}), got {} and {}",
-                seeds.len(),
-                mask.len()
-            )));
-        }
-        for i in 0..n {
-            if mask[i] {
-                env.seed(i, seeds[i]);
-            }
-        }
-        Ok(())
     }
 
     /// Resets the sub-environments in `mask` (all without one), from `x0[i]` where given:
@@ -195,7 +154,7 @@ impl PyLqrVectorEnvCore {
         let x = PyArray1::<f64>::zeros(py, env.num_envs(), false);
         // SAFETY: the array was just created here and nothing else refers to it.
         env.reset(mask, x0, unsafe { x.as_slice_mut()? })
-            .map_err(|e| vec_env_error(py, e))?;
+            .map_err(|e| vector_env_error(py, e))?;
         Ok((Self::observations(&env, py, &x)?, x))
     }
 
@@ -218,7 +177,7 @@ impl PyLqrVectorEnvCore {
         Option<Obs<'py>>,
         Option<F64s<'py>>,
     )> {
-        let actions = Actions::read(actions)?;
+        let actions = ActionArray::read(actions)?;
         let mut env = slf.get().env.lock()?;
         let n = env.num_envs();
         let same_step = env.mode() == AutoresetMode::SameStep;
@@ -255,7 +214,6 @@ impl PyLqrVectorEnvCore {
                 Some((fo, fx)) => unsafe { (Some(fo.as_slice_mut()?), Some(fx.as_slice_mut()?)) },
                 None => (None, None),
             };
-            let env = &mut *env;
             let out = StepOutput {
                 obs: os,
                 x: xs,
@@ -265,26 +223,11 @@ impl PyLqrVectorEnvCore {
                 final_x,
                 final_obs,
             };
-            let detach = n >= DETACH_MIN_ENVS;
-            match &actions {
-                Actions::F32(a) => {
-                    let a = a.as_slice()?;
-                    if detach {
-                        py.detach(|| super::no_panic(|| env.step(a, out)))
-                    } else {
-                        super::no_panic(|| env.step(a, out))
-                    }?
-                }
-                Actions::F64(a) => {
-                    let a = a.as_slice()?;
-                    if detach {
-                        py.detach(|| super::no_panic(|| env.step(a, out)))
-                    } else {
-                        super::no_panic(|| env.step(a, out))
-                    }?
-                }
-            }
-            .map_err(|e| vec_env_error(py, e))?;
+            let actions = match &actions {
+                ActionArray::F32(a) => Actions::F32(a.as_slice()?),
+                ActionArray::F64(a) => Actions::F64(a.as_slice()?),
+            };
+            step_batch(py, &mut *env, actions, out, n >= DETACH_MIN_ENVS)?;
         }
         let (final_obs, final_x) = match finals {
             Some((fo, fx)) => (Some(fo), Some(fx)),
@@ -300,7 +243,7 @@ impl PyLqrVectorEnvCore {
     }
 
     /// Threads a step of at least 2 * 32,768 sub-environments is split across (see
-    /// `crate::vector_env::VecLqrEnv::set_num_threads`); the numbers do not depend on it.
+    /// `crate::envs::PaperVectorEnv::set_num_threads`); the numbers do not depend on it.
     #[getter]
     fn num_threads(&self) -> PyResult<usize> {
         let env = self.env.lock()?;
@@ -313,77 +256,31 @@ impl PyLqrVectorEnvCore {
             .set_num_threads(num_threads)
             .map_err(value_error)
     }
-    #[getter]
-    fn num_envs(&self) -> PyResult<usize> {
-        let env = self.env.lock()?;
-        Ok(env.num_envs())
-    }
-    #[getter]
-    fn autoreset_mode(&self) -> PyResult<&'static str> {
-        let env = self.env.lock()?;
-        Ok(env.mode().name())
-    }
     /// The current state of every sub-environment.
     #[getter]
     fn x<'py>(&self, py: Python<'py>) -> PyResult<F64s<'py>> {
         let env = self.env.lock()?;
         Ok(env.x().to_vec().into_pyarray(py))
     }
-    /// Steps taken in the current episode of every sub-environment.
-    #[getter]
-    fn steps<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<u64>>> {
-        let env = self.env.lock()?;
-        Ok(env.steps().to_vec().into_pyarray(py))
-    }
     #[getter]
     fn dt(&self) -> PyResult<f64> {
         let env = self.env.lock()?;
-        Ok(env.config().dt)
+        Ok(env.system().dt())
     }
     #[getter]
     fn gamma(&self) -> PyResult<f64> {
         let env = self.env.lock()?;
-        Ok(env.config().gamma)
-    }
-    #[getter]
-    fn reward_noise_std(&self) -> PyResult<f64> {
-        let env = self.env.lock()?;
-        Ok(env.config().reward_noise_std)
-    }
-    #[getter]
-    fn init_range(&self) -> PyResult<(f64, f64)> {
-        let env = self.env.lock()?;
-        Ok((env.config().init_low, env.config().init_high))
-    }
-    #[getter]
-    fn episode_time(&self) -> Option<f64> {
-        self.episode_time
-    }
-    #[getter]
-    fn max_episode_steps(&self) -> PyResult<Option<u64>> {
-        let env = self.env.lock()?;
-        Ok(env.config().max_episode_steps)
-    }
-    #[getter]
-    fn x_bound(&self) -> PyResult<f64> {
-        let env = self.env.lock()?;
-        Ok(env.config().x_bound)
-    }
-    /// The bound of the float32 observation box (the smallest float32 >= x_bound).
-    #[getter]
-    fn obs_bound(&self) -> PyResult<f32> {
-        let env = self.env.lock()?;
-        Ok(env.obs_bound())
+        Ok(env.system().gamma())
     }
     #[getter]
     fn step_discount(&self) -> PyResult<f64> {
         let env = self.env.lock()?;
-        Ok(env.model().step_discount())
+        Ok(env.system().step_discount())
     }
 }
 
 /// Pickling and copying: the constructor's arguments, then the state the core checks as it
-/// checks constructed state (`crate::vector_env::VecLqrEnv::restore`, all or nothing).
+/// checks constructed state (`crate::envs::PaperVectorEnv::restore`, all or nothing).
 #[pymethods]
 impl PyLqrVectorEnvCore {
     #[allow(clippy::type_complexity)]
@@ -406,8 +303,8 @@ impl PyLqrVectorEnvCore {
         let c = env.config();
         Ok((
             env.num_envs(),
-            c.dt,
-            c.gamma,
+            c.system.dt(),
+            c.system.gamma(),
             c.reward_noise_std,
             c.init_low,
             c.init_high,
@@ -418,48 +315,14 @@ impl PyLqrVectorEnvCore {
             0,
         ))
     }
-
-    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        state_tuple(py, &self.env.lock()?.save())
-    }
-
-    fn __setstate__(&self, state: StateTuple) -> PyResult<()> {
-        self.env
-            .lock()?
-            .restore(&state_of(state))
-            .map_err(value_error)
-    }
 }
 
-/// `__getstate__` of both vector env cores: (x, steps, status, generators, threads).
-pub(super) fn state_tuple<'py>(py: Python<'py>, s: &VecEnvState) -> PyResult<Bound<'py, PyTuple>> {
-    (
-        PyBytes::new(py, &s.x),
-        PyBytes::new(py, &s.steps),
-        PyBytes::new(py, &s.status),
-        PyBytes::new(py, &s.rng),
-        s.num_threads,
-    )
-        .into_pyobject(py)
-}
-
-/// What `__setstate__` of both vector env cores takes: a `state_tuple`.
-pub(super) type StateTuple = (Vec<u8>, Vec<u8>, Vec<u8>, Vec<u8>, usize);
-
-pub(super) fn state_of(state: StateTuple) -> VecEnvState {
-    let (x, steps, status, rng, num_threads) = state;
-    VecEnvState {
-        x,
-        steps,
-        status,
-        rng,
-        num_threads,
-    }
-}
+config_getters!(PyLqrVectorEnvCore);
+batch_methods!(PyLqrVectorEnvCore);
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyLqrVectorEnvCore>()?;
     Ok(())
 }
 
-super::pickle_by_newargs!(PyLqrVectorEnvCore);
+super::super::pickle_by_newargs!(PyLqrVectorEnvCore);

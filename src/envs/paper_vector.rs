@@ -1,22 +1,20 @@
-//! A batch of environments stepped in one call: the state machine behind `LQRVectorEnv`.
+//! The paper's 1-D batch, hand-tuned: the state machine behind `LQRVectorEnv`.
 //!
-//! Sub-environment i has its own state and generator, stepped by the same arithmetic
-//! as a single [`crate::env::LqrEnv`], so a batch seeded with s, s + 1, ... reproduces
-//! separate environments seeded the same way number for number. What the batch adds is the autoreset logic of gymnasium's vector API, for the
-//! three modes of `gymnasium.vector.AutoresetMode`, exactly as `SyncVectorEnv` applies
-//! them:
-//!
-//! - `NextStep`: a step that ends an episode returns its last state; the next step resets
-//!   that environment instead of stepping it (its action is ignored, its reward is 0 and
-//!   its flags are false).
-//! - `SameStep`: a step that ends an episode resets the environment at once, returns the
-//!   initial state of the new episode and keeps the last state as the "final" one.
-//! - `Disabled`: the caller resets finished environments itself (a masked reset); stepping
-//!   a finished environment is an error.
+//! The rules are the batch's (`super::vector`: the autoreset modes, statuses, errors,
+//! saved state and its checks, described in `super`), and sub-environment i's numbers are
+//! exactly those of an [`Env`](super::episode::Env) of the paper's system with env i's
+//! seed; what this adds is the kernel that steps them: the sub-environments stored as
+//! columns, stepped block by block in passes that the compiler vectorizes (with the
+//! instructions of the best SIMD level the CPU has), and split across threads when the
+//! batch is large.
 
-use std::fmt;
-
-use crate::env::EnvConfig;
+#[cfg(doc)]
+use super::episode::Episode;
+use super::episode::EpisodeConfig;
+use super::vector::{
+    AutoresetMode, Status, StepOutput, VectorEnvError, VectorEnvState, check_len, check_step,
+    check_x0, float32_bound, state_error,
+};
 use crate::error::ParamError;
 use crate::memory;
 use crate::rng::lanes;
@@ -24,160 +22,16 @@ use crate::rng::ziggurat;
 use crate::rng::{self, Generator};
 use crate::systems::PaperSystem;
 
-/// gymnasium's `AutoresetMode`, named by its values ("NextStep", "SameStep", "Disabled").
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum AutoresetMode {
-    NextStep,
-    SameStep,
-    Disabled,
-}
-
-impl AutoresetMode {
-    pub const NAMES: [&'static str; 3] = ["NextStep", "SameStep", "Disabled"];
-
-    pub fn from_name(name: &str) -> Result<Self, ParamError> {
-        match name {
-            "NextStep" => Ok(Self::NextStep),
-            "SameStep" => Ok(Self::SameStep),
-            "Disabled" => Ok(Self::Disabled),
-            _ => Err(ParamError::new(
-                "autoreset_mode",
-                format!(
-                    "autoreset_mode must be one of {:?} (gymnasium.vector.AutoresetMode), got {name:?}",
-                    Self::NAMES
-                ),
-            )),
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::NextStep => "NextStep",
-            Self::SameStep => "SameStep",
-            Self::Disabled => "Disabled",
-        }
-    }
-}
-
-/// Where a sub-environment is in its episode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[repr(u8)]
-pub enum Status {
-    /// Never reset: it cannot be stepped.
-    NeedsReset,
-    Running,
-    /// Its last step ended the episode (NextStep and Disabled modes).
-    Done,
-}
-
-/// Why a batch call was refused. Nothing has changed when one is returned.
-#[derive(Debug, Clone, PartialEq)]
-pub enum VecEnvError {
-    Length {
-        name: &'static str,
-        expected: usize,
-        got: usize,
-    },
-    NotFinite {
-        name: &'static str,
-        index: usize,
-        value: f64,
-    },
-    OutOfBound {
-        name: &'static str,
-        index: usize,
-        value: f64,
-        bound: f64,
-    },
-    /// These sub-environments must be reset before they can be stepped.
-    NeedsReset { indices: Vec<usize>, done: bool },
-}
-
-impl fmt::Display for VecEnvError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Length {
-                name,
-                expected,
-                got,
-            } => write!(
-                f,
-                "{name} must have one entry per sub-environment ({expected}), got {got}"
-            ),
-            Self::NotFinite { name, index, value } => {
-                write!(f, "{name} must be finite, got {value} at index {index}")
-            }
-            Self::OutOfBound {
-                name,
-                index,
-                value,
-                bound,
-            } => write!(
-                f,
-                "{name} must be in [-x_bound, x_bound] = [-{bound}, {bound}], got {value} at index {index}"
-            ),
-            Self::NeedsReset { indices, done } => {
-                let shown: Vec<usize> = indices.iter().copied().take(10).collect();
-                let more = if indices.len() > 10 { ", ..." } else { "" };
-                if *done {
-                    write!(
-                        f,
-                        "sub-environments {shown:?}{more} have finished their episodes and \
-                         autoreset is disabled: reset them with \
-                         reset(options={{'reset_mask': mask}}) before stepping"
-                    )
-                } else {
-                    write!(
-                        f,
-                        "sub-environments {shown:?}{more} have never been reset: call reset() \
-                         before step()"
-                    )
-                }
-            }
-        }
-    }
-}
-
-impl std::error::Error for VecEnvError {}
-
-/// Where [`VecLqrEnv::step`] writes its results, one entry per sub-environment.
-pub struct StepOutput<'a> {
-    /// The float32 observation of `x` (see [`VecLqrEnv::observation`]).
-    pub obs: &'a mut [f32],
-    /// The state observed after the step (after the reset, for a reset environment).
-    pub x: &'a mut [f64],
-    pub reward: &'a mut [f64],
-    pub terminated: &'a mut [bool],
-    pub truncated: &'a mut [bool],
-    /// SameStep mode only: the state an episode ended in, where one ended (elsewhere the
-    /// same as `x`). Ignored (may be `None`) in the other modes.
-    pub final_x: Option<&'a mut [f64]>,
-    /// SameStep mode only: the observation of `final_x`.
-    pub final_obs: Option<&'a mut [f32]>,
-}
-
-/// The largest float32 observation: the smallest float32 >= x_bound, so that the float32
-/// box contains every state inside the bound (the single env's `_float32_bound`).
-pub fn float32_bound(x_bound: f64) -> f32 {
-    let b = x_bound as f32;
-    if (b as f64) < x_bound {
-        f32::from_bits(b.to_bits() + 1)
-    } else {
-        b
-    }
-}
-
-/// A batch of environments sharing one configuration.
+/// A batch of the paper's environments sharing one configuration.
 ///
 /// The sub-environments are stored as columns (states, step counts, statuses and the four
 /// Xoshiro256++ words of every generator in separate arrays), so that the batch step runs
 /// as loops over contiguous arrays that the compiler vectorizes; env i's numbers are still
-/// exactly those of an [`crate::env::LqrEnv`] with env i's seed (tested below).
+/// exactly those of an [`Env`](super::episode::Env) with env i's seed (tested below).
 #[derive(Debug, Clone)]
-pub struct VecLqrEnv {
-    config: EnvConfig,
-    // One model for the batch: per environment only the state is stored.
-    model: PaperSystem,
+pub struct PaperVectorEnv {
+    // One system for the batch: per environment only the state is stored.
+    config: EpisodeConfig<PaperSystem>,
     mode: AutoresetMode,
     x: Vec<f64>,
     steps: Vec<u64>,
@@ -214,11 +68,11 @@ fn generator_of(w: [u64; 4]) -> Generator {
 /// beyond any memory (49 bytes each), but a bound that keeps every size computation exact.
 pub const MAX_ENVS: usize = u32::MAX as usize;
 
-impl VecLqrEnv {
+impl PaperVectorEnv {
     /// `num_envs` environments; env i's generator starts from `seed + i` (wrapping), until
     /// it is reseeded.
     pub fn new(
-        config: EnvConfig,
+        config: EpisodeConfig<PaperSystem>,
         num_envs: usize,
         mode: AutoresetMode,
         seed: u64,
@@ -233,7 +87,6 @@ impl VecLqrEnv {
         let words = [word()?, word()?, word()?, word()?];
         let mut v = Self {
             config,
-            model: PaperSystem::new(config.dt, config.gamma)?,
             mode,
             x: memory::try_filled("num_envs", num_envs, 0.0)?,
             steps: memory::try_filled("num_envs", num_envs, 0)?,
@@ -252,7 +105,7 @@ impl VecLqrEnv {
         self.x.len()
     }
 
-    pub fn config(&self) -> &EnvConfig {
+    pub fn config(&self) -> &EpisodeConfig<PaperSystem> {
         &self.config
     }
 
@@ -260,8 +113,8 @@ impl VecLqrEnv {
         self.mode
     }
 
-    pub fn model(&self) -> &PaperSystem {
-        &self.model
+    pub fn system(&self) -> &PaperSystem {
+        &self.config.system
     }
 
     /// The current state of every environment.
@@ -279,7 +132,7 @@ impl VecLqrEnv {
     }
 
     /// Everything needed to continue env i exactly where it is: (x, steps, rng), as
-    /// [`crate::env::LqrEnv::state`].
+    /// [`super::episode::Env::state`].
     pub fn env_state(&self, i: usize) -> (f64, u64, [u8; 32]) {
         (self.x[i], self.steps[i], rng::state(&self.generator(i)))
     }
@@ -333,33 +186,17 @@ impl VecLqrEnv {
         mask: Option<&[bool]>,
         x0: Option<&[f64]>,
         x: &mut [f64],
-    ) -> Result<(), VecEnvError> {
+    ) -> Result<(), VectorEnvError> {
         let n = self.num_envs();
-        check_len("reset_mask", n, mask.map(<[bool]>::len))?;
-        check_len("x0", n, x0.map(<[f64]>::len))?;
-        check_len("x", n, Some(x.len()))?;
+        if let Some(m) = mask {
+            check_len("reset_mask", n, m.len())?;
+        }
         if let Some(x0) = x0 {
-            let bound = self.config.x_bound;
-            for (i, &v) in x0.iter().enumerate() {
-                if mask.is_some_and(|m| !m[i]) {
-                    continue;
-                }
-                if !v.is_finite() {
-                    return Err(VecEnvError::NotFinite {
-                        name: "x0",
-                        index: i,
-                        value: v,
-                    });
-                }
-                if v.abs() > bound {
-                    return Err(VecEnvError::OutOfBound {
-                        name: "x0",
-                        index: i,
-                        value: v,
-                        bound,
-                    });
-                }
-            }
+            check_len("x0", n, x0.len())?;
+        }
+        check_len("x", n, x.len())?;
+        if let Some(x0) = x0 {
+            check_x0(mask, x0, 1, self.config.x_bound)?;
         }
         for i in 0..n {
             if mask.is_none_or(|m| m[i]) {
@@ -383,59 +220,10 @@ impl VecLqrEnv {
         &mut self,
         actions: &[A],
         out: StepOutput<'_>,
-    ) -> Result<(), VecEnvError> {
+    ) -> Result<(), VectorEnvError> {
         let n = self.num_envs();
-        check_len("actions", n, Some(actions.len()))?;
-        for (name, len) in [
-            ("obs", out.obs.len()),
-            ("x", out.x.len()),
-            ("reward", out.reward.len()),
-            ("terminated", out.terminated.len()),
-            ("truncated", out.truncated.len()),
-        ] {
-            check_len(name, n, Some(len))?;
-        }
+        check_step(actions, &out, (1, 1), &self.status, self.mode)?;
         let same_step = self.mode == AutoresetMode::SameStep;
-        if same_step {
-            for (name, len) in [
-                ("final_obs", out.final_obs.as_ref().map(|f| f.len())),
-                ("final_x", out.final_x.as_ref().map(|f| f.len())),
-            ] {
-                check_len(name, n, Some(len.unwrap_or(0)))?;
-            }
-        }
-        // A fold rather than `position`: it vectorizes, and the search runs only on error.
-        let finite = actions
-            .iter()
-            .fold(true, |ok, &u| ok & u.into().is_finite());
-        if let Some(i) = (!finite)
-            .then(|| actions.iter().position(|&u| !u.into().is_finite()))
-            .flatten()
-        {
-            return Err(VecEnvError::NotFinite {
-                name: "actions",
-                index: i,
-                value: actions[i].into(),
-            });
-        }
-        let blocked = |s: Status| match s {
-            Status::NeedsReset => true,
-            Status::Done => self.mode == AutoresetMode::Disabled,
-            Status::Running => false,
-        };
-        let any_blocked = self.status.iter().fold(false, |b, &s| {
-            b | (s == Status::NeedsReset)
-                | ((s == Status::Done) & (self.mode == AutoresetMode::Disabled))
-        });
-        if any_blocked {
-            let indices: Vec<usize> = (0..n).filter(|&i| blocked(self.status[i])).collect();
-            let done = self.status[indices[0]] == Status::Done;
-            let indices = indices
-                .into_iter()
-                .filter(|&i| (self.status[i] == Status::Done) == done)
-                .collect();
-            return Err(VecEnvError::NeedsReset { indices, done });
-        }
         let StepOutput {
             obs,
             x,
@@ -462,7 +250,7 @@ impl VecLqrEnv {
         };
         let kernel = Kernel {
             config: &self.config,
-            model: &self.model,
+            model: &self.config.system,
             obs_bound: self.obs_bound,
             level: lanes::level(),
         };
@@ -494,7 +282,7 @@ impl VecLqrEnv {
 
 /// The shared, read-only side of a batch step.
 struct Kernel<'a> {
-    config: &'a EnvConfig,
+    config: &'a EpisodeConfig<PaperSystem>,
     model: &'a PaperSystem,
     obs_bound: f32,
     level: lanes::Level,
@@ -630,7 +418,7 @@ impl Kernel<'_> {
         self.block(part, scratch)
     }
 
-    /// One block (at most BLOCK environments) of the step, as [`EnvState`]'s step and
+    /// One block (at most BLOCK environments) of the step, as [`Episode`]'s step and
     /// reset would do it env by env, in passes over the block's columns:
     ///
     /// 1. (vectorized) every env's next output; the first stage of the normal draw
@@ -854,109 +642,38 @@ fn first_pass<A: Copy + Into<f64>>(
     }
 }
 
-/// A batch's mutable state as bytes, for pickling ([`VecLqrEnv::save`] and
-/// [`VecLqrEnv::restore`]): per environment its state (little-endian f64), its step count
-/// in the episode (little-endian u64), its [`Status`] (one byte: 0 never reset, 1 running,
-/// 2 done) and its generator (32 bytes, [`rng::state`]); and the thread count. The
-/// configuration and the autoreset mode are the constructor's arguments, not state.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct VecEnvState {
-    pub x: Vec<u8>,
-    pub steps: Vec<u8>,
-    pub status: Vec<u8>,
-    pub rng: Vec<u8>,
-    pub num_threads: usize,
-}
-
-impl Status {
-    fn from_byte(b: u8) -> Option<Self> {
-        match b {
-            0 => Some(Self::NeedsReset),
-            1 => Some(Self::Running),
-            2 => Some(Self::Done),
-            _ => None,
-        }
-    }
-}
-
-pub(crate) fn state_error(message: String) -> ParamError {
-    ParamError::new("state", message)
-}
-
-fn le_words<const N: usize>(bytes: &[u8]) -> impl Iterator<Item = [u8; N]> + '_ {
-    bytes.chunks_exact(N).map(|c| {
-        let mut b = [0u8; N];
-        b.copy_from_slice(c);
-        b
-    })
-}
-
-impl VecLqrEnv {
-    /// Everything that changes as the batch runs, for pickling.
-    pub fn save(&self) -> VecEnvState {
-        let n = self.num_envs();
-        VecEnvState {
-            x: self.x.iter().flat_map(|v| v.to_le_bytes()).collect(),
-            steps: self.steps.iter().flat_map(|v| v.to_le_bytes()).collect(),
-            status: self.status.iter().map(|&s| s as u8).collect(),
-            rng: (0..n)
-                .flat_map(|i| rng::state(&self.generator(i)))
-                .collect(),
-            num_threads: self.num_threads,
-        }
+impl PaperVectorEnv {
+    /// Everything that changes as the batch runs, for pickling ([`VectorEnvState`]).
+    pub fn save(&self) -> VectorEnvState {
+        VectorEnvState::new(
+            self.x.iter().copied(),
+            self.steps.iter().copied(),
+            &self.status,
+            (0..self.num_envs()).map(|i| rng::state(&self.generator(i))),
+            self.num_threads,
+        )
     }
 
     /// Restores what [`Self::save`] gave, all or nothing: an error, with nothing changed,
-    /// unless the state fits this batch and is one the batch could have reached: a state
-    /// per environment, finite, and inside [-x_bound, x_bound] while the episode runs; a
-    /// step count of 0 before the first reset, below the step limit while the episode runs,
-    /// and between 1 and the limit once it is done (by the time limit, or with the state
-    /// outside the bound); no finished episode in SameStep mode (it resets in the step that
-    /// ends it); a generator state that is not all zeros (Xoshiro256++ would then only
-    /// return zeros); at least one thread.
-    pub fn restore(&mut self, saved: &VecEnvState) -> Result<(), ParamError> {
+    /// unless the state fits this batch, is one the batch could have reached
+    /// ([`VectorEnvState::check`]) and asks for at least one thread.
+    pub fn restore(&mut self, saved: &VectorEnvState) -> Result<(), ParamError> {
         let n = self.num_envs();
-        for (name, len, per) in [
-            ("x", saved.x.len(), 8),
-            ("steps", saved.steps.len(), 8),
-            ("status", saved.status.len(), 1),
-            ("rng", saved.rng.len(), 32),
-        ] {
-            if len != n * per {
-                return Err(state_error(format!(
-                    "saved state does not fit num_envs = {n}: {name} has {len} bytes, \
-                     expected {} ({per} per sub-environment)",
-                    n * per
-                )));
-            }
-        }
+        saved.check_lengths(n, 1, true)?;
         if saved.num_threads == 0 {
             return Err(state_error(
                 "saved state: num_threads must be >= 1, got 0".to_string(),
             ));
         }
-        let x: Vec<f64> = le_words::<8>(&saved.x).map(f64::from_le_bytes).collect();
-        let steps: Vec<u64> = le_words::<8>(&saved.steps)
-            .map(u64::from_le_bytes)
-            .collect();
-        let mut status = Vec::with_capacity(n);
-        let bound = self.config.x_bound;
-        let limit = self.config.max_episode_steps.unwrap_or(u64::MAX);
+        let (x, checked) = saved.check(1, (&self.config, self.mode).into())?;
         let mut words: [Vec<u64>; 4] = std::array::from_fn(|_| Vec::with_capacity(n));
-        let limits = SavedLimits {
-            x_bound: bound,
-            max_steps: limit,
-            mode: self.mode,
-        };
-        for i in 0..n {
-            let st: [u8; 32] = saved.rng[32 * i..32 * (i + 1)]
-                .try_into()
-                .expect("32 bytes");
-            let s = check_saved_env(i, saved.status[i], &x[i..i + 1], steps[i], &st, limits)?;
-            for (k, w) in words_of(&rng::from_state(st)).into_iter().enumerate() {
+        let (mut steps, mut status) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for s in checked {
+            for (k, w) in words_of(&rng::from_state(s.rng)).into_iter().enumerate() {
                 words[k].push(w);
             }
-            status.push(s);
+            steps.push(s.steps);
+            status.push(s.status);
         }
         self.x = x;
         self.steps = steps;
@@ -967,107 +684,35 @@ impl VecLqrEnv {
     }
 }
 
-/// What a saved sub-environment is checked against: the batch's bound, step limit
-/// (u64::MAX without one) and autoreset mode.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct SavedLimits {
-    pub x_bound: f64,
-    pub max_steps: u64,
-    pub mode: AutoresetMode,
-}
-
-/// The checks of a restore on sub-environment `i`'s saved status byte, state `x` (its
-/// coordinates), step count and generator state: the rules of [`VecLqrEnv::restore`],
-/// shared with the n-dimensional vector env. Returns its status.
-pub(crate) fn check_saved_env(
-    i: usize,
-    status: u8,
-    x: &[f64],
-    steps: u64,
-    rng_state: &[u8; 32],
-    limits: SavedLimits,
-) -> Result<Status, ParamError> {
-    let SavedLimits {
-        x_bound: bound,
-        max_steps: limit,
-        mode,
-    } = limits;
-    let bad = |what: String| state_error(format!("saved state of sub-environment {i}: {what}"));
-    let s = Status::from_byte(status).ok_or_else(|| {
-        bad(format!(
-            "status must be 0 (never reset), 1 (running) or 2 (done), got {status}"
-        ))
-    })?;
-    if let Some(v) = x.iter().find(|v| !v.is_finite()) {
-        return Err(bad(format!("x must be finite, got {v}")));
-    }
-    let outside = x.iter().find(|v| v.abs() > bound);
-    match s {
-        Status::NeedsReset if steps != 0 => {
-            return Err(bad(format!("never reset, so steps must be 0, got {steps}")));
-        }
-        Status::Running if outside.is_some() => {
-            return Err(bad(format!(
-                "a running episode has |x| <= x_bound = {bound}, got x = {}",
-                outside.copied().unwrap_or_default()
-            )));
-        }
-        Status::Running if steps >= limit => {
-            return Err(bad(format!(
-                "a running episode has steps < max_episode_steps = {limit}, got {steps}"
-            )));
-        }
-        Status::Done if mode == AutoresetMode::SameStep => {
-            return Err(bad(
-                "in SameStep mode an episode is reset in the step that ends it, so no \
-                 sub-environment can be done"
-                    .to_string(),
-            ));
-        }
-        Status::Done if !(1..=limit).contains(&steps) => {
-            return Err(bad(format!(
-                "a finished episode has 1 <= steps <= max_episode_steps = {limit}, got {steps}"
-            )));
-        }
-        Status::Done if outside.is_none() && steps < limit => {
-            return Err(bad(format!(
-                "a finished episode ended at the time limit ({limit} steps) or left \
-                 [-x_bound, x_bound]; got x = {} after {steps} steps",
-                match x {
-                    [v] => v.to_string(),
-                    _ => format!("{x:?}"),
-                }
-            )));
-        }
-        _ => {}
-    }
-    if rng_state.iter().all(|&b| b == 0) {
-        return Err(bad(
-            "the generator state is all zeros, which Xoshiro256++ cannot leave".to_string(),
-        ));
-    }
-    Ok(s)
-}
-
-fn check_len(name: &'static str, expected: usize, got: Option<usize>) -> Result<(), VecEnvError> {
-    match got {
-        Some(got) if got != expected => Err(VecEnvError::Length {
-            name,
-            expected,
-            got,
-        }),
-        _ => Ok(()),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::{LqrEnv, Step};
+    use crate::envs::episode::Env;
+    use crate::envs::vector::VectorEnv;
 
-    fn config() -> EnvConfig {
+    fn config() -> EpisodeConfig<PaperSystem> {
         // Short episodes and a tight bound, so that both truncation and termination occur.
-        EnvConfig::new(0.25, 0.9, 0.3, -1.0, 1.0, Some(2.0), Some(1.6)).unwrap()
+        EpisodeConfig::paper(0.25, 0.9, 0.3, -1.0, 1.0, Some(2.0), Some(1.6), None).unwrap()
+    }
+
+    /// One sub-environment's step as the oracle sees it.
+    #[derive(Debug, Clone, Copy)]
+    struct Step {
+        x: f64,
+        reward: f64,
+        terminated: bool,
+        truncated: bool,
+    }
+
+    /// The paper's single env, stepped.
+    fn env_step(e: &mut Env<PaperSystem>, u: f64) -> Step {
+        let s = e.step([u]);
+        Step {
+            x: e.x()[0],
+            reward: s.reward,
+            terminated: s.terminated,
+            truncated: s.truncated,
+        }
     }
 
     fn actions(t: usize, n: usize) -> Vec<f64> {
@@ -1084,7 +729,7 @@ mod tests {
         final_x: Vec<f64>,
     }
 
-    fn try_step(v: &mut VecLqrEnv, a: &[f64]) -> Result<(), VecEnvError> {
+    fn try_step(v: &mut PaperVectorEnv, a: &[f64]) -> Result<(), VectorEnvError> {
         let n = v.num_envs();
         v.step(
             a,
@@ -1100,7 +745,7 @@ mod tests {
         )
     }
 
-    fn step(v: &mut VecLqrEnv, a: &[f64]) -> Out {
+    fn step(v: &mut PaperVectorEnv, a: &[f64]) -> Out {
         let n = v.num_envs();
         let mut o = Out {
             x: vec![0.0; n],
@@ -1129,8 +774,8 @@ mod tests {
     /// written out per environment.
     fn reference(mode: AutoresetMode, n: usize, seed: u64, steps: usize) -> Vec<Vec<Step>> {
         let mut out = vec![];
-        let mut envs: Vec<LqrEnv> = (0..n)
-            .map(|i| LqrEnv::new(config(), seed + i as u64))
+        let mut envs: Vec<Env<PaperSystem>> = (0..n)
+            .map(|i| Env::new(config(), seed + i as u64))
             .collect();
         let mut done = vec![false; n];
         for e in &mut envs {
@@ -1144,13 +789,13 @@ mod tests {
                 let s = if mode == AutoresetMode::NextStep && done[i] {
                     done[i] = false;
                     Step {
-                        x: e.reset(None),
+                        x: e.reset(None)[0],
                         reward: 0.0,
                         terminated: false,
                         truncated: false,
                     }
                 } else {
-                    let s = e.step(a[i]);
+                    let s = env_step(e, a[i]);
                     done[i] = s.terminated || s.truncated;
                     if mode == AutoresetMode::SameStep && done[i] {
                         done[i] = false;
@@ -1170,7 +815,7 @@ mod tests {
         for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
             let (n, seed, steps) = (5, 11, 40);
             let want = reference(mode, n, seed, steps);
-            let mut v = VecLqrEnv::new(config(), n, mode, seed).unwrap();
+            let mut v = PaperVectorEnv::new(config(), n, mode, seed).unwrap();
             let mut x = vec![0.0; n];
             v.reset(None, None, &mut x).unwrap();
             let (mut saw_term, mut saw_trunc) = (false, false);
@@ -1204,7 +849,7 @@ mod tests {
             let (n, seed, steps) = (2 * BLOCK + 37, 3, 24);
             let want = reference(mode, n, seed, steps);
             for threads in [1, 2, 3] {
-                let mut v = VecLqrEnv::new(config(), n, mode, seed).unwrap();
+                let mut v = PaperVectorEnv::new(config(), n, mode, seed).unwrap();
                 v.set_num_threads(threads).unwrap();
                 let mut x = vec![0.0; n];
                 v.reset(None, None, &mut x).unwrap();
@@ -1234,7 +879,7 @@ mod tests {
         // Large enough for the split to happen (MIN_ENVS_PER_THREAD per thread).
         let n = 2 * MIN_ENVS_PER_THREAD + 100;
         let run = |threads: usize| {
-            let mut v = VecLqrEnv::new(config(), n, AutoresetMode::NextStep, 9).unwrap();
+            let mut v = PaperVectorEnv::new(config(), n, AutoresetMode::NextStep, 9).unwrap();
             v.set_num_threads(threads).unwrap();
             let mut x = vec![0.0; n];
             v.reset(None, None, &mut x).unwrap();
@@ -1249,7 +894,7 @@ mod tests {
         assert_eq!(run(2), one);
         assert_eq!(run(3), one);
         assert!(
-            VecLqrEnv::new(config(), 1, AutoresetMode::NextStep, 0)
+            PaperVectorEnv::new(config(), 1, AutoresetMode::NextStep, 0)
                 .unwrap()
                 .set_num_threads(0)
                 .is_err()
@@ -1258,17 +903,17 @@ mod tests {
 
     #[test]
     fn same_step_returns_the_next_episodes_start() {
-        let mut v = VecLqrEnv::new(config(), 1, AutoresetMode::SameStep, 3).unwrap();
-        let mut e = LqrEnv::new(config(), 3);
+        let mut v = PaperVectorEnv::new(config(), 1, AutoresetMode::SameStep, 3).unwrap();
+        let mut e = Env::new(config(), 3);
         let mut x = [0.0];
         v.reset(None, None, &mut x).unwrap();
-        assert_eq!(x[0], e.reset(None));
+        assert_eq!(x[0], e.reset(None)[0]);
         for _ in 0..8 {
             let o = step(&mut v, &[0.0]);
-            let s = e.step(0.0);
+            let s = env_step(&mut e, 0.0);
             assert_eq!(o.final_x[0], s.x);
             if s.truncated {
-                assert_eq!(o.x[0], e.reset(None));
+                assert_eq!(o.x[0], e.reset(None)[0]);
                 return;
             }
         }
@@ -1277,7 +922,7 @@ mod tests {
 
     #[test]
     fn disabled_refuses_finished_envs_until_a_masked_reset() {
-        let mut v = VecLqrEnv::new(config(), 2, AutoresetMode::Disabled, 0).unwrap();
+        let mut v = PaperVectorEnv::new(config(), 2, AutoresetMode::Disabled, 0).unwrap();
         let mut x = [0.0; 2];
         v.reset(None, Some(&[0.0, 1.5]), &mut x).unwrap();
         assert_eq!(x, [0.0, 1.5]);
@@ -1287,7 +932,7 @@ mod tests {
         let err = try_step(&mut v, &[0.0, 0.0]);
         assert_eq!(
             err,
-            Err(VecEnvError::NeedsReset {
+            Err(VectorEnvError::NeedsReset {
                 indices: vec![1],
                 done: true
             })
@@ -1303,16 +948,16 @@ mod tests {
 
     #[test]
     fn bad_input_is_refused() {
-        let mut v = VecLqrEnv::new(config(), 3, AutoresetMode::NextStep, 0).unwrap();
+        let mut v = PaperVectorEnv::new(config(), 3, AutoresetMode::NextStep, 0).unwrap();
         assert!(matches!(
             try_step(&mut v, &[0.0; 3]),
-            Err(VecEnvError::NeedsReset { done: false, .. })
+            Err(VectorEnvError::NeedsReset { done: false, .. })
         ));
         let mut x = [0.0; 3];
         v.reset(None, None, &mut x).unwrap();
         assert!(matches!(
             try_step(&mut v, &[0.0; 2]),
-            Err(VecEnvError::Length {
+            Err(VectorEnvError::Length {
                 name: "actions",
                 ..
             })
@@ -1325,16 +970,9 @@ mod tests {
         );
         assert!(matches!(
             v.reset(None, Some(&[0.0, 2.0, 0.0]), &mut x),
-            Err(VecEnvError::OutOfBound { index: 1, .. })
+            Err(VectorEnvError::OutOfBound { index: 1, .. })
         ));
-        assert!(VecLqrEnv::new(config(), 0, AutoresetMode::NextStep, 0).is_err());
-        assert_eq!(
-            AutoresetMode::from_name("next").unwrap_err().name,
-            "autoreset_mode"
-        );
-        for name in AutoresetMode::NAMES {
-            assert_eq!(AutoresetMode::from_name(name).unwrap().name(), name);
-        }
+        assert!(PaperVectorEnv::new(config(), 0, AutoresetMode::NextStep, 0).is_err());
     }
 
     #[test]
@@ -1342,7 +980,7 @@ mod tests {
         let a32: Vec<f32> = vec![0.1, -0.7, 1.5];
         let a64: Vec<f64> = a32.iter().map(|&u| u as f64).collect();
         let run = |f32_actions: bool| {
-            let mut v = VecLqrEnv::new(config(), 3, AutoresetMode::NextStep, 5).unwrap();
+            let mut v = PaperVectorEnv::new(config(), 3, AutoresetMode::NextStep, 5).unwrap();
             let mut x = vec![0.0; 3];
             v.reset(None, None, &mut x).unwrap();
             let (mut r, mut te, mut tr) = (vec![0.0; 3], vec![false; 3], vec![false; 3]);
@@ -1367,10 +1005,7 @@ mod tests {
 
     #[test]
     fn observations_are_clipped_float32() {
-        assert_eq!(float32_bound(1.0), 1.0);
-        let b = float32_bound(0.1);
-        assert!(b as f64 >= 0.1 && (f32::from_bits(b.to_bits() - 1) as f64) < 0.1);
-        let v = VecLqrEnv::new(config(), 1, AutoresetMode::NextStep, 0).unwrap();
+        let v = PaperVectorEnv::new(config(), 1, AutoresetMode::NextStep, 0).unwrap();
         assert_eq!(v.observation(5.0), v.obs_bound());
         assert_eq!(v.observation(-0.3), -0.3f32);
     }
@@ -1383,14 +1018,14 @@ mod tests {
             AutoresetMode::Disabled,
         ] {
             let n = 7;
-            let mut a = VecLqrEnv::new(config(), n, mode, 21).unwrap();
+            let mut a = PaperVectorEnv::new(config(), n, mode, 21).unwrap();
             let mut x = vec![0.0; n];
             a.reset(None, None, &mut x).unwrap();
             for t in 0..5 {
                 step(&mut a, &actions(t, n));
             }
             let saved = a.save();
-            let mut b = VecLqrEnv::new(config(), n, mode, 999).unwrap();
+            let mut b = PaperVectorEnv::new(config(), n, mode, 999).unwrap();
             b.restore(&saved).unwrap();
             assert_eq!(b.save(), saved);
             for t in 5..30 {
@@ -1418,14 +1053,14 @@ mod tests {
     #[test]
     fn restoring_a_state_the_batch_cannot_reach_is_refused_and_changes_nothing() {
         let n = 3;
-        let mut v = VecLqrEnv::new(config(), n, AutoresetMode::NextStep, 4).unwrap();
+        let mut v = PaperVectorEnv::new(config(), n, AutoresetMode::NextStep, 4).unwrap();
         let mut x = vec![0.0; n];
         v.reset(None, None, &mut x).unwrap();
         step(&mut v, &[0.1, 0.2, 0.3]);
         let good = v.save();
         let bytes_x = |xs: [f64; 3]| xs.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
         let bytes_steps = |s: [u64; 3]| s.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
-        let mut cases: Vec<(VecEnvState, &str)> = vec![];
+        let mut cases: Vec<(VectorEnvState, &str)> = vec![];
         let mut c = good.clone();
         c.x.pop();
         cases.push((c, "x has 23 bytes"));
@@ -1467,7 +1102,7 @@ mod tests {
         c.num_threads = 0;
         cases.push((c, "num_threads must be >= 1"));
         for (bad, want) in cases {
-            let mut w = VecLqrEnv::new(config(), n, AutoresetMode::NextStep, 77).unwrap();
+            let mut w = PaperVectorEnv::new(config(), n, AutoresetMode::NextStep, 77).unwrap();
             let before = w.save();
             let err = w.restore(&bad).unwrap_err();
             assert!(
@@ -1482,14 +1117,64 @@ mod tests {
         let mut done = good.clone();
         done.x = bytes_x([0.0, 0.0, 1.7]);
         done.status[2] = 2;
-        VecLqrEnv::new(config(), n, AutoresetMode::NextStep, 0)
+        PaperVectorEnv::new(config(), n, AutoresetMode::NextStep, 0)
             .unwrap()
             .restore(&done)
             .unwrap();
-        let err = VecLqrEnv::new(config(), n, AutoresetMode::SameStep, 0)
+        let err = PaperVectorEnv::new(config(), n, AutoresetMode::SameStep, 0)
             .unwrap()
             .restore(&done)
             .unwrap_err();
         assert!(err.message.contains("SameStep"), "{}", err.message);
+    }
+
+    #[test]
+    fn the_general_batch_of_the_papers_system_is_this_kernel() {
+        for mode in [
+            AutoresetMode::NextStep,
+            AutoresetMode::SameStep,
+            AutoresetMode::Disabled,
+        ] {
+            let n = BLOCK + 11;
+            let mut a = PaperVectorEnv::new(config(), n, mode, 5).unwrap();
+            let mut b = VectorEnv::new(config(), n, mode, 5).unwrap();
+            let (mut xa, mut xb) = (vec![0.0; n], vec![0.0; n]);
+            a.reset(None, None, &mut xa).unwrap();
+            b.reset(None, None, &mut xb).unwrap();
+            assert_eq!(xa, xb);
+            let run = |v: &mut dyn FnMut(&[f64], StepOutput<'_>), t: usize| {
+                let mut o = (vec![0f32; n], vec![0.0; n], vec![0.0; n]);
+                let (mut te, mut tr) = (vec![false; n], vec![false; n]);
+                let (mut fo, mut fx) = (vec![0f32; n], vec![0.0; n]);
+                v(
+                    &actions(t, n),
+                    StepOutput {
+                        obs: &mut o.0,
+                        x: &mut o.1,
+                        reward: &mut o.2,
+                        terminated: &mut te,
+                        truncated: &mut tr,
+                        final_x: Some(&mut fx),
+                        final_obs: Some(&mut fo),
+                    },
+                );
+                let bits: Vec<u64> = o.1.iter().chain(&o.2).map(|v| v.to_bits()).collect();
+                (bits, o.0, te, tr, mode == AutoresetMode::SameStep, fx, fo)
+            };
+            for t in 0..40 {
+                if mode == AutoresetMode::Disabled {
+                    let done: Vec<bool> = a.status().iter().map(|&s| s == Status::Done).collect();
+                    a.reset(Some(&done), None, &mut xa).unwrap();
+                    b.reset(Some(&done), None, &mut xb).unwrap();
+                    assert_eq!(xa, xb);
+                }
+                let ra = run(&mut |u, o| a.step(u, o).unwrap(), t);
+                let rb = run(&mut |u, o| b.step(u, o).unwrap(), t);
+                assert_eq!(ra, rb, "{mode:?} t={t}");
+            }
+            assert_eq!(a.save().x, b.save().x);
+            assert_eq!(a.save().rng, b.save().rng);
+            assert_eq!(a.save().status, b.save().status);
+        }
     }
 }
