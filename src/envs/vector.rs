@@ -285,8 +285,9 @@ pub(crate) fn check_step<A: Copy + Into<f64>>(
         Status::Done => mode == AutoresetMode::Disabled,
         Status::Running => false,
     };
+    let disabled = mode == AutoresetMode::Disabled;
     let any_blocked = status.iter().fold(false, |b, &s| {
-        b | (s == Status::NeedsReset) | ((s == Status::Done) & (mode == AutoresetMode::Disabled))
+        b | (s == Status::NeedsReset) | ((s == Status::Done) & disabled)
     });
     if any_blocked {
         let indices: Vec<usize> = (0..status.len()).filter(|&i| blocked(status[i])).collect();
@@ -647,40 +648,28 @@ impl<S: EpisodeSystem> VectorEnv<S> {
         let (n, m) = (self.config.n_states(), self.config.n_actions());
         check_step(actions, &out, (n, m), &self.status, self.mode)?;
         let same_step = self.mode == AutoresetMode::SameStep;
-        let StepOutput {
-            obs,
-            x,
-            reward,
-            terminated,
-            truncated,
-            mut final_x,
-            mut final_obs,
-        } = out;
+        let mut out = out;
         let config = &self.config;
         let b = self.obs_bound;
         for (i, env) in self.envs.iter_mut().enumerate() {
             let rows = i * n..(i + 1) * n;
-            if self.status[i] == Status::Done {
+            (out.reward[i], out.terminated[i], out.truncated[i]) = if self.status[i] == Status::Done
+            {
                 // NextStep: this step is the reset.
                 env.reset(config, None);
                 self.status[i] = Status::Running;
-                reward[i] = 0.0;
-                terminated[i] = false;
-                truncated[i] = false;
+                (0.0, false, false)
             } else {
-                let s = env.step(
-                    config,
-                    actions[i * m..(i + 1) * m].iter().map(|&u| u.into()),
-                );
-                reward[i] = s.reward;
-                terminated[i] = s.terminated;
-                truncated[i] = s.truncated;
+                let u = actions[i * m..(i + 1) * m].iter().map(|&u| u.into());
+                let s = env.step(config, u);
                 let done = s.terminated || s.truncated;
-                if same_step {
-                    let fx = &mut final_x.as_deref_mut().expect("checked")[rows.clone()];
-                    fx.copy_from_slice(env.x());
-                    let fo = &mut final_obs.as_deref_mut().expect("checked")[rows.clone()];
-                    for (o, &v) in fo.iter_mut().zip(env.x()) {
+                if let (true, Some(fx), Some(fo)) = (
+                    same_step,
+                    out.final_x.as_deref_mut(),
+                    out.final_obs.as_deref_mut(),
+                ) {
+                    fx[rows.clone()].copy_from_slice(env.x());
+                    for (o, &v) in fo[rows.clone()].iter_mut().zip(env.x()) {
                         *o = observation(b, v);
                     }
                     if done {
@@ -689,9 +678,10 @@ impl<S: EpisodeSystem> VectorEnv<S> {
                 } else if done {
                     self.status[i] = Status::Done;
                 }
-            }
-            x[rows.clone()].copy_from_slice(env.x());
-            for (o, &v) in obs[rows].iter_mut().zip(env.x()) {
+                (s.reward, s.terminated, s.truncated)
+            };
+            out.x[rows.clone()].copy_from_slice(env.x());
+            for (o, &v) in out.obs[rows].iter_mut().zip(env.x()) {
                 *o = observation(b, v);
             }
         }

@@ -9,9 +9,7 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple};
 
-use crate::envs::{
-    EpisodeSystem, PaperVectorEnv, StepOutput, VectorEnv, VectorEnvError, VectorEnvState,
-};
+use crate::envs::{VectorEnvError, VectorEnvState};
 
 mod episode;
 mod paper_vector;
@@ -123,64 +121,31 @@ enum Actions<'a> {
     F64(&'a [f64]),
 }
 
-/// What both batches' steps have in common, for [`step_batch`].
-trait Batch: Send {
-    fn step_with<A: Copy + Into<f64> + Send + Sync>(
-        &mut self,
-        actions: &[A],
-        out: StepOutput<'_>,
-    ) -> Result<(), VectorEnvError>;
+/// One batch step of `$env` (either batch: their `step`s are alike), with the GIL
+/// released when `$detach` (a large batch), a panic turned into a RuntimeError and a
+/// refusal into [`vector_env_error`]'s.
+macro_rules! step_batch {
+    ($py:expr, $env:expr, $actions:expr, $out:expr, $detach:expr) => {{
+        let (py, env, out, detach) = ($py, $env, $out, $detach);
+        match $actions {
+            super::Actions::F32(a) => super::run_step(py, detach, || env.step(a, out)),
+            super::Actions::F64(a) => super::run_step(py, detach, || env.step(a, out)),
+        }
+    }};
 }
+use step_batch;
 
-impl Batch for PaperVectorEnv {
-    fn step_with<A: Copy + Into<f64> + Send + Sync>(
-        &mut self,
-        actions: &[A],
-        out: StepOutput<'_>,
-    ) -> Result<(), VectorEnvError> {
-        self.step(actions, out)
-    }
-}
-
-impl<S: EpisodeSystem + Send> Batch for VectorEnv<S>
-where
-    S::State: Send,
-    S::Action: Send,
-{
-    fn step_with<A: Copy + Into<f64> + Send + Sync>(
-        &mut self,
-        actions: &[A],
-        out: StepOutput<'_>,
-    ) -> Result<(), VectorEnvError> {
-        self.step(actions, out)
-    }
-}
-
-/// One batch step, with the GIL released when `detach` (a large batch), a panic turned
-/// into a RuntimeError and a refusal into [`vector_env_error`]'s.
-fn step_batch(
+/// Runs a batch step, detached from the GIL or not (see [`step_batch`]).
+fn run_step(
     py: Python<'_>,
-    env: &mut impl Batch,
-    actions: Actions<'_>,
-    out: StepOutput<'_>,
     detach: bool,
+    step: impl FnOnce() -> Result<(), VectorEnvError> + Send,
 ) -> PyResult<()> {
-    match actions {
-        Actions::F32(a) => {
-            if detach {
-                py.detach(|| super::no_panic(|| env.step_with(a, out)))
-            } else {
-                super::no_panic(|| env.step_with(a, out))
-            }?
-        }
-        Actions::F64(a) => {
-            if detach {
-                py.detach(|| super::no_panic(|| env.step_with(a, out)))
-            } else {
-                super::no_panic(|| env.step_with(a, out))
-            }?
-        }
-    }
+    if detach {
+        py.detach(|| super::no_panic(step))
+    } else {
+        super::no_panic(step)
+    }?
     .map_err(|e| vector_env_error(py, e))
 }
 

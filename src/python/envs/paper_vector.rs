@@ -227,7 +227,7 @@ impl PyLqrVectorEnvCore {
                 ActionArray::F32(a) => Actions::F32(a.as_slice()?),
                 ActionArray::F64(a) => Actions::F64(a.as_slice()?),
             };
-            step_batch(py, &mut *env, actions, out, n >= DETACH_MIN_ENVS)?;
+            step_batch!(py, &mut *env, actions, out, n >= DETACH_MIN_ENVS)?;
         }
         let (final_obs, final_x) = match finals {
             Some((fo, fx)) => (Some(fo), Some(fx)),

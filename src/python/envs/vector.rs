@@ -179,7 +179,7 @@ impl PyLinearQuadraticVectorEnvCore {
             ActionRows::F32(a) => Actions::F32(a.as_slice()?),
             ActionRows::F64(a) => Actions::F64(a.as_slice()?),
         };
-        step_batch(py, &mut *env, actions, out, num >= DETACH_MIN_ENVS)?;
+        step_batch!(py, &mut *env, actions, out, num >= DETACH_MIN_ENVS)?;
         let rows = |v: Vec<f64>| {
             numpy::ndarray::Array2::from_shape_vec((num, n), v)
                 .expect("shape")
