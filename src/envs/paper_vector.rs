@@ -12,8 +12,8 @@
 use super::episode::Episode;
 use super::episode::EpisodeConfig;
 use super::vector::{
-    AutoresetMode, Status, StepOutput, VectorEnvError, VectorEnvState, check_len, check_step,
-    check_x0, float32_bound, state_error,
+    AutoresetMode, Status, StepOutput, VectorEnvError, VectorEnvState, check_reset, check_step,
+    float32_bound, state_error,
 };
 use crate::error::ParamError;
 use crate::memory;
@@ -188,16 +188,7 @@ impl PaperVectorEnv {
         x: &mut [f64],
     ) -> Result<(), VectorEnvError> {
         let n = self.num_envs();
-        if let Some(m) = mask {
-            check_len("reset_mask", n, m.len())?;
-        }
-        if let Some(x0) = x0 {
-            check_len("x0", n, x0.len())?;
-        }
-        check_len("x", n, x.len())?;
-        if let Some(x0) = x0 {
-            check_x0(mask, x0, 1, self.config.x_bound)?;
-        }
+        check_reset(mask, x0, x, (n, 1), self.config.x_bound)?;
         for i in 0..n {
             if mask.is_none_or(|m| m[i]) {
                 // The single env's reset, on env i's state.

@@ -220,14 +220,26 @@ pub fn observation(obs_bound: f32, x: f64) -> f32 {
     (x as f32).clamp(-obs_bound, obs_bound)
 }
 
-/// The checks of a reset's `x0` (`n` coordinates a row) on the rows `mask` selects: finite
-/// and inside the bound.
-pub(crate) fn check_x0(
+/// The checks of a reset of `num` sub-environments of `n` coordinates: `mask`, `x0` and
+/// `x` of the batch's lengths, and `x0` (`n` coordinates a row) on the rows `mask` selects
+/// finite and inside the bound.
+pub(crate) fn check_reset(
     mask: Option<&[bool]>,
-    x0: &[f64],
-    n: usize,
+    x0: Option<&[f64]>,
+    x: &[f64],
+    (num, n): (usize, usize),
     bound: f64,
 ) -> Result<(), VectorEnvError> {
+    if let Some(m) = mask {
+        check_len("reset_mask", num, m.len())?;
+    }
+    if let Some(x0) = x0 {
+        check_len("x0", num * n, x0.len())?;
+    }
+    check_len("x", num * n, x.len())?;
+    let Some(x0) = x0 else {
+        return Ok(());
+    };
     for (k, &v) in x0.iter().enumerate() {
         let i = k / n;
         if mask.is_some_and(|m| !m[i]) {
@@ -615,16 +627,7 @@ impl<S: EpisodeSystem> VectorEnv<S> {
         x: &mut [f64],
     ) -> Result<(), VectorEnvError> {
         let (num, n) = (self.num_envs(), self.config.n_states());
-        if let Some(m) = mask {
-            check_len("reset_mask", num, m.len())?;
-        }
-        if let Some(x0) = x0 {
-            check_len("x0", num * n, x0.len())?;
-        }
-        check_len("x", num * n, x.len())?;
-        if let Some(x0) = x0 {
-            check_x0(mask, x0, n, self.config.x_bound)?;
-        }
+        check_reset(mask, x0, x, (num, n), self.config.x_bound)?;
         for i in 0..num {
             if mask.is_none_or(|m| m[i]) {
                 self.envs[i].reset(&self.config, x0.map(|x0| &x0[i * n..(i + 1) * n]));
