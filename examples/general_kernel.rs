@@ -1,6 +1,7 @@
-//! Runs the n-dimensional learners' kernel (`GeneralLearners::learn`) on the benchmark's
-//! configuration (double integrator, dt = 0.03, gamma = 0.9, explore_prob 0.5; advantage
-//! updating at rates 0.03, Q-learning at 0.3) and prints ns per system-update (best of 5).
+//! Runs the kernel of the learners of a linear quadratic system
+//! (`linear_quadratic::Learners::learn`) on the benchmark's configuration (double
+//! integrator, dt = 0.03, gamma = 0.9, explore_prob 0.5; advantage updating at rates 0.03,
+//! Q-learning at 0.3) and prints ns per system-update (best of 5).
 //! Absolute times depend on the machine's load: compare runs side by side.
 //!
 //! cargo run --release --example general_kernel -- [au|q] [n_systems] [steps] [chunk]
@@ -11,7 +12,8 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use _core::general_learners::{Algorithm, GeneralConfig, GeneralLearners, Maximizer};
+use _core::learners::Reading;
+use _core::learners::linear_quadratic::{Algorithm, Config, Learners};
 use _core::systems::Preset;
 
 fn main() {
@@ -31,7 +33,7 @@ fn main() {
     } else {
         0.03
     };
-    let config = GeneralConfig {
+    let config = Config {
         algorithm,
         n_systems: n,
         system: Arc::new(Preset::DoubleIntegrator.build(0.03, 0.9).unwrap()),
@@ -42,11 +44,11 @@ fn main() {
         explore_prob: 0.5,
         normalizations_per_step: 1,
         seed: 0,
-        maximizer: Maximizer::Linear,
+        maximizer: Reading::Linear,
     };
     let mut best = f64::INFINITY;
     for _ in 0..5 {
-        let mut l = GeneralLearners::new(config.clone()).unwrap();
+        let mut l = Learners::new(config.clone()).unwrap();
         let t = Instant::now();
         let mut done = 0;
         while done < steps {

@@ -6,10 +6,8 @@
 //! by `envs` (episodes of a system) and `learners` (batched learners of a system); `rng`,
 //! `memory` and `error` serve them all. The Python bindings live in `python` alone.
 
-pub mod batch;
 pub mod env;
 pub mod error;
-pub mod general_learners;
 pub mod learners;
 pub mod lq_env;
 pub mod memory;

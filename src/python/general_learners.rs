@@ -15,10 +15,8 @@ use super::convert::{integer_arg, real_shaped, real_vector};
 use super::learners::{PyLearnResult, array, learn_loop, result};
 use super::systems::linear_quadratic::PyLinearQuadratic;
 use super::{no_panic, value_error};
-use crate::general_learners::{
-    Algorithm, GeneralConfig, GeneralLearners, Maximizer, matrix_of, n_weights,
-};
-use crate::learners::SavedState;
+use crate::learners::linear_quadratic::{Algorithm, Config, Learners, matrix_of, n_weights};
+use crate::learners::{Reading, SavedState};
 
 /// System-updates per call into the kernel between two checks for Ctrl-C: a chunk should
 /// take well under a second. The scalar kernel (larger systems) runs ~1e7 updates per second
@@ -45,7 +43,7 @@ fn seed_arg(v: i128) -> PyResult<u64> {
 
 pub(super) fn learn(
     py: Python<'_>,
-    l: &mut GeneralLearners,
+    l: &mut Learners,
     max_steps: i128,
     tol: Option<f64>,
 ) -> PyResult<PyLearnResult> {
@@ -86,19 +84,19 @@ pub(super) fn matrices<'py>(py: Python<'py>, w: &[f64], k: usize) -> Bound<'py, 
 }
 
 /// (n_systems, n, m) of a learner.
-fn dims(l: &GeneralLearners) -> (usize, usize, usize) {
+fn dims(l: &Learners) -> (usize, usize, usize) {
     let s = &l.config().system;
     (l.n_systems(), s.n_states(), s.n_actions())
 }
 
 /// States, one row of n per system.
-fn states_arg(name: &str, ob: &Bound<'_, PyAny>, l: &GeneralLearners) -> PyResult<Vec<f64>> {
+fn states_arg(name: &str, ob: &Bound<'_, PyAny>, l: &Learners) -> PyResult<Vec<f64>> {
     let (ns, n, _) = dims(l);
     real_shaped(name, ob, &[ns, n], "one state of n_states per system")
 }
 
 /// Actions, one row of m per system.
-fn actions_arg(name: &str, ob: &Bound<'_, PyAny>, l: &GeneralLearners) -> PyResult<Vec<f64>> {
+fn actions_arg(name: &str, ob: &Bound<'_, PyAny>, l: &Learners) -> PyResult<Vec<f64>> {
     let (ns, _, m) = dims(l);
     real_shaped(name, ob, &[ns, m], "one action of n_actions per system")
 }
@@ -130,10 +128,7 @@ pub(super) fn newobj_ex(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
 }
 
 /// The keyword arguments of both constructors, from a learner's configuration.
-pub(super) fn shared_kwargs<'py>(
-    py: Python<'py>,
-    l: &GeneralLearners,
-) -> PyResult<Bound<'py, PyDict>> {
+pub(super) fn shared_kwargs<'py>(py: Python<'py>, l: &Learners) -> PyResult<Bound<'py, PyDict>> {
     let c = l.config();
     let kw = PyDict::new(py);
     kw.set_item("n_systems", c.n_systems)?;
@@ -142,13 +137,13 @@ pub(super) fn shared_kwargs<'py>(
     kw.set_item("reward_noise_std", c.reward_noise_std)?;
     kw.set_item("explore_prob", c.explore_prob)?;
     kw.set_item("seed", c.seed)?;
-    kw.set_item("maximizer", maximizer_name(c.maximizer))?;
+    kw.set_item("maximizer", c.maximizer.name())?;
     Ok(kw)
 }
 
 /// A state from `__getstate__`: (weights, diverged, generators, steps), the first three
 /// bytes (or bytearray), the last an integer in [0, 2**64); TypeError or ValueError naming
-/// what is wrong otherwise. Its content is checked by `GeneralLearners::restore`.
+/// what is wrong otherwise. Its content is checked by `Learners::restore`.
 pub(super) fn state_arg(class: &str, state: &Bound<'_, PyAny>) -> PyResult<SavedState> {
     let shape = || {
         PyTypeError::new_err(format!(
@@ -193,13 +188,6 @@ pub(super) fn state_arg(class: &str, state: &Bound<'_, PyAny>) -> PyResult<Saved
     })
 }
 
-pub(super) fn maximizer_name(m: Maximizer) -> &'static str {
-    match m {
-        Maximizer::Linear => "linear",
-        Maximizer::Box => "box",
-    }
-}
-
 /// The arguments both constructors take, in their order.
 pub(super) struct Args<'a> {
     pub n_systems: i128,
@@ -208,13 +196,13 @@ pub(super) struct Args<'a> {
     pub reward_noise_std: f64,
     pub explore_prob: f64,
     pub seed: i128,
-    pub maximizer: Maximizer,
+    pub maximizer: Reading,
 }
 
 /// The learners of a constructor: advantage updating with `advantage` = (beta, omega,
 /// normalizations_per_step), Q-learning without. The arguments are checked in the
 /// constructors' order.
-pub(super) fn new(a: Args<'_>, advantage: Option<(f64, f64, i128)>) -> PyResult<GeneralLearners> {
+pub(super) fn new(a: Args<'_>, advantage: Option<(f64, f64, i128)>) -> PyResult<Learners> {
     let n_systems = usize_arg("n_systems", a.n_systems, 1)?;
     let (algorithm, beta, omega, normalizations_per_step) = match advantage {
         Some((beta, omega, norms)) => (
@@ -225,7 +213,7 @@ pub(super) fn new(a: Args<'_>, advantage: Option<(f64, f64, i128)>) -> PyResult<
         ),
         None => (Algorithm::QLearning, 1.0, 1.0, 0),
     };
-    let config = GeneralConfig {
+    let config = Config {
         algorithm,
         n_systems,
         system: Arc::new(a.system.0.clone()),
@@ -238,12 +226,12 @@ pub(super) fn new(a: Args<'_>, advantage: Option<(f64, f64, i128)>) -> PyResult<
         seed: seed_arg(a.seed)?,
         maximizer: a.maximizer,
     };
-    GeneralLearners::new(config).map_err(value_error)
+    Learners::new(config).map_err(value_error)
 }
 
 /// `update` of both classes (Q-learning always passes `x_next`).
 pub(super) fn update(
-    l: &mut GeneralLearners,
+    l: &mut Learners,
     x: &Bound<'_, PyAny>,
     u: &Bound<'_, PyAny>,
     reward: &Bound<'_, PyAny>,
@@ -258,7 +246,7 @@ pub(super) fn update(
 
 /// One normalizing update (13) for every system at the given states and actions.
 pub(super) fn normalize(
-    l: &mut GeneralLearners,
+    l: &mut Learners,
     x: &Bound<'_, PyAny>,
     u: &Bound<'_, PyAny>,
 ) -> PyResult<()> {
@@ -270,7 +258,7 @@ pub(super) fn normalize(
 /// Each system's greedy (or exploring) action, (n_systems, m).
 pub(super) fn act<'py>(
     py: Python<'py>,
-    l: &mut GeneralLearners,
+    l: &mut Learners,
     x: &Bound<'py, PyAny>,
     explore: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
@@ -286,7 +274,7 @@ pub(super) fn act<'py>(
 /// V(x) = x'Wv x for every system, (n_systems,).
 pub(super) fn value<'py>(
     py: Python<'py>,
-    l: &GeneralLearners,
+    l: &Learners,
     x: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let x = states_arg("x", x, l)?;
@@ -297,7 +285,7 @@ pub(super) fn value<'py>(
 /// A(x, u) (or Q(x, u)) for every system, (n_systems,).
 pub(super) fn advantage<'py>(
     py: Python<'py>,
-    l: &GeneralLearners,
+    l: &Learners,
     x: &Bound<'py, PyAny>,
     u: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
@@ -309,7 +297,7 @@ pub(super) fn advantage<'py>(
 /// A (or Q) at the greedy action for every system, (n_systems,).
 pub(super) fn advantage_ref<'py>(
     py: Python<'py>,
-    l: &GeneralLearners,
+    l: &Learners,
     x: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let x = states_arg("x", x, l)?;
@@ -318,7 +306,7 @@ pub(super) fn advantage_ref<'py>(
 }
 
 /// K_hat = Wa_uu^-1 Wa_ux of every system, (n_systems, m, n).
-pub(super) fn policy_gains<'py>(py: Python<'py>, l: &GeneralLearners) -> Bound<'py, PyAny> {
+pub(super) fn policy_gains<'py>(py: Python<'py>, l: &Learners) -> Bound<'py, PyAny> {
     let (ns, n, m) = dims(l);
     numpy::ndarray::Array3::from_shape_vec((ns, m, n), l.policy_gains())
         .expect("policy_gains has n_systems * m * n entries")
@@ -327,31 +315,25 @@ pub(super) fn policy_gains<'py>(py: Python<'py>, l: &GeneralLearners) -> Bound<'
 }
 
 /// The value weights as matrices, (n_systems, n, n).
-pub(super) fn value_matrices<'py>(
-    py: Python<'py>,
-    l: &GeneralLearners,
-) -> Bound<'py, PyArray3<f64>> {
+pub(super) fn value_matrices<'py>(py: Python<'py>, l: &Learners) -> Bound<'py, PyArray3<f64>> {
     matrices(py, l.wv(), dims(l).1)
 }
 
 /// Sets the value weights from matrices (`value_matrices`' setter).
-pub(super) fn set_value_matrices(l: &mut GeneralLearners, v: &Bound<'_, PyAny>) -> PyResult<()> {
+pub(super) fn set_value_matrices(l: &mut Learners, v: &Bound<'_, PyAny>) -> PyResult<()> {
     let w = matrices_arg("value_matrices", v, l.n_systems(), dims(l).1)?;
     no_panic(|| l.set_value_matrices(&w))?.map_err(value_error)
 }
 
 /// The advantage (or Q) weights as matrices, (n_systems, n + m, n + m).
-pub(super) fn advantage_matrices<'py>(
-    py: Python<'py>,
-    l: &GeneralLearners,
-) -> Bound<'py, PyArray3<f64>> {
+pub(super) fn advantage_matrices<'py>(py: Python<'py>, l: &Learners) -> Bound<'py, PyArray3<f64>> {
     let (_, n, m) = dims(l);
     matrices(py, l.wa(), n + m)
 }
 
 /// Sets the advantage (or Q) weights from matrices: the setter of the property `name`.
 pub(super) fn set_advantage_matrices(
-    l: &mut GeneralLearners,
+    l: &mut Learners,
     name: &'static str,
     v: &Bound<'_, PyAny>,
 ) -> PyResult<()> {

@@ -8,9 +8,10 @@ use pyo3::types::{PyBytes, PyDict, PyTuple};
 use super::general_learners as general;
 use super::systems::linear_quadratic::PyLinearQuadratic;
 use super::{Guarded, no_panic, value_error};
-use crate::general_learners::{GeneralLearners, Maximizer, weights_from_matrices};
+use crate::learners::checks::check_tol;
+use crate::learners::linear_quadratic::{Learners, weights_from_matrices};
 use crate::learners::{
-    self, AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, Reading, SavedState, Stop,
+    AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, Reading, SavedState, Stop,
 };
 
 /// System-updates per chunk of `learn`: between chunks the GIL is re-acquired to check for
@@ -122,9 +123,7 @@ pub(super) fn restore_error(class: &str, e: String) -> PyErr {
 }
 
 fn tol_arg(tol: Option<f64>) -> PyResult<Option<f64>> {
-    tol.map(learners::check_tol)
-        .transpose()
-        .map_err(value_error)
+    tol.map(check_tol).transpose().map_err(value_error)
 }
 
 /// What one call of `learn` did.
@@ -255,7 +254,7 @@ const PAPER_GAMMA: f64 = 0.9;
 #[allow(clippy::large_enum_variant)]
 enum Core<P> {
     Paper(P),
-    General(GeneralLearners),
+    General(Learners),
 }
 
 impl<P> Core<P> {
@@ -308,11 +307,8 @@ fn check_general_args(
 }
 
 /// The n-dimensional learners' reading: "linear" unless "box" is asked for.
-fn general_maximizer(m: Option<Reading>) -> Maximizer {
-    match m {
-        Some(Reading::Box) => Maximizer::Box,
-        Some(Reading::Linear) | None => Maximizer::Linear,
-    }
+fn general_maximizer(m: Option<Reading>) -> Reading {
+    m.unwrap_or(Reading::Linear)
 }
 
 /// The 1-D weights as matrices: V's (n_systems, 1, 1) from [w1], A's or Q's
@@ -610,7 +606,7 @@ impl PyAdvantageUpdating {
                     c.explore_prob,
                     c.normalizations_per_step,
                     c.seed,
-                    general::maximizer_name(c.maximizer),
+                    c.maximizer.name(),
                     super::systems::linear_quadratic::repr(&c.system),
                     g.steps()
                 )
@@ -865,7 +861,7 @@ impl PyQLearning {
                     c.reward_noise_std,
                     c.explore_prob,
                     c.seed,
-                    general::maximizer_name(c.maximizer),
+                    c.maximizer.name(),
                     super::systems::linear_quadratic::repr(&c.system),
                     g.steps()
                 )
@@ -1029,7 +1025,7 @@ macro_rules! shared_learner_methods {
             fn maximizer(&self) -> PyResult<&'static str> {
                 Ok(match &*self.0.lock()? {
                     Core::Paper(l) => l.config().maximizer.name(),
-                    Core::General(g) => general::maximizer_name(g.config().maximizer),
+                    Core::General(g) => g.config().maximizer.name(),
                 })
             }
             #[getter]

@@ -1,16 +1,18 @@
-//! The scalar kernel of `GeneralLearners::learn` as it was before the column kernels, kept
+//! The scalar kernel of `Learners::learn` as it was before the column kernels, kept
 //! verbatim (with its helpers) as the oracle of the tests: every configuration, chunking
 //! and stopping rule must give the same bits through the fast kernels as through this one.
 //! (Its arithmetic is verbatim; only its access to the learners' state goes through
-//! [`crate::batch::Batch`] now.)
+//! [`crate::learners::batch::Batch`] now, and the names are today's.) Compiled for the
+//! tests only: it is declared in `linear_quadratic`'s `#[cfg(test)] mod tests`.
 
-use super::{
-    Algorithm, GeneralLearners, Maximizer, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL,
-    n_weights,
-};
-use crate::batch::Split;
 use crate::error::ParamError;
-use crate::learners::{Stop, check_tol};
+use crate::learners::Reading;
+use crate::learners::batch::Split;
+use crate::learners::checks::check_tol;
+use crate::learners::linear_quadratic::{
+    Algorithm, Learners, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, n_weights,
+};
+use crate::learners::stopping::Stop;
 use crate::rng;
 use std::sync::Arc;
 
@@ -187,7 +189,7 @@ impl Greedy {
 }
 
 /// ||K_hat - K||_F of one system (+inf when undefined).
-fn gain_error(l: &GeneralLearners, g: &mut Greedy, wa: &[f64], scratch: &mut [f64]) -> f64 {
+fn gain_error(l: &Learners, g: &mut Greedy, wa: &[f64], scratch: &mut [f64]) -> f64 {
     g.gain(wa, scratch);
     let e = scratch
         .iter()
@@ -198,9 +200,9 @@ fn gain_error(l: &GeneralLearners, g: &mut Greedy, wa: &[f64], scratch: &mut [f6
     if e.is_nan() { f64::INFINITY } else { e }
 }
 
-/// The old `GeneralLearners::learn`.
+/// The old `Learners::learn`.
 pub(super) fn learn_reference(
-    l: &mut GeneralLearners,
+    l: &mut Learners,
     max_steps: u64,
     tol: Option<f64>,
 ) -> Result<(u64, Option<Stop>), ParamError> {
@@ -241,7 +243,7 @@ pub(super) fn learn_reference(
     let (std, explore) = (c.reward_noise_std, c.explore_prob);
     let norms = c.normalizations_per_step;
     let mut greedy = Greedy::new(n, m);
-    greedy.box_max = c.maximizer == Maximizer::Box;
+    greedy.box_max = c.maximizer == Reading::Box;
     let mut z = vec![0.0; p];
     let mut zg = vec![0.0; p];
     let mut zn = vec![0.0; p];
@@ -391,14 +393,14 @@ fn bilinear(w: &[f64], x: &[f64], y: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::general_learners::GeneralConfig;
+    use crate::learners::linear_quadratic::Config;
     use crate::systems::{LinearQuadratic, Preset};
 
     /// Every piece of a batch's state, as bits: weights A and V, diverged flags, steps,
     /// generators and the criterion.
     type State = (Vec<u64>, Vec<u64>, Vec<bool>, u64, Vec<[u8; 32]>, u64);
 
-    fn state(l: &GeneralLearners) -> State {
+    fn state(l: &Learners) -> State {
         let bits = |w: &[f64]| w.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         (
             bits(l.wa()),
@@ -426,8 +428,8 @@ mod tests {
         system: LinearQuadratic,
         n_systems: usize,
         rate: f64,
-    ) -> GeneralConfig {
-        GeneralConfig {
+    ) -> Config {
+        Config {
             algorithm,
             n_systems,
             system: Arc::new(system),
@@ -438,19 +440,19 @@ mod tests {
             explore_prob: 0.5,
             normalizations_per_step: 1,
             seed: 3,
-            maximizer: Maximizer::Linear,
+            maximizer: Reading::Linear,
         }
     }
 
     /// Runs `c` for `steps` steps through the reference and through `learn` cut into the
     /// calls `chunks` (then the rest), and with `tol` both ways; asserts equal bits.
     fn check(
-        c: &GeneralConfig,
+        c: &Config,
         steps: u64,
         chunks: &[u64],
         tol: Option<f64>,
-    ) -> (GeneralLearners, Vec<Option<Stop>>) {
-        let start = GeneralLearners::new(c.clone()).unwrap();
+    ) -> (Learners, Vec<Option<Stop>>) {
+        let start = Learners::new(c.clone()).unwrap();
         let mut want = start.clone();
         let r = learn_reference(&mut want, steps, None).unwrap();
         assert_eq!(r, (steps, None));
@@ -563,7 +565,7 @@ mod tests {
             cases.push((noisy, Some(0.3)));
             if c.system.n_actions() == 1 {
                 let mut boxed = c.clone();
-                boxed.maximizer = Maximizer::Box;
+                boxed.maximizer = Reading::Box;
                 boxed.normalizations_per_step = 0;
                 cases.push((boxed, Some(0.3)));
             }
@@ -614,7 +616,7 @@ mod tests {
             c.normalizations_per_step = pick.below(4);
             c.seed = case;
             if m == 1 && pick.below(2) == 0 {
-                c.maximizer = Maximizer::Box;
+                c.maximizer = Reading::Box;
             }
             let chunks = [1 + pick.below(20) as u64, 1 + pick.below(20) as u64];
             check(&c, 60, &chunks, Some(pick.of(&[0.1, 1.0, 10.0])));

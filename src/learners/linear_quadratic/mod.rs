@@ -9,7 +9,7 @@
 //! 13 for advantage updating (11 is 14 at dt = 0), 7 for Q-learning.
 //!
 //! The greedy action is by default the linear reading of the maximum (notes section 5;
-//! [`Maximizer`] also offers the box reading for m = 1):
+//! [`Reading::Box`] also offers the box reading for m = 1):
 //! u = clip(-Wa_uu^-1 Wa_ux x) to [-1, 1]^m, the vertex of the quadratic in u clipped to the
 //! box, and the "maximum" A_ref(x) (or max_u' Q(x', u')) is the quadratic there. The learned
 //! gain is K_hat = Wa_uu^-1 Wa_ux (u = -K_hat x) and the criterion the mean over systems of
@@ -32,11 +32,11 @@
 //!
 //! # Driven by the caller
 //! Besides `learn`, the learners take the caller's transitions, as the 1-D learners do:
-//! [`GeneralLearners::update`] makes one learning update per system (11 and 12, or 14 and 12
+//! [`Learners::update`] makes one learning update per system (11 and 12, or 14 and 12
 //! at dt = 0, then `normalizations_per_step` normalizing updates 13 at states and actions
 //! from the normalizing stream, as in `learn`; eq. 7 for Q-learning, with the greedy u' at
-//! x'), [`GeneralLearners::normalize`] one update 13 at given states and actions, and
-//! [`GeneralLearners::act`] the greedy (or exploring) actions. The per-system arithmetic of
+//! x'), [`Learners::normalize`] one update 13 at given states and actions, and
+//! [`Learners::act`] the greedy (or exploring) actions. The per-system arithmetic of
 //! an update is the one `learn` does, given the temporal difference of the caller's
 //! transition (`learn` computes its own, from the exact transition).
 //!
@@ -52,13 +52,13 @@
 //! same A/Q weights and see the same states, coins, actions and noise. The streams are not
 //! the 1-D learners' (those draw two 32-bit uniforms per output): with n = m = 1 these
 //! learners do the same arithmetic on different random numbers. The streams, weights,
-//! diverged flags and step count are a [`crate::batch::Batch`], as the 1-D learners' are:
+//! diverged flags and step count are a [`super::batch::Batch`], as the 1-D learners' are:
 //! one place for the initial draw, the pickled state and the checks of a restore.
 //!
 //! # Kernels
 //! Systems with n <= 4 states and m <= 2 actions run through the column kernel of
 //! `columns` (systems in SIMD columns, sizes as const parameters); the others through the
-//! scalar loop of [`GeneralLearners::learn`]. Both give the same bits (the tests compare
+//! scalar loop of [`Learners::learn`]. Both give the same bits (the tests compare
 //! them, and the column kernel with every chunking and stopping rule, against a frozen copy
 //! of the scalar kernel, `reference`).
 //!
@@ -70,12 +70,12 @@
 
 use std::sync::Arc;
 
-use crate::batch::{Batch, Layout, Split};
+use super::Reading;
+use super::batch::{Batch, Layout, SavedState, Split};
+use super::checks::{check_explore_prob, check_n_systems, check_noise, check_rate, check_tol};
+use super::stopping::Stop;
+use super::streams::{N_STREAMS, STREAM_ACT, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL};
 use crate::error::ParamError;
-use crate::learners::{
-    N_STREAMS, STREAM_ACT, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, SavedState, Stop,
-    check_explore_prob, check_n_systems, check_noise, check_rate, check_tol,
-};
 use crate::rng::{self, Generator};
 use crate::systems::LinearQuadratic;
 
@@ -86,19 +86,9 @@ pub enum Algorithm {
     QLearning,
 }
 
-/// Which action the "maximum" over actions is taken at (notes section 5).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Maximizer {
-    /// u = clip(-Wa_uu^-1 Wa_ux x): the vertex of the quadratic in u, clipped to the box.
-    Linear,
-    /// The true maximum of the quadratic over [-1, 1] (m = 1 only): the vertex when the
-    /// quadratic is concave there and the vertex lies inside, else the better end point.
-    Box,
-}
-
 /// The learners' parameters (see the module documentation).
 #[derive(Debug, Clone)]
-pub struct GeneralConfig {
+pub struct Config {
     pub algorithm: Algorithm,
     pub n_systems: usize,
     pub system: Arc<LinearQuadratic>,
@@ -112,7 +102,9 @@ pub struct GeneralConfig {
     /// Advantage updating only.
     pub normalizations_per_step: usize,
     pub seed: u64,
-    pub maximizer: Maximizer,
+    /// The reading of the greedy action: [`Reading::Linear`] for any m,
+    /// [`Reading::Box`] for m = 1 only.
+    pub maximizer: Reading,
 }
 
 /// The number of weights of a symmetric k x k matrix: its upper triangle.
@@ -327,8 +319,8 @@ impl Greedy {
 
 /// A batch of learners of one [`Algorithm`] on one system.
 #[derive(Debug, Clone)]
-pub struct GeneralLearners {
-    config: GeneralConfig,
+pub struct Learners {
+    config: Config,
     /// A's (or Q's) weights, `n_weights(n + m)` per system, then V's (advantage updating),
     /// `n_weights(n)` per system (none for Q-learning), each system after system.
     batch: Batch<2>,
@@ -338,8 +330,8 @@ pub struct GeneralLearners {
     pub(crate) level: crate::rng::lanes::Level,
 }
 
-impl GeneralLearners {
-    pub fn new(config: GeneralConfig) -> Result<Self, ParamError> {
+impl Learners {
+    pub fn new(config: Config) -> Result<Self, ParamError> {
         check_n_systems(config.n_systems)?;
         check_rate("alpha", config.alpha)?;
         check_noise(config.reward_noise_std)?;
@@ -355,7 +347,7 @@ impl GeneralLearners {
             ));
         }
         let (n, m) = (s.n_states(), s.n_actions());
-        if config.maximizer == Maximizer::Box && m != 1 {
+        if config.maximizer == Reading::Box && m != 1 {
             return Err(ParamError::new(
                 "maximizer",
                 format!("maximizer='box' needs a single action (m = 1), the system has m = {m}"),
@@ -376,7 +368,7 @@ impl GeneralLearners {
         })
     }
 
-    pub fn config(&self) -> &GeneralConfig {
+    pub fn config(&self) -> &Config {
         &self.config
     }
     pub fn n_systems(&self) -> usize {
@@ -413,7 +405,7 @@ impl GeneralLearners {
     fn greedy(&self) -> Greedy {
         let (n, m) = self.dims();
         let mut greedy = Greedy::new(n, m);
-        greedy.box_max = self.config.maximizer == Maximizer::Box;
+        greedy.box_max = self.config.maximizer == Reading::Box;
         greedy
     }
 
@@ -620,7 +612,7 @@ impl GeneralLearners {
 /// per system, system after system (x: n_systems x n, u: n_systems x m, one reward per
 /// system); a bad length, a non-finite number or an action outside [-1, 1]^m is an error
 /// naming the argument, and changes nothing.
-impl GeneralLearners {
+impl Learners {
     fn is_advantage(&self) -> bool {
         self.config.algorithm == Algorithm::AdvantageUpdating
     }
@@ -1195,16 +1187,18 @@ fn bilinear(w: &[f64], x: &[f64], y: &[f64]) -> f64 {
 }
 
 mod columns;
-#[cfg(test)]
-mod reference;
 
 #[cfg(test)]
 mod tests {
+    /// The frozen copy of the old scalar kernel, the oracle of the kernels' tests: compiled
+    /// for the tests only, never into the library.
+    mod reference;
+
     use super::*;
     use crate::systems::Preset;
 
-    fn config(algorithm: Algorithm, preset: Preset, dt: f64, n_systems: usize) -> GeneralConfig {
-        GeneralConfig {
+    fn config(algorithm: Algorithm, preset: Preset, dt: f64, n_systems: usize) -> Config {
+        Config {
             algorithm,
             n_systems,
             system: Arc::new(preset.build(dt, 0.9).unwrap()),
@@ -1219,7 +1213,7 @@ mod tests {
             explore_prob: 0.5,
             normalizations_per_step: 1,
             seed: 0,
-            maximizer: Maximizer::Linear,
+            maximizer: Reading::Linear,
         }
     }
 
@@ -1291,7 +1285,7 @@ mod tests {
     #[test]
     fn both_learn_the_papers_system() {
         for alg in [Algorithm::AdvantageUpdating, Algorithm::QLearning] {
-            let mut l = GeneralLearners::new(config(alg, Preset::Paper, 0.1, 20)).unwrap();
+            let mut l = Learners::new(config(alg, Preset::Paper, 0.1, 20)).unwrap();
             let (steps, stop) = l.learn(200_000, Some(0.05)).unwrap();
             assert_eq!(stop, Some(Stop::Learned), "{alg:?}: {steps}");
         }
@@ -1311,7 +1305,7 @@ mod tests {
         c.alpha = 0.01;
         c.beta = 0.01;
         c.omega = 0.01;
-        let mut l = GeneralLearners::new(c).unwrap();
+        let mut l = Learners::new(c).unwrap();
         let wa: Vec<f64> = weights_of(&sys.advantage_matrix())
             .iter()
             .map(|v| -v)
@@ -1347,15 +1341,15 @@ mod tests {
             0.03,
             5,
         );
-        let mut a = GeneralLearners::new(c.clone()).unwrap();
+        let mut a = Learners::new(c.clone()).unwrap();
         a.learn(300, None).unwrap();
-        let mut b = GeneralLearners::new(c.clone()).unwrap();
+        let mut b = Learners::new(c.clone()).unwrap();
         for _ in 0..3 {
             b.learn(100, None).unwrap();
         }
         assert_eq!(a.wa(), b.wa());
         assert_eq!(a.wv(), b.wv());
-        let mut big = GeneralLearners::new(GeneralConfig { n_systems: 7, ..c }).unwrap();
+        let mut big = Learners::new(Config { n_systems: 7, ..c }).unwrap();
         big.learn(300, None).unwrap();
         let na = n_weights(3);
         assert_eq!(a.wa()[..5 * na], big.wa()[..5 * na]);
@@ -1364,14 +1358,12 @@ mod tests {
     /// The protocol's transition of every system for the next time step of `l`, drawn from
     /// copies of the streams as `learn` draws them: (x, u, R_dt, x', r(x, u)).
     #[allow(clippy::type_complexity)]
-    fn protocol_transitions(
-        l: &GeneralLearners,
-    ) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    fn protocol_transitions(l: &Learners) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
         let s = l.config.system.clone();
         let (n, m) = l.dims();
         let na = n_weights(n + m);
         let mut g = Greedy::new(n, m);
-        g.box_max = l.config.maximizer == Maximizer::Box;
+        g.box_max = l.config.maximizer == Reading::Box;
         let (mut xs, mut us, mut rs, mut xns, mut rates) = (vec![], vec![], vec![], vec![], vec![]);
         for i in 0..l.n_systems() {
             let mut gp = l.batch.streams()[i][STREAM_PROTOCOL].clone();
@@ -1428,7 +1420,7 @@ mod tests {
             let mut c = config(alg, preset, dt, 6);
             c.normalizations_per_step = 2;
             c.alpha = 0.1;
-            let mut a = GeneralLearners::new(c.clone()).unwrap();
+            let mut a = Learners::new(c.clone()).unwrap();
             a.learn(50, None).unwrap();
             let mut b = a.clone();
             for _ in 0..20 {
@@ -1452,7 +1444,7 @@ mod tests {
                 b.batch.weights_mut(1).copy_from_slice(a.wv());
                 // update draws the normalizing updates as learn does, and nothing else.
                 for i in 0..6 {
-                    let st = |l: &GeneralLearners, k| rng::state(&l.batch.streams()[i][k]);
+                    let st = |l: &Learners, k| rng::state(&l.batch.streams()[i][k]);
                     assert_eq!(st(&a, STREAM_NORMALIZE), st(&b, STREAM_NORMALIZE));
                     assert_eq!(st(&b, STREAM_ACT), st(&a, STREAM_ACT));
                 }
@@ -1471,7 +1463,7 @@ mod tests {
             0.1,
             3,
         );
-        let mut l = GeneralLearners::new(c).unwrap();
+        let mut l = Learners::new(c).unwrap();
         let (wa, wv) = (l.wa().to_vec(), l.wv().to_vec());
         let mut x = vec![0.5; 6];
         x[2] = 1e200; // system 1: x^2 x^2 overflows
@@ -1500,7 +1492,7 @@ mod tests {
             0.1,
             2,
         );
-        let mut l = GeneralLearners::new(c).unwrap();
+        let mut l = Learners::new(c).unwrap();
         let before = l.save();
         let (x, u, r) = (vec![0.1; 4], vec![0.2; 2], vec![0.0; 2]);
         let name = |e: ParamError| e.name;
@@ -1527,14 +1519,14 @@ mod tests {
             0.0,
             2,
         );
-        let mut l0 = GeneralLearners::new(c0).unwrap();
+        let mut l0 = Learners::new(c0).unwrap();
         assert!(
             l0.update(&x, &u, &r, Some(&x))
                 .unwrap_err()
                 .message
                 .contains("dt = 0")
         );
-        let mut q = GeneralLearners::new(config(
+        let mut q = Learners::new(config(
             Algorithm::QLearning,
             Preset::DoubleIntegrator,
             0.1,
@@ -1558,7 +1550,7 @@ mod tests {
             0.1,
             400,
         );
-        let mut l = GeneralLearners::new(c.clone()).unwrap();
+        let mut l = Learners::new(c.clone()).unwrap();
         l.learn(30, None).unwrap();
         let x: Vec<f64> = (0..800).map(|k| ((k % 17) as f64 / 8.0) - 1.0).collect();
         let greedy = l.act(&x, false).unwrap();
@@ -1568,7 +1560,7 @@ mod tests {
             g.action(&l.wa()[i * 6..(i + 1) * 6], &mut z);
             assert_eq!(greedy[i], z[2]);
         }
-        let protocol = |l: &GeneralLearners| rng::state(&l.batch.streams()[7][STREAM_PROTOCOL]);
+        let protocol = |l: &Learners| rng::state(&l.batch.streams()[7][STREAM_PROTOCOL]);
         let p0 = protocol(&l);
         let explored = l.act(&x, true).unwrap();
         // act draws from its own stream only.
@@ -1577,10 +1569,10 @@ mod tests {
         assert!((120..280).contains(&changed), "{changed}");
         assert!(explored.iter().all(|u| (-1.0..=1.0).contains(u)));
         c.explore_prob = 0.0;
-        let mut never = GeneralLearners::new(c.clone()).unwrap();
+        let mut never = Learners::new(c.clone()).unwrap();
         assert_eq!(never.act(&x, true).unwrap(), never.act(&x, false).unwrap());
         c.explore_prob = 1.0;
-        let mut always = GeneralLearners::new(c).unwrap();
+        let mut always = Learners::new(c).unwrap();
         let u = always.act(&x, true).unwrap();
         let mean = u.iter().sum::<f64>() / 400.0;
         let mean2 = u.iter().map(|v| v * v).sum::<f64>() / 400.0;
@@ -1598,7 +1590,7 @@ mod tests {
             0.1,
             2,
         );
-        let mut l = GeneralLearners::new(c).unwrap();
+        let mut l = Learners::new(c).unwrap();
         l.learn(40, None).unwrap();
         let x = [0.3, -0.7, 1.1, 0.2];
         let u = [0.4, -0.9];
@@ -1626,7 +1618,7 @@ mod tests {
             0.1,
             2,
         );
-        let mut l = GeneralLearners::new(c).unwrap();
+        let mut l = Learners::new(c).unwrap();
         let sym = [1.0, 2.0, 3.0, 2.0, 4.0, 5.0, 3.0, 5.0, 6.0];
         let mut two = sym.to_vec();
         two.extend(sym.iter().map(|v| -v));
@@ -1676,11 +1668,11 @@ mod tests {
         for alg in [Algorithm::AdvantageUpdating, Algorithm::QLearning] {
             let mut c = config(alg, Preset::DoubleIntegrator, 0.1, 5);
             c.reward_noise_std = 0.2;
-            let mut a = GeneralLearners::new(c.clone()).unwrap();
+            let mut a = Learners::new(c.clone()).unwrap();
             a.learn(100, None).unwrap();
             a.act(&[0.1; 10], true).unwrap();
             let saved = a.save();
-            let mut b = GeneralLearners::new(c.clone()).unwrap();
+            let mut b = Learners::new(c.clone()).unwrap();
             b.restore(&saved).unwrap();
             assert_eq!(b.save(), saved);
             a.learn(100, None).unwrap();
@@ -1696,7 +1688,7 @@ mod tests {
             flag.diverged[1] = 2;
             let mut zero = saved.clone();
             zero.streams[32..64].fill(0);
-            let other = GeneralLearners::new(GeneralConfig {
+            let other = Learners::new(Config {
                 n_systems: 6,
                 ..c.clone()
             })

@@ -2,8 +2,8 @@
 //! diverged (frozen) flags, random streams and step count, with the divergence bound that
 //! decides which weights a system may hold.
 //!
-//! The 1-D learners (`learners::AdvantageUpdating`, `learners::QLearning`) and the
-//! n-dimensional ones (`general_learners::GeneralLearners`) differ in their arithmetic
+//! The paper's 1-D learners (`paper::AdvantageUpdating`, `paper::QLearning`) and those of
+//! any linear quadratic system (`linear_quadratic::Learners`) differ in their arithmetic
 //! only. What a batch *is* (its systems, where their random numbers come from, how its
 //! initial weights are drawn, what pickling saves and what a restore accepts) is one
 //! contract, kept here once so that the three cannot drift apart: a pickle's bytes, the
@@ -17,11 +17,28 @@
 //! and streams once per call or per block, so that the kernels' inner loops see the same
 //! slices they would see as fields of their own.
 
+use super::checks::within;
+use super::streams::{
+    N_STREAMS, STREAM_INIT, streams_from_bytes, streams_to_bytes, system_streams,
+};
 use crate::error::ParamError;
-use crate::learners::{INIT_RANGE, system_streams, within};
-use crate::learners::{N_STREAMS, STREAM_INIT, SavedState, streams_from_bytes, streams_to_bytes};
 use crate::memory;
 use crate::rng::{self, Generator};
+
+/// Initial weights are uniform in [-INIT_RANGE, INIT_RANGE] (paper, section 5 of the notes).
+pub const INIT_RANGE: f64 = 1e-4;
+
+/// A batch of learners' mutable state as bytes, for pickling (each learner's `save` and
+/// `restore`): its weights one after another as little-endian f64, its diverged flags one
+/// byte each, its generators (`streams::streams_to_bytes`) and its step count. Made and checked by
+/// [`Batch::save`] and [`Batch::restore`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SavedState {
+    pub weights: Vec<u8>,
+    pub diverged: Vec<u8>,
+    pub streams: Vec<u8>,
+    pub steps_taken: u64,
+}
 
 /// How a batch's weights are laid out and drawn (see [`Batch::new`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -52,11 +69,11 @@ pub struct Split<'a, const K: usize> {
 }
 
 impl<const K: usize> Batch<K> {
-    /// `n_systems` systems with the streams of `seed` (`learners::system_streams`) and
+    /// `n_systems` systems with the streams of `seed` (`streams::system_streams`) and
     /// initial weights uniform in [-INIT_RANGE, INIT_RANGE] from each system's stream 0:
     /// system after system, vector after vector in `layout.draw` order, `counts[j]`
     /// weights of vector j each. Nothing diverged, no steps taken; `bound` is the
-    /// learner's `learners::weight_bound`. A size that cannot be allocated is an error
+    /// learner's `checks::weight_bound`. A size that cannot be allocated is an error
     /// naming `n_systems`.
     pub fn new(
         seed: u64,
@@ -166,7 +183,7 @@ impl<const K: usize> Batch<K> {
 
     /// The mutable state as bytes, for pickling: the weight vectors one after another as
     /// little-endian f64 (in storage order), the diverged flags one byte each, the
-    /// generators (`learners::streams_to_bytes`) and the step count.
+    /// generators (`streams::streams_to_bytes`) and the step count.
     pub fn save(&self) -> SavedState {
         SavedState {
             weights: self

@@ -3,13 +3,16 @@
 
 use std::ops::Range;
 
-use super::{
-    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, Reading, STREAM_NORMALIZE,
-    STREAM_PROTOCOL, SavedState, Stop, Watch, check_divergence_bound, check_explore_prob,
-    check_n_systems, check_noise, check_rate, drive_block, greedy, quadratic, weight_bound, within,
-};
-use crate::batch::{Batch, Layout, Split};
+use super::{BlockState, Exploration, Maximizer, drive_block, greedy, quadratic};
 use crate::error::ParamError;
+use crate::learners::Reading;
+use crate::learners::batch::{Batch, Layout, SavedState, Split};
+use crate::learners::checks::{
+    check_divergence_bound, check_explore_prob, check_n_systems, check_noise, check_rate,
+    weight_bound, within,
+};
+use crate::learners::stopping::{self, Kernel, Stop, Watch};
+use crate::learners::streams::{N_STREAMS, STREAM_NORMALIZE, STREAM_PROTOCOL};
 use crate::rng::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use crate::rng::{self, Generator};
 use crate::systems::{self, OptimalSolution, PaperSystem};
@@ -34,7 +37,7 @@ pub struct AdvantageConfig {
     /// Normalizing updates per learning update (0: learning only).
     pub normalizations_per_step: u32,
     pub seed: u64,
-    /// The reading of the greedy action and maximum (see the module docs of `learners`).
+    /// The reading of the greedy action and maximum ([`Reading`]).
     pub maximizer: Reading,
     /// None (the paper's: only non-finite weights diverge) or a bound on |w|.
     pub divergence_bound: Option<f64>,
@@ -320,7 +323,7 @@ impl AdvantageUpdating {
         self.batch.n_systems()
     }
 
-    /// The explicit divergence bound on |w|, if any (see the module docs of `learners`).
+    /// The explicit divergence bound on |w|, if any ([`Reading`]).
     pub fn divergence_bound(&self) -> Option<f64> {
         self.config.divergence_bound
     }
@@ -387,9 +390,9 @@ impl AdvantageUpdating {
         super::policy_error(self.w3(), self.w4(), self.diverged(), self.solution.k1)
     }
 
-    /// Runs up to `max_steps` protocol time steps (see [`super::run`]).
+    /// Runs up to `max_steps` protocol time steps (see [`stopping::run`]).
     pub fn learn(&mut self, max_steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
-        super::run(self, max_steps, tol)
+        stopping::run(self, max_steps, tol)
     }
 
     /// One learning update (11 and 12, or 14 and 12 at dt = 0) for every system from the
@@ -927,7 +930,8 @@ fn commit<const FROZEN: bool>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learners::{INIT_RANGE, STREAM_INIT, STREAM_NOISE};
+    use crate::learners::INIT_RANGE;
+    use crate::learners::streams::{STREAM_INIT, STREAM_NOISE};
 
     pub(crate) fn config(dt: f64) -> AdvantageConfig {
         AdvantageConfig {
@@ -1151,7 +1155,7 @@ mod tests {
     #[test]
     fn draws_w2_w3_w4_w1_and_saves_w1_w2_w3_w4() {
         let l = AdvantageUpdating::new(config(0.03)).unwrap();
-        let mut g = crate::learners::system_streams(1, 1).unwrap()[0][STREAM_INIT].clone();
+        let mut g = crate::learners::streams::system_streams(1, 1).unwrap()[0][STREAM_INIT].clone();
         let drawn: Vec<f64> = (0..4)
             .map(|_| rng::uniform(&mut g, -INIT_RANGE, INIT_RANGE))
             .collect();

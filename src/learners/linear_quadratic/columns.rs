@@ -1,9 +1,9 @@
-//! The column kernel of [`GeneralLearners::learn`] for small systems (n <= 4 states,
+//! The column kernel of [`Learners::learn`] for small systems (n <= 4 states,
 //! m <= 2 actions, [`supported`]): the same numbers as the scalar loop of
-//! `GeneralLearners::learn` (and its frozen copy, the test oracle `super::reference`), bit
+//! `Learners::learn` (and its frozen copy, the test oracle `tests::reference`), bit
 //! for bit, ten to twenty times faster.
 //!
-//! What makes it fast, as in the 1-D kernels (`crate::learners::advantage`):
+//! What makes it fast, as in the 1-D kernels (`crate::learners::paper::advantage`):
 //! - the sizes are const parameters, so every loop over states, actions and weights unrolls
 //!   and the weights of a system live in registers;
 //! - the greedy action's m x m solve is written out for m = 1 and m = 2: the same
@@ -25,11 +25,10 @@
 //! they are written as plain chains of additions. Frozen systems and the padding of a
 //! partial block compute too, but neither their weights nor their generators change.
 
-use super::{
-    Algorithm, GeneralLearners, Maximizer, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL,
-};
-use crate::batch::Split;
-use crate::learners::Stop;
+use super::{Algorithm, Learners, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL};
+use crate::learners::Reading;
+use crate::learners::batch::Split;
+use crate::learners::stopping::Stop;
 use crate::rng::lanes::{self, BLOCK, Col, LANES, Words, frozen_mask};
 use crate::rng::{self, Generator};
 
@@ -181,7 +180,7 @@ fn greedy<const N: usize, const M: usize, const NA: usize, const BOX: bool>(
     u
 }
 
-/// ||K_hat - K||_F of one system, +inf when undefined (`GeneralLearners::gain_error`).
+/// ||K_hat - K||_F of one system, +inf when undefined (`Learners::gain_error`).
 #[inline(always)]
 fn gain_error<const N: usize, const M: usize, const NA: usize>(
     w: &[f64; NA],
@@ -430,13 +429,13 @@ pub(super) fn supported(n: usize, m: usize) -> bool {
 /// Runs `learn` through the column kernel when the sizes have one ([`supported`]), else
 /// returns None.
 pub(super) fn learn(
-    l: &mut GeneralLearners,
+    l: &mut Learners,
     max_steps: u64,
     tol: Option<f64>,
 ) -> Option<(u64, Option<Stop>)> {
     let s = &l.config.system;
     let au = l.config.algorithm == Algorithm::AdvantageUpdating;
-    let bx = l.config.maximizer == Maximizer::Box;
+    let bx = l.config.maximizer == Reading::Box;
     macro_rules! sizes {
         ($(($n:literal, $m:literal)),*) => {
             match (s.n_states(), s.n_actions()) {
@@ -464,7 +463,7 @@ fn by_algorithm<
     const NA: usize,
     const NV: usize,
 >(
-    l: &mut GeneralLearners,
+    l: &mut Learners,
     au: bool,
     bx: bool,
     max_steps: u64,
@@ -487,7 +486,7 @@ fn learn_sized<
     const AU: bool,
     const BOX: bool,
 >(
-    l: &mut GeneralLearners,
+    l: &mut Learners,
     max_steps: u64,
     tol: Option<f64>,
 ) -> (u64, Option<Stop>) {
@@ -548,7 +547,7 @@ fn learn_sized<
 
 /// The constants exactly as the scalar kernel computes them.
 fn consts<const N: usize, const M: usize, const P: usize>(
-    l: &GeneralLearners,
+    l: &Learners,
     au: bool,
 ) -> Consts<N, M, P> {
     let s = &*l.config.system;
@@ -590,7 +589,7 @@ fn consts<const N: usize, const M: usize, const P: usize>(
 /// Systems `range` (at most BLOCK) into columns; the padding up to whole vectors copies the
 /// last system and is frozen.
 fn load_block<const NA: usize, const NV: usize>(
-    l: &GeneralLearners,
+    l: &Learners,
     range: std::ops::Range<usize>,
 ) -> Block<NA, NV> {
     let len = range.len();
@@ -623,7 +622,7 @@ fn load_block<const NA: usize, const NV: usize>(
 }
 
 fn store_block<const NA: usize, const NV: usize>(
-    l: &mut GeneralLearners,
+    l: &mut Learners,
     start: usize,
     b: &Block<NA, NV>,
 ) {
@@ -649,7 +648,7 @@ fn store_block<const NA: usize, const NV: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::general_learners::GeneralConfig;
+    use crate::learners::linear_quadratic::Config;
     use crate::systems::Preset;
     use std::sync::Arc;
 
@@ -664,7 +663,7 @@ mod tests {
                 }
                 .build(0.1, 0.9)
                 .unwrap();
-                let mut l = GeneralLearners::new(GeneralConfig {
+                let mut l = Learners::new(Config {
                     algorithm: Algorithm::QLearning,
                     n_systems: 3,
                     system: Arc::new(system),
@@ -675,7 +674,7 @@ mod tests {
                     explore_prob: 0.5,
                     normalizations_per_step: 1,
                     seed: 0,
-                    maximizer: Maximizer::Linear,
+                    maximizer: Reading::Linear,
                 })
                 .unwrap();
                 assert_eq!(learn(&mut l, 1, None).is_some(), supported(n, m), "{n} {m}");

@@ -3,13 +3,16 @@
 
 use std::ops::Range;
 
-use super::{
-    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, Reading, STREAM_PROTOCOL, SavedState,
-    Stop, Transition, Watch, check_divergence_bound, check_explore_prob, check_n_systems,
-    check_noise, check_rate, drive_block, greedy, quadratic, weight_bound, within,
-};
-use crate::batch::{Batch, Layout, Split};
+use super::{BlockState, Exploration, Maximizer, Transition, drive_block, greedy, quadratic};
 use crate::error::ParamError;
+use crate::learners::Reading;
+use crate::learners::batch::{Batch, Layout, SavedState, Split};
+use crate::learners::checks::{
+    check_divergence_bound, check_explore_prob, check_n_systems, check_noise, check_rate,
+    weight_bound, within,
+};
+use crate::learners::stopping::{self, Kernel, Stop, Watch};
+use crate::learners::streams::{N_STREAMS, STREAM_PROTOCOL};
 use crate::rng::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use crate::rng::{self, Generator};
 use crate::systems::{self, OptimalSolution, PaperSystem};
@@ -25,7 +28,7 @@ pub struct QLearningConfig {
     pub reward_noise_std: f64,
     pub explore_prob: f64,
     pub seed: u64,
-    /// The reading of the greedy action and maximum (see the module docs of `learners`).
+    /// The reading of the greedy action and maximum ([`Reading`]).
     pub maximizer: Reading,
     /// None (the paper's: only non-finite weights diverge) or a bound on |w|.
     pub divergence_bound: Option<f64>,
@@ -164,7 +167,7 @@ impl QLearning {
         self.batch.n_systems()
     }
 
-    /// The explicit divergence bound on |w|, if any (see the module docs of `learners`).
+    /// The explicit divergence bound on |w|, if any ([`Reading`]).
     pub fn divergence_bound(&self) -> Option<f64> {
         self.config.divergence_bound
     }
@@ -222,7 +225,7 @@ impl QLearning {
     }
 
     pub fn learn(&mut self, max_steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
-        super::run(self, max_steps, tol)
+        stopping::run(self, max_steps, tol)
     }
 
     /// One Q-learning update (eq. 7) for every system from the given transitions; `r` is
@@ -553,7 +556,8 @@ fn step_block_body<const FROZEN: bool, const LINEAR: bool>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learners::{AdvantageConfig, AdvantageUpdating, STREAM_NOISE};
+    use crate::learners::paper::{AdvantageConfig, AdvantageUpdating};
+    use crate::learners::streams::STREAM_NOISE;
 
     fn config(dt: f64) -> QLearningConfig {
         QLearningConfig {
