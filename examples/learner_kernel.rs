@@ -13,7 +13,9 @@
 
 use std::time::Instant;
 
-use _core::learners::{AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, Reading};
+use _core::learners::{
+    AdvantageConfig, AdvantageUpdating, PaperLearner, QLearning, QLearningConfig, Reading,
+};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

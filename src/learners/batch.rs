@@ -266,6 +266,50 @@ impl<const K: usize> Batch<K> {
     }
 }
 
+/// What every batched learner (the paper's 1-D learners and those of any linear quadratic
+/// system) answers from its [`Batch`], written once: its size, step count, diverged flags,
+/// the weights it admits, and its saved state.
+pub trait Batched<const K: usize> {
+    fn batch(&self) -> &Batch<K>;
+
+    fn batch_mut(&mut self) -> &mut Batch<K>;
+
+    fn n_systems(&self) -> usize {
+        self.batch().n_systems()
+    }
+
+    /// The steps taken: time steps of `learn` and calls of `update`.
+    fn steps_taken(&self) -> u64 {
+        self.batch().steps()
+    }
+
+    /// Whether `more` steps fit the 64-bit step count (an error naming `name` if not).
+    fn check_more_steps(&self, more: u64, name: &'static str) -> Result<(), ParamError> {
+        self.batch().check_more_steps(more, name)
+    }
+
+    /// Which systems diverged (and are frozen).
+    fn diverged(&self) -> &[bool] {
+        self.batch().diverged()
+    }
+
+    /// Whether `w` is a weight a system may hold: finite and within any divergence bound.
+    fn admits(&self, w: f64) -> bool {
+        self.batch().admits(w)
+    }
+
+    /// The mutable state (weights, diverged flags, generators, step count), for pickling
+    /// ([`Batch::save`]).
+    fn save(&self) -> SavedState {
+        self.batch().save()
+    }
+
+    /// Restores what [`Self::save`] gave, all or nothing (see [`Batch::restore`]).
+    fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
+        self.batch_mut().restore(saved)
+    }
+}
+
 /// Room for `count` weights of each of `n` systems, or an error naming `n_systems`.
 fn weight_buffer(n: usize, count: usize) -> Result<Vec<f64>, ParamError> {
     let len = n

@@ -31,8 +31,8 @@ pub mod reading;
 pub mod stopping;
 pub mod streams;
 
-pub use batch::{INIT_RANGE, SavedState};
-pub use paper::{AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig};
+pub use batch::{Batched, INIT_RANGE, SavedState};
+pub use paper::{AdvantageConfig, AdvantageUpdating, PaperLearner, QLearning, QLearningConfig};
 pub use reading::Reading;
 pub use stopping::Stop;
 

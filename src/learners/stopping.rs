@@ -5,6 +5,7 @@
 
 use std::ops::Range;
 
+use super::batch::Batched;
 use crate::rng::lanes::BLOCK;
 
 /// Why `learn` stopped before its step budget.
@@ -26,10 +27,7 @@ pub(crate) struct Watch {
 }
 
 /// A batch of learners that the shared `learn` driver can run.
-pub(crate) trait Kernel: Clone {
-    fn n_systems(&self) -> usize;
-    fn any_diverged(&self) -> bool;
-    fn add_steps(&mut self, steps: u64);
+pub(crate) trait Kernel<const K: usize>: Batched<K> + Clone {
     /// Runs `steps` time steps of the paper's protocol for the systems in `range`, adding to
     /// `watch` if given.
     fn run_block(&mut self, range: Range<usize>, steps: usize, watch: Option<&mut Watch>);
@@ -41,9 +39,13 @@ pub(crate) trait Kernel: Clone {
 ///
 /// The result does not depend on how a run is cut into calls: systems are independent,
 /// and the criterion's sum runs over the systems in index order whatever the blocking.
-pub(crate) fn run<K: Kernel>(k: &mut K, steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
+pub(crate) fn run<const W: usize, L: Kernel<W>>(
+    k: &mut L,
+    steps: u64,
+    tol: Option<f64>,
+) -> (u64, Option<Stop>) {
     let n = k.n_systems();
-    let blocks = |k: &mut K, steps: usize, mut watch: Option<&mut Watch>| {
+    let blocks = |k: &mut L, steps: usize, mut watch: Option<&mut Watch>| {
         let mut lo = 0;
         while lo < n {
             let hi = (lo + BLOCK).min(n);
@@ -53,10 +55,10 @@ pub(crate) fn run<K: Kernel>(k: &mut K, steps: u64, tol: Option<f64>) -> (u64, O
     };
     let Some(tol) = tol else {
         blocks(k, steps as usize, None);
-        k.add_steps(steps);
+        k.batch_mut().add_steps(steps);
         return (steps, None);
     };
-    if k.any_diverged() {
+    if k.batch().any_diverged() {
         return (0, Some(Stop::Diverged));
     }
     let start = k.clone();
@@ -77,14 +79,14 @@ pub(crate) fn run<K: Kernel>(k: &mut K, steps: u64, tol: Option<f64>) -> (u64, O
     });
     match stop {
         None => {
-            k.add_steps(steps);
+            k.batch_mut().add_steps(steps);
             (steps, None)
         }
         Some((s, why)) => {
             // Rerun from the chunk's start to exactly the stopping step.
             *k = start;
             blocks(k, s + 1, None);
-            k.add_steps(s as u64 + 1);
+            k.batch_mut().add_steps(s as u64 + 1);
             (s as u64 + 1, Some(why))
         }
     }

@@ -267,7 +267,6 @@ pub(crate) fn into_py<'py>(py: Python<'py>, a: ArrayD<f64>) -> PyResult<Bound<'p
 
 mod convert;
 mod env;
-mod general_learners;
 mod learners;
 mod lq_env;
 mod systems;

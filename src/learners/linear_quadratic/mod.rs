@@ -71,7 +71,7 @@
 use std::sync::Arc;
 
 use super::Reading;
-use super::batch::{Batch, Layout, SavedState, Split};
+use super::batch::{Batch, Batched, Layout, Split};
 use super::checks::{check_explore_prob, check_n_systems, check_noise, check_rate, check_tol};
 use super::stopping::Stop;
 use super::streams::{N_STREAMS, STREAM_ACT, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL};
@@ -371,15 +371,6 @@ impl Learners {
     pub fn config(&self) -> &Config {
         &self.config
     }
-    pub fn n_systems(&self) -> usize {
-        self.batch.n_systems()
-    }
-    pub fn steps(&self) -> u64 {
-        self.batch.steps()
-    }
-    pub fn diverged(&self) -> &[bool] {
-        self.batch.diverged()
-    }
     /// A's (or Q's) weights, system after system.
     pub fn wa(&self) -> &[f64] {
         self.batch.weights(0)
@@ -387,11 +378,6 @@ impl Learners {
     /// V's weights, system after system (empty for Q-learning).
     pub fn wv(&self) -> &[f64] {
         self.batch.weights(1)
-    }
-
-    /// Whether `more` steps fit the 64-bit step count (an error naming `name` if not).
-    pub fn check_more_steps(&self, more: u64, name: &'static str) -> Result<(), ParamError> {
-        self.batch.check_more_steps(more, name)
     }
 
     fn dims(&self) -> (usize, usize) {
@@ -908,17 +894,18 @@ impl Learners {
         self.batch.weights_mut(1).copy_from_slice(&wv);
         Ok(())
     }
+}
 
-    /// The mutable state, for pickling: A's (or Q's) weights then V's as little-endian f64,
-    /// the diverged flags, the generators and the step count (the 1-D learners' format).
-    pub fn save(&self) -> SavedState {
-        self.batch.save()
+/// The saved state ([`Batched::save`]) holds A's (or Q's) weights, then V's, as
+/// little-endian f64, the diverged flags, the generators and the step count: the 1-D
+/// learners' format.
+impl Batched<2> for Learners {
+    fn batch(&self) -> &Batch<2> {
+        &self.batch
     }
 
-    /// Restores what [`Self::save`] gave, all or nothing: lengths that fit this learner,
-    /// finite weights, flags 0 or 1, no all-zero generator state.
-    pub fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
-        self.batch.restore(saved)
+    fn batch_mut(&mut self) -> &mut Batch<2> {
+        &mut self.batch
     }
 }
 
@@ -1451,7 +1438,7 @@ mod tests {
                 // The protocol's draws were the caller's: move on to the next ones.
                 b.batch.streams_mut().clone_from_slice(a.batch.streams());
             }
-            assert_eq!(b.steps(), 70);
+            assert_eq!(b.steps_taken(), 70);
         }
     }
 
@@ -1677,7 +1664,10 @@ mod tests {
             assert_eq!(b.save(), saved);
             a.learn(100, None).unwrap();
             b.learn(100, None).unwrap();
-            assert_eq!((a.wa(), a.wv(), a.steps()), (b.wa(), b.wv(), b.steps()));
+            assert_eq!(
+                (a.wa(), a.wv(), a.steps_taken()),
+                (b.wa(), b.wv(), b.steps_taken())
+            );
             assert_eq!(a.act(&[0.2; 10], true), b.act(&[0.2; 10], true));
             let state = b.save();
             let mut short = saved.clone();

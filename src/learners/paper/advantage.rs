@@ -3,10 +3,10 @@
 
 use std::ops::Range;
 
-use super::{BlockState, Exploration, Maximizer, drive_block, greedy, quadratic};
+use super::{BlockState, Exploration, Maximizer, PaperLearner, drive_block, greedy, quadratic};
 use crate::error::ParamError;
 use crate::learners::Reading;
-use crate::learners::batch::{Batch, Layout, SavedState, Split};
+use crate::learners::batch::{Batch, Batched, Layout, Split};
 use crate::learners::checks::{
     check_divergence_bound, check_explore_prob, check_n_systems, check_noise, check_rate,
     weight_bound, within,
@@ -315,79 +315,13 @@ impl AdvantageUpdating {
         &self.config
     }
 
-    pub fn solution(&self) -> &OptimalSolution {
-        &self.solution
-    }
-
-    pub fn n_systems(&self) -> usize {
-        self.batch.n_systems()
-    }
-
-    /// The explicit divergence bound on |w|, if any ([`Reading`]).
-    pub fn divergence_bound(&self) -> Option<f64> {
-        self.config.divergence_bound
-    }
-
-    /// Whether `w` is a weight a system may hold: finite and within any divergence bound.
-    pub fn admits(&self, w: f64) -> bool {
-        self.batch.admits(w)
-    }
-
-    pub fn steps_taken(&self) -> u64 {
-        self.batch.steps()
-    }
-
-    /// Whether `more` steps fit the 64-bit step count (an error naming `name` if not).
-    pub fn check_more_steps(&self, more: u64, name: &'static str) -> Result<(), ParamError> {
-        self.batch.check_more_steps(more, name)
-    }
-
-    /// Which systems diverged (and are frozen).
-    pub fn diverged(&self) -> &[bool] {
-        self.batch.diverged()
-    }
-
     pub fn w1(&self) -> &[f64] {
         self.batch.weights(0)
-    }
-
-    pub fn w2(&self) -> &[f64] {
-        self.batch.weights(1)
-    }
-
-    pub fn w3(&self) -> &[f64] {
-        self.batch.weights(2)
-    }
-
-    pub fn w4(&self) -> &[f64] {
-        self.batch.weights(3)
     }
 
     /// w1 to change in place (one weight per system; the caller checks [`Self::admits`]).
     pub fn w1_mut(&mut self) -> &mut [f64] {
         self.batch.weights_mut(0)
-    }
-
-    pub fn w2_mut(&mut self) -> &mut [f64] {
-        self.batch.weights_mut(1)
-    }
-
-    pub fn w3_mut(&mut self) -> &mut [f64] {
-        self.batch.weights_mut(2)
-    }
-
-    pub fn w4_mut(&mut self) -> &mut [f64] {
-        self.batch.weights_mut(3)
-    }
-
-    /// k_hat = w3 / (2 w4) for every system.
-    pub fn policy_gains(&self) -> Vec<f64> {
-        super::policy_gains(self.w3(), self.w4())
-    }
-
-    /// Mean |k_hat - k1| over the systems that have not diverged ([`super::policy_error`]).
-    pub fn policy_error(&self) -> f64 {
-        super::policy_error(self.w3(), self.w4(), self.diverged(), self.solution.k1)
     }
 
     /// Runs up to `max_steps` protocol time steps (see [`stopping::run`]).
@@ -473,32 +407,31 @@ impl AdvantageUpdating {
             .map(|i| greedy(r, w2[i], w3[i], w4[i], x[i]).1)
             .collect()
     }
+}
 
-    /// The mutable state (weights, diverged flags, generators, step count), for pickling.
-    /// The weights are saved in the order w1, w2, w3, w4.
-    pub fn save(&self) -> SavedState {
-        self.batch.save()
+impl Batched<4> for AdvantageUpdating {
+    fn batch(&self) -> &Batch<4> {
+        &self.batch
     }
 
-    /// Restores what [`Self::save`] gave, all or nothing (see [`Batch::restore`]).
-    pub fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
-        self.batch.restore(saved)
+    fn batch_mut(&mut self) -> &mut Batch<4> {
+        &mut self.batch
     }
 }
 
-impl Kernel for AdvantageUpdating {
-    fn n_systems(&self) -> usize {
-        self.batch.n_systems()
+impl PaperLearner<4> for AdvantageUpdating {
+    const W2: usize = 1;
+
+    fn solution(&self) -> &OptimalSolution {
+        &self.solution
     }
 
-    fn any_diverged(&self) -> bool {
-        self.batch.any_diverged()
+    fn divergence_bound(&self) -> Option<f64> {
+        self.config.divergence_bound
     }
+}
 
-    fn add_steps(&mut self, steps: u64) {
-        self.batch.add_steps(steps);
-    }
-
+impl Kernel<4> for AdvantageUpdating {
     fn run_block(&mut self, range: Range<usize>, steps: usize, watch: Option<&mut Watch>) {
         let c = self.consts;
         let norms = self.config.normalizations_per_step;

@@ -22,13 +22,63 @@ pub mod advantage;
 pub mod qlearning;
 
 use super::Reading;
+use super::batch::Batched;
 use super::stopping::Watch;
 use super::streams::{N_STREAMS, STREAM_ACT, STREAM_NOISE};
 use crate::rng::{self, Generator};
-use crate::systems::PaperSystem;
+use crate::systems::{OptimalSolution, PaperSystem};
 
 pub use advantage::{AdvantageConfig, AdvantageUpdating};
 pub use qlearning::{QLearning, QLearningConfig};
+
+/// What both of the paper's learners answer alike from their weights, written once: A's
+/// (or Q's) weights w2, w3, w4 (weight vectors `W2`, `W2 + 1` and `W2 + 2` of the batch,
+/// one weight per system each), the learned gains and the paper's criterion.
+pub trait PaperLearner<const K: usize>: Batched<K> {
+    /// Where w2 is among the batch's weight vectors (advantage updating stores w1 first).
+    const W2: usize;
+
+    /// The exact solution of the learner's (dt, gamma): k1 is the criterion's gain.
+    fn solution(&self) -> &OptimalSolution;
+
+    /// The explicit divergence bound on |w|, if any (see `crate::learners::checks`).
+    fn divergence_bound(&self) -> Option<f64>;
+
+    fn w2(&self) -> &[f64] {
+        self.batch().weights(Self::W2)
+    }
+
+    fn w3(&self) -> &[f64] {
+        self.batch().weights(Self::W2 + 1)
+    }
+
+    fn w4(&self) -> &[f64] {
+        self.batch().weights(Self::W2 + 2)
+    }
+
+    /// w2 to change in place (one weight per system; the caller checks `admits`).
+    fn w2_mut(&mut self) -> &mut [f64] {
+        self.batch_mut().weights_mut(Self::W2)
+    }
+
+    fn w3_mut(&mut self) -> &mut [f64] {
+        self.batch_mut().weights_mut(Self::W2 + 1)
+    }
+
+    fn w4_mut(&mut self) -> &mut [f64] {
+        self.batch_mut().weights_mut(Self::W2 + 2)
+    }
+
+    /// k_hat = w3 / (2 w4) for every system.
+    fn policy_gains(&self) -> Vec<f64> {
+        policy_gains(self.w3(), self.w4())
+    }
+
+    /// The paper's criterion, mean |k_hat - k1| over all systems ([`policy_error`]).
+    fn policy_error(&self) -> f64 {
+        policy_error(self.w3(), self.w4(), self.diverged(), self.solution().k1)
+    }
+}
 
 use crate::rng::lanes::{self, BLOCK, LANES};
 

@@ -3,10 +3,12 @@
 
 use std::ops::Range;
 
-use super::{BlockState, Exploration, Maximizer, Transition, drive_block, greedy, quadratic};
+use super::{
+    BlockState, Exploration, Maximizer, PaperLearner, Transition, drive_block, greedy, quadratic,
+};
 use crate::error::ParamError;
 use crate::learners::Reading;
-use crate::learners::batch::{Batch, Layout, SavedState, Split};
+use crate::learners::batch::{Batch, Batched, Layout, Split};
 use crate::learners::checks::{
     check_divergence_bound, check_explore_prob, check_n_systems, check_noise, check_rate,
     weight_bound, within,
@@ -159,71 +161,6 @@ impl QLearning {
         &self.config
     }
 
-    pub fn solution(&self) -> &OptimalSolution {
-        &self.solution
-    }
-
-    pub fn n_systems(&self) -> usize {
-        self.batch.n_systems()
-    }
-
-    /// The explicit divergence bound on |w|, if any ([`Reading`]).
-    pub fn divergence_bound(&self) -> Option<f64> {
-        self.config.divergence_bound
-    }
-
-    /// Whether `w` is a weight a system may hold: finite and within any divergence bound.
-    pub fn admits(&self, w: f64) -> bool {
-        self.batch.admits(w)
-    }
-
-    pub fn steps_taken(&self) -> u64 {
-        self.batch.steps()
-    }
-
-    /// Whether `more` steps fit the 64-bit step count (an error naming `name` if not).
-    pub fn check_more_steps(&self, more: u64, name: &'static str) -> Result<(), ParamError> {
-        self.batch.check_more_steps(more, name)
-    }
-
-    /// Which systems diverged (and are frozen).
-    pub fn diverged(&self) -> &[bool] {
-        self.batch.diverged()
-    }
-
-    pub fn w2(&self) -> &[f64] {
-        self.batch.weights(0)
-    }
-
-    pub fn w3(&self) -> &[f64] {
-        self.batch.weights(1)
-    }
-
-    pub fn w4(&self) -> &[f64] {
-        self.batch.weights(2)
-    }
-
-    /// w2 to change in place (one weight per system; the caller checks [`Self::admits`]).
-    pub fn w2_mut(&mut self) -> &mut [f64] {
-        self.batch.weights_mut(0)
-    }
-
-    pub fn w3_mut(&mut self) -> &mut [f64] {
-        self.batch.weights_mut(1)
-    }
-
-    pub fn w4_mut(&mut self) -> &mut [f64] {
-        self.batch.weights_mut(2)
-    }
-
-    pub fn policy_gains(&self) -> Vec<f64> {
-        super::policy_gains(self.w3(), self.w4())
-    }
-
-    pub fn policy_error(&self) -> f64 {
-        super::policy_error(self.w3(), self.w4(), self.diverged(), self.solution.k1)
-    }
-
     pub fn learn(&mut self, max_steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
         stopping::run(self, max_steps, tol)
     }
@@ -282,32 +219,31 @@ impl QLearning {
             .map(|i| greedy(r, w2[i], w3[i], w4[i], x[i]).1)
             .collect()
     }
+}
 
-    /// The mutable state (weights, diverged flags, generators, step count), for pickling.
-    /// The weights are saved in the order w2, w3, w4.
-    pub fn save(&self) -> SavedState {
-        self.batch.save()
+impl Batched<3> for QLearning {
+    fn batch(&self) -> &Batch<3> {
+        &self.batch
     }
 
-    /// Restores what [`Self::save`] gave, all or nothing (see [`Batch::restore`]).
-    pub fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
-        self.batch.restore(saved)
+    fn batch_mut(&mut self) -> &mut Batch<3> {
+        &mut self.batch
     }
 }
 
-impl Kernel for QLearning {
-    fn n_systems(&self) -> usize {
-        self.batch.n_systems()
+impl PaperLearner<3> for QLearning {
+    const W2: usize = 0;
+
+    fn solution(&self) -> &OptimalSolution {
+        &self.solution
     }
 
-    fn any_diverged(&self) -> bool {
-        self.batch.any_diverged()
+    fn divergence_bound(&self) -> Option<f64> {
+        self.config.divergence_bound
     }
+}
 
-    fn add_steps(&mut self, steps: u64) {
-        self.batch.add_steps(steps);
-    }
-
+impl Kernel<3> for QLearning {
     fn run_block(&mut self, range: Range<usize>, steps: usize, watch: Option<&mut Watch>) {
         let c = self.consts;
         let len = range.len();

@@ -7,7 +7,7 @@
 
 use crate::error::ParamError;
 use crate::learners::Reading;
-use crate::learners::batch::Split;
+use crate::learners::batch::{Batched, Split};
 use crate::learners::checks::check_tol;
 use crate::learners::linear_quadratic::{
     Algorithm, Learners, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL, n_weights,
@@ -406,7 +406,7 @@ mod tests {
             bits(l.wa()),
             bits(l.wv()),
             l.diverged().to_vec(),
-            l.steps(),
+            l.steps_taken(),
             l.batch.streams().iter().flatten().map(rng::state).collect(),
             l.policy_error().to_bits(),
         )

@@ -1,22 +1,21 @@
-//! The n-dimensional half of the learner classes (`crate::general_learners`): what
+//! The n-dimensional half of the learner classes (`crate::learners::linear_quadratic`): what
 //! `AdvantageUpdating` and `QLearning` do when they learn a `LinearQuadratic` system
 //! (`system=`). Each function takes the core, converts and checks the arguments, and
-//! returns numpy arrays; `learners` dispatches to them.
+//! returns numpy arrays; `classes` dispatches to them.
 
 use std::sync::Arc;
 
 use numpy::{IntoPyArray, PyArray1, PyArray3};
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::sync::PyOnceLock;
-use pyo3::types::{PyByteArray, PyBytes, PyDict, PyTuple};
+use pyo3::types::PyDict;
 
-use super::convert::{integer_arg, real_shaped, real_vector};
-use super::learners::{PyLearnResult, array, learn_loop, result};
-use super::systems::linear_quadratic::PyLinearQuadratic;
-use super::{no_panic, value_error};
-use crate::learners::linear_quadratic::{Algorithm, Config, Learners, matrix_of, n_weights};
-use crate::learners::{Reading, SavedState};
+use super::common::{PyLearnResult, array, learn_loop, matrices, matrices_arg, result};
+use crate::learners::linear_quadratic::{Algorithm, Config, Learners};
+use crate::learners::{Batched, Reading};
+use crate::python::convert::{real_shaped, real_vector};
+use crate::python::systems::linear_quadratic::PyLinearQuadratic;
+use crate::python::{no_panic, value_error};
 
 /// System-updates per call into the kernel between two checks for Ctrl-C: a chunk should
 /// take well under a second. The scalar kernel (larger systems) runs ~1e7 updates per second
@@ -61,26 +60,10 @@ pub(super) fn learn(
     };
     // Chunks all of one size (unwatched): the kernel checks `tol` at every step.
     let (done, learned) = learn_loop(py, updates, l.n_systems(), max_steps, false, |py, s| {
-        py.detach(|| super::no_panic(|| l.learn(s, tol)))?
+        py.detach(|| no_panic(|| l.learn(s, tol)))?
             .map_err(value_error)
     })?;
     Ok(result(done, learned, l.policy_error(), l.diverged()))
-}
-
-/// The symmetric matrices of each system's weights: (n_systems, k, k).
-pub(super) fn matrices<'py>(py: Python<'py>, w: &[f64], k: usize) -> Bound<'py, PyArray3<f64>> {
-    let per = n_weights(k);
-    let systems = w.len().checked_div(per).unwrap_or(0);
-    let mut out = numpy::ndarray::Array3::zeros((systems, k, k));
-    for s in 0..systems {
-        let m = matrix_of(&w[s * per..(s + 1) * per], k);
-        for i in 0..k {
-            for j in 0..k {
-                out[[s, i, j]] = m[(i, j)];
-            }
-        }
-    }
-    out.into_pyarray(py)
 }
 
 /// (n_systems, n, m) of a learner.
@@ -101,32 +84,6 @@ fn actions_arg(name: &str, ob: &Bound<'_, PyAny>, l: &Learners) -> PyResult<Vec<
     real_shaped(name, ob, &[ns, m], "one action of n_actions per system")
 }
 
-/// Symmetric k x k matrices, one per system.
-pub(super) fn matrices_arg(
-    name: &str,
-    ob: &Bound<'_, PyAny>,
-    n_systems: usize,
-    k: usize,
-) -> PyResult<Vec<f64>> {
-    real_shaped(
-        name,
-        ob,
-        &[n_systems, k, k],
-        "one symmetric matrix per system",
-    )
-}
-
-/// `copyreg.__newobj_ex__`, looked up once: `__reduce__` calls the constructor with
-/// keyword arguments through it (`system` is keyword-only), for every pickle protocol.
-pub(super) fn newobj_ex(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
-    static NEWOBJ_EX: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
-    NEWOBJ_EX
-        .get_or_try_init(py, || {
-            Ok::<_, PyErr>(py.import("copyreg")?.getattr("__newobj_ex__")?.unbind())
-        })
-        .map(|f| f.bind(py).clone())
-}
-
 /// The keyword arguments of both constructors, from a learner's configuration.
 pub(super) fn shared_kwargs<'py>(py: Python<'py>, l: &Learners) -> PyResult<Bound<'py, PyDict>> {
     let c = l.config();
@@ -139,53 +96,6 @@ pub(super) fn shared_kwargs<'py>(py: Python<'py>, l: &Learners) -> PyResult<Boun
     kw.set_item("seed", c.seed)?;
     kw.set_item("maximizer", c.maximizer.name())?;
     Ok(kw)
-}
-
-/// A state from `__getstate__`: (weights, diverged, generators, steps), the first three
-/// bytes (or bytearray), the last an integer in [0, 2**64); TypeError or ValueError naming
-/// what is wrong otherwise. Its content is checked by `Learners::restore`.
-pub(super) fn state_arg(class: &str, state: &Bound<'_, PyAny>) -> PyResult<SavedState> {
-    let shape = || {
-        PyTypeError::new_err(format!(
-            "{class}: state must be a tuple (weights: bytes, diverged: bytes, generators: \
-             bytes, steps: int), as __getstate__ returns"
-        ))
-    };
-    let t = state.cast::<PyTuple>().map_err(|_| shape())?;
-    if t.len() != 4 {
-        return Err(shape());
-    }
-    let bytes = |i: usize| -> PyResult<Vec<u8>> {
-        let item = t.get_item(i)?;
-        if let Ok(b) = item.cast::<PyBytes>() {
-            Ok(b.as_bytes().to_vec())
-        } else if let Ok(b) = item.cast::<PyByteArray>() {
-            Ok(b.to_vec())
-        } else {
-            Err(shape())
-        }
-    };
-    let (weights, diverged, streams) = (bytes(0)?, bytes(1)?, bytes(2)?);
-    // Only a non-integer becomes the error about the state's form: anything else (an
-    // integer beyond 128 bits, a KeyboardInterrupt) propagates as it is.
-    let steps = integer_arg("steps", &t.get_item(3)?).map_err(|e| {
-        if e.is_instance_of::<PyTypeError>(state.py()) {
-            shape()
-        } else {
-            e
-        }
-    })?;
-    let steps_taken = u64::try_from(steps).map_err(|_| {
-        PyValueError::new_err(format!(
-            "{class}: the state's step count must be in [0, 2**64), got {steps}"
-        ))
-    })?;
-    Ok(SavedState {
-        weights,
-        diverged,
-        streams,
-        steps_taken,
-    })
 }
 
 /// The arguments both constructors take, in their order.

@@ -1,250 +1,26 @@
-//! Bindings of the batched learners (`crate::learners`).
+//! The learner classes, `AdvantageUpdating` and `QLearning`: one class per algorithm, each
+//! holding the paper's 1-D learners (`paper`) or those of a `LinearQuadratic` system
+//! (`linear_quadratic`) and dispatching every method to that half.
 
 use numpy::{IntoPyArray, PyArray1, PyArray3};
-use pyo3::exceptions::{PyAttributeError, PyTypeError, PyValueError};
+use pyo3::exceptions::{PyAttributeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyDict, PyTuple};
+use pyo3::types::{PyDict, PyTuple};
 
-use super::general_learners as general;
-use super::systems::linear_quadratic::PyLinearQuadratic;
-use super::{Guarded, no_panic, value_error};
-use crate::learners::checks::check_tol;
-use crate::learners::linear_quadratic::{Learners, weights_from_matrices};
-use crate::learners::{
-    AdvantageConfig, AdvantageUpdating, QLearning, QLearningConfig, Reading, SavedState, Stop,
+use super::common::{PyLearnResult, array, learn_loop, newobj_ex, restore_error, result};
+use super::common::{state_arg, state_tuple};
+use super::linear_quadratic as lq;
+use super::paper::{
+    CHUNK_UPDATES, MATRICES, PAPER_DT, PAPER_GAMMA, array_arg, bound_repr, check_actions,
+    divergence_bound_arg, int_arg, opt_dt_arg, opt_gamma_arg, opt_maximizer_arg, paper_matrices,
+    paper_weights_of, tol_arg, weights_arg,
 };
-
-/// System-updates per chunk of `learn`: between chunks the GIL is re-acquired to check for
-/// Ctrl-C, so a chunk should take well under a second (70 to 150 ms here). Each chunk
-/// streams every system's generators and weights through the kernel's blocks once, which
-/// with 100,000 systems costs about as much as 5 to 10 time steps (measured): at this size
-/// a chunk runs 335 of them.
-const CHUNK_UPDATES: u64 = 1 << 25;
-
-/// An integer argument in [min, max] (pyo3 raises TypeError naming it for non-integers).
-fn int_arg(name: &str, v: i128, min: u64, max: u64) -> PyResult<u64> {
-    if (min as i128..=max as i128).contains(&v) {
-        Ok(v as u64)
-    } else {
-        Err(PyValueError::new_err(format!(
-            "{name} must be an integer in [{min}, {max}], got {v}"
-        )))
-    }
-}
-
-/// A float64 copy of a real array argument of shape (n,), checked to be finite.
-fn array_arg(name: &str, v: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<f64>> {
-    super::convert::real_vector(name, v, n)
-}
-
-/// Actions must lie in the action bounds, where the approximators are evaluated.
-fn check_actions(name: &str, u: &[f64]) -> PyResult<()> {
-    if u.iter().all(|u| (-1.0..=1.0).contains(u)) {
-        Ok(())
-    } else {
-        Err(PyValueError::new_err(format!(
-            "{name} must be in the action bounds [-1, 1] (clip it as the environment does)"
-        )))
-    }
-}
-
-/// New weights for a setter: finite (`array_arg`) and within the learner's explicit
-/// divergence bound, if it has one.
-fn weights_arg(
-    name: &str,
-    v: &Bound<'_, PyAny>,
-    n: usize,
-    bound: Option<f64>,
-) -> PyResult<Vec<f64>> {
-    let w = array_arg(name, v, n)?;
-    match bound {
-        Some(b) if !w.iter().all(|w| w.abs() <= b) => Err(PyValueError::new_err(format!(
-            "{name} must be within divergence_bound: |w| <= {b:e}"
-        ))),
-        _ => Ok(w),
-    }
-}
-
-/// The `maximizer` argument: "box" or "linear" (the paper's two readings of its maximum).
-fn maximizer_arg(ob: &Bound<'_, PyAny>) -> PyResult<Reading> {
-    let name: String = ob.extract().map_err(|_| {
-        PyTypeError::new_err(format!(
-            "maximizer must be 'box' or 'linear', got an object of type {}",
-            ob.get_type()
-                .name()
-                .map(|n| n.to_string())
-                .unwrap_or_else(|_| "?".into())
-        ))
-    })?;
-    Reading::parse(&name).map_err(value_error)
-}
-
-/// `maximizer=None` (the default: "box" for the paper's system, "linear" for a
-/// `LinearQuadratic` one) or a reading.
-fn opt_maximizer_arg(ob: &Bound<'_, PyAny>) -> PyResult<Option<Reading>> {
-    if ob.is_none() {
-        Ok(None)
-    } else {
-        maximizer_arg(ob).map(Some)
-    }
-}
-
-fn opt_dt_arg(ob: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
-    super::convert::opt_real_arg("dt", ob)
-}
-
-fn opt_gamma_arg(ob: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
-    super::convert::opt_real_arg("gamma", ob)
-}
-
-fn divergence_bound_arg(ob: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
-    super::convert::opt_real_arg("divergence_bound", ob)
-}
-
-/// A new float64 array of one value per system.
-pub(super) fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
-    v.into_pyarray(py)
-}
-
-/// `__getstate__` of every learner: (weights, diverged, generators, steps).
-pub(super) fn state_tuple<'py>(py: Python<'py>, s: &SavedState) -> PyResult<Bound<'py, PyTuple>> {
-    (
-        PyBytes::new(py, &s.weights),
-        PyBytes::new(py, &s.diverged),
-        PyBytes::new(py, &s.streams),
-        s.steps_taken,
-    )
-        .into_pyobject(py)
-}
-
-/// `__setstate__`'s error for a state that a learner of `class` refused.
-pub(super) fn restore_error(class: &str, e: String) -> PyErr {
-    PyValueError::new_err(format!("{class}: {e}"))
-}
-
-fn tol_arg(tol: Option<f64>) -> PyResult<Option<f64>> {
-    tol.map(check_tol).transpose().map_err(value_error)
-}
-
-/// What one call of `learn` did.
-#[pyclass(
-    name = "LearnResult",
-    module = "advantage_updating._core",
-    frozen,
-    get_all,
-    eq
-)]
-#[derive(Debug, Clone, PartialEq)]
-pub(super) struct PyLearnResult {
-    /// Time steps run in this call (when the criterion was met, the step at which it was).
-    steps: u64,
-    /// Whether the criterion (mean |k_hat - k1| over all systems < tol) was met.
-    learned: bool,
-    /// Mean |k_hat - k1| over all systems at the end (+inf if one has diverged).
-    policy_error: f64,
-    /// Whether any system has diverged.
-    diverged: bool,
-    /// How many systems have diverged.
-    n_diverged: usize,
-}
-
-#[pymethods]
-impl PyLearnResult {
-    #[new]
-    fn new(
-        steps: u64,
-        learned: bool,
-        policy_error: f64,
-        diverged: bool,
-        n_diverged: usize,
-    ) -> Self {
-        Self {
-            steps,
-            learned,
-            policy_error,
-            diverged,
-            n_diverged,
-        }
-    }
-
-    fn __getnewargs__(&self) -> (u64, bool, f64, bool, usize) {
-        (
-            self.steps,
-            self.learned,
-            self.policy_error,
-            self.diverged,
-            self.n_diverged,
-        )
-    }
-
-    fn __repr__(&self) -> String {
-        format!(
-            "LearnResult(steps={}, learned={}, policy_error={}, diverged={}, n_diverged={})",
-            self.steps,
-            if self.learned { "True" } else { "False" },
-            self.policy_error,
-            if self.diverged { "True" } else { "False" },
-            self.n_diverged
-        )
-    }
-}
-
-/// Time steps of the first chunk when a stopping criterion is watched.
-const FIRST_WATCHED_STEPS: u64 = 256;
-
-/// The shared `learn` loop: chunks with the GIL released, Ctrl-C checked between them.
-///
-/// A watched run (`tol` given) computes a whole chunk before it looks for the stopping step
-/// (and then reruns up to it), so its chunks start small and double: a run that stops after
-/// s steps costs at most about 2s + 256 steps, not a full chunk of up to millions.
-pub(super) fn learn_loop(
-    py: Python<'_>,
-    chunk_updates: u64,
-    n_systems: usize,
-    max_steps: u64,
-    watched: bool,
-    mut run: impl FnMut(Python<'_>, u64) -> PyResult<(u64, Option<Stop>)>,
-) -> PyResult<(u64, bool)> {
-    let chunk = (chunk_updates / n_systems as u64).max(1);
-    let mut next = if watched {
-        FIRST_WATCHED_STEPS.min(chunk)
-    } else {
-        chunk
-    };
-    let mut done = 0;
-    while done < max_steps {
-        let (steps, stop) = run(py, next.min(max_steps - done))?;
-        next = (2 * next).min(chunk);
-        done += steps;
-        match stop {
-            Some(Stop::Learned) => return Ok((done, true)),
-            Some(Stop::Diverged) => return Ok((done, false)),
-            None => {}
-        }
-        py.check_signals()?;
-    }
-    Ok((done, false))
-}
-
-pub(super) fn result(
-    steps: u64,
-    learned: bool,
-    policy_error: f64,
-    diverged: &[bool],
-) -> PyLearnResult {
-    let n_diverged = diverged.iter().filter(|&&d| d).count();
-    PyLearnResult {
-        steps,
-        learned,
-        policy_error,
-        diverged: n_diverged > 0,
-        n_diverged,
-    }
-}
-
-/// The paper's time step and discount (notes section 5): the 1-D learners' defaults.
-const PAPER_DT: f64 = 0.03;
-const PAPER_GAMMA: f64 = 0.9;
+use crate::learners::linear_quadratic::Learners;
+use crate::learners::{
+    AdvantageConfig, AdvantageUpdating, Batched, PaperLearner, QLearning, QLearningConfig, Reading,
+};
+use crate::python::systems::linear_quadratic::PyLinearQuadratic;
+use crate::python::{Guarded, no_panic, value_error};
 
 /// What a learner class holds: the paper's 1-D system with its own kernels (the default),
 /// or the n-dimensional learners of a `LinearQuadratic` system (`system=`). One class for
@@ -254,7 +30,7 @@ const PAPER_GAMMA: f64 = 0.9;
 #[allow(clippy::large_enum_variant)]
 enum Core<P> {
     Paper(P),
-    General(Learners),
+    LinearQuadratic(Learners),
 }
 
 impl<P> Core<P> {
@@ -263,14 +39,14 @@ impl<P> Core<P> {
     fn paper(&self, class: &str, what: &str, instead: &str) -> PyResult<&P> {
         match self {
             Core::Paper(p) => Ok(p),
-            Core::General(_) => Err(paper_only(class, what, instead)),
+            Core::LinearQuadratic(_) => Err(paper_only(class, what, instead)),
         }
     }
 
     fn paper_mut(&mut self, class: &str, what: &str, instead: &str) -> PyResult<&mut P> {
         match self {
             Core::Paper(p) => Ok(p),
-            Core::General(_) => Err(paper_only(class, what, instead)),
+            Core::LinearQuadratic(_) => Err(paper_only(class, what, instead)),
         }
     }
 }
@@ -284,7 +60,7 @@ fn paper_only(class: &str, what: &str, instead: &str) -> PyErr {
 
 /// The 1-D arguments that `system=` leaves no meaning: a `LinearQuadratic` carries its own
 /// dt and gamma, and its learners have the paper's divergence rule only.
-fn check_general_args(
+fn check_system_args(
     dt: Option<f64>,
     gamma: Option<f64>,
     divergence_bound: Option<f64>,
@@ -307,40 +83,8 @@ fn check_general_args(
 }
 
 /// The n-dimensional learners' reading: "linear" unless "box" is asked for.
-fn general_maximizer(m: Option<Reading>) -> Reading {
+fn system_maximizer(m: Option<Reading>) -> Reading {
     m.unwrap_or(Reading::Linear)
-}
-
-/// The 1-D weights as matrices: V's (n_systems, 1, 1) from [w1], A's or Q's
-/// (n_systems, 2, 2) from [w2, w3, w4] (w3 x u is the off-diagonal pair of z'Wz).
-fn paper_matrices<'py>(py: Python<'py>, w: &[&[f64]]) -> Bound<'py, PyArray3<f64>> {
-    let n = w[0].len();
-    let per_system: Vec<f64> = (0..n).flat_map(|i| w.iter().map(move |w| w[i])).collect();
-    let k = if w.len() == 1 { 1 } else { 2 };
-    general::matrices(py, &per_system, k)
-}
-
-/// The 1-D weights of a matrices setter: symmetric matrices as `paper_matrices` gives them,
-/// their weights finite and within the learner's divergence bound; `count` vectors
-/// ([w1] or [w2, w3, w4]).
-fn paper_weights_of(
-    name: &'static str,
-    v: &Bound<'_, PyAny>,
-    n: usize,
-    count: usize,
-    bound: Option<f64>,
-) -> PyResult<Vec<Vec<f64>>> {
-    let k = if count == 1 { 1 } else { 2 };
-    let m = general::matrices_arg(name, v, n, k)?;
-    let w = no_panic(|| weights_from_matrices(name, &m, n, k))?.map_err(value_error)?;
-    if let Some(b) = bound.filter(|&b| !w.iter().all(|w| w.abs() <= b)) {
-        return Err(PyValueError::new_err(format!(
-            "{name} must be within divergence_bound: every weight |w| <= {b:e}"
-        )));
-    }
-    Ok((0..count)
-        .map(|j| w.iter().skip(j).step_by(count).copied().collect())
-        .collect())
 }
 
 /// `n_systems` independent advantage-updating learners (see the stub for the docs).
@@ -366,33 +110,34 @@ impl PyAdvantageUpdating {
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
+        #[pyo3(from_py_with = crate::python::args::n_systems)] n_systems: i128,
         #[pyo3(from_py_with = opt_dt_arg)] dt: Option<f64>,
         #[pyo3(from_py_with = opt_gamma_arg)] gamma: Option<f64>,
-        #[pyo3(from_py_with = super::args::alpha)] alpha: f64,
-        #[pyo3(from_py_with = super::args::beta)] beta: f64,
-        #[pyo3(from_py_with = super::args::omega)] omega: f64,
-        #[pyo3(from_py_with = super::args::reward_noise_std)] reward_noise_std: f64,
-        #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
-        #[pyo3(from_py_with = super::args::normalizations_per_step)] normalizations_per_step: i128,
-        #[pyo3(from_py_with = super::args::seed)] seed: i128,
+        #[pyo3(from_py_with = crate::python::args::alpha)] alpha: f64,
+        #[pyo3(from_py_with = crate::python::args::beta)] beta: f64,
+        #[pyo3(from_py_with = crate::python::args::omega)] omega: f64,
+        #[pyo3(from_py_with = crate::python::args::reward_noise_std)] reward_noise_std: f64,
+        #[pyo3(from_py_with = crate::python::args::explore_prob)] explore_prob: f64,
+        #[pyo3(from_py_with = crate::python::args::normalizations_per_step)]
+        normalizations_per_step: i128,
+        #[pyo3(from_py_with = crate::python::args::seed)] seed: i128,
         #[pyo3(from_py_with = opt_maximizer_arg)] maximizer: Option<Reading>,
         #[pyo3(from_py_with = divergence_bound_arg)] divergence_bound: Option<f64>,
         system: Option<PyRef<'_, PyLinearQuadratic>>,
     ) -> PyResult<Self> {
         let core = if let Some(system) = system {
-            check_general_args(dt, gamma, divergence_bound)?;
-            let args = general::Args {
+            check_system_args(dt, gamma, divergence_bound)?;
+            let args = lq::Args {
                 n_systems,
                 system: &system,
                 alpha,
                 reward_noise_std,
                 explore_prob,
                 seed,
-                maximizer: general_maximizer(maximizer),
+                maximizer: system_maximizer(maximizer),
             };
             let advantage = (beta, omega, normalizations_per_step);
-            Core::General(general::new(args, Some(advantage))?)
+            Core::LinearQuadratic(lq::new(args, Some(advantage))?)
         } else {
             let config = AdvantageConfig {
                 n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
@@ -429,7 +174,7 @@ impl PyAdvantageUpdating {
         let mut guard = self.0.lock()?;
         let l = match &mut *guard {
             Core::Paper(l) => l,
-            Core::General(g) => return general::update(g, x, u, reward, x_next),
+            Core::LinearQuadratic(g) => return lq::update(g, x, u, reward, x_next),
         };
         let n = l.n_systems();
         l.check_more_steps(1, "update").map_err(value_error)?;
@@ -461,7 +206,7 @@ impl PyAdvantageUpdating {
         let mut guard = self.0.lock()?;
         let l = match &mut *guard {
             Core::Paper(l) => l,
-            Core::General(g) => return general::normalize(g, x, u),
+            Core::LinearQuadratic(g) => return lq::normalize(g, x, u),
         };
         let n = l.n_systems();
         let x = array_arg("x", x, n)?;
@@ -478,7 +223,7 @@ impl PyAdvantageUpdating {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         match &*self.0.lock()? {
             Core::Paper(l) => Ok(array(py, l.value(&array_arg("x", x, l.n_systems())?))),
-            Core::General(g) => general::value(py, g, x),
+            Core::LinearQuadratic(g) => lq::value(py, g, x),
         }
     }
 
@@ -494,7 +239,7 @@ impl PyAdvantageUpdating {
                 let (x, u) = (array_arg("x", x, n)?, array_arg("u", u, n)?);
                 Ok(array(py, l.advantage(&x, &u)))
             }
-            Core::General(g) => general::advantage(py, g, x, u),
+            Core::LinearQuadratic(g) => lq::advantage(py, g, x, u),
         }
     }
 
@@ -508,7 +253,7 @@ impl PyAdvantageUpdating {
                 py,
                 l.advantage_ref(&array_arg("x", x, l.n_systems())?),
             )),
-            Core::General(g) => general::advantage_ref(py, g, x),
+            Core::LinearQuadratic(g) => lq::advantage_ref(py, g, x),
         }
     }
 
@@ -532,7 +277,7 @@ impl PyAdvantageUpdating {
     fn value_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         Ok(match &*self.0.lock()? {
             Core::Paper(l) => paper_matrices(py, &[l.w1()]),
-            Core::General(g) => general::value_matrices(py, g),
+            Core::LinearQuadratic(g) => lq::value_matrices(py, g),
         })
     }
     #[setter]
@@ -544,7 +289,7 @@ impl PyAdvantageUpdating {
                 l.w1_mut().copy_from_slice(&w[0]);
                 Ok(())
             }
-            Core::General(g) => general::set_value_matrices(g, v),
+            Core::LinearQuadratic(g) => lq::set_value_matrices(g, v),
         }
     }
 
@@ -553,7 +298,7 @@ impl PyAdvantageUpdating {
     fn advantage_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         Ok(match &*self.0.lock()? {
             Core::Paper(l) => paper_matrices(py, &[l.w2(), l.w3(), l.w4()]),
-            Core::General(g) => general::advantage_matrices(py, g),
+            Core::LinearQuadratic(g) => lq::advantage_matrices(py, g),
         })
     }
     #[setter]
@@ -565,7 +310,7 @@ impl PyAdvantageUpdating {
     fn normalizations_per_step(&self) -> PyResult<u64> {
         Ok(match &*self.0.lock()? {
             Core::Paper(l) => l.config().normalizations_per_step.into(),
-            Core::General(g) => g.config().normalizations_per_step as u64,
+            Core::LinearQuadratic(g) => g.config().normalizations_per_step as u64,
         })
     }
 
@@ -592,7 +337,7 @@ impl PyAdvantageUpdating {
                     l.steps_taken()
                 )
             }
-            Core::General(g) => {
+            Core::LinearQuadratic(g) => {
                 let c = g.config();
                 format!(
                     "AdvantageUpdating(n_systems={}, alpha={}, beta={}, omega={}, \
@@ -607,8 +352,8 @@ impl PyAdvantageUpdating {
                     c.normalizations_per_step,
                     c.seed,
                     c.maximizer.name(),
-                    super::systems::linear_quadratic::repr(&c.system),
-                    g.steps()
+                    crate::python::systems::linear_quadratic::repr(&c.system),
+                    g.steps_taken()
                 )
             }
         })
@@ -641,8 +386,8 @@ impl PyAdvantageUpdating {
                 );
                 Ok((args.into_pyobject(py)?, None))
             }
-            Core::General(g) => {
-                let kw = general::shared_kwargs(py, g)?;
+            Core::LinearQuadratic(g) => {
+                let kw = lq::shared_kwargs(py, g)?;
                 let c = g.config();
                 kw.set_item("beta", c.beta)?;
                 kw.set_item("omega", c.omega)?;
@@ -654,7 +399,7 @@ impl PyAdvantageUpdating {
 }
 
 /// Sets A's (or Q's) weights from matrices: the setter of the property `name`.
-fn set_a_or_q_matrices<P: PaperQuadratic>(
+fn set_a_or_q_matrices<const K: usize, P: PaperLearner<K>>(
     core: &mut Core<P>,
     name: &'static str,
     v: &Bound<'_, PyAny>,
@@ -664,51 +409,11 @@ fn set_a_or_q_matrices<P: PaperQuadratic>(
             let (n, b) = (l.n_systems(), l.divergence_bound());
             let w = paper_weights_of(name, v, n, 3, b)?;
             for (j, src) in w.iter().enumerate() {
-                l.quadratic_weights_mut(j).copy_from_slice(src);
+                l.batch_mut().weights_mut(P::W2 + j).copy_from_slice(src);
             }
             Ok(())
         }
-        Core::General(g) => general::set_advantage_matrices(g, name, v),
-    }
-}
-
-/// The 1-D learners' A (or Q) weights w2, w3, w4, which both cores name alike.
-trait PaperQuadratic {
-    fn n_systems(&self) -> usize;
-    fn divergence_bound(&self) -> Option<f64>;
-    /// w2, w3 or w4 (j = 0, 1, 2).
-    fn quadratic_weights_mut(&mut self, j: usize) -> &mut [f64];
-}
-
-impl PaperQuadratic for AdvantageUpdating {
-    fn n_systems(&self) -> usize {
-        AdvantageUpdating::n_systems(self)
-    }
-    fn divergence_bound(&self) -> Option<f64> {
-        AdvantageUpdating::divergence_bound(self)
-    }
-    fn quadratic_weights_mut(&mut self, j: usize) -> &mut [f64] {
-        match j {
-            0 => self.w2_mut(),
-            1 => self.w3_mut(),
-            _ => self.w4_mut(),
-        }
-    }
-}
-
-impl PaperQuadratic for QLearning {
-    fn n_systems(&self) -> usize {
-        QLearning::n_systems(self)
-    }
-    fn divergence_bound(&self) -> Option<f64> {
-        QLearning::divergence_bound(self)
-    }
-    fn quadratic_weights_mut(&mut self, j: usize) -> &mut [f64] {
-        match j {
-            0 => self.w2_mut(),
-            1 => self.w3_mut(),
-            _ => self.w4_mut(),
-        }
+        Core::LinearQuadratic(g) => lq::set_advantage_matrices(g, name, v),
     }
 }
 
@@ -728,29 +433,29 @@ impl PyQLearning {
         *, system=None)")]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        #[pyo3(from_py_with = super::args::n_systems)] n_systems: i128,
+        #[pyo3(from_py_with = crate::python::args::n_systems)] n_systems: i128,
         #[pyo3(from_py_with = opt_dt_arg)] dt: Option<f64>,
         #[pyo3(from_py_with = opt_gamma_arg)] gamma: Option<f64>,
-        #[pyo3(from_py_with = super::args::alpha)] alpha: f64,
-        #[pyo3(from_py_with = super::args::reward_noise_std)] reward_noise_std: f64,
-        #[pyo3(from_py_with = super::args::explore_prob)] explore_prob: f64,
-        #[pyo3(from_py_with = super::args::seed)] seed: i128,
+        #[pyo3(from_py_with = crate::python::args::alpha)] alpha: f64,
+        #[pyo3(from_py_with = crate::python::args::reward_noise_std)] reward_noise_std: f64,
+        #[pyo3(from_py_with = crate::python::args::explore_prob)] explore_prob: f64,
+        #[pyo3(from_py_with = crate::python::args::seed)] seed: i128,
         #[pyo3(from_py_with = opt_maximizer_arg)] maximizer: Option<Reading>,
         #[pyo3(from_py_with = divergence_bound_arg)] divergence_bound: Option<f64>,
         system: Option<PyRef<'_, PyLinearQuadratic>>,
     ) -> PyResult<Self> {
         let core = if let Some(system) = system {
-            check_general_args(dt, gamma, divergence_bound)?;
-            let args = general::Args {
+            check_system_args(dt, gamma, divergence_bound)?;
+            let args = lq::Args {
                 n_systems,
                 system: &system,
                 alpha,
                 reward_noise_std,
                 explore_prob,
                 seed,
-                maximizer: general_maximizer(maximizer),
+                maximizer: system_maximizer(maximizer),
             };
-            Core::General(general::new(args, None)?)
+            Core::LinearQuadratic(lq::new(args, None)?)
         } else {
             let config = QLearningConfig {
                 n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
@@ -778,7 +483,7 @@ impl PyQLearning {
         let mut guard = self.0.lock()?;
         let l = match &mut *guard {
             Core::Paper(l) => l,
-            Core::General(g) => return general::update(g, x, u, reward, Some(x_next)),
+            Core::LinearQuadratic(g) => return lq::update(g, x, u, reward, Some(x_next)),
         };
         let n = l.n_systems();
         l.check_more_steps(1, "update").map_err(value_error)?;
@@ -803,7 +508,7 @@ impl PyQLearning {
                 let (x, u) = (array_arg("x", x, n)?, array_arg("u", u, n)?);
                 Ok(array(py, l.q_value(&x, &u)))
             }
-            Core::General(g) => general::advantage(py, g, x, u),
+            Core::LinearQuadratic(g) => lq::advantage(py, g, x, u),
         }
     }
 
@@ -814,7 +519,7 @@ impl PyQLearning {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         match &*self.0.lock()? {
             Core::Paper(l) => Ok(array(py, l.max_q_value(&array_arg("x", x, l.n_systems())?))),
-            Core::General(g) => general::advantage_ref(py, g, x),
+            Core::LinearQuadratic(g) => lq::advantage_ref(py, g, x),
         }
     }
 
@@ -823,7 +528,7 @@ impl PyQLearning {
     fn q_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         Ok(match &*self.0.lock()? {
             Core::Paper(l) => paper_matrices(py, &[l.w2(), l.w3(), l.w4()]),
-            Core::General(g) => general::advantage_matrices(py, g),
+            Core::LinearQuadratic(g) => lq::advantage_matrices(py, g),
         })
     }
     #[setter]
@@ -851,7 +556,7 @@ impl PyQLearning {
                     l.steps_taken()
                 )
             }
-            Core::General(g) => {
+            Core::LinearQuadratic(g) => {
                 let c = g.config();
                 format!(
                     "QLearning(n_systems={}, alpha={}, reward_noise_std={}, explore_prob={}, \
@@ -862,8 +567,8 @@ impl PyQLearning {
                     c.explore_prob,
                     c.seed,
                     c.maximizer.name(),
-                    super::systems::linear_quadratic::repr(&c.system),
-                    g.steps()
+                    crate::python::systems::linear_quadratic::repr(&c.system),
+                    g.steps_taken()
                 )
             }
         })
@@ -892,20 +597,9 @@ impl PyQLearning {
                 );
                 Ok((args.into_pyobject(py)?, None))
             }
-            Core::General(g) => Ok((PyTuple::empty(py), Some(general::shared_kwargs(py, g)?))),
+            Core::LinearQuadratic(g) => Ok((PyTuple::empty(py), Some(lq::shared_kwargs(py, g)?))),
         }
     }
-}
-
-pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_class::<PyLearnResult>()?;
-    m.add_class::<PyAdvantageUpdating>()?;
-    m.add_class::<PyQLearning>()?;
-    Ok(())
-}
-
-fn bound_repr(b: Option<f64>) -> String {
-    b.map_or_else(|| "None".into(), |b| b.to_string())
 }
 
 /// The methods both learner classes share. Their 1-D cores (`AdvantageUpdating`,
@@ -918,7 +612,7 @@ macro_rules! shared_learner_methods {
             fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
                 let saved = match &*self.0.lock()? {
                     Core::Paper(l) => l.save(),
-                    Core::General(g) => g.save(),
+                    Core::LinearQuadratic(g) => g.save(),
                 };
                 state_tuple(py, &saved)
             }
@@ -935,15 +629,15 @@ macro_rules! shared_learner_methods {
                     (_, Some(kwargs)) => {
                         let args =
                             (slf.get_type(), PyTuple::empty(py), kwargs).into_pyobject(py)?;
-                        (general::newobj_ex(py)?, args, state)
+                        (newobj_ex(py)?, args, state)
                     }
                 })
             }
             fn __setstate__(&self, state: &Bound<'_, PyAny>) -> PyResult<()> {
-                let saved = general::state_arg($name, state)?;
+                let saved = state_arg($name, state)?;
                 let restored = match &mut *self.0.lock()? {
                     Core::Paper(l) => no_panic(|| l.restore(&saved))?,
-                    Core::General(g) => no_panic(|| g.restore(&saved))?,
+                    Core::LinearQuadratic(g) => no_panic(|| g.restore(&saved))?,
                 };
                 restored.map_err(|e| restore_error($name, e))
             }
@@ -951,13 +645,13 @@ macro_rules! shared_learner_methods {
             fn learn(
                 &self,
                 py: Python<'_>,
-                #[pyo3(from_py_with = super::args::max_steps)] max_steps: i128,
-                #[pyo3(from_py_with = super::args::tol)] tol: Option<f64>,
+                #[pyo3(from_py_with = crate::python::args::max_steps)] max_steps: i128,
+                #[pyo3(from_py_with = crate::python::args::tol)] tol: Option<f64>,
             ) -> PyResult<PyLearnResult> {
                 let mut guard = self.0.lock()?;
                 let l = match &mut *guard {
                     Core::Paper(l) => l,
-                    Core::General(g) => return general::learn(py, g, max_steps, tol),
+                    Core::LinearQuadratic(g) => return lq::learn(py, g, max_steps, tol),
                 };
                 let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
                 let tol = tol_arg(tol)?;
@@ -966,7 +660,7 @@ macro_rules! shared_learner_methods {
                 let n = l.n_systems();
                 let (steps, learned) =
                     learn_loop(py, CHUNK_UPDATES, n, max_steps, tol.is_some(), |py, s| {
-                        py.detach(|| super::no_panic(|| l.learn(s, tol)))
+                        py.detach(|| no_panic(|| l.learn(s, tol)))
                     })?;
                 Ok(result(steps, learned, l.policy_error(), l.diverged()))
             }
@@ -982,35 +676,35 @@ macro_rules! shared_learner_methods {
                         let x = array_arg("x", x, l.n_systems())?;
                         Ok(array(py, l.act(&x, explore)).into_any())
                     }
-                    Core::General(g) => general::act(py, g, x, explore),
+                    Core::LinearQuadratic(g) => lq::act(py, g, x, explore),
                 }
             }
             #[getter]
             fn policy_gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
                 Ok(match &*self.0.lock()? {
                     Core::Paper(l) => array(py, l.policy_gains()).into_any(),
-                    Core::General(g) => general::policy_gains(py, g),
+                    Core::LinearQuadratic(g) => lq::policy_gains(py, g),
                 })
             }
             #[getter]
             fn policy_error(&self) -> PyResult<f64> {
                 Ok(match &*self.0.lock()? {
                     Core::Paper(l) => l.policy_error(),
-                    Core::General(g) => g.policy_error(),
+                    Core::LinearQuadratic(g) => g.policy_error(),
                 })
             }
             #[getter]
             fn steps_taken(&self) -> PyResult<u64> {
                 Ok(match &*self.0.lock()? {
                     Core::Paper(l) => l.steps_taken(),
-                    Core::General(g) => g.steps(),
+                    Core::LinearQuadratic(g) => g.steps_taken(),
                 })
             }
             #[getter]
             fn diverged<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<bool>>> {
                 let flags = match &*self.0.lock()? {
                     Core::Paper(l) => l.diverged().to_vec(),
-                    Core::General(g) => g.diverged().to_vec(),
+                    Core::LinearQuadratic(g) => g.diverged().to_vec(),
                 };
                 Ok(flags.into_pyarray(py))
             }
@@ -1018,14 +712,14 @@ macro_rules! shared_learner_methods {
             fn divergence_bound(&self) -> PyResult<Option<f64>> {
                 Ok(match &*self.0.lock()? {
                     Core::Paper(l) => l.divergence_bound(),
-                    Core::General(_) => None,
+                    Core::LinearQuadratic(_) => None,
                 })
             }
             #[getter]
             fn maximizer(&self) -> PyResult<&'static str> {
                 Ok(match &*self.0.lock()? {
                     Core::Paper(l) => l.config().maximizer.name(),
-                    Core::General(g) => g.config().maximizer.name(),
+                    Core::LinearQuadratic(g) => g.config().maximizer.name(),
                 })
             }
             #[getter]
@@ -1037,28 +731,30 @@ macro_rules! shared_learner_methods {
             fn system(&self) -> PyResult<Option<PyLinearQuadratic>> {
                 Ok(match &*self.0.lock()? {
                     Core::Paper(_) => None,
-                    Core::General(g) => Some(PyLinearQuadratic((*g.config().system).clone())),
+                    Core::LinearQuadratic(g) => {
+                        Some(PyLinearQuadratic((*g.config().system).clone()))
+                    }
                 })
             }
             #[getter]
             fn n_systems(&self) -> PyResult<usize> {
                 Ok(match &*self.0.lock()? {
                     Core::Paper(l) => l.n_systems(),
-                    Core::General(g) => g.n_systems(),
+                    Core::LinearQuadratic(g) => g.n_systems(),
                 })
             }
             #[getter]
             fn dt(&self) -> PyResult<f64> {
                 Ok(match &*self.0.lock()? {
                     Core::Paper(l) => l.config().dt,
-                    Core::General(g) => g.config().system.dt(),
+                    Core::LinearQuadratic(g) => g.config().system.dt(),
                 })
             }
             #[getter]
             fn gamma(&self) -> PyResult<f64> {
                 Ok(match &*self.0.lock()? {
                     Core::Paper(l) => l.config().gamma,
-                    Core::General(g) => g.config().system.gamma(),
+                    Core::LinearQuadratic(g) => g.config().system.gamma(),
                 })
             }
             #[getter]
@@ -1104,9 +800,6 @@ macro_rules! shared_learner_methods {
     };
 }
 
-/// Where an n-dimensional learner keeps what w2..w4 are on the paper's system.
-const MATRICES: &str = "advantage_matrices (q_matrices for Q-learning)";
-
 shared_learner_methods!(PyAdvantageUpdating, "AdvantageUpdating");
 shared_learner_methods!(PyQLearning, "QLearning");
 
@@ -1120,7 +813,7 @@ macro_rules! config_getters {
                 fn $field(&self) -> PyResult<$t> {
                     Ok(match &*self.0.lock()? {
                         Core::Paper(l) => l.config().$field,
-                        Core::General(g) => g.config().$field,
+                        Core::LinearQuadratic(g) => g.config().$field,
                     })
                 }
             )*
@@ -1131,3 +824,9 @@ macro_rules! config_getters {
 config_getters!(PyAdvantageUpdating: alpha: f64, reward_noise_std: f64, explore_prob: f64,
     seed: u64, beta: f64, omega: f64);
 config_getters!(PyQLearning: alpha: f64, reward_noise_std: f64, explore_prob: f64, seed: u64);
+
+pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyAdvantageUpdating>()?;
+    m.add_class::<PyQLearning>()?;
+    Ok(())
+}

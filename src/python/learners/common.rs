@@ -1,0 +1,239 @@
+//! What both learner classes and both of their cores share, below them all: `learn`'s
+//! chunked loop and its result, the saved state's Python form, and weight matrices as
+//! arrays.
+
+use numpy::{IntoPyArray, PyArray1, PyArray3};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyByteArray, PyBytes, PyTuple};
+
+use crate::learners::linear_quadratic::{matrix_of, n_weights};
+use crate::learners::{SavedState, Stop};
+use crate::python::convert::{integer_arg, real_shaped};
+
+/// A new float64 array of one value per system.
+pub(crate) fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
+    v.into_pyarray(py)
+}
+
+/// `__getstate__` of every learner: (weights, diverged, generators, steps).
+pub(crate) fn state_tuple<'py>(py: Python<'py>, s: &SavedState) -> PyResult<Bound<'py, PyTuple>> {
+    (
+        PyBytes::new(py, &s.weights),
+        PyBytes::new(py, &s.diverged),
+        PyBytes::new(py, &s.streams),
+        s.steps_taken,
+    )
+        .into_pyobject(py)
+}
+
+/// `__setstate__`'s error for a state that a learner of `class` refused.
+pub(crate) fn restore_error(class: &str, e: String) -> PyErr {
+    PyValueError::new_err(format!("{class}: {e}"))
+}
+
+/// What one call of `learn` did.
+#[pyclass(
+    name = "LearnResult",
+    module = "advantage_updating._core",
+    frozen,
+    get_all,
+    eq
+)]
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct PyLearnResult {
+    /// Time steps run in this call (when the criterion was met, the step at which it was).
+    steps: u64,
+    /// Whether the criterion (mean |k_hat - k1| over all systems < tol) was met.
+    learned: bool,
+    /// Mean |k_hat - k1| over all systems at the end (+inf if one has diverged).
+    policy_error: f64,
+    /// Whether any system has diverged.
+    diverged: bool,
+    /// How many systems have diverged.
+    n_diverged: usize,
+}
+
+#[pymethods]
+impl PyLearnResult {
+    #[new]
+    fn new(
+        steps: u64,
+        learned: bool,
+        policy_error: f64,
+        diverged: bool,
+        n_diverged: usize,
+    ) -> Self {
+        Self {
+            steps,
+            learned,
+            policy_error,
+            diverged,
+            n_diverged,
+        }
+    }
+
+    fn __getnewargs__(&self) -> (u64, bool, f64, bool, usize) {
+        (
+            self.steps,
+            self.learned,
+            self.policy_error,
+            self.diverged,
+            self.n_diverged,
+        )
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "LearnResult(steps={}, learned={}, policy_error={}, diverged={}, n_diverged={})",
+            self.steps,
+            if self.learned { "True" } else { "False" },
+            self.policy_error,
+            if self.diverged { "True" } else { "False" },
+            self.n_diverged
+        )
+    }
+}
+
+/// Time steps of the first chunk when a stopping criterion is watched.
+const FIRST_WATCHED_STEPS: u64 = 256;
+
+/// The shared `learn` loop: chunks with the GIL released, Ctrl-C checked between them.
+///
+/// A watched run (`tol` given) computes a whole chunk before it looks for the stopping step
+/// (and then reruns up to it), so its chunks start small and double: a run that stops after
+/// s steps costs at most about 2s + 256 steps, not a full chunk of up to millions.
+pub(crate) fn learn_loop(
+    py: Python<'_>,
+    chunk_updates: u64,
+    n_systems: usize,
+    max_steps: u64,
+    watched: bool,
+    mut run: impl FnMut(Python<'_>, u64) -> PyResult<(u64, Option<Stop>)>,
+) -> PyResult<(u64, bool)> {
+    let chunk = (chunk_updates / n_systems as u64).max(1);
+    let mut next = if watched {
+        FIRST_WATCHED_STEPS.min(chunk)
+    } else {
+        chunk
+    };
+    let mut done = 0;
+    while done < max_steps {
+        let (steps, stop) = run(py, next.min(max_steps - done))?;
+        next = (2 * next).min(chunk);
+        done += steps;
+        match stop {
+            Some(Stop::Learned) => return Ok((done, true)),
+            Some(Stop::Diverged) => return Ok((done, false)),
+            None => {}
+        }
+        py.check_signals()?;
+    }
+    Ok((done, false))
+}
+
+pub(crate) fn result(
+    steps: u64,
+    learned: bool,
+    policy_error: f64,
+    diverged: &[bool],
+) -> PyLearnResult {
+    let n_diverged = diverged.iter().filter(|&&d| d).count();
+    PyLearnResult {
+        steps,
+        learned,
+        policy_error,
+        diverged: n_diverged > 0,
+        n_diverged,
+    }
+}
+
+/// The symmetric matrices of each system's weights: (n_systems, k, k).
+pub(crate) fn matrices<'py>(py: Python<'py>, w: &[f64], k: usize) -> Bound<'py, PyArray3<f64>> {
+    let per = n_weights(k);
+    let systems = w.len().checked_div(per).unwrap_or(0);
+    let mut out = numpy::ndarray::Array3::zeros((systems, k, k));
+    for s in 0..systems {
+        let m = matrix_of(&w[s * per..(s + 1) * per], k);
+        for i in 0..k {
+            for j in 0..k {
+                out[[s, i, j]] = m[(i, j)];
+            }
+        }
+    }
+    out.into_pyarray(py)
+}
+
+/// Symmetric k x k matrices, one per system.
+pub(crate) fn matrices_arg(
+    name: &str,
+    ob: &Bound<'_, PyAny>,
+    n_systems: usize,
+    k: usize,
+) -> PyResult<Vec<f64>> {
+    real_shaped(
+        name,
+        ob,
+        &[n_systems, k, k],
+        "one symmetric matrix per system",
+    )
+}
+
+/// `copyreg.__newobj_ex__`, looked up once: `__reduce__` calls the constructor with
+/// keyword arguments through it (`system` is keyword-only), for every pickle protocol.
+pub(crate) fn newobj_ex(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    static NEWOBJ_EX: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
+    NEWOBJ_EX
+        .get_or_try_init(py, || {
+            Ok::<_, PyErr>(py.import("copyreg")?.getattr("__newobj_ex__")?.unbind())
+        })
+        .map(|f| f.bind(py).clone())
+}
+
+/// A state from `__getstate__`: (weights, diverged, generators, steps), the first three
+/// bytes (or bytearray), the last an integer in [0, 2**64); TypeError or ValueError naming
+/// what is wrong otherwise. Its content is checked by `Learners::restore`.
+pub(crate) fn state_arg(class: &str, state: &Bound<'_, PyAny>) -> PyResult<SavedState> {
+    let shape = || {
+        PyTypeError::new_err(format!(
+            "{class}: state must be a tuple (weights: bytes, diverged: bytes, generators: \
+             bytes, steps: int), as __getstate__ returns"
+        ))
+    };
+    let t = state.cast::<PyTuple>().map_err(|_| shape())?;
+    if t.len() != 4 {
+        return Err(shape());
+    }
+    let bytes = |i: usize| -> PyResult<Vec<u8>> {
+        let item = t.get_item(i)?;
+        if let Ok(b) = item.cast::<PyBytes>() {
+            Ok(b.as_bytes().to_vec())
+        } else if let Ok(b) = item.cast::<PyByteArray>() {
+            Ok(b.to_vec())
+        } else {
+            Err(shape())
+        }
+    };
+    let (weights, diverged, streams) = (bytes(0)?, bytes(1)?, bytes(2)?);
+    // Only a non-integer becomes the error about the state's form: anything else (an
+    // integer beyond 128 bits, a KeyboardInterrupt) propagates as it is.
+    let steps = integer_arg("steps", &t.get_item(3)?).map_err(|e| {
+        if e.is_instance_of::<PyTypeError>(state.py()) {
+            shape()
+        } else {
+            e
+        }
+    })?;
+    let steps_taken = u64::try_from(steps).map_err(|_| {
+        PyValueError::new_err(format!(
+            "{class}: the state's step count must be in [0, 2**64), got {steps}"
+        ))
+    })?;
+    Ok(SavedState {
+        weights,
+        diverged,
+        streams,
+        steps_taken,
+    })
+}
