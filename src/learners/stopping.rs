@@ -1,5 +1,5 @@
 //! The shared driver of `learn`: why a run stops ([`Stop`], decided once for every learner
-//! by `Stop::after_step`), and the block-by-block driver of the paper's 1-D kernels
+//! by [`Stop::after_step`]), and the block-by-block driver of the paper's 1-D kernels
 //! ([`run`]), which watches the criterion over a whole chunk and reruns up to the stopping
 //! step.
 
@@ -15,6 +15,23 @@ pub enum Stop {
     Learned,
     /// A system diverged, so the criterion can no longer be met.
     Diverged,
+}
+
+impl Stop {
+    /// The stopping rule of every learner, checked after each time step when `learn` has a
+    /// tolerance: [`Stop::Diverged`] if some system has diverged (the criterion can then
+    /// never be met), else [`Stop::Learned`] if the mean error `error_sum / count` over the
+    /// `count` systems counted is below `tol`, else none.
+    #[inline]
+    pub fn after_step(diverged: bool, error_sum: f64, count: usize, tol: f64) -> Option<Stop> {
+        if diverged {
+            Some(Stop::Diverged)
+        } else if count > 0 && error_sum / (count as f64) < tol {
+            Some(Stop::Learned)
+        } else {
+            None
+        }
+    }
 }
 
 /// What a kernel reports about one chunk when a stopping criterion is watched.
@@ -68,14 +85,10 @@ pub(crate) fn run<const W: usize, L: Kernel<W>>(
         first_divergence: usize::MAX,
     };
     blocks(k, len, Some(&mut watch));
+    // Every system counts: none had diverged before the chunk, and none has before
+    // `first_divergence`.
     let stop = (0..len).find_map(|s| {
-        if watch.first_divergence <= s {
-            Some((s, Stop::Diverged))
-        } else if watch.err[s] / (n as f64) < tol {
-            Some((s, Stop::Learned))
-        } else {
-            None
-        }
+        Stop::after_step(watch.first_divergence <= s, watch.err[s], n, tol).map(|why| (s, why))
     });
     match stop {
         None => {

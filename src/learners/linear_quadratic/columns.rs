@@ -530,12 +530,8 @@ fn learn_sized<
             }
         }
         l.batch.add_steps(1);
-        if any_diverged {
-            result = (step + 1, Some(Stop::Diverged));
-            break;
-        }
-        if count > 0 && sum / (count as f64) < t {
-            result = (step + 1, Some(Stop::Learned));
+        if let Some(why) = Stop::after_step(any_diverged, sum, count, t) {
+            result = (step + 1, Some(why));
             break;
         }
     }

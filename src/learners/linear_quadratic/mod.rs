@@ -580,13 +580,10 @@ impl Learners {
                 }
             }
             self.batch.add_steps(1);
-            if let Some(t) = tol {
-                if any_diverged {
-                    return Ok((step + 1, Some(Stop::Diverged)));
-                }
-                if count > 0 && sum / (count as f64) < t {
-                    return Ok((step + 1, Some(Stop::Learned)));
-                }
+            if let Some(t) = tol
+                && let Some(why) = Stop::after_step(any_diverged, sum, count, t)
+            {
+                return Ok((step + 1, Some(why)));
             }
         }
         Ok((max_steps, None))

@@ -3,7 +3,10 @@
 
 use std::ops::Range;
 
-use super::{BlockState, Exploration, Maximizer, PaperLearner, drive_block, greedy, quadratic};
+use super::{
+    BlockState, Exploration, Maximizer, PaperLearner, drive_block, load_columns, quadratic,
+    store_columns,
+};
 use crate::error::ParamError;
 use crate::learners::Reading;
 use crate::learners::batch::{Batch, Batched, Layout, Split};
@@ -368,23 +371,6 @@ impl AdvantageUpdating {
         run(self.level, &self.consts, [x, u], weights, diverged);
     }
 
-    /// Each system's greedy action at its `x` (under the learner's reading), or, with
-    /// `explore`, a uniform action with probability `explore_prob` instead.
-    pub fn act(&mut self, x: &[f64], explore: bool) -> Vec<f64> {
-        let p = self.config.explore_prob;
-        let Split {
-            weights: [_, w2, w3, w4],
-            streams,
-            ..
-        } = self.batch.split_mut();
-        super::act(
-            self.config.maximizer,
-            (w2, w3, w4),
-            x,
-            explore.then_some((p, streams)),
-        )
-    }
-
     /// V(x) = w1 x^2 for every system.
     pub fn value(&self, x: &[f64]) -> Vec<f64> {
         x.iter().zip(self.w1()).map(|(&x, &w)| w * x * x).collect()
@@ -392,20 +378,13 @@ impl AdvantageUpdating {
 
     /// A(x, u) for every system.
     pub fn advantage(&self, x: &[f64], u: &[f64]) -> Vec<f64> {
-        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
-        (0..x.len())
-            .map(|i| quadratic(w2[i], w3[i], w4[i], x[i], u[i]))
-            .collect()
+        self.quadratic_at(x, u)
     }
 
     /// A_ref(x) (eq. 10) for every system: max over u in [-1, 1] of A(x, u), or A at the
     /// linear policy's action under the linear reading.
     pub fn advantage_ref(&self, x: &[f64]) -> Vec<f64> {
-        let r = self.config.maximizer;
-        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
-        (0..x.len())
-            .map(|i| greedy(r, w2[i], w3[i], w4[i], x[i]).1)
-            .collect()
+        self.maximum_at(x)
     }
 }
 
@@ -429,6 +408,14 @@ impl PaperLearner<4> for AdvantageUpdating {
     fn divergence_bound(&self) -> Option<f64> {
         self.config.divergence_bound
     }
+
+    fn reading(&self) -> Reading {
+        self.config.maximizer
+    }
+
+    fn explore_prob(&self) -> f64 {
+        self.config.explore_prob
+    }
 }
 
 impl Kernel<4> for AdvantageUpdating {
@@ -444,28 +431,15 @@ impl Kernel<4> for AdvantageUpdating {
             streams,
         } = self.batch.split_mut();
         let streams = &mut streams[range.clone()];
+        let (w, frozen) = load_columns(&weights, diverged, range.clone(), lanes);
         let mut b = Box::new(Block {
-            w: [Col::splat(0.0); 4],
-            frozen: Col::splat(0),
+            w,
+            frozen,
             gp: Words::load(streams, STREAM_PROTOCOL),
             gn: Words::load(streams, STREAM_NORMALIZE),
             noise: Col::splat(0.0),
             scratch: Scratch::new(),
         });
-        for (k, src) in weights.iter().enumerate() {
-            b.w[k][..len].copy_from_slice(&src[range.clone()]);
-        }
-        for (f, &d) in b.frozen.iter_mut().zip(&diverged[range.clone()]) {
-            *f = frozen_mask(d);
-        }
-        // The padding systems len..lanes copy the last system, so that they compute on
-        // ordinary numbers; they are never stored back.
-        for j in len..lanes {
-            for wk in b.w.iter_mut() {
-                wk[j] = wk[len - 1];
-            }
-            b.frozen[j] = b.frozen[len - 1];
-        }
         b.gp.pad(len, lanes);
         b.gn.pad(len, lanes);
         let p = RunParams {
@@ -488,12 +462,7 @@ impl Kernel<4> for AdvantageUpdating {
         } = *b;
         gp.store(streams, STREAM_PROTOCOL);
         gn.store(streams, STREAM_NORMALIZE);
-        for (k, dst) in weights.into_iter().enumerate() {
-            dst[range.clone()].copy_from_slice(&w[k][..len]);
-        }
-        for (d, &f) in diverged[range].iter_mut().zip(frozen.iter()) {
-            *d = f != 0;
-        }
+        store_columns(&w, &frozen, weights, diverged, range);
     }
 }
 
@@ -864,6 +833,7 @@ fn commit<const FROZEN: bool>(
 mod tests {
     use super::*;
     use crate::learners::INIT_RANGE;
+    use crate::learners::paper::greedy;
     use crate::learners::streams::{STREAM_INIT, STREAM_NOISE};
 
     pub(crate) fn config(dt: f64) -> AdvantageConfig {

@@ -21,8 +21,10 @@
 pub mod advantage;
 pub mod qlearning;
 
+use std::ops::Range;
+
 use super::Reading;
-use super::batch::Batched;
+use super::batch::{Batched, Split};
 use super::stopping::Watch;
 use super::streams::{N_STREAMS, STREAM_ACT, STREAM_NOISE};
 use crate::rng::{self, Generator};
@@ -43,6 +45,12 @@ pub trait PaperLearner<const K: usize>: Batched<K> {
 
     /// The explicit divergence bound on |w|, if any (see `crate::learners::checks`).
     fn divergence_bound(&self) -> Option<f64>;
+
+    /// The reading of the greedy action and maximum.
+    fn reading(&self) -> Reading;
+
+    /// The probability of an exploratory action (in the protocol and in `act`).
+    fn explore_prob(&self) -> f64;
 
     fn w2(&self) -> &[f64] {
         self.batch().weights(Self::W2)
@@ -77,6 +85,40 @@ pub trait PaperLearner<const K: usize>: Batched<K> {
     /// The paper's criterion, mean |k_hat - k1| over all systems ([`policy_error`]).
     fn policy_error(&self) -> f64 {
         policy_error(self.w3(), self.w4(), self.diverged(), self.solution().k1)
+    }
+
+    /// w2 x^2 + w3 x u + w4 u^2 for every system: A(x, u) or Q(x, u).
+    fn quadratic_at(&self, x: &[f64], u: &[f64]) -> Vec<f64> {
+        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
+        (0..x.len())
+            .map(|i| quadratic(w2[i], w3[i], w4[i], x[i], u[i]))
+            .collect()
+    }
+
+    /// The quadratic's maximum over u in [-1, 1] for every system, or its value at the
+    /// linear policy's action under the linear reading: A_ref(x) or max_u Q(x, u).
+    fn maximum_at(&self, x: &[f64]) -> Vec<f64> {
+        let r = self.reading();
+        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
+        (0..x.len())
+            .map(|i| greedy(r, w2[i], w3[i], w4[i], x[i]).1)
+            .collect()
+    }
+
+    /// Each system's greedy action at its `x` (under the learner's reading), or, with
+    /// `explore`, a uniform action with probability `explore_prob` instead.
+    fn act(&mut self, x: &[f64], explore: bool) -> Vec<f64> {
+        let (reading, p) = (self.reading(), self.explore_prob());
+        let Split {
+            weights, streams, ..
+        } = self.batch_mut().split_mut();
+        let w = &weights[Self::W2..Self::W2 + 3];
+        act(
+            reading,
+            (&*w[0], &*w[1], &*w[2]),
+            x,
+            explore.then_some((p, streams)),
+        )
     }
 }
 
@@ -307,6 +349,51 @@ pub(crate) fn block_error_sum(e: &[f64; BLOCK]) -> f64 {
         }
     }
     ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+}
+
+/// Systems `range` (at most a block) of a batch's weight vectors and diverged flags in
+/// lane layout, for a kernel: one column per weight vector, and the frozen masks. The
+/// padding systems `range.len()..lanes` copy the last system, so that they compute on
+/// ordinary numbers; [`store_columns`] never stores them back.
+pub(crate) fn load_columns<const K: usize>(
+    weights: &[&mut [f64]; K],
+    diverged: &[bool],
+    range: Range<usize>,
+    lanes: usize,
+) -> ([lanes::Col<f64>; K], lanes::Col<u64>) {
+    let len = range.len();
+    let mut w = [lanes::Col::splat(0.0); K];
+    for (k, src) in weights.iter().enumerate() {
+        w[k][..len].copy_from_slice(&src[range.clone()]);
+    }
+    let mut frozen = lanes::Col::splat(0u64);
+    for (f, &d) in frozen.iter_mut().zip(&diverged[range]) {
+        *f = lanes::frozen_mask(d);
+    }
+    for j in len..lanes {
+        for wk in w.iter_mut() {
+            wk[j] = wk[len - 1];
+        }
+        frozen[j] = frozen[len - 1];
+    }
+    (w, frozen)
+}
+
+/// Stores back what [`load_columns`] loaded for systems `range`, once a kernel has run.
+pub(crate) fn store_columns<const K: usize>(
+    w: &[lanes::Col<f64>; K],
+    frozen: &lanes::Col<u64>,
+    weights: [&mut [f64]; K],
+    diverged: &mut [bool],
+    range: Range<usize>,
+) {
+    let len = range.len();
+    for (k, dst) in weights.into_iter().enumerate() {
+        dst[range.clone()].copy_from_slice(&w[k][..len]);
+    }
+    for (d, &f) in diverged[range].iter_mut().zip(frozen.iter()) {
+        *d = f != 0;
+    }
 }
 
 /// A block of systems in lane layout, as [`drive_block`] sees it.

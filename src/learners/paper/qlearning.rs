@@ -4,7 +4,8 @@
 use std::ops::Range;
 
 use super::{
-    BlockState, Exploration, Maximizer, PaperLearner, Transition, drive_block, greedy, quadratic,
+    BlockState, Exploration, Maximizer, PaperLearner, Transition, drive_block, load_columns,
+    quadratic, store_columns,
 };
 use crate::error::ParamError;
 use crate::learners::Reading;
@@ -185,39 +186,15 @@ impl QLearning {
         self.batch.add_steps(1);
     }
 
-    /// Each system's greedy action at its `x` (under the learner's reading), or, with
-    /// `explore`, a uniform action with probability `explore_prob` instead.
-    pub fn act(&mut self, x: &[f64], explore: bool) -> Vec<f64> {
-        let p = self.config.explore_prob;
-        let Split {
-            weights: [w2, w3, w4],
-            streams,
-            ..
-        } = self.batch.split_mut();
-        super::act(
-            self.config.maximizer,
-            (w2, w3, w4),
-            x,
-            explore.then_some((p, streams)),
-        )
-    }
-
     /// Q(x, u) for every system.
     pub fn q_value(&self, x: &[f64], u: &[f64]) -> Vec<f64> {
-        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
-        (0..x.len())
-            .map(|i| quadratic(w2[i], w3[i], w4[i], x[i], u[i]))
-            .collect()
+        self.quadratic_at(x, u)
     }
 
     /// max over u in [-1, 1] of Q(x, u) for every system, or Q at the linear policy's
     /// action under the linear reading.
     pub fn max_q_value(&self, x: &[f64]) -> Vec<f64> {
-        let r = self.config.maximizer;
-        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
-        (0..x.len())
-            .map(|i| greedy(r, w2[i], w3[i], w4[i], x[i]).1)
-            .collect()
+        self.maximum_at(x)
     }
 }
 
@@ -241,6 +218,14 @@ impl PaperLearner<3> for QLearning {
     fn divergence_bound(&self) -> Option<f64> {
         self.config.divergence_bound
     }
+
+    fn reading(&self) -> Reading {
+        self.config.maximizer
+    }
+
+    fn explore_prob(&self) -> f64 {
+        self.config.explore_prob
+    }
 }
 
 impl Kernel<3> for QLearning {
@@ -256,22 +241,7 @@ impl Kernel<3> for QLearning {
         } = self.batch.split_mut();
         let streams = &mut streams[range.clone()];
         let mut gp = Words::load(streams, STREAM_PROTOCOL);
-        let mut w = [Col::splat(0.0); 3];
-        for (k, src) in weights.iter().enumerate() {
-            w[k][..len].copy_from_slice(&src[range.clone()]);
-        }
-        let mut frozen = Col::splat(0u64);
-        for (f, &d) in frozen.iter_mut().zip(&diverged[range.clone()]) {
-            *f = frozen_mask(d);
-        }
-        // The padding systems len..lanes copy the last system, so that they compute on
-        // ordinary numbers; they are never stored back.
-        for j in len..lanes {
-            for wk in w.iter_mut() {
-                wk[j] = wk[len - 1];
-            }
-            frozen[j] = frozen[len - 1];
-        }
+        let (w, frozen) = load_columns(&weights, diverged, range.clone(), lanes);
         gp.pad(len, lanes);
         let mut b = Box::new(Block {
             w,
@@ -302,12 +272,7 @@ impl Kernel<3> for QLearning {
         run(self.level, &p, &mut b, streams, steps, watch);
         let Block { w, frozen, gp, .. } = *b;
         gp.store(streams, STREAM_PROTOCOL);
-        for (k, dst) in weights.into_iter().enumerate() {
-            dst[range.clone()].copy_from_slice(&w[k][..len]);
-        }
-        for (d, &f) in diverged[range].iter_mut().zip(frozen.iter()) {
-            *d = f != 0;
-        }
+        store_columns(&w, &frozen, weights, diverged, range);
     }
 }
 
@@ -492,7 +457,7 @@ fn step_block_body<const FROZEN: bool, const LINEAR: bool>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learners::paper::{AdvantageConfig, AdvantageUpdating};
+    use crate::learners::paper::{AdvantageConfig, AdvantageUpdating, greedy};
     use crate::learners::streams::STREAM_NOISE;
 
     fn config(dt: f64) -> QLearningConfig {
