@@ -431,15 +431,22 @@ impl Kernel<4> for AdvantageUpdating {
             streams,
         } = self.batch.split_mut();
         let streams = &mut streams[range.clone()];
-        let (w, frozen) = load_columns(&weights, diverged, range.clone(), lanes);
         let mut b = Box::new(Block {
-            w,
-            frozen,
+            w: [Col::splat(0.0); 4],
+            frozen: Col::splat(0),
             gp: Words::load(streams, STREAM_PROTOCOL),
             gn: Words::load(streams, STREAM_NORMALIZE),
             noise: Col::splat(0.0),
             scratch: Scratch::new(),
         });
+        load_columns(
+            &weights,
+            diverged,
+            range.clone(),
+            lanes,
+            &mut b.w,
+            &mut b.frozen,
+        );
         b.gp.pad(len, lanes);
         b.gn.pad(len, lanes);
         let p = RunParams {

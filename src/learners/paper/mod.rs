@@ -352,21 +352,22 @@ pub(crate) fn block_error_sum(e: &[f64; BLOCK]) -> f64 {
 }
 
 /// Systems `range` (at most a block) of a batch's weight vectors and diverged flags in
-/// lane layout, for a kernel: one column per weight vector, and the frozen masks. The
-/// padding systems `range.len()..lanes` copy the last system, so that they compute on
-/// ordinary numbers; [`store_columns`] never stores them back.
+/// lane layout, for a kernel, into `w` (one column per weight vector) and `frozen` (the
+/// masks), in place (a block lives on the heap). The padding systems
+/// `range.len()..lanes` copy the last system, so that they compute on ordinary numbers;
+/// [`store_columns`] never stores them back.
 pub(crate) fn load_columns<const K: usize>(
     weights: &[&mut [f64]; K],
     diverged: &[bool],
     range: Range<usize>,
     lanes: usize,
-) -> ([lanes::Col<f64>; K], lanes::Col<u64>) {
+    w: &mut [lanes::Col<f64>; K],
+    frozen: &mut lanes::Col<u64>,
+) {
     let len = range.len();
-    let mut w = [lanes::Col::splat(0.0); K];
     for (k, src) in weights.iter().enumerate() {
         w[k][..len].copy_from_slice(&src[range.clone()]);
     }
-    let mut frozen = lanes::Col::splat(0u64);
     for (f, &d) in frozen.iter_mut().zip(&diverged[range]) {
         *f = lanes::frozen_mask(d);
     }
@@ -376,7 +377,6 @@ pub(crate) fn load_columns<const K: usize>(
         }
         frozen[j] = frozen[len - 1];
     }
-    (w, frozen)
 }
 
 /// Stores back what [`load_columns`] loaded for systems `range`, once a kernel has run.

@@ -241,7 +241,16 @@ impl Kernel<3> for QLearning {
         } = self.batch.split_mut();
         let streams = &mut streams[range.clone()];
         let mut gp = Words::load(streams, STREAM_PROTOCOL);
-        let (w, frozen) = load_columns(&weights, diverged, range.clone(), lanes);
+        let mut w = [Col::splat(0.0); 3];
+        let mut frozen = Col::splat(0u64);
+        load_columns(
+            &weights,
+            diverged,
+            range.clone(),
+            lanes,
+            &mut w,
+            &mut frozen,
+        );
         gp.pad(len, lanes);
         let mut b = Box::new(Block {
             w,
