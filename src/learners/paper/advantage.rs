@@ -4,12 +4,18 @@
 use std::ops::Range;
 
 use super::{
-    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, Reading, STREAM_NORMALIZE,
-    STREAM_PROTOCOL, SavedState, Stop, Watch, check_divergence_bound, check_explore_prob,
-    check_n_systems, check_noise, check_rate, drive_block, greedy, quadratic, weight_bound, within,
+    BlockState, Exploration, Maximizer, PaperLearner, drive_block, load_columns, quadratic,
+    store_columns,
 };
-use crate::batch::{Batch, Layout, Split};
 use crate::error::ParamError;
+use crate::learners::Reading;
+use crate::learners::batch::{Batch, Batched, Layout, Split};
+use crate::learners::checks::{
+    check_divergence_bound, check_explore_prob, check_n_systems, check_noise, check_rate,
+    weight_bound, within,
+};
+use crate::learners::stopping::{self, Kernel, Stop, Watch};
+use crate::learners::streams::{N_STREAMS, STREAM_NORMALIZE, STREAM_PROTOCOL};
 use crate::rng::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use crate::rng::{self, Generator};
 use crate::systems::{self, OptimalSolution, PaperSystem};
@@ -34,7 +40,7 @@ pub struct AdvantageConfig {
     /// Normalizing updates per learning update (0: learning only).
     pub normalizations_per_step: u32,
     pub seed: u64,
-    /// The reading of the greedy action and maximum (see the module docs of `learners`).
+    /// The reading of the greedy action and maximum ([`Reading`]).
     pub maximizer: Reading,
     /// None (the paper's: only non-finite weights diverge) or a bound on |w|.
     pub divergence_bound: Option<f64>,
@@ -312,52 +318,8 @@ impl AdvantageUpdating {
         &self.config
     }
 
-    pub fn solution(&self) -> &OptimalSolution {
-        &self.solution
-    }
-
-    pub fn n_systems(&self) -> usize {
-        self.batch.n_systems()
-    }
-
-    /// The explicit divergence bound on |w|, if any (see the module docs of `learners`).
-    pub fn divergence_bound(&self) -> Option<f64> {
-        self.config.divergence_bound
-    }
-
-    /// Whether `w` is a weight a system may hold: finite and within any divergence bound.
-    pub fn admits(&self, w: f64) -> bool {
-        self.batch.admits(w)
-    }
-
-    pub fn steps_taken(&self) -> u64 {
-        self.batch.steps()
-    }
-
-    /// Whether `more` steps fit the 64-bit step count (an error naming `name` if not).
-    pub fn check_more_steps(&self, more: u64, name: &'static str) -> Result<(), ParamError> {
-        self.batch.check_more_steps(more, name)
-    }
-
-    /// Which systems diverged (and are frozen).
-    pub fn diverged(&self) -> &[bool] {
-        self.batch.diverged()
-    }
-
     pub fn w1(&self) -> &[f64] {
         self.batch.weights(0)
-    }
-
-    pub fn w2(&self) -> &[f64] {
-        self.batch.weights(1)
-    }
-
-    pub fn w3(&self) -> &[f64] {
-        self.batch.weights(2)
-    }
-
-    pub fn w4(&self) -> &[f64] {
-        self.batch.weights(3)
     }
 
     /// w1 to change in place (one weight per system; the caller checks [`Self::admits`]).
@@ -365,31 +327,9 @@ impl AdvantageUpdating {
         self.batch.weights_mut(0)
     }
 
-    pub fn w2_mut(&mut self) -> &mut [f64] {
-        self.batch.weights_mut(1)
-    }
-
-    pub fn w3_mut(&mut self) -> &mut [f64] {
-        self.batch.weights_mut(2)
-    }
-
-    pub fn w4_mut(&mut self) -> &mut [f64] {
-        self.batch.weights_mut(3)
-    }
-
-    /// k_hat = w3 / (2 w4) for every system.
-    pub fn policy_gains(&self) -> Vec<f64> {
-        super::policy_gains(self.w3(), self.w4())
-    }
-
-    /// Mean |k_hat - k1| over the systems that have not diverged ([`super::policy_error`]).
-    pub fn policy_error(&self) -> f64 {
-        super::policy_error(self.w3(), self.w4(), self.diverged(), self.solution.k1)
-    }
-
-    /// Runs up to `max_steps` protocol time steps (see [`super::run`]).
+    /// Runs up to `max_steps` protocol time steps (see [`stopping::run`]).
     pub fn learn(&mut self, max_steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
-        super::run(self, max_steps, tol)
+        stopping::run(self, max_steps, tol)
     }
 
     /// One learning update (11 and 12, or 14 and 12 at dt = 0) for every system from the
@@ -431,23 +371,6 @@ impl AdvantageUpdating {
         run(self.level, &self.consts, [x, u], weights, diverged);
     }
 
-    /// Each system's greedy action at its `x` (under the learner's reading), or, with
-    /// `explore`, a uniform action with probability `explore_prob` instead.
-    pub fn act(&mut self, x: &[f64], explore: bool) -> Vec<f64> {
-        let p = self.config.explore_prob;
-        let Split {
-            weights: [_, w2, w3, w4],
-            streams,
-            ..
-        } = self.batch.split_mut();
-        super::act(
-            self.config.maximizer,
-            (w2, w3, w4),
-            x,
-            explore.then_some((p, streams)),
-        )
-    }
-
     /// V(x) = w1 x^2 for every system.
     pub fn value(&self, x: &[f64]) -> Vec<f64> {
         x.iter().zip(self.w1()).map(|(&x, &w)| w * x * x).collect()
@@ -455,47 +378,47 @@ impl AdvantageUpdating {
 
     /// A(x, u) for every system.
     pub fn advantage(&self, x: &[f64], u: &[f64]) -> Vec<f64> {
-        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
-        (0..x.len())
-            .map(|i| quadratic(w2[i], w3[i], w4[i], x[i], u[i]))
-            .collect()
+        self.quadratic_at(x, u)
     }
 
     /// A_ref(x) (eq. 10) for every system: max over u in [-1, 1] of A(x, u), or A at the
     /// linear policy's action under the linear reading.
     pub fn advantage_ref(&self, x: &[f64]) -> Vec<f64> {
-        let r = self.config.maximizer;
-        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
-        (0..x.len())
-            .map(|i| greedy(r, w2[i], w3[i], w4[i], x[i]).1)
-            .collect()
-    }
-
-    /// The mutable state (weights, diverged flags, generators, step count), for pickling.
-    /// The weights are saved in the order w1, w2, w3, w4.
-    pub fn save(&self) -> SavedState {
-        self.batch.save()
-    }
-
-    /// Restores what [`Self::save`] gave, all or nothing (see [`Batch::restore`]).
-    pub fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
-        self.batch.restore(saved)
+        self.maximum_at(x)
     }
 }
 
-impl Kernel for AdvantageUpdating {
-    fn n_systems(&self) -> usize {
-        self.batch.n_systems()
+impl Batched<4> for AdvantageUpdating {
+    fn batch(&self) -> &Batch<4> {
+        &self.batch
     }
 
-    fn any_diverged(&self) -> bool {
-        self.batch.any_diverged()
+    fn batch_mut(&mut self) -> &mut Batch<4> {
+        &mut self.batch
+    }
+}
+
+impl PaperLearner<4> for AdvantageUpdating {
+    const W2: usize = 1;
+
+    fn solution(&self) -> &OptimalSolution {
+        &self.solution
     }
 
-    fn add_steps(&mut self, steps: u64) {
-        self.batch.add_steps(steps);
+    fn divergence_bound(&self) -> Option<f64> {
+        self.config.divergence_bound
     }
 
+    fn reading(&self) -> Reading {
+        self.config.maximizer
+    }
+
+    fn explore_prob(&self) -> f64 {
+        self.config.explore_prob
+    }
+}
+
+impl Kernel<4> for AdvantageUpdating {
     fn run_block(&mut self, range: Range<usize>, steps: usize, watch: Option<&mut Watch>) {
         let c = self.consts;
         let norms = self.config.normalizations_per_step;
@@ -516,20 +439,14 @@ impl Kernel for AdvantageUpdating {
             noise: Col::splat(0.0),
             scratch: Scratch::new(),
         });
-        for (k, src) in weights.iter().enumerate() {
-            b.w[k][..len].copy_from_slice(&src[range.clone()]);
-        }
-        for (f, &d) in b.frozen.iter_mut().zip(&diverged[range.clone()]) {
-            *f = frozen_mask(d);
-        }
-        // The padding systems len..lanes copy the last system, so that they compute on
-        // ordinary numbers; they are never stored back.
-        for j in len..lanes {
-            for wk in b.w.iter_mut() {
-                wk[j] = wk[len - 1];
-            }
-            b.frozen[j] = b.frozen[len - 1];
-        }
+        load_columns(
+            &weights,
+            diverged,
+            range.clone(),
+            lanes,
+            &mut b.w,
+            &mut b.frozen,
+        );
         b.gp.pad(len, lanes);
         b.gn.pad(len, lanes);
         let p = RunParams {
@@ -552,12 +469,7 @@ impl Kernel for AdvantageUpdating {
         } = *b;
         gp.store(streams, STREAM_PROTOCOL);
         gn.store(streams, STREAM_NORMALIZE);
-        for (k, dst) in weights.into_iter().enumerate() {
-            dst[range.clone()].copy_from_slice(&w[k][..len]);
-        }
-        for (d, &f) in diverged[range].iter_mut().zip(frozen.iter()) {
-            *d = f != 0;
-        }
+        store_columns(&w, &frozen, weights, diverged, range);
     }
 }
 
@@ -927,7 +839,9 @@ fn commit<const FROZEN: bool>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learners::{INIT_RANGE, STREAM_INIT, STREAM_NOISE};
+    use crate::learners::INIT_RANGE;
+    use crate::learners::paper::greedy;
+    use crate::learners::streams::{STREAM_INIT, STREAM_NOISE};
 
     pub(crate) fn config(dt: f64) -> AdvantageConfig {
         AdvantageConfig {
@@ -1151,7 +1065,7 @@ mod tests {
     #[test]
     fn draws_w2_w3_w4_w1_and_saves_w1_w2_w3_w4() {
         let l = AdvantageUpdating::new(config(0.03)).unwrap();
-        let mut g = crate::learners::system_streams(1, 1).unwrap()[0][STREAM_INIT].clone();
+        let mut g = crate::learners::streams::system_streams(1, 1).unwrap()[0][STREAM_INIT].clone();
         let drawn: Vec<f64> = (0..4)
             .map(|_| rng::uniform(&mut g, -INIT_RANGE, INIT_RANGE))
             .collect();

@@ -4,12 +4,18 @@
 use std::ops::Range;
 
 use super::{
-    BlockState, Exploration, Kernel, Maximizer, N_STREAMS, Reading, STREAM_PROTOCOL, SavedState,
-    Stop, Transition, Watch, check_divergence_bound, check_explore_prob, check_n_systems,
-    check_noise, check_rate, drive_block, greedy, quadratic, weight_bound, within,
+    BlockState, Exploration, Maximizer, PaperLearner, Transition, drive_block, load_columns,
+    quadratic, store_columns,
 };
-use crate::batch::{Batch, Layout, Split};
 use crate::error::ParamError;
+use crate::learners::Reading;
+use crate::learners::batch::{Batch, Batched, Layout, Split};
+use crate::learners::checks::{
+    check_divergence_bound, check_explore_prob, check_n_systems, check_noise, check_rate,
+    weight_bound, within,
+};
+use crate::learners::stopping::{self, Kernel, Stop, Watch};
+use crate::learners::streams::{N_STREAMS, STREAM_PROTOCOL};
 use crate::rng::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use crate::rng::{self, Generator};
 use crate::systems::{self, OptimalSolution, PaperSystem};
@@ -25,7 +31,7 @@ pub struct QLearningConfig {
     pub reward_noise_std: f64,
     pub explore_prob: f64,
     pub seed: u64,
-    /// The reading of the greedy action and maximum (see the module docs of `learners`).
+    /// The reading of the greedy action and maximum ([`Reading`]).
     pub maximizer: Reading,
     /// None (the paper's: only non-finite weights diverge) or a bound on |w|.
     pub divergence_bound: Option<f64>,
@@ -156,73 +162,8 @@ impl QLearning {
         &self.config
     }
 
-    pub fn solution(&self) -> &OptimalSolution {
-        &self.solution
-    }
-
-    pub fn n_systems(&self) -> usize {
-        self.batch.n_systems()
-    }
-
-    /// The explicit divergence bound on |w|, if any (see the module docs of `learners`).
-    pub fn divergence_bound(&self) -> Option<f64> {
-        self.config.divergence_bound
-    }
-
-    /// Whether `w` is a weight a system may hold: finite and within any divergence bound.
-    pub fn admits(&self, w: f64) -> bool {
-        self.batch.admits(w)
-    }
-
-    pub fn steps_taken(&self) -> u64 {
-        self.batch.steps()
-    }
-
-    /// Whether `more` steps fit the 64-bit step count (an error naming `name` if not).
-    pub fn check_more_steps(&self, more: u64, name: &'static str) -> Result<(), ParamError> {
-        self.batch.check_more_steps(more, name)
-    }
-
-    /// Which systems diverged (and are frozen).
-    pub fn diverged(&self) -> &[bool] {
-        self.batch.diverged()
-    }
-
-    pub fn w2(&self) -> &[f64] {
-        self.batch.weights(0)
-    }
-
-    pub fn w3(&self) -> &[f64] {
-        self.batch.weights(1)
-    }
-
-    pub fn w4(&self) -> &[f64] {
-        self.batch.weights(2)
-    }
-
-    /// w2 to change in place (one weight per system; the caller checks [`Self::admits`]).
-    pub fn w2_mut(&mut self) -> &mut [f64] {
-        self.batch.weights_mut(0)
-    }
-
-    pub fn w3_mut(&mut self) -> &mut [f64] {
-        self.batch.weights_mut(1)
-    }
-
-    pub fn w4_mut(&mut self) -> &mut [f64] {
-        self.batch.weights_mut(2)
-    }
-
-    pub fn policy_gains(&self) -> Vec<f64> {
-        super::policy_gains(self.w3(), self.w4())
-    }
-
-    pub fn policy_error(&self) -> f64 {
-        super::policy_error(self.w3(), self.w4(), self.diverged(), self.solution.k1)
-    }
-
     pub fn learn(&mut self, max_steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
-        super::run(self, max_steps, tol)
+        stopping::run(self, max_steps, tol)
     }
 
     /// One Q-learning update (eq. 7) for every system from the given transitions; `r` is
@@ -245,66 +186,49 @@ impl QLearning {
         self.batch.add_steps(1);
     }
 
-    /// Each system's greedy action at its `x` (under the learner's reading), or, with
-    /// `explore`, a uniform action with probability `explore_prob` instead.
-    pub fn act(&mut self, x: &[f64], explore: bool) -> Vec<f64> {
-        let p = self.config.explore_prob;
-        let Split {
-            weights: [w2, w3, w4],
-            streams,
-            ..
-        } = self.batch.split_mut();
-        super::act(
-            self.config.maximizer,
-            (w2, w3, w4),
-            x,
-            explore.then_some((p, streams)),
-        )
-    }
-
     /// Q(x, u) for every system.
     pub fn q_value(&self, x: &[f64], u: &[f64]) -> Vec<f64> {
-        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
-        (0..x.len())
-            .map(|i| quadratic(w2[i], w3[i], w4[i], x[i], u[i]))
-            .collect()
+        self.quadratic_at(x, u)
     }
 
     /// max over u in [-1, 1] of Q(x, u) for every system, or Q at the linear policy's
     /// action under the linear reading.
     pub fn max_q_value(&self, x: &[f64]) -> Vec<f64> {
-        let r = self.config.maximizer;
-        let (w2, w3, w4) = (self.w2(), self.w3(), self.w4());
-        (0..x.len())
-            .map(|i| greedy(r, w2[i], w3[i], w4[i], x[i]).1)
-            .collect()
-    }
-
-    /// The mutable state (weights, diverged flags, generators, step count), for pickling.
-    /// The weights are saved in the order w2, w3, w4.
-    pub fn save(&self) -> SavedState {
-        self.batch.save()
-    }
-
-    /// Restores what [`Self::save`] gave, all or nothing (see [`Batch::restore`]).
-    pub fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
-        self.batch.restore(saved)
+        self.maximum_at(x)
     }
 }
 
-impl Kernel for QLearning {
-    fn n_systems(&self) -> usize {
-        self.batch.n_systems()
+impl Batched<3> for QLearning {
+    fn batch(&self) -> &Batch<3> {
+        &self.batch
     }
 
-    fn any_diverged(&self) -> bool {
-        self.batch.any_diverged()
+    fn batch_mut(&mut self) -> &mut Batch<3> {
+        &mut self.batch
+    }
+}
+
+impl PaperLearner<3> for QLearning {
+    const W2: usize = 0;
+
+    fn solution(&self) -> &OptimalSolution {
+        &self.solution
     }
 
-    fn add_steps(&mut self, steps: u64) {
-        self.batch.add_steps(steps);
+    fn divergence_bound(&self) -> Option<f64> {
+        self.config.divergence_bound
     }
 
+    fn reading(&self) -> Reading {
+        self.config.maximizer
+    }
+
+    fn explore_prob(&self) -> f64 {
+        self.config.explore_prob
+    }
+}
+
+impl Kernel<3> for QLearning {
     fn run_block(&mut self, range: Range<usize>, steps: usize, watch: Option<&mut Watch>) {
         let c = self.consts;
         let len = range.len();
@@ -318,21 +242,15 @@ impl Kernel for QLearning {
         let streams = &mut streams[range.clone()];
         let mut gp = Words::load(streams, STREAM_PROTOCOL);
         let mut w = [Col::splat(0.0); 3];
-        for (k, src) in weights.iter().enumerate() {
-            w[k][..len].copy_from_slice(&src[range.clone()]);
-        }
         let mut frozen = Col::splat(0u64);
-        for (f, &d) in frozen.iter_mut().zip(&diverged[range.clone()]) {
-            *f = frozen_mask(d);
-        }
-        // The padding systems len..lanes copy the last system, so that they compute on
-        // ordinary numbers; they are never stored back.
-        for j in len..lanes {
-            for wk in w.iter_mut() {
-                wk[j] = wk[len - 1];
-            }
-            frozen[j] = frozen[len - 1];
-        }
+        load_columns(
+            &weights,
+            diverged,
+            range.clone(),
+            lanes,
+            &mut w,
+            &mut frozen,
+        );
         gp.pad(len, lanes);
         let mut b = Box::new(Block {
             w,
@@ -363,12 +281,7 @@ impl Kernel for QLearning {
         run(self.level, &p, &mut b, streams, steps, watch);
         let Block { w, frozen, gp, .. } = *b;
         gp.store(streams, STREAM_PROTOCOL);
-        for (k, dst) in weights.into_iter().enumerate() {
-            dst[range.clone()].copy_from_slice(&w[k][..len]);
-        }
-        for (d, &f) in diverged[range].iter_mut().zip(frozen.iter()) {
-            *d = f != 0;
-        }
+        store_columns(&w, &frozen, weights, diverged, range);
     }
 }
 
@@ -553,7 +466,8 @@ fn step_block_body<const FROZEN: bool, const LINEAR: bool>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learners::{AdvantageConfig, AdvantageUpdating, STREAM_NOISE};
+    use crate::learners::paper::{AdvantageConfig, AdvantageUpdating, greedy};
+    use crate::learners::streams::STREAM_NOISE;
 
     fn config(dt: f64) -> QLearningConfig {
         QLearningConfig {
