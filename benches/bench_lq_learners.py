@@ -1,7 +1,7 @@
 """Speed of the n-dimensional Rust learners against a plain vectorized NumPy version of the
 same protocol.
 
-`AdvantageUpdating` and `QLearning` with `system=` (src/general_learners.rs) and
+`AdvantageUpdating` and `QLearning` with `system=` (src/learners/linear_quadratic/) and
 `NumpyLQLearner`, the same n-dimensional protocol written with NumPy arrays for n systems at
 once, run side by side in one process, single thread, timed in turns, on the double integrator
 (``LinearQuadratic.preset("double_integrator", dt=0.03, gamma=0.9)``, n = 2 states, m = 1
