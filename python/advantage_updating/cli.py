@@ -206,7 +206,8 @@ def _add_deep(
         help="deep advantage updating against SB3's DDPG and SAC at several dt (sb3 extra)",
         description="Train DAU, DDPG and SAC on LQR-v0 (and, with --full, Pendulum-v1 "
         "re-timed) at several time steps with the same budget of physical time; write "
-        "deep.csv, learning curves (PNG) and deep.md, a report section.",
+        "deep.csv, learning curves and LQR-v0's final gains (PNG) and deep.md, a report "
+        "section.",
     )
     _preset_options(
         deep,
@@ -251,7 +252,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
         dest="preset",
         action="store_const",
         const="quick",
-        help="a reduced run for a first look (about 20 s on 2 cores)",
+        help="a reduced run for a first look (about 35 s on 2 cores)",
     )
     size.add_argument(
         "--full",
@@ -259,8 +260,8 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
         action="store_const",
         const="full",
         help="five seeds (two below dt = 1e-5), eight noise levels, dt down to 1e-7 (1e-5 "
-        "under the box reading, where Q-learning stops learning; see the README for its "
-        "wall time)",
+        "under the box reading, where Q-learning stops learning); 833 s measured on 2 cores "
+        "(the docs' paper page, docs/paper.md, has the presets' wall times)",
     )
     rep.set_defaults(preset="default")
     rep.add_argument(
@@ -275,8 +276,8 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
         type=float,
         default=None,
         metavar="DT",
-        help="extend Figure 2 by half decades down to DT (e.g. 3e-8, toward a measured "
-        "speed-up of 1,000,000; Q-learning's runs there take minutes each)",
+        help="extend Figure 2 by half decades down to DT (e.g. 3e-8; each half decade "
+        "costs about three times the one before, Q-learning's runs there minutes each)",
     )
     rep.add_argument("--out", default="results", help="output directory (default: results)")
     rep.add_argument(
