@@ -340,63 +340,74 @@ def _metric(env: str) -> tuple[str, str]:
 
 def _curves(
     rows: Sequence[dict[str, Any]], env: str, algo: str, key: str
-) -> dict[float, tuple[list[float], list[float]]]:
-    """dt -> (times, mean over seeds)."""
+) -> dict[float, tuple[list[float], list[float], list[float], list[float], int]]:
+    """dt -> (times, median over seeds, min, max, number of seeds)."""
     by: dict[float, dict[float, list[float]]] = {}
     for r in rows:
         if r["env"] == env and r["algorithm"] == algo and r.get(key) is not None:
             by.setdefault(r["dt"], {}).setdefault(r["time"], []).append(r[key])
-    return {
-        dt: (sorted(ts), [float(np.mean(ts[t])) for t in sorted(ts)])
-        for dt, ts in sorted(by.items())
-    }
-
-
-def _pyplot() -> Any:
-    import matplotlib
-
-    if os.environ.get("MPLBACKEND") is None:
-        try:
-            from IPython import get_ipython
-
-            in_notebook = get_ipython() is not None
-        except ImportError:
-            in_notebook = False
-        if not in_notebook:
-            matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    out = {}
+    for dt, ts in sorted(by.items()):
+        t = sorted(ts)
+        out[dt] = (
+            t,
+            [float(np.median(ts[x])) for x in t],
+            [float(min(ts[x])) for x in t],
+            [float(max(ts[x])) for x in t],
+            max(len(v) for v in ts.values()),
+        )
+    return out
 
 
 def plot_curves(
     rows: Sequence[dict[str, Any]], env: str = "lqr", path: str | os.PathLike[str] | None = None
 ) -> Any:
-    """Learning curves against physical time, one panel per algorithm, dt as colour (mean
-    over seeds)."""
-    plt = _pyplot()
+    """Learning curves against physical time, one panel per algorithm (two columns, shared
+    axes), dt as colour: the median over seeds as the line, the range over them (min to
+    max) as the band."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from advantage_updating import plotting
+
+    plt = plotting._pyplot()
     key, label = _metric(env)
     algos = [a for a in ALGORITHMS if any(r["algorithm"] == a and r["env"] == env for r in rows)]
     dts = sorted({r["dt"] for r in rows if r["env"] == env})
     colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, max(len(dts), 1)))
-    fig, axes = plt.subplots(
-        1, len(algos), figsize=(4.0 * len(algos), 3.4), sharey=True, layout="constrained"
-    )
-    axes = np.atleast_1d(axes)
+    fig, axes, strips, spare = plotting._grid(len(algos), strip=0, row=2.7)
+    seeds = 1
     for ax, algo in zip(axes, algos, strict=True):
-        for dt, (t, y) in _curves(rows, env, algo, key).items():
-            ax.plot(t, y, marker="o", ms=3, color=colours[dts.index(dt)], label=f"dt = {dt:g}")
+        for dt, (t, med, lo, hi, n) in _curves(rows, env, algo, key).items():
+            colour = colours[dts.index(dt)]
+            ax.plot(t, med, marker="o", ms=3, color=colour)
+            if n > 1:
+                ax.fill_between(t, lo, hi, color=colour, alpha=0.15, linewidth=0)
+            seeds = max(seeds, n)
         ax.set_title(LABELS[algo])
         ax.set_xlabel("physical time of experience (s)")
+        ax.grid(True, which="major", alpha=0.3)
         if env == "lqr":
             ax.set_yscale("log")
             ax.axhline(1.0, color="k", lw=0.8, ls=":")
-    axes[0].set_ylabel(label)
-    axes[-1].legend(fontsize=8)
+    plotting._outer(axes, strips, label)
+    handles: list[Any] = [
+        Line2D([], [], marker="o", ms=3, color=colours[i], label=f"dt = {dt:g}")
+        for i, dt in enumerate(dts)
+    ]
+    if seeds > 1:
+        text = f"line: median of {seeds} seeds; band: min to max"
+        handles.append(Patch(color="0.5", alpha=0.3, lw=0, label=text))
+    else:
+        handles.append(Line2D([], [], color="none", label="one seed: no spread to show"))
+    if env == "lqr":
+        handles.append(Line2D([], [], color="k", lw=0.8, ls=":", label="optimal (V*)"))
+    if spare is not None:
+        spare.legend(handles=handles, loc="center", frameon=False)
+    else:
+        fig.legend(handles=handles, loc="outside lower center", ncols=3, frameon=False)
     fig.suptitle(f"{'LQR-v0' if env == 'lqr' else 'Pendulum-v1 (TimeStep)'}: learning per second")
-    if path is not None:
-        fig.savefig(path, dpi=120)
-    return fig
+    return plotting._save(fig, path)
 
 
 def _final(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -410,28 +421,57 @@ def _final(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def plot_final(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str] | None = None) -> Any:
-    """LQR: the final gain of every run against dt, with k1."""
-    plt = _pyplot()
+    """LQR: the final gain of every run (one point per seed) against dt, with k1."""
+    from advantage_updating import plotting
+
     final = [r for r in _final(rows) if r["env"] == "lqr"]
-    fig, ax = plt.subplots(figsize=(5.5, 3.8), layout="constrained")
+    fig, (ax,), _, _ = plotting._grid(1, strip=0, row=3.0)
+    markers = {"dau": "o", "ddpg": "s", "sac": "^"}
     for i, algo in enumerate(ALGORITHMS):
         pts = [r for r in final if r["algorithm"] == algo]
         if pts:
             shift = 1.0 + 0.06 * (i - 1)  # side by side on the log axis
             ax.scatter(
-                [r["dt"] * shift for r in pts], [r["gain"] for r in pts], label=LABELS[algo], s=18
+                [r["dt"] * shift for r in pts],
+                [r["gain"] for r in pts],
+                label=LABELS[algo],
+                s=22,
+                marker=markers.get(algo, "o"),
             )
     ks = sorted({(r["dt"], r["k1"]) for r in final})
     if ks:
         ax.plot([d for d, _ in ks], [k for _, k in ks], "k--", lw=1, label="k1 (optimal)")
-    ax.set_xscale("log")
+        ax.set_xscale("log")
+        ax.set_xticks([d for d, _ in ks], [f"{d:g}" for d, _ in ks])
+        ax.minorticks_off()
     ax.set_xlabel("dt (s)")
     ax.set_ylabel("learned gain k (u = -k x)")
-    ax.legend(fontsize=8)
+    ax.grid(True, which="major", alpha=0.3)
+    seeds = len({r["seed"] for r in final})
+    ax.legend(
+        title=f"one point per run:\nits last gain, {seeds} seed{'s' if seeds != 1 else ''}",
+        loc="center left",
+        bbox_to_anchor=(1.02, 0.5),
+        frameon=False,
+    )
     ax.set_title("LQR-v0: final gain against k1")
-    if path is not None:
-        fig.savefig(path, dpi=120)
-    return fig
+    return plotting._save(fig, path)
+
+
+def _plot_all(rows: Sequence[dict[str, Any]], out: str | os.PathLike[str]) -> list[Path]:
+    """The figures of a deep table: ``deep_{env}.png`` per env, ``deep_lqr_gain.png``."""
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    written = []
+    envs = sorted({r["env"] for r in rows})
+    for env in envs:
+        plt.close(plot_curves(rows, env, out / f"deep_{env}.png"))
+        written.append(out / f"deep_{env}.png")
+    if "lqr" in envs:
+        plt.close(plot_final(rows, out / "deep_lqr_gain.png"))
+        written.append(out / "deep_lqr_gain.png")
+    return written
 
 
 # -- report -----------------------------------------------------------------------------
@@ -539,12 +579,6 @@ def run_preset(
     rows = sweep(runs(preset, seed), executor, jobs, progress)
     seconds = time.perf_counter() - start
     write_csv(rows, out / "deep.csv")
-    import matplotlib.pyplot as plt
-
-    envs = sorted({r["env"] for r in rows})
-    for env in envs:
-        plt.close(plot_curves(rows, env, out / f"deep_{env}.png"))
-    if "lqr" in envs:
-        plt.close(plot_final(rows, out / "deep_lqr_gain.png"))
+    _plot_all(rows, out)
     (out / "deep.md").write_text(report(rows, seconds, notes=f"Preset {preset!r}."))
     return rows

@@ -279,10 +279,12 @@ def reproduce(
             tables[fig] = rows
             ex.write_csv(rows, staging / f"figure{fig}.csv")
             if plot:
+                import matplotlib.pyplot as plt
+
                 from advantage_updating import plotting
 
                 draw = plotting.plot_figure1 if fig == "1" else plotting.plot_figure2
-                draw(rows, staging / f"figure{fig}.png")
+                plt.close(draw(rows, staging / f"figure{fig}.png"))
         seconds = time.perf_counter() - start
         (staging / "report.md").write_text(report(tables, preset, seconds, jobs=jobs))
         _commit(staging, Path(out))
