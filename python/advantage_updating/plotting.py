@@ -206,7 +206,8 @@ def _draw(
 
 def _continuous(ax: Axes, rows: Sequence[dict[str, Any]], style: dict[str, Any], i: int) -> bool:
     """dt = 0: a dashed line at the median with its band; if a seed did not learn, a note
-    in the panel's lower left corner. True if there was a dt = 0 row."""
+    in the panel's upper left corner (where Q-learning,
+    slowest at small dt, is fastest). True if there was a dt = 0 row."""
     at = [r for r in rows if r["dt"] == 0]
     if not at:
         return False
@@ -219,11 +220,11 @@ def _continuous(ax: Axes, rows: Sequence[dict[str, Any]], style: dict[str, Any],
         k = len(at) - len(learned)
         ax.text(
             0.02,
-            0.03 + 0.085 * i,
+            0.97 - 0.085 * i,
             "dt = 0: not learned" + (f" ({k}/{len(at)})" if len(at) > 1 else ""),
             transform=ax.transAxes,
             ha="left",
-            va="bottom",
+            va="top",
             fontsize=_SMALL,
             color=style["color"],
         )
@@ -399,7 +400,7 @@ def plot_figure2(
             continuous |= _continuous(ax, mine, style, level)
         if s is not None:
             _strip_rows(s, len(_STYLE), i == 0)
-        _dt_axes(ax, first=i == 0)
+        _dt_axes(ax, i == 0, [r["dt"] for r in rows])
         (s or ax).set_title(f"{reading} reading")
     _outer(axes, strips, "time steps to learn")
     fig.suptitle("Figure 2: learning speed as the time step shrinks")
@@ -408,13 +409,24 @@ def plot_figure2(
     return _save(fig, path)
 
 
-def _dt_axes(ax: Axes, first: bool) -> None:
+def _dt_axes(ax: Axes, first: bool, dts: Sequence[float]) -> None:
+    """Log-log, dt shrinking to the right; under two decades of dt, a tick at each dt run."""
     ax.set_xscale("log")
     ax.set_yscale("log")
     if first:
         ax.invert_xaxis()
+        positive = sorted({d for d in dts if d > 0}, reverse=True)
+        if positive and positive[0] / positive[-1] < 100:
+            ax.set_xticks(positive, [f"{d:g}" for d in positive])
+            ax.xaxis.set_minor_locator(_null_locator())
     ax.grid(True, which="major", alpha=0.3)
     ax.set_xlabel("time step dt (seconds)")
+
+
+def _null_locator() -> Any:
+    from matplotlib.ticker import NullLocator
+
+    return NullLocator()
 
 
 def plot_lq_figure2(
@@ -454,7 +466,7 @@ def plot_lq_figure2(
             continuous |= _continuous(ax, these, style, level)
         if s is not None:
             _strip_rows(s, len(learners), i % 2 == 0)
-        _dt_axes(ax, first=i == 0)
+        _dt_axes(ax, i == 0, [r["dt"] for r in rows])
         (s or ax).set_title(name)
     _outer(axes, strips, "time steps to learn")
     fig.suptitle("Figure 2 beyond the paper: n-dimensional systems (linear reading)")
