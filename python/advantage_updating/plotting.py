@@ -3,8 +3,8 @@
 matplotlib is imported lazily (it is the ``plot`` extra); every function returns the figure
 and, given ``path``, also saves it.
 
-The figures are drawn for a page about 800 px wide: :data:`WIDTH` inches saved at
-:data:`DPI` (1200 px), panels in a grid of at most two columns with shared axes, no text
+The figures are drawn for a page about 800 px wide: ``WIDTH`` inches saved at
+``DPI`` (1200 px), panels in a grid of at most two columns with shared axes, no text
 below 8 pt (11 px at 800 px). Where a figure aggregates seeds, its line is the median over
 the seeds and its band the range over them (min to max); the legend says so and how many
 seeds there are. A configuration that did not learn within its step budget is a cross on a
