@@ -10,6 +10,13 @@ pub(super) fn err(name: &'static str, message: impl Into<String>) -> ParamError 
     ParamError::new(name, message)
 }
 
+/// A complex number for messages, its parts in shortest round-trip form (`1e300`, not the
+/// 301 digits of `Display`).
+fn complex_str(l: &Complex<f64>) -> String {
+    let sign = if l.im.is_sign_negative() { '-' } else { '+' };
+    format!("{:?}{sign}{:?}i", l.re, l.im.abs())
+}
+
 /// Checks a matrix argument: the given shape and finite entries.
 pub(super) fn check_matrix(
     name: &'static str,
@@ -82,8 +89,9 @@ pub(super) fn check_modes(
                 "B",
                 format!(
                     "the problem is not stabilizable: A has the eigenvalue {l} (Re >= \
-                     ln(1/gamma)/2 = {h}, so discounting does not bound its cost) in a \
+                     ln(1/gamma)/2 = {h:?}, so discounting does not bound its cost) in a \
                      direction B cannot reach",
+                    l = complex_str(l),
                     h = 0.5 * rate
                 ),
             ));
@@ -104,9 +112,10 @@ pub(super) fn check_modes(
                 format!(
                     "the cost does not see a mode that discounting leaves unbounded (Q - N \
                      R^-1 N' vanishes on an eigenvector of A - B R^-1 N' with eigenvalue {l}, \
-                     Re >= ln(1/gamma)/2 = {h}): the optimum would leave that mode alone \
+                     Re >= ln(1/gamma)/2 = {h:?}): the optimum would leave that mode alone \
                      instead of stabilizing it, and the Riccati equation has no stabilizing \
                      solution that is optimal; make Q positive on it",
+                    l = complex_str(l),
                     h = 0.5 * rate
                 ),
             ));
