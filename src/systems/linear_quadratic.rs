@@ -18,13 +18,21 @@ use nalgebra::DMatrix;
 use super::checks::{check_matrix, check_modes, check_symmetric, err};
 use super::discretize::{Discretized, discretize};
 use super::matrix::{dot, min_symmetric_eigenvalue, quadratic_form, row_major, symmetric};
-use super::riccati::{Scaled, solve};
+use super::riccati::{ACCEPT, Failure, Interrupt, Scaled, solve};
 use super::{check_dt, check_gamma};
 use crate::error::ParamError;
 
 /// The largest state or action dimension accepted. The Newton step solves a Lyapunov-type
 /// equation as an n^2 x n^2 linear system (O(n^6)), which at n = 32 takes about a second.
 pub const MAX_DIM: usize = 32;
+
+/// Above this condition number of the value matrices an iteration ends at, a failure to
+/// solve is reported as ill-conditioning (1/sqrt(eps): half the digits lost).
+const ILL_CONDITIONED: f64 = 1e8;
+
+/// The name of the error [`LinearQuadratic::new_interruptible`] returns when its interrupt
+/// hook stops it.
+pub const INTERRUPTED: &str = "interrupted";
 
 /// A linear system with a quadratic reward, its exact one-step model and its exact optimal
 /// solution for one (dt, gamma). Matrices are stored as nalgebra matrices (column-major).
@@ -78,6 +86,23 @@ impl LinearQuadratic {
         nn: Option<DMatrix<f64>>,
         dt: f64,
         gamma: f64,
+    ) -> Result<Self, ParamError> {
+        Self::new_interruptible(a, b, q, r, nn, dt, gamma, &|| false)
+    }
+
+    /// [`LinearQuadratic::new`] with a cancellation hook for the Riccati solver (up to about
+    /// a second per Newton step at n = 32): when `interrupt` returns true the construction
+    /// stops with an error named [`INTERRUPTED`] (the hook's owner knows why).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new_interruptible(
+        a: DMatrix<f64>,
+        b: DMatrix<f64>,
+        q: DMatrix<f64>,
+        r: DMatrix<f64>,
+        nn: Option<DMatrix<f64>>,
+        dt: f64,
+        gamma: f64,
+        interrupt: Interrupt<'_>,
     ) -> Result<Self, ParamError> {
         let dt = check_dt(dt)?;
         let gamma = check_gamma(gamma)?;
@@ -169,9 +194,34 @@ impl LinearQuadratic {
             g,
             d,
             d_over_g,
+            interrupt,
+            stopped: Default::default(),
         };
-        let (k, p, s) = solve(&scaled, &a, &b, &q, &r, &nn, rate).ok_or_else(|| {
-            err(
+        let (k, p, s) = solve(&scaled, &a, &b, &q, &r, &nn, rate).map_err(|f| match f {
+            Failure::Interrupted => err(INTERRUPTED, "the construction was interrupted"),
+            Failure::IllConditioned { backward_error } => err(
+                "dt",
+                format!(
+                    "the discounted Riccati equation at dt = {dt:?} is too ill-conditioned to \
+                     solve to a backward error of {ACCEPT:e} at this size: a stabilizing gain \
+                     was found, but the best value matrix has a backward error of \
+                     {backward_error:.1e} (the problem is stabilizable and detectable, but \
+                     nearly not: rescale the states to comparable units, or try another dt or \
+                     gamma)"
+                ),
+            ),
+            Failure::NoSolution { condition } if condition > ILL_CONDITIONED => err(
+                "dt",
+                format!(
+                    "the discounted Riccati equation at dt = {dt:?} is too ill-conditioned to \
+                     solve at this size: no iteration reached a stabilizing solution with a \
+                     backward error of {ACCEPT:e}, and the value matrices they ended at have \
+                     condition numbers up to {condition:.1e} (the problem is stabilizable and \
+                     detectable, but nearly not: rescale the states to comparable units, or try \
+                     another dt or gamma)"
+                ),
+            ),
+            Failure::NoSolution { .. } => err(
                 "dt",
                 format!(
                     "the discounted Riccati equation at dt = {dt:?} has no stabilizing solution \
@@ -179,7 +229,7 @@ impl LinearQuadratic {
                      sampled system loses one of them at this dt (dt times an oscillation \
                      frequency of A a multiple of pi, say); try another dt"
                 ),
-            )
+            ),
         })?;
         let bd = &scaled.b * dt;
         let rows = Rows {
@@ -360,6 +410,26 @@ mod tests {
 
     fn m(rows: usize, cols: usize, v: &[f64]) -> DMatrix<f64> {
         DMatrix::from_row_slice(rows, cols, v)
+    }
+
+    #[test]
+    fn the_interrupt_hook_stops_the_solver_and_does_not_change_results() {
+        let preset = Preset::Random {
+            n_states: 5,
+            n_actions: 2,
+            seed: 3,
+        };
+        let calls = std::cell::Cell::new(0);
+        let counted = preset
+            .build_interruptible(0.03, 0.9, &|| {
+                calls.set(calls.get() + 1);
+                false
+            })
+            .unwrap();
+        assert!(calls.get() > 0);
+        assert_eq!(counted, preset.build(0.03, 0.9).unwrap());
+        let e = preset.build_interruptible(0.03, 0.9, &|| true).unwrap_err();
+        assert_eq!(e.name, INTERRUPTED);
     }
 
     fn paper(dt: f64, gamma: f64) -> LinearQuadratic {

@@ -17,9 +17,10 @@ pub mod paper;
 mod presets;
 mod riccati;
 
-pub use linear_quadratic::{LinearQuadratic, MAX_DIM};
+pub use linear_quadratic::{INTERRUPTED, LinearQuadratic, MAX_DIM};
 pub use paper::{DiscountIntegrals, OptimalSolution, PaperSystem, discount_integrals};
 pub use presets::Preset;
+pub use riccati::Interrupt;
 
 use crate::error::ParamError;
 
@@ -34,7 +35,7 @@ pub fn check_dt(dt: f64) -> Result<f64, ParamError> {
     } else {
         Err(ParamError::new(
             "dt",
-            format!("dt must be a finite number in [0, {DT_MAX:e}], got {dt}"),
+            format!("dt must be a finite number in [0, {DT_MAX:e}], got {dt:?}"),
         ))
     }
 }
@@ -46,7 +47,7 @@ pub fn check_gamma(gamma: f64) -> Result<f64, ParamError> {
     } else {
         Err(ParamError::new(
             "gamma",
-            format!("gamma must be in (0, 1], got {gamma}"),
+            format!("gamma must be in (0, 1], got {gamma:?}"),
         ))
     }
 }

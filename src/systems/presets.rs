@@ -4,6 +4,7 @@ use nalgebra::DMatrix;
 
 use super::checks::err;
 use super::linear_quadratic::{LinearQuadratic, MAX_DIM};
+use super::riccati::Interrupt;
 use crate::error::ParamError;
 
 /// The named systems of the environment and the experiments.
@@ -25,25 +26,27 @@ pub enum Preset {
 
 impl Preset {
     pub fn build(self, dt: f64, gamma: f64) -> Result<LinearQuadratic, ParamError> {
+        self.build_interruptible(dt, gamma, &|| false)
+    }
+
+    /// [`Preset::build`] with the cancellation hook of
+    /// [`LinearQuadratic::new_interruptible`].
+    pub fn build_interruptible(
+        self,
+        dt: f64,
+        gamma: f64,
+        interrupt: Interrupt<'_>,
+    ) -> Result<LinearQuadratic, ParamError> {
+        let new =
+            |a, b, q, r| LinearQuadratic::new_interruptible(a, b, q, r, None, dt, gamma, interrupt);
         let eye = |k: usize| DMatrix::<f64>::identity(k, k);
         match self {
-            Preset::Paper => LinearQuadratic::new(
-                DMatrix::zeros(1, 1),
-                eye(1),
-                eye(1),
-                eye(1),
-                None,
-                dt,
-                gamma,
-            ),
-            Preset::DoubleIntegrator => LinearQuadratic::new(
+            Preset::Paper => new(DMatrix::zeros(1, 1), eye(1), eye(1), eye(1)),
+            Preset::DoubleIntegrator => new(
                 DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]),
                 DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
                 eye(2),
                 eye(1),
-                None,
-                dt,
-                gamma,
             ),
             Preset::Random {
                 n_states: n,
@@ -68,7 +71,7 @@ impl Preset {
                 for _ in 0..100 {
                     let a = DMatrix::from_fn(n, n, |_, _| scale * crate::rng::normal(&mut rng));
                     let b = DMatrix::from_fn(n, m, |_, _| scale * crate::rng::normal(&mut rng));
-                    match LinearQuadratic::new(a, b, eye(n), eye(m), None, dt, gamma) {
+                    match new(a, b, eye(n), eye(m)) {
                         Ok(s) => return Ok(s),
                         // Only a draw that is not stabilizable is redrawn; a bad dt or
                         // gamma is the caller's error.

@@ -13,9 +13,75 @@
 //! Its starting gain comes from the structured doubling algorithm (dt > 0) or the matrix sign
 //! function of the Hamiltonian (dt = 0).
 
-use nalgebra::{DMatrix, DVector};
+use std::cell::Cell;
+
+use nalgebra::linalg::{PermutationSequence, gauss_step, gauss_step_swap};
+use nalgebra::{DMatrix, DVector, Dyn};
 
 use super::matrix::{eigenvalues, finite, symmetric};
+
+/// A cancellation hook: called between Newton steps and, in the n^2 x n^2 solves, every few
+/// columns (at most about 20 ms of work apart at n = 32); `true` stops the solver, which then
+/// returns [`Failure::Interrupted`]. The Python bindings check for Ctrl-C in it.
+pub type Interrupt<'a> = &'a dyn Fn() -> bool;
+
+/// Why [`solve`] found no solution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Failure {
+    /// The interrupt hook asked to stop.
+    Interrupted,
+    /// A stabilizing gain was found, but no value matrix whose backward error reaches the
+    /// acceptance (`ACCEPT`): the best one's is given.
+    IllConditioned { backward_error: f64 },
+    /// No start led to a stabilizing gain; `condition` is the largest condition number of
+    /// the value matrices the iterations ended at (0 if none), a sign of a problem too
+    /// ill-conditioned for double precision rather than one without a solution.
+    NoSolution { condition: f64 },
+}
+
+/// K, P and S.
+pub(super) type Solution = (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>);
+
+/// The largest backward error (residual over the sum of its terms' norms) accepted.
+pub(super) const ACCEPT: f64 = 1e-8;
+
+/// Above this many unknowns (n^2) the interrupt hook is also called inside the LU
+/// factorization, every `LU_CHECK_EVERY` columns.
+const LU_CHECK_MIN: usize = 256;
+const LU_CHECK_EVERY: usize = 16;
+
+/// `a x = b` by LU with partial pivoting: the arithmetic of nalgebra's `a.lu().solve(b)`,
+/// step by step (the same results to the bit), with the interrupt hook called every few
+/// columns of large systems (None when it stops, or when `a` is singular).
+fn lu_solve(
+    mut a: DMatrix<f64>,
+    b: &DVector<f64>,
+    stop: &dyn Fn() -> bool,
+) -> Option<DVector<f64>> {
+    let n = a.nrows();
+    let mut p = PermutationSequence::<Dyn>::identity_generic(Dyn(n));
+    for i in 0..n {
+        if n >= LU_CHECK_MIN && i % LU_CHECK_EVERY == 0 && stop() {
+            return None;
+        }
+        let piv = a.view_range(i.., i).icamax() + i;
+        let diag = a[(piv, i)];
+        if diag == 0.0 {
+            continue;
+        }
+        if piv != i {
+            p.append_permutation(i, piv);
+            a.columns_range_mut(..i).swap_rows(i, piv);
+            gauss_step_swap(&mut a, diag, i, piv);
+        } else {
+            gauss_step(&mut a, diag, i);
+        }
+    }
+    let mut x = b.clone();
+    p.permute_rows(&mut x);
+    let _ = a.solve_lower_triangular_with_diag_mut(&mut x, 1.0);
+    a.solve_upper_triangular_mut(&mut x).then_some(x)
+}
 
 /// The discounted problem in the scaled form of the module docs.
 pub(super) struct Scaled<'a> {
@@ -31,9 +97,20 @@ pub(super) struct Scaled<'a> {
     pub d: f64,
     /// (1/g - 1) / dt, and ln(1/gamma) at dt = 0.
     pub d_over_g: f64,
+    pub interrupt: Interrupt<'a>,
+    /// Whether `interrupt` has returned true (it is not called again).
+    pub stopped: Cell<bool>,
 }
 
 impl Scaled<'_> {
+    /// Whether to stop: the interrupt hook, called until it first says so.
+    fn stop(&self) -> bool {
+        if !self.stopped.get() && (self.interrupt)() {
+            self.stopped.set(true);
+        }
+        self.stopped.get()
+    }
+
     fn wxx(&self) -> DMatrix<f64> {
         self.w.view((0, 0), (self.n, self.n)).into_owned()
     }
@@ -81,6 +158,14 @@ impl Scaled<'_> {
         z.view_mut((0, 0), (n, n)).fill_with_identity();
         z.view_mut((n, 0), (self.m, n)).copy_from(&(-k));
         let cost = z.transpose() * self.w * &z;
+        self.closed_loop_solve(&ak, &cost)
+    }
+
+    /// The solution X of C - d X + g (Ak'X + X Ak + dt Ak'X Ak) = 0 (the closed loop's
+    /// discounted Lyapunov / Stein equation, symmetrized), solved as a linear system in the
+    /// n^2 entries of X.
+    fn closed_loop_solve(&self, ak: &DMatrix<f64>, cost: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+        let n = self.n;
         // Column-major vec: entry (i, j) of P is P[i + n j]. The coefficient of P[k, l] in
         // row (i, j) of the operator: -d [i=k][j=l] + g (Ak[k,i] [j=l] + [i=k] Ak[l,j]
         // + dt Ak[k,i] Ak[l,j]).
@@ -107,7 +192,7 @@ impl Scaled<'_> {
             }
         }
         let rhs = DVector::from_iterator(nn, cost.iter().map(|v| -v));
-        let sol = op.lu().solve(&rhs)?;
+        let sol = lu_solve(op, &rhs, &|| self.stop())?;
         let p = symmetric(&DMatrix::from_column_slice(n, n, sol.as_slice()));
         finite(&p).then_some(p)
     }
@@ -133,6 +218,9 @@ impl Scaled<'_> {
         let mut p = self.evaluate(&k)?;
         let mut last_change = f64::INFINITY;
         for _ in 0..100 {
+            if self.stop() {
+                return None;
+            }
             let (k_new, _) = self.gain(&p)?;
             let p_new = self.evaluate(&k_new)?;
             let change = (&p_new - &p).norm();
@@ -152,6 +240,51 @@ impl Scaled<'_> {
         let _ = k;
         let (k, s) = self.gain(&p)?;
         Some((k, p, s))
+    }
+
+    /// The residual's norm over the sum of its terms' norms at P.
+    fn backward_error(&self, p: &DMatrix<f64>) -> Option<f64> {
+        let (res, size) = self.residual(p)?;
+        let e = res.norm() / size;
+        e.is_finite().then_some(e)
+    }
+
+    /// Newton's iteration in correction form from P: Delta from the closed loop's equation
+    /// with the Riccati residual R(P) as its constant term (the residual's derivative at P
+    /// is that equation's operator), then P + Delta. The backward error need not fall at
+    /// every step (the first corrections from a stalled Hewer iteration can raise it before
+    /// it converges): the iteration stops after `REFINE_PATIENCE` steps without a new
+    /// smallest backward error, and K, P and S are those at the smallest seen.
+    fn refine(&self, p: DMatrix<f64>) -> Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
+        const REFINE_STEPS: usize = 30;
+        const REFINE_PATIENCE: usize = 4;
+        let mut best_error = self.backward_error(&p)?;
+        let mut best = p.clone();
+        let mut p = p;
+        let mut since_best = 0;
+        for _ in 0..REFINE_STEPS {
+            if best_error <= 1e-3 * ACCEPT || since_best >= REFINE_PATIENCE || self.stop() {
+                break;
+            }
+            let Some((k, _)) = self.gain(&p) else { break };
+            let Some((res, _)) = self.residual(&p) else {
+                break;
+            };
+            let ak = &self.a - &self.b * &k;
+            let Some(delta) = self.closed_loop_solve(&ak, &res) else {
+                break;
+            };
+            p = symmetric(&(&p + delta));
+            since_best += 1;
+            let Some(e) = self.backward_error(&p) else {
+                break;
+            };
+            if e < best_error {
+                (best, best_error, since_best) = (p.clone(), e, 0);
+            }
+        }
+        let (k, s) = self.gain(&best)?;
+        Some((k, best, s))
     }
 
     /// A starting value matrix from the structured doubling algorithm (Chu, Fan and Lin, 2005)
@@ -264,6 +397,12 @@ fn sign_function_start(
 /// log2(1/dt) iterations and stops early at tiny dt with a start far from the solution, from
 /// which Newton's iteration stalls, and the sign function loses accuracy when the
 /// Hamiltonian has eigenvalues near the imaginary axis.
+///
+/// When neither verifies, the ends of both are refined by Newton's iteration on the
+/// residual ([`Scaled::refine`]): Hewer's step recomputes P from scratch, to a relative
+/// accuracy of the Lyapunov solve's condition number times the rounding unit, and stalls
+/// above the acceptance on badly conditioned problems (cond(P) ~ 1e10), where a correction
+/// computed from the residual still converges. Problems solved without it are untouched.
 pub(super) fn solve(
     scaled: &Scaled<'_>,
     a: &DMatrix<f64>,
@@ -272,21 +411,64 @@ pub(super) fn solve(
     r: &DMatrix<f64>,
     nn: &DMatrix<f64>,
     rate: f64,
-) -> Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
+) -> Result<Solution, Failure> {
     let from = |p: Option<DMatrix<f64>>| {
         let k0 = scaled.gain(&p?)?.0;
         if !scaled.stabilizes(&k0) {
             return None;
         }
-        let (k, p, s) = scaled.newton(k0)?;
-        verified(scaled, &k, &p).then_some((k, p, s))
+        scaled.newton(k0)
     };
-    let doubled = if scaled.dt > 0.0 {
-        from(scaled.doubling())
+    let mut ends = Vec::new();
+    if scaled.dt > 0.0
+        && let Some((k, p, s)) = from(scaled.doubling())
+    {
+        if verified(scaled, &k, &p) {
+            return Ok((k, p, s));
+        }
+        ends.push(p);
+    }
+    if let Some((k, p, s)) = from(sign_function_start(a, b, q, r, nn, rate)) {
+        if verified(scaled, &k, &p) {
+            return Ok((k, p, s));
+        }
+        ends.push(p);
+    }
+    let mut best = f64::INFINITY;
+    let condition = ends.iter().map(condition_number).fold(0.0, f64::max);
+    for p in ends {
+        if scaled.stop() {
+            break;
+        }
+        if let Some((k, p, s)) = scaled.refine(p) {
+            if verified(scaled, &k, &p) {
+                return Ok((k, p, s));
+            }
+            if scaled.stabilizes(&k)
+                && let Some(e) = scaled.backward_error(&p)
+            {
+                best = best.min(e);
+            }
+        }
+    }
+    if scaled.stop() {
+        Err(Failure::Interrupted)
+    } else if best.is_finite() {
+        Err(Failure::IllConditioned {
+            backward_error: best,
+        })
     } else {
-        None
-    };
-    doubled.or_else(|| from(sign_function_start(a, b, q, r, nn, rate)))
+        Err(Failure::NoSolution { condition })
+    }
+}
+
+/// The 2-norm condition number of a symmetric matrix (inf if singular).
+fn condition_number(p: &DMatrix<f64>) -> f64 {
+    let ev = p.clone().symmetric_eigenvalues();
+    let (lo, hi) = ev.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+        (lo.min(v.abs()), hi.max(v.abs()))
+    });
+    if lo > 0.0 { hi / lo } else { f64::INFINITY }
 }
 
 /// Whether K and P solve the equation: u = -Kx stabilizes the discounted closed loop, and the
@@ -299,5 +481,40 @@ fn verified(scaled: &Scaled<'_>, k: &DMatrix<f64>, p: &DMatrix<f64>) -> bool {
     let Some((res, size)) = scaled.residual(p) else {
         return false;
     };
-    res.norm() <= 1e-8 * size
+    res.norm() <= ACCEPT * size
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lu_solve_is_nalgebras_lu_to_the_bit() {
+        // Sizes below and above the check threshold, with pivoting.
+        for n in [1, 3, 17, 300] {
+            let a = DMatrix::from_fn(n, n, |i, j| {
+                ((i * 7 + j * 13) % 11) as f64 - 5.0 + 0.1 * i as f64
+            });
+            let b = DVector::from_fn(n, |i, _| (i as f64).sin());
+            let ours = lu_solve(a.clone(), &b, &|| false);
+            assert_eq!(ours, a.lu().solve(&b), "n = {n}");
+        }
+        assert_eq!(
+            lu_solve(DMatrix::zeros(2, 2), &DVector::zeros(2), &|| false),
+            None
+        );
+    }
+
+    #[test]
+    fn lu_solve_stops_when_asked() {
+        let n = 300;
+        let a = DMatrix::<f64>::identity(n, n);
+        let calls = Cell::new(0);
+        let stop = || {
+            calls.set(calls.get() + 1);
+            calls.get() > 3
+        };
+        assert_eq!(lu_solve(a, &DVector::zeros(n), &stop), None);
+        assert_eq!(calls.get(), 4);
+    }
 }
