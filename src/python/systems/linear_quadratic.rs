@@ -1,35 +1,44 @@
 //! Bindings of the n-dimensional linear quadratic problem (`crate::systems::linear_quadratic`).
 
+use std::sync::Mutex;
+
 use nalgebra::DMatrix;
-use ndarray::{ArrayD, IxDyn};
-use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use ndarray::{ArrayD, ArrayViewD, IxDyn};
+use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArrayDyn};
+use pyo3::exceptions::{PyMemoryError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
-use crate::python::{check_finite, into_py, value_error};
-
-type FloatArray<'py> = numpy::PyArrayLikeDyn<'py, f64, numpy::AllowTypeChange>;
-use crate::systems::{self as lq, LinearQuadratic, Preset};
+use crate::error::ParamError;
+use crate::python::convert::{self, integer_arg, shape_str};
+use crate::python::{check_finite, into_py, no_panic, value_error};
+use crate::systems::{self as lq, Interrupt, LinearQuadratic, Preset};
 
 /// Above this many states a batch evaluation runs with the GIL released.
 const DETACH_MIN_ROWS: usize = 1 << 12;
 
-fn type_name(ob: &Bound<'_, PyAny>) -> String {
-    ob.get_type()
-        .name()
-        .map(|n| n.to_string())
-        .unwrap_or_else(|_| "?".into())
-}
-
 /// A matrix argument: a real 2-D array-like (a number is read as a 1 x 1 matrix), with
-/// errors that name the argument.
+/// errors that name the argument. What is not real numbers is refused as every array
+/// argument refuses it (`convert::real_array`: booleans, complex numbers, strings, bytes,
+/// datetimes, objects and masked arrays).
 pub(crate) fn matrix_arg(name: &str, ob: &Bound<'_, PyAny>) -> PyResult<DMatrix<f64>> {
-    let a: FloatArray<'_> = ob.extract().map_err(|_| {
-        PyTypeError::new_err(format!(
-            "{name} must be a real matrix (a 2-D array-like of numbers), got {}",
-            type_name(ob)
-        ))
+    let py = ob.py();
+    let a = convert::real_array(name, ob).map_err(|e| {
+        if e.is_instance_of::<PyTypeError>(py) {
+            let why = e
+                .value(py)
+                .str()
+                .and_then(|s| s.extract::<String>())
+                .unwrap_or_default();
+            let named = PyTypeError::new_err(format!(
+                "{name} must be a real matrix (a 2-D array-like of real numbers): {why}"
+            ));
+            named.set_cause(py, Some(e));
+            named
+        } else {
+            e
+        }
     })?;
+    let a = convert::readonly(name, &a)?;
     let v = a.as_array();
     check_finite(name, &v)?;
     match v.shape() {
@@ -51,6 +60,13 @@ fn opt_matrix_arg(name: &str, ob: &Bound<'_, PyAny>) -> PyResult<Option<DMatrix<
     } else {
         matrix_arg(name, ob).map(Some)
     }
+}
+
+/// A batch argument (states or actions): a real array, refused as `convert::real_array`
+/// refuses what is not real numbers.
+fn batch_arg<'py>(name: &str, ob: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
+    let a = convert::real_array(name, ob)?;
+    convert::readonly(name, &a)
 }
 
 pub(crate) fn to_numpy<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyArray2<f64>> {
@@ -96,40 +112,89 @@ fn broadcast(a: &[usize], b: &[usize]) -> PyResult<Vec<usize>> {
         .collect()
 }
 
-fn flatten(a: &ndarray::ArrayViewD<'_, f64>, lead: &[usize], width: usize) -> Vec<f64> {
+/// `lead` with `width` appended.
+fn full_shape(lead: &[usize], width: Option<usize>) -> Vec<usize> {
     let mut shape = lead.to_vec();
-    shape.push(width);
-    a.broadcast(IxDyn(&shape))
-        .expect("the shape is a broadcast")
-        .iter()
-        .copied()
-        .collect()
+    shape.extend(width);
+    shape
 }
 
-fn rows(sys: &LinearQuadratic, x: &FloatArray<'_>, u: Option<&FloatArray<'_>>) -> PyResult<Rows> {
-    let n = sys.n_states();
+/// Room for a float64 array of `shape` (the copy of argument `name`, or the result), or
+/// the MemoryError numpy raises for an array that does not fit: the size is computed with
+/// checked arithmetic and allocated fallibly, since a broadcast can be far larger than its
+/// inputs.
+fn buffer(name: &'static str, shape: &[usize]) -> PyResult<Vec<f64>> {
+    let fail = |bytes: Option<usize>| {
+        let size = match bytes {
+            Some(b) => format!("{:.3} GiB", b as f64 / (1u64 << 30) as f64),
+            None => "more than the address space".to_string(),
+        };
+        let what = if name == "result" {
+            "the result".to_string()
+        } else {
+            format!("{name} (as rows broadcast against the other argument)")
+        };
+        PyMemoryError::new_err(format!(
+            "{what}, a float64 array of shape {}, needs more memory than can be allocated \
+             ({size})",
+            shape_str(shape)
+        ))
+    };
+    let len = shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d));
+    let Some(len) = len else {
+        return Err(fail(None));
+    };
+    crate::memory::try_with_capacity::<f64>(name, len)
+        .map_err(|_| fail(len.checked_mul(size_of::<f64>())))
+}
+
+/// Fills `out` (allocated by [`buffer`]) with the rows of `a` broadcast to `lead` x
+/// `width`, in row-major order.
+fn fill(out: &mut Vec<f64>, a: &ArrayViewD<'_, f64>, lead: &[usize], width: usize) {
+    let shape = full_shape(lead, Some(width));
+    out.extend(
+        a.broadcast(IxDyn(&shape))
+            .expect("the shape is a broadcast")
+            .iter()
+            .copied(),
+    );
+}
+
+/// The rows of x (and u) broadcast together, and room for the result (`width` values per
+/// row, or one): every buffer is allocated before anything is read, so that a batch too
+/// large to allocate is refused at once, however cheap its views.
+fn rows(
+    sys: &LinearQuadratic,
+    x: &Bound<'_, PyAny>,
+    u: Option<&Bound<'_, PyAny>>,
+    width: Option<usize>,
+) -> PyResult<(Rows, Vec<f64>)> {
+    let (n, m) = (sys.n_states(), sys.n_actions());
+    let x = batch_arg("x", x)?;
     let xv = x.as_array();
-    check_finite("x", &xv)?;
     let xl = lead_shape("x", xv.shape(), n, "state")?;
-    match u {
-        None => Ok(Rows {
-            x: flatten(&xv, &xl, n),
-            lead: xl,
-            u: Vec::new(),
-        }),
-        Some(u) => {
-            let m = sys.n_actions();
-            let uv = u.as_array();
-            check_finite("u", &uv)?;
+    let u = u.map(|u| batch_arg("u", u)).transpose()?;
+    let uv = u.as_ref().map(|u| u.as_array());
+    let lead = match &uv {
+        None => xl,
+        Some(uv) => {
             let ul = lead_shape("u", uv.shape(), m, "action")?;
-            let lead = broadcast(&xl, &ul)?;
-            Ok(Rows {
-                x: flatten(&xv, &lead, n),
-                u: flatten(&uv, &lead, m),
-                lead,
-            })
+            broadcast(&xl, &ul)?
         }
+    };
+    let mut xs = buffer("x", &full_shape(&lead, Some(n)))?;
+    let mut us = match uv {
+        Some(_) => buffer("u", &full_shape(&lead, Some(m)))?,
+        None => Vec::new(),
+    };
+    let out = buffer("result", &full_shape(&lead, width))?;
+    check_finite("x", &xv)?;
+    fill(&mut xs, &xv, &lead, n);
+    if let Some(uv) = &uv {
+        check_finite("u", uv)?;
+        fill(&mut us, uv, &lead, m);
     }
+    Ok((Rows { lead, x: xs, u: us }, out))
 }
 
 fn run<T: Send>(py: Python<'_>, len: usize, f: impl FnOnce() -> T + Send) -> T {
@@ -141,9 +206,50 @@ fn run<T: Send>(py: Python<'_>, len: usize, f: impl FnOnce() -> T + Send) -> T {
 }
 
 fn shaped(lead: &[usize], width: Option<usize>, v: Vec<f64>) -> ArrayD<f64> {
-    let mut shape = lead.to_vec();
-    shape.extend(width);
-    ArrayD::from_shape_vec(IxDyn(&shape), v).expect("the length matches the shape")
+    ArrayD::from_shape_vec(IxDyn(&full_shape(lead, width)), v)
+        .expect("the length matches the shape")
+}
+
+/// Runs a construction (`f`, given the solver's cancellation hook) without the GIL, checking
+/// for Ctrl-C in the hook: a KeyboardInterrupt (or whatever a signal handler raised) is
+/// raised as is, a refused argument as `value_error` makes it.
+fn interruptible<T: Send>(
+    py: Python<'_>,
+    f: impl FnOnce(Interrupt<'_>) -> Result<T, ParamError> + Send,
+) -> PyResult<T> {
+    let pending: Mutex<Option<PyErr>> = Mutex::new(None);
+    let out = py.detach(|| {
+        let check = || {
+            Python::attach(|py| match py.check_signals() {
+                Ok(()) => false,
+                Err(e) => {
+                    *pending.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                    true
+                }
+            })
+        };
+        no_panic(|| f(&check))
+    });
+    if let Some(e) = pending.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        return Err(e);
+    }
+    out?.map_err(value_error)
+}
+
+/// An optional dimension of the random preset, in [1, MAX_DIM].
+fn dimension_arg(name: &'static str, ob: Option<&Bound<'_, PyAny>>) -> PyResult<Option<usize>> {
+    let Some(ob) = ob.filter(|ob| !ob.is_none()) else {
+        return Ok(None);
+    };
+    let v = integer_arg(name, ob)?;
+    if (1..=lq::MAX_DIM as i128).contains(&v) {
+        Ok(Some(v as usize))
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{name} must be in [1, {}], got {v}",
+            lq::MAX_DIM
+        )))
+    }
 }
 
 /// A linear system with a quadratic reward, its exact one-step model and exact optimal
@@ -161,18 +267,18 @@ impl PyLinearQuadratic {
     fn per_row<'py>(
         &self,
         py: Python<'py>,
-        x: &FloatArray<'py>,
-        u: Option<&FloatArray<'py>>,
+        x: &Bound<'py, PyAny>,
+        u: Option<&Bound<'py, PyAny>>,
         width: Option<usize>,
         f: impl Fn(&LinearQuadratic, &[f64], &[f64], &mut [f64]) + Send + Sync,
     ) -> PyResult<Bound<'py, PyAny>> {
         let s = &self.0;
-        let r = rows(s, x, u)?;
+        let (r, mut out) = rows(s, x, u, width)?;
         let (n, m) = (s.n_states(), s.n_actions());
         let len = r.x.len() / n;
         let w = width.unwrap_or(1);
+        out.resize(len * w, 0.0);
         let out = run(py, len, || {
-            let mut out = vec![0.0; len * w];
             for i in 0..len {
                 let ui = if r.u.is_empty() {
                     &[][..]
@@ -196,8 +302,9 @@ impl PyLinearQuadratic {
 impl PyLinearQuadratic {
     #[new]
     #[pyo3(signature = (A, B, Q, R, N=None, dt=0.03, gamma=0.9))]
-    #[allow(non_snake_case)]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
     fn new(
+        py: Python<'_>,
         A: &Bound<'_, PyAny>,
         B: &Bound<'_, PyAny>,
         Q: &Bound<'_, PyAny>,
@@ -206,18 +313,17 @@ impl PyLinearQuadratic {
         #[pyo3(from_py_with = crate::python::args::dt)] dt: f64,
         #[pyo3(from_py_with = crate::python::args::gamma)] gamma: f64,
     ) -> PyResult<Self> {
-        let n = N.map(|n| opt_matrix_arg("N", n)).transpose()?.flatten();
-        LinearQuadratic::new(
+        let (a, b, q, r) = (
             matrix_arg("A", A)?,
             matrix_arg("B", B)?,
             matrix_arg("Q", Q)?,
             matrix_arg("R", R)?,
-            n,
-            dt,
-            gamma,
-        )
+        );
+        let n = N.map(|n| opt_matrix_arg("N", n)).transpose()?.flatten();
+        interruptible(py, move |stop| {
+            LinearQuadratic::new_interruptible(a, b, q, r, n, dt, gamma, stop)
+        })
         .map(Self)
-        .map_err(value_error)
     }
 
     /// A named system: "paper" (the paper's 1-D system), "double_integrator" (n = 2,
@@ -225,13 +331,19 @@ impl PyLinearQuadratic {
     #[staticmethod]
     #[pyo3(signature = (name, *, dt=0.03, gamma=0.9, n_states=None, n_actions=None, seed=0))]
     fn preset(
+        py: Python<'_>,
         name: &str,
         #[pyo3(from_py_with = crate::python::args::dt)] dt: f64,
         #[pyo3(from_py_with = crate::python::args::gamma)] gamma: f64,
-        n_states: Option<usize>,
-        n_actions: Option<usize>,
-        seed: u64,
+        n_states: Option<&Bound<'_, PyAny>>,
+        n_actions: Option<&Bound<'_, PyAny>>,
+        #[pyo3(from_py_with = crate::python::args::seed)] seed: i128,
     ) -> PyResult<Self> {
+        let n_states = dimension_arg("n_states", n_states)?;
+        let n_actions = dimension_arg("n_actions", n_actions)?;
+        let seed = u64::try_from(seed).map_err(|_| {
+            PyValueError::new_err(format!("seed must be in [0, 2**64), got {seed}"))
+        })?;
         let preset = match (name, n_states, n_actions) {
             ("paper", None, None) => Preset::Paper,
             ("double_integrator", None, None) => Preset::DoubleIntegrator,
@@ -258,7 +370,7 @@ impl PyLinearQuadratic {
                 )));
             }
         };
-        preset.build(dt, gamma).map(Self).map_err(value_error)
+        interruptible(py, move |stop| preset.build_interruptible(dt, gamma, stop)).map(Self)
     }
 
     #[getter]
@@ -350,8 +462,8 @@ impl PyLinearQuadratic {
     fn step<'py>(
         &self,
         py: Python<'py>,
-        x: FloatArray<'py>,
-        u: FloatArray<'py>,
+        x: Bound<'py, PyAny>,
+        u: Bound<'py, PyAny>,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let n = self.0.n_states();
         let next = self.per_row(py, &x, Some(&u), Some(n), |s, x, u, o| {
@@ -365,20 +477,20 @@ impl PyLinearQuadratic {
     fn reward<'py>(
         &self,
         py: Python<'py>,
-        x: FloatArray<'py>,
-        u: FloatArray<'py>,
+        x: Bound<'py, PyAny>,
+        u: Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
         self.per_row(py, &x, Some(&u), None, |s, x, u, o| o[0] = s.reward(x, u))
     }
 
     /// pi*(x) = -Kx (unconstrained), shape (..., m).
-    fn policy<'py>(&self, py: Python<'py>, x: FloatArray<'py>) -> PyResult<Bound<'py, PyAny>> {
+    fn policy<'py>(&self, py: Python<'py>, x: Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let m = self.0.n_actions();
         self.per_row(py, &x, None, Some(m), |s, x, _, o| s.policy(x, o))
     }
 
     /// V*(x) = -x'Px.
-    fn value<'py>(&self, py: Python<'py>, x: FloatArray<'py>) -> PyResult<Bound<'py, PyAny>> {
+    fn value<'py>(&self, py: Python<'py>, x: Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         self.per_row(py, &x, None, None, |s, x, _, o| o[0] = s.value(x))
     }
 
@@ -386,8 +498,8 @@ impl PyLinearQuadratic {
     fn advantage<'py>(
         &self,
         py: Python<'py>,
-        x: FloatArray<'py>,
-        u: FloatArray<'py>,
+        x: Bound<'py, PyAny>,
+        u: Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
         self.per_row(py, &x, Some(&u), None, |s, x, u, o| {
             o[0] = s.advantage(x, u)
@@ -398,8 +510,8 @@ impl PyLinearQuadratic {
     fn q_value<'py>(
         &self,
         py: Python<'py>,
-        x: FloatArray<'py>,
-        u: FloatArray<'py>,
+        x: Bound<'py, PyAny>,
+        u: Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
         self.per_row(py, &x, Some(&u), None, |s, x, u, o| o[0] = s.q_value(x, u))
     }
