@@ -406,10 +406,11 @@ def test_a_vector_env_in_use_by_another_thread_says_so() -> None:
         assert e is not None and "in use by another thread" in str(e), e
 
 
-def test_a_tiny_dt_that_loses_stabilizability_is_named_briefly() -> None:
-    # Rust prints 1e-320 in full (320 digits) with Display; the message shows it as 1e-320.
-    raises(
-        ValueError,
-        r"^the discounted Riccati equation at dt = 1e-320 has no stabilizing solution",
-        lambda: au.LinearQuadratic.preset("double_integrator", dt=1e-320),
-    )
+def test_a_tiny_dt_is_solved_not_refused() -> None:
+    # This test once checked that the refusal at dt = 1e-320 printed dt briefly; the double
+    # integrator is solvable there (the continuous-time problem's gain, to rounding), and is
+    # now solved (tests/test_linear_quadratic.py). Brief floats in messages are checked in
+    # tests/test_hardening_systems.py.
+    k = au.LinearQuadratic.preset("double_integrator", dt=1e-320).K
+    k0 = au.LinearQuadratic.preset("double_integrator", dt=0.0).K
+    assert abs(k - k0).max() <= 1e-12 * abs(k0).max()
