@@ -373,3 +373,12 @@ def test_a_corrupt_vector_env_state_is_refused_and_changes_nothing() -> None:
         with pytest.raises(ValueError, match=match):
             core.__setstate__(bad)
     assert core.__getstate__() == (x, steps, status, rng, threads)
+
+
+def test_the_vector_env_refuses_masked_actions() -> None:
+    # As LQRVectorEnv does: numpy's conversions would drop the mask silently.
+    env = LinearQuadraticVectorEnv(3, system="double_integrator", dt=0.1)
+    env.reset(seed=0)
+    actions = np.ma.masked_array(np.zeros((3, 1)), mask=[[True], [False], [False]])
+    with pytest.raises(TypeError, match="actions must not be a masked array"):
+        env.step(actions)

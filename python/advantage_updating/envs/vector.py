@@ -198,6 +198,8 @@ class _VectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     # -- input checks --------------------------------------------------------------------
 
     def _actions(self, actions: object) -> np.ndarray:
+        if isinstance(actions, np.ma.MaskedArray):
+            checks.not_masked("actions", actions)
         a = actions if isinstance(actions, np.ndarray) else np.asarray(actions)
         if a.dtype.kind not in "fiu":
             raise TypeError(f"actions must be a real number array, got dtype {a.dtype}")
@@ -376,10 +378,6 @@ class LQRVectorEnv(_SubEnvironments, _PaperProblem, _VectorEnv):
 
     def _step_core(self, actions: np.ndarray) -> tuple[Any, ...]:
         return self._core.step(actions)
-
-    def _actions(self, actions: object) -> np.ndarray:
-        checks.not_masked("actions", actions)
-        return super()._actions(actions)
 
     def _action_rows(self, a: np.ndarray) -> np.ndarray:
         n = self.num_envs
