@@ -1,7 +1,8 @@
 """Speed of the n-dimensional Rust learners against a plain vectorized NumPy version of the
 same protocol.
 
-`AdvantageUpdating` and `QLearning` with `system=` (src/learners/linear_quadratic/) and
+`AdvantageUpdating`, `QLearning` and `AdvantageLearning` with `system=`, in the paper's
+direct form and Baird's (1995) residual forms (src/learners/linear_quadratic/), and
 `NumpyLQLearner`, the same n-dimensional protocol written with NumPy arrays for n systems at
 once, run side by side in one process, single thread, timed in turns, on the double integrator
 (``LinearQuadratic.preset("double_integrator", dt=0.03, gamma=0.9)``, n = 2 states, m = 1
@@ -10,8 +11,10 @@ uniform in [-1, 1]^m (drawn whether or not the coin explores, as the Rust kernel
 greedy action u = clip(-Wa_uu^-1 Wa_ux x, -1, 1) (the linear reading; NumPy solves the
 batched m x m systems with ``np.linalg.solve``, as general in m as the Rust code), the exact
 transition x' = Ad x + Bd u and reward R = -z'Wz, then update 11 and 12 and one normalizing
-update 13 at a fresh uniform (x, u) (advantage updating) or update 7 (Q-learning), and the
-divergence check (every weight finite, else the step is undone and the system frozen).
+update 13 at a fresh uniform (x, u) (advantage updating), update 7 (Q-learning) or advantage
+learning's, each in its direct form, its residual gradient or their mix at phi (0.25, or
+Baird's rule "auto" with its traces), and the divergence check (every weight finite, else
+the step is undone and the system frozen).
 Prints system-updates per second of both and the ratio at 100 and 100,000 systems, and
 whether the issue's targets (Rust >= 100x NumPy at 100 systems, >= 30x at 100,000) are met.
 
@@ -40,7 +43,12 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from advantage_updating import AdvantageUpdating, LinearQuadratic, QLearning  # noqa: E402
+from advantage_updating import (  # noqa: E402
+    AdvantageLearning,
+    AdvantageUpdating,
+    LinearQuadratic,
+    QLearning,
+)
 from advantage_updating.experiments.reproduce import cpu_model  # noqa: E402
 
 DT, GAMMA, P = 0.03, 0.9, 0.5
@@ -70,10 +78,22 @@ class NumpyLQLearner:
         omega=None,
         explore_prob=P,
         closed_form=False,
+        method="direct",
+        phi=None,
+        mu=0.1,
+        trace=0.01,
+        k=None,
     ):
         if system.dt <= 0:
             raise ValueError("the NumPy learners need dt > 0")
+        # advantage: True (advantage updating), False (Q-learning) or "al" (advantage
+        # learning: Q-learning's one function, with its own target).
+        self.learning = advantage == "al"
+        advantage = advantage is True
         self.system, self.n, self.advantage = system, n, advantage
+        self.method, self.mu, self.trace = method, mu, trace
+        self.phi = {"direct": 0.0, "residual_gradient": 1.0}.get(method, phi)
+        self.kdt = (1.0 if k is None else k) * system.dt
         self.alpha = alpha if alpha is not None else (AU_RATE if advantage else Q_RATE)
         self.beta = beta if beta is not None else self.alpha
         self.omega = omega if omega is not None else self.alpha
@@ -102,6 +122,9 @@ class NumpyLQLearner:
         self.wv = self.rng.uniform(-INIT_RANGE, INIT_RANGE, size=(n, len(self.iv) * advantage))
         self.diverged = np.zeros(n, dtype=bool)
         self.steps = 0
+        # Baird's traces of the direct and residual-gradient changes (phi = "auto").
+        width = self.wa.shape[1] + self.wv.shape[1]
+        self.t_d, self.t_rg = np.zeros((n, width)), np.zeros((n, width))
 
     # The approximators.
 
@@ -178,17 +201,38 @@ class NumpyLQLearner:
         z = np.concatenate([x, u], axis=1)
         return x @ self.ad_t + u @ self.bd_t, -np.einsum("ni,ni->n", z @ self.w_reward, z)
 
+    def mix(self):
+        """The residual form's phi of every system, (n,): fixed, or Baird's rule from the
+        traces (the smallest phi whose change does not climb the residual, plus mu)."""
+        if self.phi != "auto":
+            return np.full(self.n, float(self.phi))
+        a = np.einsum("nk,nk->n", self.t_d, self.t_rg)
+        b = np.einsum("nk,nk->n", self.t_rg, self.t_rg)
+        with np.errstate(all="ignore"):
+            phi0 = np.where(a >= 0, 0.0, a / (a - b))
+        return np.minimum(1.0, phi0 + self.mu)
+
+    def traces(self, dw_d, dw_rg):
+        if self.phi == "auto":
+            self.t_d += self.trace * (dw_d - self.t_d)
+            self.t_rg += self.trace * (dw_rg - self.t_rg)
+
     def update(self, x, u, r, xn, zs=None, ug=None):
         """One learning update of every system from the transitions (x, u, r, xn), shapes
         (n, k), (n, m), (n,), (n, k), then (advantage updating, if `zs` (n, k + m) is given)
         one normalizing update 13 at zs, and the divergence check. `ug`: the greedy actions
-        at x under the current weights, if already known."""
+        at x under the current weights, if already known. The residual forms (Baird 1995)
+        as docs/residual.md derives them: the direct step plus phi times the residual
+        gradient's extra terms."""
         wa, wv, alpha = self.wa, self.wv, self.alpha
         if ug is None:
             ug = self.greedy(wa, x)
         z = np.concatenate([x, u], axis=1)
         phi = self.features(z)
-        if self.advantage:
+        # The direct form (the paper's) does exactly its own work, as before.
+        direct = self.method == "direct"
+        mix = None if direct else self.mix()[:, None]
+        if self.advantage and direct:
             # Update 11: A(x, u) toward A_ref_old + [R + g V(x') - V(x)] / dt.
             aref_old = self.quadratic(wa, np.concatenate([x, ug], axis=1))
             phi_v = self.value_features(x)
@@ -203,12 +247,58 @@ class NumpyLQLearner:
                 xs = zs[:, : self.k]
                 aref = self.quadratic(new_a, np.concatenate([xs, self.greedy(new_a, xs)], axis=1))
                 new_a = new_a - (self.omega * aref)[:, None] * self.features(zs)
-        else:
+        elif not self.learning and direct:
             # Update 7: Q(x, u) toward R + g max_u' Q(x', u') at the greedy u'.
             q_next = self.quadratic(wa, np.concatenate([xn, self.greedy(wa, xn)], axis=1))
             delta = r + self.g * q_next - self.form(wa, phi)
             new_a = wa + (alpha * delta)[:, None] * phi
             new_v = wv
+        elif self.advantage:
+            # Update 11: A(x, u) toward A_ref_old + [R + g V(x') - V(x)] / dt.
+            phi_g = self.features(np.concatenate([x, ug], axis=1))
+            aref_old = self.form(wa, phi_g)
+            phi_v = self.value_features(x)
+            grad_td = (self.g * self.value_features(xn) - phi_v) / self.dt
+            td = r / self.dt + self.form(wv, grad_td)
+            delta = aref_old + td - self.form(wa, phi)
+            new_a = wa + (alpha * delta)[:, None] * (phi - mix * phi_g)
+            # Update 12: V(x) toward V(x) + (A_ref_new - A_ref_old) / alpha, at rate beta.
+            aref_new = self.quadratic(new_a, np.concatenate([x, self.greedy(new_a, x)], axis=1))
+            dv_d = (self.beta * (aref_new - aref_old) / alpha)[:, None] * phi_v
+            dv_rg = -(self.beta * delta)[:, None] * grad_td
+            new_v = wv + (1.0 - mix) * dv_d + mix * dv_rg
+            da = (alpha * delta)[:, None] * phi
+            self.traces(
+                np.concatenate([da, dv_d], axis=1),
+                np.concatenate([da - (alpha * delta)[:, None] * phi_g, dv_rg], axis=1),
+            )
+            if zs is not None:
+                # Update 13 at (xs, us): A(xs, us) moves by -omega A_ref(xs).
+                xs = zs[:, : self.k]
+                phi_s = self.features(np.concatenate([xs, self.greedy(new_a, xs)], axis=1))
+                aref = self.form(new_a, phi_s)
+                new_a = new_a - (self.omega * aref)[:, None] * (
+                    (1.0 - mix) * self.features(zs) + mix * phi_s
+                )
+        else:
+            mix = 0.0 if mix is None else mix
+            phi_n = self.features(np.concatenate([xn, self.greedy(wa, xn)], axis=1))
+            if self.learning:
+                # Advantage learning: A(x, u) toward A_max(x) + [R + g A_max(x') -
+                # A_max(x)] / (K dt).
+                phi_g = self.features(np.concatenate([x, ug], axis=1))
+                a_max, a_next = self.form(wa, phi_g), self.form(wa, phi_n)
+                target = a_max + (r + self.g * a_next - a_max) / self.kdt
+                grad = (1.0 - 1.0 / self.kdt) * phi_g + (self.g / self.kdt) * phi_n
+            else:
+                # Update 7: Q(x, u) toward R + g max_u' Q(x', u') at the greedy u'.
+                target = r + self.g * self.form(wa, phi_n)
+                grad = self.g * phi_n
+            delta = target - self.form(wa, phi)
+            new_a = wa + (alpha * delta)[:, None] * (phi - mix * grad)
+            new_v = wv
+            da = (alpha * delta)[:, None] * phi
+            self.traces(da, da - (alpha * delta)[:, None] * grad)
         ok = np.isfinite(new_a).all(axis=1) & np.isfinite(new_v).all(axis=1) & ~self.diverged
         self.diverged |= ~ok
         self.wa = np.where(ok[:, None], new_a, wa)
@@ -245,12 +335,60 @@ class NumpyLQLearner:
         return steps, False
 
 
-def rust_learner(system, n, advantage, seed=0):
+#: The benchmark's learners: (name, algorithm as NumpyLQLearner's `advantage`, method,
+#: phi). The first two are the paper's direct forms, whose figures must not change.
+LEARNERS = (
+    ("advantage updating", True, "direct", None),
+    ("Q-learning", False, "direct", None),
+    ("AU residual 0.25", True, "residual", 0.25),
+    ("AU residual auto", True, "residual", "auto"),
+    ("AU residual gradient", True, "residual_gradient", None),
+    ("Q residual auto", False, "residual", "auto"),
+    ("Q residual gradient", False, "residual_gradient", None),
+    ("advantage learning", "al", "direct", None),
+    ("AL residual auto", "al", "residual", "auto"),
+)
+#: Advantage learning's rate: its target divides the temporal difference by K dt (K = 1),
+#: so Q-learning's rate scaled by K dt keeps it from diverging here.
+AL_RATE = Q_RATE * DT
+
+
+def _options(method, phi):
+    return {"method": method, **({"phi": phi} if method == "residual" else {})}
+
+
+def rust_learner(system, n, advantage, seed=0, method="direct", phi=None):
+    options = _options(method, phi)
+    if advantage == "al":
+        return AdvantageLearning(
+            n, system=system, alpha=AL_RATE, explore_prob=P, seed=seed, **options
+        )
     if advantage:
         return AdvantageUpdating(
-            n, system=system, alpha=AU_RATE, beta=AU_RATE, omega=AU_RATE, explore_prob=P, seed=seed
+            n,
+            system=system,
+            alpha=AU_RATE,
+            beta=AU_RATE,
+            omega=AU_RATE,
+            explore_prob=P,
+            seed=seed,
+            **options,
         )
-    return QLearning(n, system=system, alpha=Q_RATE, explore_prob=P, seed=seed)
+    return QLearning(n, system=system, alpha=Q_RATE, explore_prob=P, seed=seed, **options)
+
+
+def numpy_learner(system, n, advantage, seed=0, method="direct", phi=None, closed_form=False):
+    alpha = AL_RATE if advantage == "al" else None
+    return NumpyLQLearner(
+        system,
+        n,
+        advantage,
+        seed=seed,
+        alpha=alpha,
+        closed_form=closed_form,
+        method=method,
+        phi=phi,
+    )
 
 
 def rates(runs, repeats):
@@ -273,25 +411,30 @@ def rates(runs, repeats):
 
 def check(n=100, seeds=(0, 1, 2), tol=0.05, max_steps=20_000):
     """Steps to learn the paper's system (dt = 0.1) to mean ||K_hat - K|| < tol, NumPy and
-    Rust, both algorithms; True if all learned and the medians are within a factor 2."""
+    Rust, every learner of :data:`LEARNERS`; True if all learned and the medians are within
+    a factor 2."""
     paper = LinearQuadratic.preset("paper", dt=0.1)
     print(f"check: paper's system, dt = 0.1, gamma = {paper.gamma}, {n} systems, tol = {tol}")
-    print(f"rates: advantage updating {AU_RATE} (alpha = beta = omega), Q-learning {Q_RATE}\n")
+    print(
+        f"rates: advantage updating {AU_RATE} (alpha = beta = omega), Q-learning {Q_RATE}, "
+        f"advantage learning {AL_RATE}\n"
+    )
     ok = True
-    for name, advantage in (("advantage updating", True), ("Q-learning", False)):
+    for name, advantage, method, phi in LEARNERS:
         steps = {"NumPy": [], "Rust": []}
         for seed in seeds:
-            ref = NumpyLQLearner(paper, n, advantage, seed=seed)
+            ref = numpy_learner(paper, n, advantage, seed=seed, method=method, phi=phi)
             s, learned = ref.learn(max_steps, tol=tol)
             steps["NumPy"].append(s if learned else math.inf)
-            r = rust_learner(paper, n, advantage, seed=seed).learn(max_steps, tol=tol)
+            learner = rust_learner(paper, n, advantage, seed=seed, method=method, phi=phi)
+            r = learner.learn(max_steps, tol=tol)
             steps["Rust"].append(r.steps if r.learned else math.inf)
         med = {k: float(np.median(v)) for k, v in steps.items()}
         ratio = med["NumPy"] / med["Rust"]
         same = math.isfinite(ratio) and 0.5 <= ratio <= 2.0
         ok &= same
         print(
-            f"{name:<20} steps to learn, seeds {list(seeds)}: NumPy {steps['NumPy']}, "
+            f"{name:<22} steps to learn, seeds {list(seeds)}: NumPy {steps['NumPy']}, "
             f"Rust {steps['Rust']}; median ratio {ratio:.2f} ({'ok' if same else 'FAILED'})"
         )
     print(f"\ncheck {'passed' if ok else 'FAILED'}")
@@ -316,7 +459,18 @@ def main():
     parser.add_argument(
         "--check", action="store_true", help="run the correctness check instead of timing"
     )
+    parser.add_argument(
+        "--learners",
+        default="all",
+        help="comma-separated learner names of LEARNERS (default all), e.g. "
+        "'advantage updating,Q-learning' for the paper's two",
+    )
     args = parser.parse_args()
+    names = [v[0] for v in LEARNERS]
+    chosen = names if args.learners == "all" else [v.strip() for v in args.learners.split(",")]
+    unknown = [v for v in chosen if v not in names]
+    if unknown:
+        parser.error(f"--learners: unknown {unknown}; choose from {names}")
     if args.check:
         sys.exit(0 if check() else 1)
     system = LinearQuadratic.preset("double_integrator", dt=DT, gamma=GAMMA)
@@ -325,30 +479,35 @@ def main():
     print(f"load average: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print(
         f"double integrator (n = {system.n_states}, m = {system.n_actions}), dt = {DT}, "
-        f"gamma = {GAMMA}, explore_prob = {P}, rates: AU {AU_RATE}, Q {Q_RATE}; NumPy greedy: "
+        f"gamma = {GAMMA}, explore_prob = {P}, rates: AU {AU_RATE}, Q {Q_RATE}, AL {AL_RATE}; "
+        "NumPy greedy: "
         f"{'closed form (m = 1)' if args.closed_form else 'np.linalg.solve'}\n"
     )
     header = (
-        f"{'learner':<20}{'systems':>9}{'NumPy (upd/s)':>16}{'Rust (upd/s)':>16}{'ratio':>9}"
+        f"{'learner':<22}{'systems':>9}{'NumPy (upd/s)':>16}{'Rust (upd/s)':>16}{'ratio':>9}"
         f"{'target':>8}{'met':>5}{'diverged N/R':>14}"
     )
     print(header)
     print("-" * len(header))
     rows = []
     start = time.perf_counter()
-    for name, advantage in (("advantage updating", True), ("Q-learning", False)):
+    for name, advantage, method, phi in LEARNERS:
+        if name not in chosen:
+            continue
         for n in (100, 100_000):
             np_updates = args.numpy_updates or (2e5 if n < 1000 else 2e6)
             np_steps = max(2, int(np_updates // n))
             rust_steps = max(2, int(args.updates // n))
 
-            def make_numpy(n=n, advantage=advantage):
-                ref = NumpyLQLearner(system, n, advantage, closed_form=args.closed_form)
+            def make_numpy(n=n, advantage=advantage, method=method, phi=phi):
+                ref = numpy_learner(
+                    system, n, advantage, method=method, phi=phi, closed_form=args.closed_form
+                )
                 ref.learn(2)
                 return ref.learn, lambda: int(ref.diverged.sum())
 
-            def make_rust(n=n, advantage=advantage):
-                learner = rust_learner(system, n, advantage)
+            def make_rust(n=n, advantage=advantage, method=method, phi=phi):
+                learner = rust_learner(system, n, advantage, method=method, phi=phi)
                 learner.learn(2)
                 return learner.learn, lambda: int(learner.diverged.sum())
 
@@ -360,7 +519,7 @@ def main():
             met = ratio >= target
             rows.append((name, n, numpy_rate, rust_rate, ratio, target, met, np_div, rust_div))
             print(
-                f"{name:<20}{n:>9,}{numpy_rate:>16.3g}{rust_rate:>16.3g}{ratio:>8.1f}x"
+                f"{name:<22}{n:>9,}{numpy_rate:>16.3g}{rust_rate:>16.3g}{ratio:>8.1f}x"
                 f"{target:>7.0f}x{'yes' if met else 'no':>5}{f'{np_div}/{rust_div}':>14}",
                 flush=True,
             )

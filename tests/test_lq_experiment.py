@@ -213,8 +213,11 @@ def test_meanfield_refuses_bad_input() -> None:
 def test_the_cases_of_a_preset() -> None:
     p = lq.PRESETS["default"]
     chains = lq.figure2_cases(p)
-    assert len(chains) == len(p.systems) * len(p.seeds) * len(lq.LEARNERS)
+    assert len(chains) == len(p.systems) * len(p.seeds) * len(p.learners)
     assert {c[0].beta_ratio for c in chains} == {1.0, 0.1}
+    assert {c[0].method for c in chains} == set(experiments.METHODS)
+    assert {c[0].algorithm for c in chains} == set(experiments.ALGORITHMS)
+    assert {c[0].phi for c in chains if c[0].method == "residual"} == set(lq.PHIS)
     for chain in chains:
         dts = [c.dt for c in chain]
         assert dts == sorted(dts, reverse=True)
@@ -246,27 +249,35 @@ def test_the_command_writes_the_tables_the_figure_and_the_report(tmp_path: Path)
     md = (out / "lq.md").read_text()
     assert "## Answer" in md and md.split("## Answer")[0] in done.stdout
     # Every steps cell of the report is its row of the CSV.
-    learners = [(alg, ratio) for _, alg, ratio in lq.LEARNERS]
-    cells = _table(md, "Steps to learn")
-    assert len(cells) == len({(r["system"], r["dt"]) for r in rows})
-    for system, dt, *shown in cells:
-        for (alg, ratio), cell in zip(learners, shown, strict=True):
-            found = [
-                r
-                for r in rows
-                if (r["system"], r["algorithm"], r["beta_ratio"], r["dt"])
-                == (system, alg, ratio, float(dt))
-            ]
-            if cell == "-":
-                assert not found
-                continue
-            (row,) = found
-            if row["learned"]:
-                assert cell == f"{row['steps_to_learn']:,} (rate {row['learning_rate']:g})"
-            elif row["failure"] == "max_steps":
-                assert cell == f"not in {row['max_steps']:,} steps"
-            else:
-                assert cell.startswith("diverged")
+    part = md.split("## Steps to learn\n")[1].split("\n## ")[0]
+    blocks = [b for b in part.split("\n\n") if b.startswith("| learner")]
+    assert len(blocks) == len({r["system"] for r in rows})
+    by_label = {v.label: v for v in lq.PRESETS["quick"].learners}
+    seen = 0
+    for block in blocks:
+        header, _, *body = block.splitlines()
+        dts = [float(c.strip().removeprefix("dt = ")) for c in header.strip("|").split("|")[2:]]
+        for line in body:
+            label, seed, *shown = (c.strip() for c in line.strip("|").split("|"))
+            v = by_label[label]
+            for dt, cell in zip(dts, shown, strict=True):
+                found = [
+                    r
+                    for r in rows
+                    if lq._label(r) == v.label and r["seed"] == int(seed) and r["dt"] == dt
+                ]
+                if cell == "-":
+                    assert not found
+                    continue
+                (row,) = found
+                seen += 1
+                if row["learned"]:
+                    assert cell == f"{row['steps_to_learn']:,} ({row['learning_rate']:g})"
+                elif row["failure"] == "max_steps":
+                    assert cell == f"not in {row['max_steps']:,}"
+                else:
+                    assert cell.startswith("diverged")
+    assert seen == len(rows)
     with (out / "lq_stability.csv").open() as f:
         stab = list(csv.DictReader(f))
     assert len(stab) == len(lq.stability_rows(lq.PRESETS["quick"]))
@@ -274,8 +285,8 @@ def test_the_command_writes_the_tables_the_figure_and_the_report(tmp_path: Path)
         assert line[0] == row["system"] and line[2] == row["variant"]
         assert line[5] == f"{float(row['max_real_at_optimum']):+.4f}"
     # The answer's numbers are the run's: Q-learning's steps at the last dt.
-    q_last = [r for r in rows if r["algorithm"] == "q_learning" and r["learned"]][-1]
-    assert f"{q_last['steps_to_learn']:,} steps" in md
+    q_last = [r for r in rows if lq._label(r) == "Q-learning" and r["learned"]][-1]
+    assert f"(Q-learning {q_last['steps_to_learn']:,}: " in md
     assert re.search(r"in \d+ s wall on \d+ processes", md)
 
 
@@ -336,7 +347,7 @@ def test_beta_ratio_sets_advantage_updatings_value_rate() -> None:
         10, system=lq_system("paper", 0.1), alpha=0.3, beta=0.03, omega=0.3, maximizer="linear"
     ).learn(3_000, tol=0.05)
     assert row["steps_to_learn"] == (by_hand.steps if by_hand.learned else None)
-    with pytest.raises(ValueError, match="beta_ratio must be 1 for the paper's 1-D learners"):
+    with pytest.raises(ValueError, match="beta_ratio must be 1 and method 'direct'"):
         experiments.run_cases([Case("2", "au", 0.1, beta_ratio=0.5)], jobs=1)
     with pytest.raises(ValueError, match="beta_ratio must be a finite number > 0"):
         experiments.run_cases([Case("2", "au", 0.1, system="paper", beta_ratio=0.0)], jobs=1)

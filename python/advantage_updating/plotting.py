@@ -429,39 +429,98 @@ def _null_locator() -> Any:
     return NullLocator()
 
 
+#: The series of the n-dimensional Figure 2 beyond the paper's two: each form of the update
+#: (Baird 1995) of each algorithm, keyed (algorithm, method); the colour is the algorithm's
+#: family, the marker and line the method.
+_METHOD_STYLE = {
+    ("advantage_updating", "residual"): {"color": "C0", "marker": "D", "linestyle": "--"},
+    ("advantage_updating", "residual_gradient"): {"color": "C9", "marker": "v", "linestyle": "-."},
+    ("q_learning", "residual"): {"color": "C3", "marker": "P", "linestyle": "--"},
+    ("q_learning", "residual_gradient"): {"color": "C1", "marker": "v", "linestyle": "-."},
+    ("advantage_learning", "direct"): {"color": "C4", "marker": "X"},
+    ("advantage_learning", "residual"): {"color": "C4", "marker": "D", "linestyle": "--"},
+    ("advantage_learning", "residual_gradient"): {"color": "C6", "marker": "v", "linestyle": "-."},
+}
+_ALGORITHM_NAMES = {
+    "advantage_updating": "advantage updating",
+    "q_learning": "Q-learning",
+    "advantage_learning": "advantage learning",
+}
+
+
+def _lq_series(row: dict[str, Any]) -> tuple[str, float, str]:
+    """A row's series: (algorithm, beta_ratio, method)."""
+    return (row["algorithm"], row.get("beta_ratio", 1.0), row.get("method", "direct"))
+
+
+def _best_phi(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows with the "residual" rows of each (system, algorithm, beta_ratio, k, dt,
+    seed) reduced to the one of the phi that learned in the fewest steps (the first phi
+    in ``rows`` among equals; if none learned, the first one's row)."""
+    best: dict[tuple[Any, ...], dict[str, Any]] = {}
+    out: list[dict[str, Any]] = []
+    for r in rows:
+        if r.get("method", "direct") != "residual":
+            out.append(r)
+            continue
+        key = (r["system"], *_lq_series(r), r.get("k"), r["dt"], r["seed"])
+        old = best.get(key)
+        steps = r["steps_to_learn"] if r["learned"] else math.inf
+        if old is None:
+            best[key] = r
+            out.append(r)
+        elif steps < (old["steps_to_learn"] if old["learned"] else math.inf):
+            out[out.index(old)] = r
+            best[key] = r
+    return out
+
+
+def _lq_style(series: tuple[str, float, str]) -> dict[str, Any]:
+    alg, ratio, method = series
+    name = _ALGORITHM_NAMES.get(alg, alg)
+    if method == "direct" and alg in _STYLE:
+        if ratio == 1.0:
+            return _STYLE[alg]
+        return {**_BETA_STYLE, "label": f"{name}, beta = {ratio:g} alpha"}
+    style = _METHOD_STYLE.get((alg, method), {"color": "C7", "marker": "."})
+    label = name if method == "direct" else f"{name}, {method.replace('_', ' ')}"
+    if method == "residual":
+        label += " (best phi)"
+    if ratio != 1.0:
+        label += f", beta = {ratio:g} alpha"
+    return {**style, "label": label}
+
+
 def plot_lq_figure2(
     rows: Sequence[dict[str, Any]], path: str | os.PathLike[str] | None = None
 ) -> Figure:
     """Figure 2 for n-dimensional systems: one panel per ``system`` of ``rows`` (the table
     of ``advantage_updating.lq``), two columns, sharing both axes, log-log, dt shrinking to
-    the right. The median over seeds with the range over them (min to max) as a band;
-    advantage updating at each ``beta_ratio`` is a series of its own; a dt at which a
+    the right. The median over seeds with the range over them (min to max) as a band; each
+    (algorithm, ``beta_ratio``, ``method``) is a series of its own, "residual" at the phi
+    that learned fastest at each dt and seed (the table has every phi); a dt at which a
     learner did not learn at any rate (within its ``max_steps``) is a cross on the "not
     learned" strip above the panel, and dt = 0 a dashed line where it learned (a note in
     the panel's corner where it did not)."""
+    rows = _best_phi(rows)
     systems = list(dict.fromkeys(r["system"] for r in rows))
+    order = list(_ALGORITHM_NAMES)
+    methods = ("direct", "residual", "residual_gradient")
     learners = sorted(
-        {(r["algorithm"], r.get("beta_ratio", 1.0)) for r in rows},
-        key=lambda k: (k[0] != "advantage_updating", -k[1]),
+        {_lq_series(r) for r in rows},
+        key=lambda k: (
+            order.index(k[0]) if k[0] in order else len(order),
+            methods.index(k[2]) if k[2] in methods else len(methods),
+            -k[1],
+        ),
     )
-    styles = [
-        _STYLE[alg]
-        if ratio == 1.0
-        else {**_BETA_STYLE, "label": f"advantage updating, beta = {ratio:g} alpha"}
-        for alg, ratio in learners
-    ]
+    styles = [_lq_style(k) for k in learners]
     failed = _any_failed(rows)
     fig, axes, strips, spare = _grid(len(systems), strip=len(learners) * failed, row=2.6)
     continuous = False
     for i, (ax, s, name) in enumerate(zip(axes, strips, systems, strict=True)):
-        for level, ((alg, ratio), style) in enumerate(zip(learners, styles, strict=True)):
-            these = [
-                r
-                for r in rows
-                if r["system"] == name
-                and r["algorithm"] == alg
-                and r.get("beta_ratio", 1.0) == ratio
-            ]
+        for level, (key, style) in enumerate(zip(learners, styles, strict=True)):
+            these = [r for r in rows if r["system"] == name and _lq_series(r) == key]
             _draw(ax, s, level, [r for r in these if r["dt"] > 0], "dt", style)
             continuous |= _continuous(ax, these, style, level)
         if s is not None:

@@ -43,6 +43,7 @@ from advantage_updating.experiments.figures import (
 from advantage_updating.experiments.learners import (
     ALGORITHMS,
     MAXIMIZERS,
+    METHODS,
     Rates,
     default_max_steps,
     make_learner,
@@ -78,6 +79,7 @@ __all__ = [
     "LQ_COLUMNS",
     "LQ_SYSTEMS",
     "MAXIMIZERS",
+    "METHODS",
     "RANDOM_ACTION_COSTS",
     "Case",
     "RateSearch",

@@ -41,15 +41,25 @@ class Case:
     system: str | None = None
     #: Advantage updating's beta as a multiple of the rate (1: the paper's single rate).
     beta_ratio: float = 1.0
+    #: The form of the update (``METHODS``: Baird 1995), its mixing weight ``phi`` (a number
+    #: in [0, 1] or "auto", for "residual") and advantage learning's ``k``: for the learners
+    #: of a named system only.
+    method: str = "direct"
+    phi: float | str | None = None
+    k: float | None = None
 
 
 def _run_case(case: Case) -> dict[str, Any]:
     start = time.perf_counter()
-    if case.system is None and case.beta_ratio != 1.0:
-        # The 1-D tables (COLUMNS) have no column to record it in.
+    if case.system is None and (
+        case.beta_ratio != 1.0 or case.method != "direct" or case.phi is not None or case.k
+    ):
+        # The 1-D tables (COLUMNS) have no column to record them in.
         raise ValueError(
-            f"beta_ratio must be 1 for the paper's 1-D learners (system=None), got "
-            f"{case.beta_ratio!r}; a named system's table records it"
+            "beta_ratio must be 1 and method 'direct' (no phi, no k) for the paper's 1-D "
+            f"learners (system=None), got beta_ratio={case.beta_ratio!r}, "
+            f"method={case.method!r}, phi={case.phi!r}, k={case.k!r}; a named system's "
+            "table records them"
         )
     max_steps = case.max_steps or default_max_steps(case.algorithm, case.dt)
     setting = _Setting(
@@ -64,6 +74,9 @@ def _run_case(case: Case) -> dict[str, Any]:
         case.divergence_bound,
         case.system,
         case.beta_ratio,
+        case.method,
+        case.phi,
+        case.k,
     )
     if case.rate is None:
         found = search_learning_rate(
@@ -80,6 +93,9 @@ def _run_case(case: Case) -> dict[str, Any]:
             around=case.around,
             system=case.system,
             beta_ratio=case.beta_ratio,
+            method=case.method,
+            phi=case.phi,
+            k=case.k,
         )
         rate, steps, tried, failure = found.rate, found.steps, len(found.trials), found.failure
         method = found.method
@@ -116,7 +132,14 @@ def _run_case(case: Case) -> dict[str, Any]:
     if case.system is None:
         return row
     # A row of an n-dimensional system has the columns of LQ_COLUMNS.
-    return {"system": case.system, **row, "beta_ratio": case.beta_ratio}
+    return {
+        "system": case.system,
+        **row,
+        "beta_ratio": case.beta_ratio,
+        "method": case.method,
+        "phi": case.phi,
+        "k": case.k,
+    }
 
 
 def _run_chain(chain: Sequence[Case]) -> list[dict[str, Any]]:

@@ -7,19 +7,23 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from advantage_updating._core import AdvantageUpdating, QLearning
+from advantage_updating._core import AdvantageLearning, AdvantageUpdating, QLearning
 from advantage_updating.experiments.systems import lq_system
 
 __all__ = [
     "ALGORITHMS",
     "MAXIMIZERS",
+    "METHODS",
     "Rates",
     "default_max_steps",
     "make_learner",
     "steps_to_learn",
 ]
 
-ALGORITHMS = ("advantage_updating", "q_learning")
+ALGORITHMS = ("advantage_updating", "q_learning", "advantage_learning")
+#: Baird's (1995) forms of every algorithm's update: the direct gradient step (the paper's),
+#: the residual gradient, and their mix with weight ``phi``.
+METHODS = ("direct", "residual", "residual_gradient")
 #: The paper's two readings of its greedy action (notes section 5).
 MAXIMIZERS = ("box", "linear")
 _ALIASES = {
@@ -29,6 +33,13 @@ _ALIASES = {
     "q_learning": "q_learning",
     "q": "q_learning",
     "qlearning": "q_learning",
+    "advantage_learning": "advantage_learning",
+    "al": "advantage_learning",
+}
+_CLASSES = {
+    "advantage_updating": AdvantageUpdating,
+    "q_learning": QLearning,
+    "advantage_learning": AdvantageLearning,
 }
 
 
@@ -52,7 +63,7 @@ def _algorithm(name: str) -> str:
         return _ALIASES[name.lower()]
     except (KeyError, AttributeError):
         raise ValueError(
-            f"algorithm must be one of {ALGORITHMS} (or 'advantage', 'q'), got {name!r}"
+            f"algorithm must be one of {ALGORITHMS} (or 'advantage', 'q', 'al'), got {name!r}"
         ) from None
 
 
@@ -60,10 +71,11 @@ def default_max_steps(algorithm: str, dt: float) -> int:
     """A step budget that comfortably covers learning with a good rate.
 
     Advantage updating learns in a roughly dt-independent number of steps; Q-learning needs
-    O(1/dt) (the paper's ~10/dt), so its budget grows like 1/dt.
+    O(1/dt) (the paper's ~10/dt), so its budget grows like 1/dt, and so does advantage
+    learning's (whether it needs it is what the experiments measure).
     """
     if _algorithm(algorithm) == "advantage_updating" or dt <= 0:
-        # (Q-learning at dt <= 0 is refused by the learner itself.)
+        # (Q-learning and advantage learning at dt <= 0 are refused by the learners.)
         return 100_000
     # Q-learning learns in 6/dt to 8/dt steps at its best rate (both readings, dt <= 0.01):
     # 20/dt leaves room for slower rates, and bounds what a rate that cannot learn costs.
@@ -100,28 +112,46 @@ def make_learner(
     maximizer: str = "box",
     divergence_bound: float | None = None,
     system: str | None = None,
-) -> AdvantageUpdating | QLearning:
+    method: str = "direct",
+    phi: float | str | None = None,
+    k: float | None = None,
+) -> AdvantageUpdating | QLearning | AdvantageLearning:
     """A batch of ``n_systems`` learners with the given learning ``rates``.
 
     Rates a mapping leaves out keep the learner's defaults. ``system``: None for the paper's
     1-D learners, or a name from :data:`LQ_SYSTEMS` for learners of that
     ``LinearQuadratic`` system (``system=``), which have no ``divergence_bound``.
+    ``method``, ``phi``: the form of the update (:data:`METHODS`; Baird 1995), for the
+    learners of a ``system`` only (the paper's 1-D learners are its direct form); ``k``:
+    advantage learning's K (the learner's default when None).
     """
     algorithm = _algorithm(algorithm)
-    cls = AdvantageUpdating if algorithm == "advantage_updating" else QLearning
+    cls = _CLASSES[algorithm]
     if system is not None:
         if divergence_bound is not None:
             raise ValueError(
                 "divergence_bound must be None with a system: the n-dimensional learners "
                 f"follow the paper (only non-finite weights diverge), got {divergence_bound!r}"
             )
-        return cls(
+        options: dict[str, object] = {"method": method}
+        if phi is not None:
+            options["phi"] = phi
+        if k is not None:
+            options["k"] = k
+        return cls(  # type: ignore[no-any-return]
             n_systems,
             system=lq_system(system, dt, gamma),
             reward_noise_std=reward_noise_std,
             seed=seed,
             maximizer=maximizer,
+            **options,
             **_rates(algorithm, rates),
+        )
+    if algorithm == "advantage_learning" or method != "direct" or phi is not None:
+        raise ValueError(
+            "advantage learning and the residual methods need a system (a name of "
+            f"LQ_SYSTEMS, 'paper' for the paper's): got algorithm={algorithm!r}, "
+            f"method={method!r} with system=None"
         )
     return cls(
         n_systems=n_systems,
@@ -150,6 +180,9 @@ class _Setting:
     divergence_bound: float | None = None
     system: str | None = None
     beta_ratio: float = 1.0
+    method: str = "direct"
+    phi: float | str | None = None
+    k: float | None = None
 
     def __post_init__(self) -> None:
         r = self.beta_ratio
@@ -177,6 +210,9 @@ class _Setting:
             maximizer=self.maximizer,
             divergence_bound=self.divergence_bound,
             system=self.system,
+            method=self.method,
+            phi=self.phi,
+            k=self.k,
         )
         result = learner.learn(max_steps, tol=self.tol)
         learned = int(result.steps) if result.learned else None

@@ -23,6 +23,7 @@ run that writes them, into a staging folder that replaces the old files only whe
 from __future__ import annotations
 
 import csv
+import itertools
 import math
 import os
 import shutil
@@ -42,17 +43,77 @@ from advantage_updating.experiments._pool import _local_pool
 from advantage_updating.experiments.cases import _run_chain
 
 __all__ = [
+    "LEARNERS",
     "OUTPUTS",
+    "PHIS",
     "PRESETS",
     "STABILITY_COLUMNS",
+    "SWEEP_COLUMNS",
     "LQPreset",
+    "Learner",
+    "beta_boundary",
     "figure2_cases",
     "report",
     "run_preset",
     "stability_rows",
+    "sweep_rows",
 ]
 
-OUTPUTS = ("lq_figure2.csv", "lq_stability.csv", "lq_figure2.png", "lq.md")
+OUTPUTS = (
+    "lq_figure2.csv",
+    "lq_stability.csv",
+    "lq_stability_sweep.csv",
+    "lq_figure2.png",
+    "lq.md",
+)
+
+
+@dataclass(frozen=True)
+class Learner:
+    """One learner of the sweep: an algorithm, the form of its update (Baird 1995) and its
+    options. ``beta_ratio``: advantage updating's beta as a multiple of the rate (the paper
+    used one rate for all its updates); ``phi``: the residual form's weight (a number in
+    [0, 1] or "auto"); ``k``: advantage learning's K (the learner's default when None)."""
+
+    label: str
+    algorithm: str
+    beta_ratio: float = 1.0
+    method: str = "direct"
+    phi: float | str | None = None
+    k: float | None = None
+
+    def key(self) -> tuple[Any, ...]:
+        return (self.algorithm, self.beta_ratio, self.method, self.phi, self.k)
+
+
+def _residuals(name: str, algorithm: str) -> tuple[Learner, ...]:
+    """An algorithm's residual forms: the residual gradient, then the mix at each phi of
+    :data:`PHIS`."""
+    return (
+        Learner(f"{name}, residual gradient", algorithm, method="residual_gradient"),
+        *(
+            Learner(f"{name}, residual, phi = {phi}", algorithm, method="residual", phi=phi)
+            for phi in PHIS
+        ),
+    )
+
+
+#: The residual form's weights the sweep tries: three fixed ones and Baird's rule.
+PHIS: tuple[float | str, ...] = (0.1, 0.25, 0.5, "auto")
+
+#: The learners of the sweep: the paper's two algorithms in its direct form, advantage
+#: updating also with beta = alpha / 10 (not the paper's: the mean field says a slower value
+#: update makes the double integrator's optimum attract it), and every algorithm, advantage
+#: learning included, in the residual forms of Baird 1995.
+LEARNERS: tuple[Learner, ...] = (
+    Learner("advantage updating", "advantage_updating"),
+    Learner("advantage updating, beta = alpha / 10", "advantage_updating", beta_ratio=0.1),
+    *_residuals("advantage updating", "advantage_updating"),
+    Learner("Q-learning", "q_learning"),
+    *_residuals("Q-learning", "q_learning"),
+    Learner("advantage learning", "advantage_learning"),
+    *_residuals("advantage learning", "advantage_learning"),
+)
 
 
 @dataclass(frozen=True)
@@ -75,18 +136,42 @@ class LQPreset:
     #: The dts at which the mean-field analysis runs, and its sample size.
     stability_dts: tuple[float, ...] = (0.1,)
     stability_samples: int = 50_000
+    #: The learners of the sweep.
+    learners: tuple[Learner, ...] = LEARNERS
 
 
-#: The systems of the default and full runs: two where the optimal action stays in the box
-#: and the paper's analysis does or does not cover the dynamics, a random one, and the two
-#: presets, where the box binds.
-SYSTEMS = ("paper_2x", "double_integrator_r20", "random_4x2_r5", "double_integrator", "random_4x2")
+#: The systems of the default and full runs: the paper's own (learned by the n-dimensional
+#: learners), three more where the optimal action stays in the box (two copies of it, the
+#: double integrator with a larger action cost, a random 4 x 2 one) and the two presets,
+#: where the box binds.
+SYSTEMS = (
+    "paper",
+    "paper_2x",
+    "double_integrator_r20",
+    "random_4x2_r5",
+    "double_integrator",
+    "random_4x2",
+)
+#: The systems whose optimal action stays in the box on the protocol's states: there the
+#: optimum is a fixed point of every learner's expected update.
+UNCLIPPED = ("paper", "paper_2x", "double_integrator_r20", "random_4x2_r5")
 
 PRESETS = {
     "quick": LQPreset(
         systems=("double_integrator_r20",),
         dts=(0.1, 0.03),
         n_systems=20,
+        learners=tuple(
+            v
+            for v in LEARNERS
+            if v.label
+            in (
+                "advantage updating",
+                "advantage updating, residual, phi = 0.25",
+                "Q-learning",
+                "advantage learning",
+            )
+        ),
         au_max_steps=4_000,
         q_max_steps=20_000,
         q_steps_per_second=200.0,
@@ -129,22 +214,29 @@ def _tol(system: str, dt: float, rel_tol: float) -> float:
     return rel_tol * float(np.linalg.norm(lq_system(system, dt).K))
 
 
-#: The learners of the sweep and of the mean-field analysis: (label, algorithm, beta as a
-#: multiple of the rate). The paper used one rate for all of advantage updating's updates;
-#: "beta = alpha / 10" is not the paper's, and is measured because the mean field says a
-#: slower value update makes the double integrator's optimum attract advantage updating.
-LEARNERS = (
-    ("advantage updating", "advantage_updating", 1.0),
-    ("advantage updating, beta = alpha / 10", "advantage_updating", 0.1),
-    ("Q-learning", "q_learning", 1.0),
-)
+def _key(row: dict[str, Any]) -> tuple[Any, ...]:
+    return (
+        row["algorithm"],
+        row.get("beta_ratio", 1.0),
+        row.get("method", "direct"),
+        row.get("phi"),
+        row.get("k"),
+    )
 
 
-def _label(algorithm: str, beta_ratio: float) -> str:
-    for label, alg, ratio in LEARNERS:
-        if alg == algorithm and (ratio == beta_ratio or alg == "q_learning"):
-            return label
-    return f"{algorithm}, beta = {beta_ratio:g} alpha"
+def _label(row: dict[str, Any]) -> str:
+    """The label of a row's learner."""
+    key = _key(row)
+    for learner in LEARNERS:
+        if learner.key() == key:
+            return learner.label
+    alg, ratio, method, phi, k = key
+    return ", ".join(
+        [alg, method]
+        + ([f"beta = {ratio:g} alpha"] if ratio != 1.0 else [])
+        + ([f"phi = {phi}"] if phi is not None else [])
+        + ([f"k = {k:g}"] if k is not None else [])
+    )
 
 
 def figure2_cases(preset: LQPreset) -> list[list[Case]]:
@@ -153,8 +245,8 @@ def figure2_cases(preset: LQPreset) -> list[list[Case]]:
     chains = []
     for name in preset.systems:
         for seed in preset.seeds:
-            for _, alg, ratio in LEARNERS:
-                au = alg == "advantage_updating"
+            for learner in preset.learners:
+                au = learner.algorithm == "advantage_updating"
                 dts = [*preset.dts, 0.0] if au and preset.continuous else list(preset.dts)
                 chain = []
                 for dt in dts:
@@ -166,7 +258,7 @@ def figure2_cases(preset: LQPreset) -> list[list[Case]]:
                     chain.append(
                         Case(
                             "2",
-                            alg,
+                            learner.algorithm,
                             dt,
                             tol=_tol(name, dt, preset.rel_tol),
                             n_systems=preset.n_systems,
@@ -174,7 +266,10 @@ def figure2_cases(preset: LQPreset) -> list[list[Case]]:
                             seed=seed,
                             maximizer="linear",
                             system=name,
-                            beta_ratio=ratio,
+                            beta_ratio=learner.beta_ratio,
+                            method=learner.method,
+                            phi=learner.phi,
+                            k=learner.k,
                         )
                     )
                 chains.append(chain)
@@ -183,29 +278,117 @@ def figure2_cases(preset: LQPreset) -> list[list[Case]]:
     return chains
 
 
-def _stability_row(system: str, dt: float, variant: int, n_samples: int) -> dict[str, Any]:
-    label, algorithm, ratio = LEARNERS[variant]
-    rates = {"beta": ratio} if algorithm == "advantage_updating" else None
-    st = meanfield.stability(lq_system(system, dt), algorithm, rates, n_samples=n_samples)
-    return {"system": system, "dt": dt, "variant": label, **asdict(st), "stable": st.stable}
+def _meanfield_learners(preset: LQPreset) -> list[Learner]:
+    """The learners of a preset that have a mean-field ODE: every one but phi = "auto",
+    whose phi follows the run (Baird's rule), not a fixed update."""
+    return [v for v in preset.learners if v.phi != "auto"]
 
 
-def stability_rows(preset: LQPreset) -> list[tuple[str, float, int, int]]:
-    """The mean-field jobs of a preset: (system, dt, variant index, samples)."""
+def _stability(system: str, dt: float, learner: Learner, n_samples: int) -> meanfield.Stability:
+    rates = {"beta": learner.beta_ratio} if learner.algorithm == "advantage_updating" else None
+    options: dict[str, Any] = {"method": learner.method}
+    if learner.phi is not None:
+        options["phi"] = learner.phi
+    if learner.k is not None:
+        options["k"] = learner.k
+    return meanfield.stability(
+        lq_system(system, dt), learner.algorithm, rates, n_samples=n_samples, **options
+    )
+
+
+def _stability_row(system: str, dt: float, learner: Learner, n_samples: int) -> dict[str, Any]:
+    st = _stability(system, dt, learner, n_samples)
+    return {
+        "system": system,
+        "dt": dt,
+        "variant": learner.label,
+        **asdict(st),
+        "stable": st.stable,
+    }
+
+
+def stability_rows(preset: LQPreset) -> list[tuple[str, float, Learner, int]]:
+    """The mean-field jobs of a preset: (system, dt, learner, samples)."""
     return [
         (name, dt, v, preset.stability_samples)
         for name in preset.systems
         for dt in preset.stability_dts
-        for v in range(len(LEARNERS))
+        for v in _meanfield_learners(preset)
     ]
 
 
-def _write_stability(rows: Sequence[dict[str, Any]], path: Path) -> None:
+#: The stability table over advantage updating's beta/alpha and the residual form's phi
+#: (phi = 0 is the direct form, 1 the residual gradient), at the first of the preset's
+#: stability dts.
+BETA_RATIOS = (1.0, 0.5, 0.3, 0.2, 0.1)
+SWEEP_PHIS = (0.0, 0.1, 0.25, 0.5, 1.0)
+SWEEP_COLUMNS = ("system", "dt", "beta_ratio", "phi", "max_real_at_optimum", "stable")
+
+
+def _sweep_learner(ratio: float, phi: float) -> Learner:
+    method = "direct" if phi == 0 else ("residual_gradient" if phi == 1 else "residual")
+    return Learner(
+        f"phi = {phi:g}, beta = {ratio:g} alpha",
+        "advantage_updating",
+        beta_ratio=ratio,
+        method=method,
+        phi=phi if method == "residual" else None,
+    )
+
+
+def _sweep_row(system: str, dt: float, ratio: float, phi: float, n: int) -> dict[str, Any]:
+    st = _stability(system, dt, _sweep_learner(ratio, phi), n)
+    return {
+        "system": system,
+        "dt": dt,
+        "beta_ratio": ratio,
+        "phi": phi,
+        "max_real_at_optimum": st.max_real_at_optimum,
+        "stable": st.stable,
+    }
+
+
+def sweep_rows(preset: LQPreset) -> list[tuple[str, float, float, float, int]]:
+    """The jobs of the stability table over beta/alpha and phi, on the systems whose
+    optimum is a fixed point (the optimal action stays in the box)."""
+    dt = preset.stability_dts[0]
+    return [
+        (name, dt, ratio, phi, preset.stability_samples)
+        for name in preset.systems
+        if name in UNCLIPPED
+        for ratio in BETA_RATIOS
+        for phi in SWEEP_PHIS
+    ]
+
+
+def beta_boundary(rows: Sequence[dict[str, Any]], system: str) -> tuple[float, float] | None:
+    """The direct form's beta/alpha boundary on ``system`` from the sweep's rows: the
+    largest stable ratio and the smallest unstable one above it, or None if the direct
+    form's rows do not change sign."""
+    direct = sorted(
+        (r["beta_ratio"], r["max_real_at_optimum"])
+        for r in rows
+        if r["system"] == system and r["phi"] == 0.0
+    )
+    for (lo, re_lo), (hi, re_hi) in itertools.pairwise(direct):
+        if re_lo < 0 <= re_hi:
+            return lo, hi
+    return None
+
+
+def _write(rows: Sequence[dict[str, Any]], columns: Sequence[str], path: Path) -> None:
     with path.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(STABILITY_COLUMNS))
+        w = csv.DictWriter(f, fieldnames=list(columns))
         w.writeheader()
         for row in rows:
-            w.writerow({k: row[k] for k in STABILITY_COLUMNS})
+            w.writerow({k: row[k] for k in columns})
+
+
+def _describe(row: dict[str, Any]) -> str:
+    steps = row["steps_to_learn"]
+    return f"{row['system']} {_label(row)} dt={row['dt']:g}: " + (
+        f"{steps} steps" if row["learned"] else "not learned"
+    )
 
 
 def run_preset(
@@ -227,54 +410,50 @@ def run_preset(
     try:
         start = time.perf_counter()
         chains = figure2_cases(spec)
-        jobs_ = stability_rows(spec)
-        n = min(jobs or os.cpu_count() or 1, len(chains) + len(jobs_))
+        stab_jobs = stability_rows(spec)
+        sweep_jobs = sweep_rows(spec)
+        n = min(jobs or os.cpu_count() or 1, len(chains) + len(stab_jobs) + len(sweep_jobs))
         rows: list[dict[str, Any]] = []
         stab: list[dict[str, Any]] = []
+        sweep: list[dict[str, Any]] = []
         with _local_pool(n) as pool:
             futures = {pool.submit(_run_chain, c): "chain" for c in chains}
-            futures.update({pool.submit(_stability_row, *j): "stability" for j in jobs_})
+            futures.update({pool.submit(_stability_row, *j): "stability" for j in stab_jobs})
+            futures.update({pool.submit(_sweep_row, *j): "sweep" for j in sweep_jobs})
             for f in as_completed(futures):
-                if futures[f] == "chain":
+                kind = futures[f]
+                if kind == "chain":
                     done = f.result()
                     rows += done
                     for row in done:
                         if progress:
-                            steps = row["steps_to_learn"]
-                            who = _label(row["algorithm"], row["beta_ratio"])
-                            progress(
-                                f"{row['system']} {who} dt={row['dt']:g}: "
-                                + (f"{steps} steps" if row["learned"] else "not learned")
-                            )
-                else:
+                            progress(_describe(row))
+                elif kind == "stability":
                     st = f.result()
                     stab.append(st)
                     if progress:
                         progress(f"mean field: {st['system']} dt={st['dt']:g} {st['variant']}")
+                else:
+                    sweep.append(f.result())
         seconds = time.perf_counter() - start
         order = {name: i for i, name in enumerate(spec.systems)}
-        labels = [v[0] for v in LEARNERS]
-        rows.sort(
-            key=lambda r: (
-                order[r["system"]],
-                r["seed"],
-                labels.index(_label(r["algorithm"], r["beta_ratio"])),
-                -r["dt"],
-            )
-        )
+        labels = [v.label for v in spec.learners]
+        rows.sort(key=lambda r: (order[r["system"]], r["seed"], labels.index(_label(r)), -r["dt"]))
         stab.sort(key=lambda r: (order[r["system"]], labels.index(r["variant"]), -r["dt"]))
+        sweep.sort(key=lambda r: (order[r["system"]], -r["beta_ratio"], r["phi"]))
         experiments.write_csv(rows, staging / "lq_figure2.csv", LQ_COLUMNS)
-        _write_stability(stab, staging / "lq_stability.csv")
+        _write(stab, STABILITY_COLUMNS, staging / "lq_stability.csv")
+        _write(sweep, SWEEP_COLUMNS, staging / "lq_stability_sweep.csv")
         import matplotlib.pyplot as plt
 
         from advantage_updating.plotting import plot_lq_figure2
 
         plt.close(plot_lq_figure2(rows, staging / "lq_figure2.png"))
         header = (
-            f"Preset {preset!r}: {len(rows)} rate searches and {len(stab)} mean-field "
-            f"analyses in {seconds:.0f} s wall on {n} processes ({cpu_model()})."
+            f"Preset {preset!r}: {len(rows)} rate searches and {len(stab) + len(sweep)} "
+            f"mean-field analyses in {seconds:.0f} s wall on {n} processes ({cpu_model()})."
         )
-        (staging / "lq.md").write_text(report(rows, stab, spec, header))
+        (staging / "lq.md").write_text(report(rows, stab, spec, header, sweep))
         _commit(staging, out_path, OUTPUTS)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
@@ -286,10 +465,10 @@ def run_preset(
 
 def _fmt_steps(row: dict[str, Any]) -> str:
     if row["learned"]:
-        return f"{row['steps_to_learn']:,} (rate {row['learning_rate']:g})"
+        return f"{row['steps_to_learn']:,} ({row['learning_rate']:g})"
     if row["failure"] == "diverged":
-        return f"diverged (best: {row['n_diverged']} of {row['n_systems']})"
-    return f"not in {row['max_steps']:,} steps"
+        return f"diverged ({row['n_diverged']}/{row['n_systems']})"
+    return f"not in {row['max_steps']:,}"
 
 
 def _median_steps(rows: Sequence[dict[str, Any]]) -> float | None:
@@ -314,67 +493,161 @@ def _verdict(st: dict[str, Any]) -> str:
 
 
 def _of(rows: Sequence[dict[str, Any]], name: str, label: str) -> list[dict[str, Any]]:
-    return [
-        r for r in rows if r["system"] == name and _label(r["algorithm"], r["beta_ratio"]) == label
-    ]
+    return [r for r in rows if r["system"] == name and _label(r) == label]
 
 
-def _learned_text(label: str, mine: Sequence[dict[str, Any]]) -> str:
+def _steps_by_dt(mine: Sequence[dict[str, Any]]) -> dict[float, float | None]:
+    """The median over seeds of the steps to learn at each dt (None where a seed did not
+    learn), dt from the largest down."""
     dts = sorted({r["dt"] for r in mine}, reverse=True)
-    steps = {dt: _median_steps([r for r in mine if r["dt"] == dt]) for dt in dts}
-    learned = [dt for dt in dts if steps[dt] is not None]
-    if not learned:
-        return f"{label} reached the criterion at no dt."
-    where = ", ".join(f"{steps[dt]:,.0f} steps at dt = {dt:g}" for dt in learned)
-    text = f"{label} learned at {len(learned)} of {len(dts)} dt ({where})"
-    positive = [dt for dt in learned if dt > 0]
-    # Q-learning's count grows like 1/dt (the paper's ~10/dt); say by how much.
-    if label.startswith("Q") and len(positive) > 1:
-        per = [steps[dt] * dt for dt in positive]  # type: ignore[operator]
-        text += f", that is {min(per):.0f}/dt to {max(per):.0f}/dt"
-    return text + "."
+    return {dt: _median_steps([r for r in mine if r["dt"] == dt]) for dt in dts}
 
 
-def _answer(name: str, rows: Sequence[dict[str, Any]], stab: Sequence[dict[str, Any]]) -> str:
-    """One system's answer, every number from ``rows`` and ``stab``."""
-    text = [f"**{name}** ({LQ_SYSTEMS[name][0]})."]
-    for label, _, _ in LEARNERS:
-        mine = _of(rows, name, label)
-        if mine:
-            text.append(_learned_text(label[0].upper() + label[1:], mine))
-    q = _of(rows, name, "Q-learning")
-    for label, algorithm, _ in LEARNERS:
-        if algorithm != "advantage_updating":
+def _growth(steps: dict[float, float | None]) -> tuple[float, float, float] | None:
+    """(largest dt, smallest dt > 0, p) where the steps grow like dt^-p between them, for a
+    learner that learned at every dt > 0 of at least two; else None."""
+    positive = [dt for dt in steps if dt > 0]
+    if len(positive) < 2 or any(steps[dt] is None for dt in positive):
+        return None
+    hi, lo = positive[0], positive[-1]
+    p = math.log(steps[lo] / steps[hi]) / math.log(hi / lo)  # type: ignore[operator]
+    return hi, lo, p
+
+
+#: A learner keeps advantage updating's dt-invariance when its steps to learn grow slower
+#: than dt^-INVARIANT_EXPONENT as dt shrinks (Q-learning's grow like dt^-1).
+INVARIANT_EXPONENT = 0.25
+
+
+def _invariance(rows: Sequence[dict[str, Any]], preset: LQPreset) -> list[str]:
+    lines = []
+    for name in preset.systems:
+        kept, lost, failed = [], [], []
+        for v in preset.learners:
+            g = _growth(_steps_by_dt(_of(rows, name, v.label)))
+            if g is None:
+                failed.append(v.label)
+            elif g[2] < INVARIANT_EXPONENT:
+                kept.append(f"{v.label} (dt^-{max(g[2], 0):.2f})")
+            else:
+                lost.append(f"{v.label} (dt^-{g[2]:.2f})")
+        text = f"- **{name}**: "
+        text += ("dt-invariant: " + "; ".join(kept) + ". ") if kept else "none dt-invariant. "
+        if lost:
+            text += "Growing: " + "; ".join(lost) + ". "
+        if failed:
+            text += "Not learned at every dt: " + "; ".join(failed) + "."
+        lines.append(text.rstrip())
+    return lines
+
+
+def _best_residual(rows: Sequence[dict[str, Any]], name: str, algorithm: str) -> str | None:
+    """The label of an algorithm's residual mix (among the phis) with the fewest steps summed
+    over the dts, among those that learned at every dt; None if none did."""
+    best: tuple[float, str] | None = None
+    for v in LEARNERS:
+        if v.algorithm != algorithm or v.method != "residual":
             continue
-        au = _of(rows, name, label)
-        both = sorted(
-            {a["dt"] for a in au if a["learned"] and a["dt"] > 0}
-            & {b["dt"] for b in q if b["learned"]},
-            reverse=True,
+        steps = _steps_by_dt(_of(rows, name, v.label))
+        if steps and all(s is not None for s in steps.values()):
+            total = sum(steps.values())  # type: ignore[arg-type]
+            if best is None or total < best[0]:
+                best = (total, v.label)
+    return None if best is None else best[1]
+
+
+def _against_q(rows: Sequence[dict[str, Any]], name: str, preset: LQPreset) -> list[str]:
+    q = _steps_by_dt(_of(rows, name, "Q-learning"))
+    lines = []
+    for v in preset.learners:
+        if v.algorithm == "q_learning" and v.method == "direct":
+            continue
+        steps = _steps_by_dt(_of(rows, name, v.label))
+        learned = {dt: s for dt, s in steps.items() if s is not None}
+        if not learned:
+            continue
+        cells = []
+        for dt, s in learned.items():
+            cell = f"{s:,.0f} at dt = {dt:g}"
+            if q.get(dt):
+                cell += f" (Q-learning {q[dt]:,.0f}: {q[dt] / s:,.1f}x)"  # type: ignore[operator]
+            cells.append(cell)
+        missing = [f"{dt:g}" for dt, s in steps.items() if s is None]
+        text = f"- {v.label}: " + "; ".join(cells)
+        if missing:
+            text += f"; not learned at dt = {', '.join(missing)}"
+        lines.append(text + ".")
+    return lines
+
+
+def _cost(rows: Sequence[dict[str, Any]], preset: LQPreset) -> list[str]:
+    """On each system where an algorithm's direct form learned at every dt: the steps of
+    its residual forms as a multiple of the direct form's (median over the dts)."""
+    lines = []
+    for name in preset.systems:
+        for alg, direct in (
+            ("advantage_updating", "advantage updating"),
+            ("q_learning", "Q-learning"),
+            ("advantage_learning", "advantage learning"),
+        ):
+            base = _steps_by_dt(_of(rows, name, direct))
+            if not base or any(s is None for s in base.values()):
+                continue
+            cells = []
+            for v in preset.learners:
+                if v.algorithm != alg or v.method == "direct":
+                    continue
+                steps = _steps_by_dt(_of(rows, name, v.label))
+                ratios = [
+                    steps[dt] / base[dt]  # type: ignore[operator]
+                    for dt in base
+                    if steps.get(dt) is not None
+                ]
+                if len(ratios) == len(base):
+                    cells.append(f"{v.label.split(', ', 1)[1]} {statistics.median(ratios):.2g}x")
+                else:
+                    cells.append(
+                        f"{v.label.split(', ', 1)[1]} learned at {len(ratios)} of {len(base)} dt"
+                    )
+            if cells:
+                lines.append(f"- {name}, {direct}: " + "; ".join(cells) + ".")
+    return lines
+
+
+def _sweep_table(sweep: Sequence[dict[str, Any]], name: str) -> list[str]:
+    mine = [r for r in sweep if r["system"] == name]
+    if not mine:
+        return []
+    ratios = sorted({r["beta_ratio"] for r in mine}, reverse=True)
+    phis = sorted({r["phi"] for r in mine})
+    lines = [
+        f"**{name}** (dt = {mine[0]['dt']:g}): the largest real part per unit rate at the "
+        "optimum; phi = 0 is the paper's direct form, phi = 1 the residual gradient.",
+        "",
+        "| beta / alpha | " + " | ".join(f"phi = {p:g}" for p in phis) + " |",
+        "|---:|" + "---:|" * len(phis),
+    ]
+    for ratio in ratios:
+        cells = []
+        for phi in phis:
+            found = [r for r in mine if r["beta_ratio"] == ratio and r["phi"] == phi]
+            cells.append(f"{found[0]['max_real_at_optimum']:+.4f}" if found else "-")
+        lines.append(f"| {ratio:g} | " + " | ".join(cells) + " |")
+    bound = beta_boundary(sweep, name)
+    lines.append("")
+    if bound is not None:
+        lines.append(
+            f"The direct form's optimum attracts for beta/alpha <= {bound[0]:g} and repels "
+            f"from beta/alpha = {bound[1]:g} up (of the ratios above)."
         )
-        if both:
-            dt = both[-1]
-            ratio = _median_steps([r for r in q if r["dt"] == dt]) / _median_steps(  # type: ignore[operator]
-                [r for r in au if r["dt"] == dt]
-            )
-            text.append(f"At dt = {dt:g} Q-learning took {ratio:,.1f}x the steps of {label}.")
-    parts = []
-    for label, _, _ in LEARNERS:
-        mine = [st for st in stab if st["system"] == name and st["variant"] == label]
-        if mine:
-            each = "; ".join(
-                f"dt = {st['dt']:g}: {_verdict(st)}"
-                + (
-                    f" (Re(lambda) up to {st['max_real_at_fixed_point']:+.4f})"
-                    if _found(st)
-                    else ""
-                )
-                for st in mine
-            )
-            parts.append(f"{label[0].upper() + label[1:]}, {each}")
-    if parts:
-        text.append("Mean field: " + ". ".join(parts) + ".")
-    return " ".join(text)
+    else:
+        direct = [r for r in mine if r["phi"] == 0.0]
+        stable = all(r["max_real_at_optimum"] < 0 for r in direct)
+        lines.append(
+            "The direct form's optimum "
+            + ("attracts at every ratio above." if stable else "repels at every ratio above.")
+        )
+    return [*lines, ""]
 
 
 def report(
@@ -382,8 +655,9 @@ def report(
     stab: Sequence[dict[str, Any]],
     preset: LQPreset,
     header: str,
+    sweep: Sequence[dict[str, Any]] = (),
 ) -> str:
-    """The report section: the question, the measured answer per system, the tables."""
+    """The report section: the question, the measured answers, the tables."""
     lo, hi = min(experiments.COARSE_RATES), max(experiments.COARSE_RATES)
     lines = [
         "# Beyond the paper: n-dimensional linear quadratic systems",
@@ -395,16 +669,57 @@ def report(
         f"in n dimensions ({preset.n_systems} learners per algorithm, states uniform in "
         "[-1, 1]^n, actions uniform in [-1, 1]^m on exploring steps, the linear reading of "
         "the greedy action, quadratic V and A or Q with every weight learned by updates "
-        "11-14 and 7), the paper's rate search (coarse grid "
-        f"{lo:g} to {hi:g}, then one significant digit for advantage updating, two for "
-        "Q-learning), and the criterion mean ||K_hat - K||_F < "
-        f"{100 * preset.rel_tol:g}% of ||K||_F.",
+        "11-14 and 7), the criterion mean ||K_hat - K||_F < "
+        f"{100 * preset.rel_tol:g}% of ||K||_F, and next to the paper's direct updates "
+        "Baird's (1995) residual forms (the residual gradient, and the mix (1 - phi) direct + "
+        "phi residual gradient at a fixed phi or with his rule for phi, 'auto') and "
+        "advantage learning (one function A with A = V + (Q - V)/(K dt), here K = 1 per "
+        "second).",
+        "",
+        "Tuning effort, the same for every learner: its own rate search (the paper's: coarse "
+        f"grid {lo:g} to {hi:g}, then one significant digit for advantage updating, two for "
+        "Q-learning and advantage learning, as the paper tuned its two), each phi a learner "
+        "of its own; step budgets "
+        f"{preset.au_max_steps:,} for advantage updating and {preset.q_max_steps:,} + "
+        f"{preset.q_steps_per_second:g}/dt for Q-learning and advantage learning (whose "
+        f"counts grow like 1/dt where they learn); seeds {', '.join(map(str, preset.seeds))}.",
         "",
         "## Answer",
         "",
+        "### Which forms keep advantage updating's dt-invariance",
+        "",
+        "Steps to learn (median over seeds) grow like dt^-p between the largest and the "
+        f"smallest dt; a learner is called dt-invariant when p < {INVARIANT_EXPONENT:g} "
+        "(Q-learning's p is about 1).",
+        "",
+        *_invariance(rows, preset),
+        "",
     ]
-    for name in preset.systems:
-        lines += [_answer(name, rows, stab), ""]
+    if "double_integrator_r20" in preset.systems:
+        lines += [
+            "### The double integrator",
+            "",
+            "double_integrator_r20, steps to learn (median over seeds) against Q-learning's at "
+            "the same dt:",
+            "",
+            *_against_q(rows, "double_integrator_r20", preset),
+            "",
+        ]
+    cost = _cost(rows, preset)
+    if cost:
+        lines += [
+            "### What the residual forms cost where the direct form learns",
+            "",
+            "Steps to learn as a multiple of the same algorithm's direct form (median over "
+            "the dts):",
+            "",
+            *cost,
+            "",
+        ]
+    if sweep:
+        lines += ["### Stability over beta/alpha and phi (mean field)", ""]
+        for name in preset.systems:
+            lines += _sweep_table(sweep, name)
     lines += [
         "The mean field: for small rates the learners follow dw/dt = G(w), G their expected "
         "update (`advantage_updating.meanfield`). Where the optimal action stays in the box "
@@ -412,26 +727,39 @@ def report(
         "positive real part there means the learners leave the optimum at any small rate, "
         "growing as exp(Re(lambda) alpha t) over t steps. Where the box binds (the clipped "
         "column: states at which -Kx leaves it) w* is not a fixed point; the fixed point "
-        "Newton's method finds from it has another gain, so neither algorithm can meet the "
+        "Newton's method finds from it has another gain, so no learner can meet the "
         "criterion there, however long it runs.",
         "",
         "## Steps to learn",
         "",
-        "| system | dt | " + " | ".join(label for label, _, _ in LEARNERS) + " |",
-        "|---|---:|" + "---:|" * len(LEARNERS),
+        'Each cell: steps to learn at the best rate (the rate), "not in N" when no rate '
+        'learned within the budget N, "diverged (k/n)" when every rate that could have '
+        "learned diverged (k of n systems at the best).",
+        "",
     ]
     for name in preset.systems:
-        for seed in preset.seeds:
-            mine = [r for r in rows if r["system"] == name and r["seed"] == seed]
-            tag = f"{name}" + (f" (seed {seed})" if len(preset.seeds) > 1 else "")
-            for dt in sorted({r["dt"] for r in mine}, reverse=True):
+        mine = [r for r in rows if r["system"] == name]
+        if not mine:
+            continue
+        dts = sorted({r["dt"] for r in mine}, reverse=True)
+        lines += [
+            f"**{name}** ({LQ_SYSTEMS[name][0]})",
+            "",
+            "| learner | seed | " + " | ".join(f"dt = {dt:g}" for dt in dts) + " |",
+            "|---|---:|" + "---:|" * len(dts),
+        ]
+        for v in preset.learners:
+            for seed in preset.seeds:
+                these = [r for r in _of(mine, name, v.label) if r["seed"] == seed]
+                if not these:
+                    continue
                 cells = []
-                for label, _, _ in LEARNERS:
-                    found = [r for r in _of(mine, name, label) if r["dt"] == dt]
+                for dt in dts:
+                    found = [r for r in these if r["dt"] == dt]
                     cells.append(_fmt_steps(found[0]) if found else "-")
-                lines.append(f"| {tag} | {dt:g} | " + " | ".join(cells) + " |")
+                lines.append(f"| {v.label} | {seed} | " + " | ".join(cells) + " |")
+        lines.append("")
     lines += [
-        "",
         "## Mean field (per unit rate)",
         "",
         "| system | dt | learner | clipped | residual at w* | max Re at w* | fixed point's "

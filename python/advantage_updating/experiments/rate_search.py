@@ -91,6 +91,9 @@ def search_learning_rate(
     around: float | None = None,
     system: str | None = None,
     beta_ratio: float = 1.0,
+    method: str = "direct",
+    phi: float | str | None = None,
+    k: float | None = None,
 ) -> RateSearch:
     """The learning rate that learns fastest, to ``digits`` significant digits.
 
@@ -115,7 +118,9 @@ def search_learning_rate(
 
     ``system``: None for the paper's 1-D learners, or a name of :data:`LQ_SYSTEMS`.
     ``beta_ratio``: advantage updating's beta as a multiple of the searched rate (alpha =
-    omega); 1, the paper's single rate, by default.
+    omega); 1, the paper's single rate, by default. ``method``, ``phi``, ``k``: the form of
+    the update and advantage learning's K (:func:`make_learner`). Advantage learning, a
+    one-function learner like Q-learning, gets Q-learning's two digits.
 
     Every candidate runs with the best step count so far as its budget: it cannot win once it
     has run longer, so a losing candidate costs at most one winning run. Ties keep the rate
@@ -123,7 +128,7 @@ def search_learning_rate(
     """
     algorithm = _algorithm(algorithm)
     if digits is None:
-        digits = 2 if algorithm == "q_learning" else 1
+        digits = 1 if algorithm == "advantage_updating" else 2
     if digits < 1:
         raise ValueError(f"digits must be >= 1, got {digits}")
     if around is not None and not (math.isfinite(around) and around > 0):
@@ -140,6 +145,9 @@ def search_learning_rate(
         divergence_bound,
         system,
         beta_ratio,
+        method,
+        phi,
+        k,
     )
     budget = default_max_steps(algorithm, dt) if max_steps is None else max_steps
     # rate -> (steps to learn or None, systems diverged, the step budget it ran with)

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from advantage_updating.experiments.learners import ALGORITHMS, MAXIMIZERS
+from advantage_updating.experiments.learners import ALGORITHMS, MAXIMIZERS, METHODS
 from advantage_updating.experiments.systems import LQ_SYSTEMS
 
 __all__ = ["COLUMNS", "LQ_COLUMNS", "format_trials", "parse_trials", "read_csv", "write_csv"]
@@ -40,8 +40,10 @@ COLUMNS = (
 )
 
 #: The columns of a table of n-dimensional systems (:data:`LQ_SYSTEMS`): the system's name
-#: first, and advantage updating's beta as a multiple of its rate last.
-LQ_COLUMNS = ("system", *COLUMNS, "beta_ratio")
+#: first, then advantage updating's beta as a multiple of its rate, the form of the update
+#: (``METHODS``), its weight ``phi`` ("auto" or a number; empty for the other methods) and
+#: advantage learning's ``k`` (empty for the other algorithms) last.
+LQ_COLUMNS = ("system", *COLUMNS, "beta_ratio", "method", "phi", "k")
 
 
 def format_trials(trials: Sequence[tuple[float, int | None]], n_diverged: Sequence[int]) -> str:
@@ -101,6 +103,8 @@ _FLOAT_COLUMNS = frozenset(
         "divergence_bound",
         "seconds",
         "beta_ratio",
+        "phi",
+        "k",
     }
 )
 #: The columns that are empty where a value does not apply (None).
@@ -113,6 +117,8 @@ _OPTIONAL_COLUMNS = frozenset(
         "divergence_bound",
         "search",
         "trials",
+        "phi",
+        "k",
     }
 )
 _CHOICES: dict[str, tuple[str, ...]] = {
@@ -121,6 +127,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "learned": ("True", "False"),
     "failure": ("diverged", "max_steps"),
     "system": tuple(LQ_SYSTEMS),
+    "method": METHODS,
 }
 
 
@@ -139,6 +146,8 @@ def _cell(column: str, text: str) -> Any:
             return int(text)
         except ValueError:
             raise ValueError(f"must be an integer, got {text!r}") from None
+    if column == "phi" and text == "auto":
+        return text
     if column == "trials":
         try:
             parse_trials(text)
