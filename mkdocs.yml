@@ -124,6 +124,7 @@ nav:
   - Environments: environments.md
   - Learners: learners.md
   - Beyond the paper: beyond.md
+  - Residual algorithms: residual.md
   - Deep advantage updating: deep.md
   - Notebooks:
       - notebooks/index.md

@@ -277,6 +277,14 @@ def main() -> int:
         failures += check_page(page, f"{base}/learners/", shots / "learners.png", math=True)
         failures += check_page(
             page,
+            f"{base}/residual/",
+            shots / "residual.png",
+            math=True,
+            extra="document.querySelectorAll('mjx-merror').length === 0",
+            what="the residual page's TeX without errors",
+        )
+        failures += check_page(
+            page,
             f"{base}/api/learners/#advantage_updating.AdvantageUpdating",
             shots / "api-advantage-updating.png",
             math=False,
