@@ -178,13 +178,15 @@ def test_the_stability_verdicts() -> None:
         assert st.stable and st.fixed_point_gain_error < 1e-9 and st.clipped_fraction == 0
     # The double integrator with R = 20: Q-learning's optimum attracts; advantage
     # updating's is a fixed point that repels (a complex pair with Re > 0), on two
-    # independent samples; with beta = alpha / 10 it attracts.
+    # independent samples and by the exact quadrature; with beta = alpha / 10 it attracts.
     s = lq_system("double_integrator_r20", 0.1)
     assert meanfield.stability(s, "q", n_samples=20_000).stable
     for seed in (0, 1):
-        st = meanfield.stability(s, "au", n_samples=50_000, seed=seed)
+        st = meanfield.stability(s, "au", n_samples=50_000, seed=seed, quadrature="monte_carlo")
         assert st.residual_at_optimum < 1e-12 and st.max_real_at_optimum > 0.015, st
         assert not st.stable
+    st = meanfield.stability(s, "au")
+    assert st.quadrature == "gauss" and st.max_real_at_optimum > 0.015 and not st.stable
     assert meanfield.stability(s, "au", {"beta": 0.1}, n_samples=50_000).stable
     # The preset double integrator: the box binds in a third of the states and moves the
     # fixed point of both algorithms off K by more than the criterion.
