@@ -190,20 +190,19 @@ def _gauss_mean_of_update12_term(s: LinearQuadratic, w: np.ndarray) -> np.ndarra
     return np.concatenate([np.zeros(na), total])
 
 
-def test_the_mix_is_the_interpolation_but_for_update_12s_first_order_term() -> None:
-    # Update 12 after the mixed A step: (A_ref_new - A_ref_old)/alpha = delta (phi(z) -
-    # phi phi(zg)) . phi(zg) to first order, so G_mix = (1 - phi) G_direct + phi G_rg
-    # - phi (1 - phi) beta E[delta |phi(zg)|^2 psi(x)] exactly.
+def test_the_mix_is_the_interpolation_of_direct_and_residual_gradient() -> None:
+    # Baird 1995: dw = (1 - phi) dw_direct + phi dw_rg, both from the same weights (update
+    # 12's direct change the one the direct A step makes), so G_mix interpolates exactly.
     s = lq_system("double_integrator_r20", 0.1)
     w = _near_optimum(s, "au", seed=2, size=0.05)
     rates = {"beta": 0.6, "omega": 0.8}
     d = meanfield.expected_update(s, "au", w, rates)
     rg = meanfield.expected_update(s, "au", w, rates, method="residual_gradient")
-    term = _gauss_mean_of_update12_term(s, w)
-    assert np.abs(term).max() > 1e-3  # the term is there
+    # The update-12 term the mix would gain if it followed the mixed A step instead.
+    assert np.abs(_gauss_mean_of_update12_term(s, w)).max() > 1e-3
     for phi in (0.1, 0.5, 0.9):
         mix = meanfield.expected_update(s, "au", w, rates, method="residual", phi=phi)
-        want = (1 - phi) * d + phi * rg - phi * (1 - phi) * 0.6 * term
+        want = (1 - phi) * d + phi * rg
         np.testing.assert_allclose(mix, want, rtol=0, atol=1e-13 * np.abs(want).max())
     np.testing.assert_array_equal(
         meanfield.expected_update(s, "au", w, rates, method="residual", phi=0.0), d
@@ -226,15 +225,11 @@ def test_the_independent_implementations_numbers() -> None:
         assert ours == pytest.approx(theirs, abs=1e-4), (ratio, ours)
     rg = meanfield.max_real_part(s, "au", method="residual_gradient")
     assert rg == pytest.approx(-0.0011, abs=1e-4)
-    # Their mix is (1 - phi) G_direct + phi G_rg, i.e. update 12 as the direct A step would
-    # make it (the spec's mix, and the learners', differ from it: see the test above).
-    w = meanfield.optimal_weights(s, "au")
-    jd = meanfield.jacobian(s, "au", w)
-    jr = meanfield.jacobian(s, "au", w, method="residual_gradient")
+    # Their mix is Baird's (1 - phi) G_direct + phi G_rg, as ours.
     for phi, theirs in {0.1: -0.0045, 0.2: -0.029, 0.3: -0.027, 0.5: -0.008}.items():
-        interpolated = np.linalg.eigvals((1 - phi) * jd + phi * jr).real.max()
+        ours = meanfield.max_real_part(s, "au", method="residual", phi=phi)
         digits = 1e-4 if phi == 0.1 else 1e-3
-        assert interpolated == pytest.approx(theirs, abs=digits), (phi, interpolated)
+        assert ours == pytest.approx(theirs, abs=digits), (phi, ours)
 
 
 def test_the_beta_boundary_of_the_direct_form() -> None:

@@ -8,16 +8,17 @@ normalizing update 13 at a fresh uniform state and action). With rates (alpha, b
 it is G = alpha G_11 + beta G_12 + omega G_13 for advantage updating and alpha G_7 for
 Q-learning (and for advantage learning), each G_k the mean of update k's step per unit
 rate; to first order in the rates, update 12's (A_ref_new - A_ref_old) / alpha is
-delta (dwa . phi(z_greedy)) with dwa the applied A step per unit rate (Danskin), which is
-delta (phi(z) . phi(z_greedy)) for the direct method.
+delta (phi(z) . phi(z_greedy)) (Danskin), A_ref_new after the direct A step.
 
 **Methods** (``method=``; the residual algorithms of Baird 1995, the spec's forms, see the
 documentation page "Residual algorithms"): ``"direct"`` (the paper's updates, the default),
 ``"residual_gradient"`` (gradient descent on half the squared residual of each update,
 through every weight-dependent term of its target, the maxima differentiated at the greedy
 action held fixed) and ``"residual"`` with a fixed ``phi`` in [0, 1] (phi times the residual
-gradient's target term; for advantage updating update 12's direct term scaled by 1 - phi and
-phi times the residual gradient's V step -beta delta grad_wv td). The learners' ``phi="auto"``
+gradient's target term; for advantage updating update 12's direct change, the one the direct
+A step makes, scaled by 1 - phi and phi times the residual gradient's V step
+-beta delta grad_wv td: Baird's dw = (1 - phi) dw_direct + phi dw_rg, both from the same
+weights, so that G_mix = (1 - phi) G_direct + phi G_rg exactly). The learners' ``phi="auto"``
 is not accepted here: its phi follows traces of the learners' own steps, so its mean field
 is no fixed-phi ODE. ``algorithm="advantage_learning"`` (``k=``) is Baird's advantage
 learning on the same features and protocol as Q-learning.
@@ -400,12 +401,13 @@ class _Problem:
         # Update 11 (mixed): the A step per unit alpha, delta (phi(z) - phi phi(zg)).
         step_a = fz - mix * fg if mix else fz
         g_a = pts.mean(delta[:, None] * step_a)
-        # Update 12 to first order: (A_ref_new - A_ref_old)/alpha = delta (step_a . phi(zg)),
-        # scaled by 1 - phi; the residual gradient's V step is -delta grad_wv td.
+        # Update 12 to first order: (A_ref_new - A_ref_old)/alpha = delta (phi(z) . phi(zg))
+        # after the direct A step, scaled by 1 - phi; the residual gradient's V step is
+        # -delta grad_wv td.
         psi = _features(x)
         g_v = 0.0
         if mix < 1:
-            overlap = (step_a * fg).sum(1)
+            overlap = (fz * fg).sum(1)
             g_v = (1 - mix) * pts.mean((delta * overlap)[:, None] * psi)
         if mix > 0:
             grad_td = -self.d * psi + self.g * (_cross_features(x, y) + self.dt * _features(y))
