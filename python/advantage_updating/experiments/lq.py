@@ -23,7 +23,6 @@ run that writes them, into a staging folder that replaces the old files only whe
 from __future__ import annotations
 
 import csv
-import itertools
 import math
 import os
 import shutil
@@ -51,7 +50,6 @@ __all__ = [
     "SWEEP_COLUMNS",
     "LQPreset",
     "Learner",
-    "beta_boundary",
     "figure2_cases",
     "report",
     "run_preset",
@@ -317,63 +315,42 @@ def stability_rows(preset: LQPreset) -> list[tuple[str, float, Learner, int]]:
     ]
 
 
-#: The stability table over advantage updating's beta/alpha and the residual form's phi
-#: (phi = 0 is the direct form, 1 the residual gradient), at the first of the preset's
-#: stability dts.
+#: The stability table over advantage updating's beta/alpha and the residual form's phi, at
+#: the first of the preset's stability dts, on the systems whose optimum is a fixed point:
+#: ``meanfield.stability_table``'s rows (phi 0 is the direct form, 1 the residual gradient;
+#: Q-learning and advantage learning have no beta), with the direct form's beta/alpha
+#: boundary beside them.
 BETA_RATIOS = (1.0, 0.5, 0.3, 0.2, 0.1)
-SWEEP_PHIS = (0.0, 0.1, 0.25, 0.5, 1.0)
-SWEEP_COLUMNS = ("system", "dt", "beta_ratio", "phi", "max_real_at_optimum", "stable")
+SWEEP_COLUMNS = (
+    "system",
+    "dt",
+    "algorithm",
+    "method",
+    "phi",
+    "beta_ratio",
+    "max_real",
+    "stable",
+    "quadrature",
+    "beta_boundary",
+)
 
 
-def _sweep_learner(ratio: float, phi: float) -> Learner:
-    method = "direct" if phi == 0 else ("residual_gradient" if phi == 1 else "residual")
-    return Learner(
-        f"phi = {phi:g}, beta = {ratio:g} alpha",
-        "advantage_updating",
-        beta_ratio=ratio,
-        method=method,
-        phi=phi if method == "residual" else None,
-    )
+def _sweep(system: str, dt: float, phis: tuple[float, ...], n: int) -> list[dict[str, Any]]:
+    s = lq_system(system, dt)
+    rows = meanfield.stability_table(s, ratios=BETA_RATIOS, phis=phis, n_samples=n)
+    boundary = meanfield.beta_boundary(s, n_samples=n)
+    return [{"system": system, "dt": dt, **r, "beta_boundary": boundary} for r in rows]
 
 
-def _sweep_row(system: str, dt: float, ratio: float, phi: float, n: int) -> dict[str, Any]:
-    st = _stability(system, dt, _sweep_learner(ratio, phi), n)
-    return {
-        "system": system,
-        "dt": dt,
-        "beta_ratio": ratio,
-        "phi": phi,
-        "max_real_at_optimum": st.max_real_at_optimum,
-        "stable": st.stable,
-    }
-
-
-def sweep_rows(preset: LQPreset) -> list[tuple[str, float, float, float, int]]:
-    """The jobs of the stability table over beta/alpha and phi, on the systems whose
-    optimum is a fixed point (the optimal action stays in the box)."""
-    dt = preset.stability_dts[0]
+def sweep_rows(preset: LQPreset) -> list[tuple[str, float, tuple[float, ...], int]]:
+    """The jobs of the stability table over beta/alpha and phi: (system, dt, phis, samples),
+    one per system whose optimum is a fixed point."""
+    phis = tuple(p for p in PHIS if isinstance(p, float))
     return [
-        (name, dt, ratio, phi, preset.stability_samples)
+        (name, preset.stability_dts[0], phis, preset.stability_samples)
         for name in preset.systems
         if name in UNCLIPPED
-        for ratio in BETA_RATIOS
-        for phi in SWEEP_PHIS
     ]
-
-
-def beta_boundary(rows: Sequence[dict[str, Any]], system: str) -> tuple[float, float] | None:
-    """The direct form's beta/alpha boundary on ``system`` from the sweep's rows: the
-    largest stable ratio and the smallest unstable one above it, or None if the direct
-    form's rows do not change sign."""
-    direct = sorted(
-        (r["beta_ratio"], r["max_real_at_optimum"])
-        for r in rows
-        if r["system"] == system and r["phi"] == 0.0
-    )
-    for (lo, re_lo), (hi, re_hi) in itertools.pairwise(direct):
-        if re_lo < 0 <= re_hi:
-            return lo, hi
-    return None
 
 
 def _write(rows: Sequence[dict[str, Any]], columns: Sequence[str], path: Path) -> None:
@@ -419,7 +396,7 @@ def run_preset(
         with _local_pool(n) as pool:
             futures = {pool.submit(_run_chain, c): "chain" for c in chains}
             futures.update({pool.submit(_stability_row, *j): "stability" for j in stab_jobs})
-            futures.update({pool.submit(_sweep_row, *j): "sweep" for j in sweep_jobs})
+            futures.update({pool.submit(_sweep, *j): "sweep" for j in sweep_jobs})
             for f in as_completed(futures):
                 kind = futures[f]
                 if kind == "chain":
@@ -434,13 +411,12 @@ def run_preset(
                     if progress:
                         progress(f"mean field: {st['system']} dt={st['dt']:g} {st['variant']}")
                 else:
-                    sweep.append(f.result())
+                    sweep += f.result()
         seconds = time.perf_counter() - start
         order = {name: i for i, name in enumerate(spec.systems)}
         labels = [v.label for v in spec.learners]
         rows.sort(key=lambda r: (order[r["system"]], r["seed"], labels.index(_label(r)), -r["dt"]))
         stab.sort(key=lambda r: (order[r["system"]], labels.index(r["variant"]), -r["dt"]))
-        sweep.sort(key=lambda r: (order[r["system"]], -r["beta_ratio"], r["phi"]))
         experiments.write_csv(rows, staging / "lq_figure2.csv", LQ_COLUMNS)
         _write(stab, STABILITY_COLUMNS, staging / "lq_stability.csv")
         _write(sweep, SWEEP_COLUMNS, staging / "lq_stability_sweep.csv")
@@ -618,34 +594,46 @@ def _sweep_table(sweep: Sequence[dict[str, Any]], name: str) -> list[str]:
     mine = [r for r in sweep if r["system"] == name]
     if not mine:
         return []
-    ratios = sorted({r["beta_ratio"] for r in mine}, reverse=True)
     phis = sorted({r["phi"] for r in mine})
+    au = [r for r in mine if r["algorithm"] == "advantage_updating"]
     lines = [
         f"**{name}** (dt = {mine[0]['dt']:g}): the largest real part per unit rate at the "
         "optimum; phi = 0 is the paper's direct form, phi = 1 the residual gradient.",
         "",
-        "| beta / alpha | " + " | ".join(f"phi = {p:g}" for p in phis) + " |",
-        "|---:|" + "---:|" * len(phis),
+        "| learner | " + " | ".join(f"phi = {p:g}" for p in phis) + " |",
+        "|---|" + "---:|" * len(phis),
     ]
-    for ratio in ratios:
+    groups: list[tuple[str, list[dict[str, Any]]]] = [
+        (f"advantage updating, beta = {ratio:g} alpha", [r for r in au if r["beta_ratio"] == ratio])
+        for ratio in sorted({r["beta_ratio"] for r in au}, reverse=True)
+    ]
+    for alg, label in (("q_learning", "Q-learning"), ("advantage_learning", "advantage learning")):
+        groups.append((label, [r for r in mine if r["algorithm"] == alg]))
+    for label, these in groups:
+        if not these:
+            continue
         cells = []
         for phi in phis:
-            found = [r for r in mine if r["beta_ratio"] == ratio and r["phi"] == phi]
-            cells.append(f"{found[0]['max_real_at_optimum']:+.4f}" if found else "-")
-        lines.append(f"| {ratio:g} | " + " | ".join(cells) + " |")
-    bound = beta_boundary(sweep, name)
+            found = [r for r in these if r["phi"] == phi]
+            cells.append(f"{found[0]['max_real']:+.4f}" if found else "-")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    bound = mine[0]["beta_boundary"]
     lines.append("")
     if bound is not None:
         lines.append(
-            f"The direct form's optimum attracts for beta/alpha <= {bound[0]:g} and repels "
-            f"from beta/alpha = {bound[1]:g} up (of the ratios above)."
+            f"The direct form's optimum attracts advantage updating for beta/alpha < "
+            f"{bound:.3f} and repels it above (bisection of the largest real part)."
         )
     else:
-        direct = [r for r in mine if r["phi"] == 0.0]
-        stable = all(r["max_real_at_optimum"] < 0 for r in direct)
+        direct = [r for r in au if r["phi"] == 0.0]
+        stable = all(r["max_real"] < 0 for r in direct)
         lines.append(
             "The direct form's optimum "
-            + ("attracts at every ratio above." if stable else "repels at every ratio above.")
+            + (
+                "attracts advantage updating at every beta/alpha in [0.01, 1]."
+                if stable
+                else "repels advantage updating at every beta/alpha in [0.01, 1]."
+            )
         )
     return [*lines, ""]
 
