@@ -47,7 +47,14 @@ __all__ = [
 def _register() -> None:
     import gymnasium
 
-    from advantage_updating.envs.single import ENTRY_POINT, ENV_ID, VECTOR_ENTRY_POINT
+    from advantage_updating.envs.single import (
+        ENTRY_POINT,
+        ENV_ID,
+        LQ_ENTRY_POINT,
+        LQ_ENV_ID,
+        LQ_VECTOR_ENTRY_POINT,
+        VECTOR_ENTRY_POINT,
+    )
 
     if ENV_ID not in gymnasium.registry:
         gymnasium.register(
@@ -59,12 +66,12 @@ def _register() -> None:
             # number of steps in its own spec (LQREnv.spec).
             max_episode_steps=None,
         )
-    if "advantage_updating/LinearQuadratic-v0" not in gymnasium.registry:
+    if LQ_ENV_ID not in gymnasium.registry:
         gymnasium.register(
-            id="advantage_updating/LinearQuadratic-v0",
-            entry_point="advantage_updating.envs:LinearQuadraticEnv",
-            vector_entry_point="advantage_updating.envs:LinearQuadraticVectorEnv",
-            max_episode_steps=None,
+            id=LQ_ENV_ID,
+            entry_point=LQ_ENTRY_POINT,
+            vector_entry_point=LQ_VECTOR_ENTRY_POINT,
+            max_episode_steps=None,  # as LQR-v0: each env's own spec gives it
         )
 
 

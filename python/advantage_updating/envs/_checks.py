@@ -79,6 +79,20 @@ def x0_option(options: dict[str, Any] | None) -> object:
     return options.get("x0")
 
 
+def state_row(x0: object, n: int) -> np.ndarray:
+    """A single environment's ``options["x0"]`` for an n-dimensional state: a finite
+    float64 array of shape (n,)."""
+    a = np.asarray(x0)
+    if a.dtype.kind not in "fiu":
+        raise TypeError(f"options['x0'] must be a real array of shape ({n},), got {a.dtype}")
+    if a.shape != (n,):
+        raise ValueError(f"options['x0'] must have shape ({n},), got shape {a.shape}")
+    a = a.astype(np.float64)
+    if not np.isfinite(a).all():
+        raise ValueError("options['x0'] must be finite, but it contains NaN or inf")
+    return a
+
+
 def render_mode(metadata: dict[str, Any], mode: object) -> None:
     """Refuses a render mode not in ``metadata["render_modes"]`` (None is always accepted)."""
     if mode is not None and mode not in metadata["render_modes"]:

@@ -1,4 +1,5 @@
-"""stable-baselines3 adapter: :class:`LQRVecEnv` makes an ``LQRVectorEnv`` an SB3 ``VecEnv``.
+"""stable-baselines3 adapter: :class:`LQRVecEnv` makes a vector environment of this package
+(``LQRVectorEnv`` or ``LinearQuadraticVectorEnv``) an SB3 ``VecEnv``.
 
 stable-baselines3 is an optional dependency (``pip install advantage-updating[sb3]``);
 only this module and :mod:`advantage_updating.dau` import it. Import both from
@@ -8,8 +9,9 @@ SB3's vectorized API resets a finished environment inside the step that finished
 returns the new episode's first observation, with the last one in
 ``info["terminal_observation"]`` and ``info["TimeLimit.truncated"]`` telling a time limit
 from a real termination. :class:`LQRVecEnv` produces exactly what SB3's ``DummyVecEnv``
-over :class:`~advantage_updating.LQREnv` produces with the same seeds (observations,
-float32 rewards, dones and infos), from one Rust call per step.
+over the single environments (:class:`~advantage_updating.LQREnv`,
+:class:`~advantage_updating.LinearQuadraticEnv`) produces with the same seeds
+(observations, float32 rewards, dones and infos), from one Rust call per step.
 
     from stable_baselines3 import PPO
     from advantage_updating import LQRVectorEnv
@@ -17,6 +19,8 @@ float32 rewards, dones and infos), from one Rust call per step.
 
     venv = LQRVecEnv(LQRVectorEnv(64, dt=0.1, episode_time=3.0))
     model = PPO("MlpPolicy", venv, gamma=venv.step_discount)
+    # any linear quadratic system, as LinearQuadraticVectorEnv takes it:
+    venv = make_vec_env(64, system="double_integrator", dt=0.1, episode_time=3.0)
 
 Discount with ``gamma=venv.step_discount`` (gamma**dt, the per-step discount of eq. 19),
 not with the per-second ``gamma``.
@@ -39,32 +43,38 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from advantage_updating.envs._checks import SEED_LIMIT, seed64, x0_option
-from advantage_updating.envs.vector import LQRVectorEnv
+from advantage_updating.envs._sub_envs import sub_env_state
+from advantage_updating.envs.vector import LinearQuadraticVectorEnv, LQRVectorEnv, _VectorEnv
 
 __all__ = ["LQRVecEnv", "make_vec_env"]
 
 
 class LQRVecEnv(VecEnv):
-    """An :class:`~advantage_updating.LQRVectorEnv` as a stable-baselines3 ``VecEnv``.
+    """A vector environment of this package (:class:`~advantage_updating.LQRVectorEnv` or
+        :class:`~advantage_updating.LinearQuadraticVectorEnv`) as a stable-baselines3 ``VecEnv``.
 
-    Works in any autoreset mode of the wrapped env (``SAME_STEP`` is the cheapest: its
-    resets happen inside the Rust step; the other modes get a masked reset after a step
-    that ends episodes). ``seed(s)`` seeds sub-environment i with s + i at the next
-    ``reset()``, as SB3's ``DummyVecEnv`` does; ``set_options`` accepts ``{"x0": x}``.
+        Works in any autoreset mode of the wrapped env (``SAME_STEP`` is the cheapest: its
+        resets happen inside the Rust step; the other modes get a masked reset after a step
+        that ends episodes). ``seed(s)`` seeds sub-environment i with s + i at the next
+        ``reset()``, as SB3's ``DummyVecEnv`` does; ``set_options`` accepts ``{"x0": x}`` (a
+    state of the single environment: a number, or an array of shape (n,)).
 
-    ``get_attr``, ``set_attr`` and ``env_method`` act on exactly the sub-environments
-    addressed, as ``DummyVecEnv``'s do on its ``LQREnv`` objects, with one result per index
-    (see :meth:`LQRVectorEnv.get_attr <advantage_updating.LQRVectorEnv.get_attr>` for which
-    attributes are each sub-environment's own and which are shared: a shared one, such as
-    ``render_mode``, can only be set for all). ``env_method("reset", ...)`` resets only the
-    addressed sub-environments; ``env_method("step", ...)`` is refused, since the
-    sub-environments step together. No gymnasium wrapper is applied to the
-    sub-environments: ``env_is_wrapped`` is False for each.
+        ``get_attr``, ``set_attr`` and ``env_method`` act on exactly the sub-environments
+        addressed, as ``DummyVecEnv``'s do on its single-env objects, with one result per index
+        (see :meth:`LQRVectorEnv.get_attr <advantage_updating.LQRVectorEnv.get_attr>` for which
+        attributes are each sub-environment's own and which are shared: a shared one, such as
+        ``render_mode``, can only be set for all). ``env_method("reset", ...)`` resets only the
+        addressed sub-environments; ``env_method("step", ...)`` is refused, since the
+        sub-environments step together. No gymnasium wrapper is applied to the
+        sub-environments: ``env_is_wrapped`` is False for each.
     """
 
-    def __init__(self, env: LQRVectorEnv) -> None:
-        if not isinstance(env, LQRVectorEnv):
-            raise TypeError(f"env must be an LQRVectorEnv, got {type(env).__name__}")
+    def __init__(self, env: LQRVectorEnv | LinearQuadraticVectorEnv) -> None:
+        if not isinstance(env, _VectorEnv):
+            raise TypeError(
+                "env must be an LQRVectorEnv or a LinearQuadraticVectorEnv, "
+                f"got {type(env).__name__}"
+            )
         self.env = env
         self._same_step = env.autoreset_mode == AutoresetMode.SAME_STEP
         self._actions: np.ndarray | None = None
@@ -105,7 +115,8 @@ class LQRVecEnv(VecEnv):
             obs = self._reset_with_options(seeds, options)
         else:
             obs, info = self.env.reset(seed=seeds)
-            self.reset_infos = [{"x": float(x)} for x in info["x"]]
+            x = info["x"]
+            self.reset_infos = [{"x": sub_env_state(x, i)} for i in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -113,18 +124,22 @@ class LQRVecEnv(VecEnv):
     def _reset_with_options(
         self, seeds: list[int | None], options: list[dict[str, Any]]
     ) -> np.ndarray:
-        for o in options:
-            x0_option(o)  # refuses any other option
-        given = np.array([o.get("x0") is not None for o in options])
-        x0 = np.array([float(o["x0"]) if g else 0.0 for o, g in zip(options, given, strict=True)])
-        obs = np.empty((self.num_envs, 1), dtype=np.float32)
-        x = np.empty(self.num_envs)
-        for mask, opts in ((given, {"x0": x0}), (~given, {})):
+        given = np.array([x0_option(o) is not None for o in options])  # refuses others
+        # The core's x0 array: one state per sub-environment (those without x0: unused).
+        x0 = np.zeros(self.env.state.shape)
+        for i in np.flatnonzero(given):
+            x0[i] = self.env._single_x0(options[i]["x0"])
+        obs = np.empty(self.env.observation_space.shape, dtype=np.float32)  # type: ignore[arg-type]
+        x = np.empty(x0.shape)
+        # Two masked resets of the core, which together reset every sub-environment: not
+        # through env.reset, which refuses a partial first reset.
+        checked = self.env._seeds(seeds)
+        for mask, rows in ((given, x0), (~given, None)):
             if mask.any():
-                o, info = self.env.reset(seed=seeds, options={"reset_mask": mask, **opts})
+                o, new_x = self.env._reset_selected(checked, mask, rows)
                 obs[mask] = o[mask]
-                x[mask] = info["x"][mask]
-        self.reset_infos = [{"x": float(v)} for v in x]
+                x[mask] = new_x[mask]
+        self.reset_infos = [{"x": sub_env_state(x, i)} for i in range(self.num_envs)]
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -139,17 +154,17 @@ class LQRVecEnv(VecEnv):
         done = terminated | truncated
         x = info["x"]
         infos: list[dict[str, Any]] = [
-            {"x": float(v), "TimeLimit.truncated": bool(tr and not te)}
-            for v, te, tr in zip(x, terminated, truncated, strict=True)
+            {"x": sub_env_state(x, i), "TimeLimit.truncated": bool(tr and not te)}
+            for i, (te, tr) in enumerate(zip(terminated, truncated, strict=True))
         ]
         if done.any():
             ended = np.flatnonzero(done)
             if self._same_step:
                 final_x = info["final_info"]["x"]
                 for i in ended:
-                    infos[i]["x"] = float(final_x[i])
+                    infos[i]["x"] = sub_env_state(final_x, i)
                     infos[i]["terminal_observation"] = info["final_obs"][i].copy()
-                    self.reset_infos[i] = {"x": float(x[i])}
+                    self.reset_infos[i] = {"x": sub_env_state(x, i)}
             else:
                 # The step returned the last observations: keep them, reset now.
                 for i in ended:
@@ -157,7 +172,7 @@ class LQRVecEnv(VecEnv):
                 new_obs, new_info = self.env.reset(options={"reset_mask": done})
                 obs[done] = new_obs[done]
                 for i in ended:
-                    self.reset_infos[i] = {"x": float(new_info["x"][i])}
+                    self.reset_infos[i] = {"x": sub_env_state(new_info["x"], i)}
         return obs, reward.astype(np.float32), done, infos
 
     def close(self) -> None:
@@ -208,12 +223,16 @@ class LQRVecEnv(VecEnv):
 
 
 def make_vec_env(num_envs: int, seed: int | None = None, **kwargs: Any) -> LQRVecEnv:
-    """An :class:`LQRVecEnv` over ``LQRVectorEnv(num_envs, autoreset_mode=SAME_STEP, **kwargs)``.
+    """An :class:`LQRVecEnv` over ``LQRVectorEnv(num_envs, autoreset_mode=SAME_STEP,
+    **kwargs)``, or, when ``kwargs`` name a ``system`` (a preset name or a
+    :class:`~advantage_updating.LinearQuadratic`), over
+    ``LinearQuadraticVectorEnv(num_envs, autoreset_mode=SAME_STEP, **kwargs)``.
 
     With ``seed``, sub-environment i is seeded with seed + i at the first ``reset()``.
     """
     kwargs.setdefault("autoreset_mode", AutoresetMode.SAME_STEP)
-    venv = LQRVecEnv(LQRVectorEnv(num_envs, **kwargs))
+    cls = LinearQuadraticVectorEnv if "system" in kwargs else LQRVectorEnv
+    venv = LQRVecEnv(cls(num_envs, **kwargs))
     if seed is not None:
         venv.seed(seed)
     return venv

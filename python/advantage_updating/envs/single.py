@@ -30,6 +30,9 @@ __all__ = ["ENV_ID", "LQREnv", "LinearQuadraticEnv"]
 ENV_ID = "advantage_updating/LQR-v0"
 ENTRY_POINT = "advantage_updating.envs:LQREnv"
 VECTOR_ENTRY_POINT = "advantage_updating.envs:LQRVectorEnv"
+LQ_ENV_ID = "advantage_updating/LinearQuadratic-v0"
+LQ_ENTRY_POINT = "advantage_updating.envs:LinearQuadraticEnv"
+LQ_VECTOR_ENTRY_POINT = "advantage_updating.envs:LinearQuadraticVectorEnv"
 
 
 class _SingleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
@@ -40,6 +43,8 @@ class _SingleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
     _core: LQREnvCore | LinearQuadraticEnvCore
+    # The registered id, entry point and vector entry point: a directly made env's spec.
+    _registration: ClassVar[tuple[str, str, str]]
 
     def _spaces(self, n_states: int, n_actions: int, render_fps: int) -> None:
         """The frame rate, the spaces and the reset state, once ``_core`` is built."""
@@ -85,6 +90,34 @@ class _SingleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         if self.render_mode != "rgb_array":
             return None
         return frame(self._core.x, self._core.x_bound)
+
+    @property
+    def spec(self) -> EnvSpec:  # type: ignore[override]
+        """How to make this env again, with its step limit in ``max_episode_steps``.
+
+        The time limit is physical (``episode_time`` seconds), so the registration cannot
+        give its number of steps; once ``dt`` is known, the env fills it in here, where
+        gymnasium's wrappers that need it (``TimeAwareObservation``) look. ``gymnasium.make``
+        sets the spec it made the env from; a directly constructed env has the registered
+        env's spec with its own arguments.
+        """
+        # getattr: an env pickled before it kept a spec has none of its own.
+        spec = getattr(self, "_spec", None)
+        if spec is None:
+            env_id, entry_point, vector_entry_point = self._registration
+            spec = EnvSpec(
+                id=env_id,
+                entry_point=entry_point,
+                vector_entry_point=vector_entry_point,
+                kwargs=dict(getattr(self, "_kwargs", {})),
+            )
+        if spec.max_episode_steps is None and self._core.max_episode_steps is not None:
+            spec = dataclasses.replace(spec, max_episode_steps=self._core.max_episode_steps)
+        return spec
+
+    @spec.setter
+    def spec(self, spec: EnvSpec | None) -> None:
+        self._spec = spec
 
     # -- what a subclass converts --------------------------------------------------------
 
@@ -132,6 +165,7 @@ class LQREnv(_PaperProblem, _SingleEnv):
     """
 
     _core: LQREnvCore
+    _registration = (ENV_ID, ENTRY_POINT, VECTOR_ENTRY_POINT)
 
     def __init__(
         self,
@@ -174,32 +208,6 @@ class LQREnv(_PaperProblem, _SingleEnv):
     def state(self) -> float:
         """The current state x in float64 (observations are float32)."""
         return self._core.x
-
-    @property
-    def spec(self) -> EnvSpec:  # type: ignore[override]
-        """How to make this env again, with its step limit in ``max_episode_steps``.
-
-        The time limit is physical (``episode_time`` seconds), so the registration cannot
-        give its number of steps; once ``dt`` is known, the env fills it in here, where
-        gymnasium's wrappers that need it (``TimeAwareObservation``) look. ``gymnasium.make``
-        sets the spec it made the env from; a directly constructed env has the registered
-        env's spec with its own arguments.
-        """
-        spec = self._spec
-        if spec is None:
-            spec = EnvSpec(
-                id=ENV_ID,
-                entry_point=ENTRY_POINT,
-                vector_entry_point=VECTOR_ENTRY_POINT,
-                kwargs=dict(self._kwargs),
-            )
-        if spec.max_episode_steps is None and self._core.max_episode_steps is not None:
-            spec = dataclasses.replace(spec, max_episode_steps=self._core.max_episode_steps)
-        return spec
-
-    @spec.setter
-    def spec(self, spec: EnvSpec | None) -> None:
-        self._spec = spec
 
     def _start(self, x0: object) -> float:
         return checks.real("options['x0']", x0)
@@ -249,6 +257,7 @@ class LinearQuadraticEnv(_SystemProblem, _SingleEnv):
     """
 
     _core: LinearQuadraticEnvCore
+    _registration = (LQ_ENV_ID, LQ_ENTRY_POINT, LQ_VECTOR_ENTRY_POINT)
 
     def __init__(
         self,
@@ -280,6 +289,20 @@ class LinearQuadraticEnv(_SystemProblem, _SingleEnv):
         n, m = self._system.n_states, self._system.n_actions
         self.render_mode = render_mode
         self._spaces(n, m, max(1, round(1.0 / self._system.dt)))
+        self._spec: EnvSpec | None = None
+        self._kwargs: dict[str, Any] = {
+            "system": system,
+            "dt": dt,
+            "gamma": gamma,
+            "n_states": n_states,
+            "n_actions": n_actions,
+            "system_seed": system_seed,
+            "reward_noise_std": self._core.reward_noise_std,
+            "init_range": (low, high),
+            "episode_time": episode_time,
+            "x_bound": None if x_bound is None else self._core.x_bound,
+            "render_mode": render_mode,
+        }
 
     @property
     def state(self) -> np.ndarray:
@@ -287,7 +310,7 @@ class LinearQuadraticEnv(_SystemProblem, _SingleEnv):
         return self._core.x
 
     def _start(self, x0: object) -> list[float]:
-        return _state_row(x0, self._system.n_states).tolist()
+        return checks.state_row(x0, self._system.n_states).tolist()
 
     def _action(self, action: object) -> np.ndarray:
         return _action_row(action, self._system.n_actions)
@@ -312,18 +335,6 @@ def _action_value(action: object) -> float:
             return _action_value(a)
         raise TypeError(f"action must be an array of shape (1,), got {type(action).__name__}")
     return float(action)
-
-
-def _state_row(x0: object, n: int) -> np.ndarray:
-    a = np.asarray(x0)
-    if a.dtype.kind not in "fiu":
-        raise TypeError(f"options['x0'] must be a real array of shape ({n},), got {a.dtype}")
-    if a.shape != (n,):
-        raise ValueError(f"options['x0'] must have shape ({n},), got shape {a.shape}")
-    a = a.astype(np.float64)
-    if not np.isfinite(a).all():
-        raise ValueError("options['x0'] must be finite, but it contains NaN or inf")
-    return a
 
 
 def _action_row(action: object, m: int) -> np.ndarray:

@@ -35,11 +35,14 @@ from advantage_updating.envs.systems import make_system
 __all__ = ["LQRVectorEnv", "LinearQuadraticVectorEnv"]
 
 
-class _VectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
+class _VectorEnv(_SubEnvironments, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     """What a vector environment of either system does around its Rust core ``_core``:
-    seeding (sub-environment i gets seed + i), masked resets, steps with gymnasium's
-    autoreset conventions, rendering. A subclass checks the shapes of the actions
-    (:meth:`_action_rows`) and of ``options["x0"]`` (:meth:`_x0`)."""
+    seeding (sub-environment i gets seed + i, reported in ``np_random_seed``), masked resets
+    (a first reset must reset all), steps with gymnasium's autoreset conventions, rendering,
+    and the sub-environments one at a time (``call``, ``get_attr``, ``set_attr``, from
+    :class:`_SubEnvironments`). A subclass checks the shapes of the actions
+    (:meth:`_action_rows`) and of ``options["x0"]`` (:meth:`_x0`, and :meth:`_single_x0` for
+    one sub-environment's reset)."""
 
     metadata: dict[str, Any] = {  # noqa: RUF012 (gymnasium's convention; copied per instance)
         "render_modes": ["rgb_array"],
@@ -70,6 +73,35 @@ class _VectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._seeded = np.zeros(self.num_envs, dtype=np.bool_)
+        # The seed each sub-environment's stream last started from (given or drawn), where
+        # known (a pickle from before the base kept them knows none).
+        self._stream_seeds = np.zeros(self.num_envs, dtype=np.uint64)
+        self._seed_known = np.zeros(self.num_envs, dtype=np.bool_)
+        # Attributes given to sub-environments with set_attr: name -> {index: value}.
+        self._sub_env_attrs: dict[str, dict[int, Any]] = {}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # Pickles from before the shared base: LQRVectorEnv's knew its seeds, and
+        # LinearQuadraticVectorEnv's kept neither seeds nor sub-environment attributes.
+        n = len(state["_seeded"])
+        if "_seed_known" not in state:
+            known = "_stream_seeds" in state
+            state["_seed_known"] = state["_seeded"].copy() if known else np.zeros(n, np.bool_)
+        state.setdefault("_stream_seeds", np.zeros(n, dtype=np.uint64))
+        state.setdefault("_sub_env_attrs", {})
+        self.__dict__.update(state)
+
+    @property
+    def np_random_seed(self) -> tuple[int, ...]:  # type: ignore[override]
+        """The seed each sub-environment's stream started from, as
+        ``SyncVectorEnv.np_random_seed`` gives each sub-environment's: ``reset(seed=s)`` gives
+        s + i, an unseeded reset keeps it, and a first unseeded reset gives the seed drawn
+        from entropy (``reset(seed=...)`` with it replays the stream). -1 before the first
+        reset (and for an env unpickled from a version that did not keep them, until its
+        next seeded reset)."""
+        seeds = self._stream_seeds.tolist()
+        known = self._seed_known.tolist()
+        return tuple(int(s) if k else -1 for s, k in zip(seeds, known, strict=True))
 
     # -- gymnasium API -------------------------------------------------------------------
 
@@ -178,10 +210,22 @@ class _VectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     # -- what a subclass adds --------------------------------------------------------------
 
     def _check_first_reset(self, mask: np.ndarray | None) -> None:
-        """Refuses a reset before anything is reset (nothing to refuse here)."""
+        if mask is not None and not self._seeded[~mask].all():
+            # Refused before anything is reset: the other rows would hold no observation
+            # (gymnasium's SyncVectorEnv fails inside numpy on this).
+            never = np.flatnonzero(~mask & ~self._seeded).tolist()
+            raise ValueError(
+                f"sub-environments {never[:10]}{', ...' if len(never) > 10 else ''} have never "
+                "been reset: the first reset must reset every sub-environment "
+                "(call reset() without options['reset_mask'], or select them in it)"
+            )
 
     def _started(self, seed_values: np.ndarray, given: np.ndarray) -> None:
         """After a reset: the streams in ``given`` started from ``seed_values``."""
+        self._stream_seeds[given] = seed_values[given]
+        self._seed_known |= given
+
+    # -- what a subclass adds --------------------------------------------------------------
 
     def _step_core(self, actions: np.ndarray) -> tuple[Any, ...]:
         """The core's step as (obs, x, reward, terminated, truncated, x_mask, final_obs,
@@ -193,6 +237,13 @@ class _VectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         raise NotImplementedError
 
     def _x0(self, x0: object) -> np.ndarray:
+        """``options["x0"]`` of a vector reset (one state for all, or one per
+        sub-environment) as the core's array, or an error naming it."""
+        raise NotImplementedError
+
+    def _single_x0(self, x0: object) -> object:
+        """``options["x0"]`` of one sub-environment's reset (its single environment's), or
+        an error naming it."""
         raise NotImplementedError
 
     # -- input checks --------------------------------------------------------------------
@@ -248,7 +299,7 @@ class _VectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         return np.ascontiguousarray(mask)
 
 
-class LQRVectorEnv(_SubEnvironments, _PaperProblem, _VectorEnv):
+class LQRVectorEnv(_PaperProblem, _VectorEnv):
     """``num_envs`` independent copies of :class:`~advantage_updating.LQREnv`, stepped at once.
 
     Each sub-environment is Baird's one-dimensional LQR sampled every ``dt`` seconds:
@@ -338,10 +389,6 @@ class LQRVectorEnv(_SubEnvironments, _PaperProblem, _VectorEnv):
         )
         self._core.num_threads = int(num_threads)
         self._spaces(num_envs, render_mode, mode, 1, 1, checks.render_fps(self._core.dt))
-        # The seed each sub-environment's stream last started from (given or drawn).
-        self._stream_seeds = np.zeros(self.num_envs, dtype=np.uint64)
-        # Attributes given to sub-environments with set_attr: name -> {index: value}.
-        self._sub_env_attrs: dict[str, dict[int, Any]] = {}
 
     # -- what the paper calls the problem ------------------------------------------------
 
@@ -350,31 +397,9 @@ class LQRVectorEnv(_SubEnvironments, _PaperProblem, _VectorEnv):
         """The current states of all sub-environments in float64 (a new array)."""
         return self._core.x
 
-    @property
-    def np_random_seed(self) -> tuple[int, ...]:  # type: ignore[override]
-        """The seed each sub-environment's stream started from, as
-        ``SyncVectorEnv.np_random_seed`` gives each sub-environment's: ``reset(seed=s)`` gives
-        s + i, an unseeded reset keeps it, and a first unseeded reset gives the seed drawn
-        from entropy (``reset(seed=...)`` with it replays the stream). -1 before the first
-        reset."""
-        seeds = self._stream_seeds.tolist()
-        return tuple(int(s) if r else -1 for s, r in zip(seeds, self._seeded.tolist(), strict=True))
-
     # -- what the paper's system adds to the base ----------------------------------------
 
-    def _check_first_reset(self, mask: np.ndarray | None) -> None:
-        if mask is not None and not self._seeded[~mask].all():
-            # Refused before anything is reset: the other rows would hold no observation
-            # (gymnasium's SyncVectorEnv fails inside numpy on this).
-            never = np.flatnonzero(~mask & ~self._seeded).tolist()
-            raise ValueError(
-                f"sub-environments {never[:10]}{', ...' if len(never) > 10 else ''} have never "
-                "been reset: the first reset must reset every sub-environment "
-                "(call reset() without options['reset_mask'], or select them in it)"
-            )
-
-    def _started(self, seed_values: np.ndarray, given: np.ndarray) -> None:
-        self._stream_seeds[given] = seed_values[given]
+    _sub_env_problem = ("solution",)
 
     def _step_core(self, actions: np.ndarray) -> tuple[Any, ...]:
         return self._core.step(actions)
@@ -406,6 +431,9 @@ class LQRVectorEnv(_SubEnvironments, _PaperProblem, _VectorEnv):
             raise ValueError("options['x0'] must be finite, but it contains NaN or inf")
         return a
 
+    def _single_x0(self, x0: object) -> float:
+        return checks.real("options['x0']", x0)
+
 
 class LinearQuadraticVectorEnv(_SystemProblem, _VectorEnv):
     """``num_envs`` independent copies of :class:`LinearQuadraticEnv`, stepped in one call.
@@ -425,6 +453,7 @@ class LinearQuadraticVectorEnv(_SystemProblem, _VectorEnv):
     """
 
     _core: LinearQuadraticVectorEnvCore
+    _sub_env_problem = ("system",)
 
     def __init__(
         self,
@@ -503,3 +532,6 @@ class LinearQuadraticVectorEnv(_SystemProblem, _VectorEnv):
         if not np.isfinite(a).all():
             raise ValueError("options['x0'] must be finite, but it contains NaN or inf")
         return a
+
+    def _single_x0(self, x0: object) -> np.ndarray:
+        return checks.state_row(x0, self._system.n_states)
