@@ -14,15 +14,15 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.type_aliases import (
     GymEnv,
     MaybeCallback,
     PyTorchObs,
     Schedule,
     TrainFreq,
+    TrainFrequencyUnit,
 )
-from stable_baselines3.common.utils import FloatSchedule, polyak_update
+from stable_baselines3.common.utils import FloatSchedule, get_parameters_by_name, polyak_update
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.td3.policies import Actor
 
@@ -48,6 +48,54 @@ __all__ = ["DAU"]
 SelfDAU = TypeVar("SelfDAU", bound="DAU")
 
 RewardKind = Literal["integral", "rate"]
+
+#: The time steps DAU supports, in seconds: beyond them one second of physical time (the
+#: default ``learning_starts``, the rates' unit) is more than 10**6 steps, or one step more
+#: than 10**3 seconds (50,000 updates per step at the default rate).
+DT_RANGE = (1e-6, 1e3)
+
+
+def _dt(value: object) -> float:
+    """``dt`` in :data:`DT_RANGE`, or an error naming it and the range."""
+    dt = _positive("dt", value)
+    low, high = DT_RANGE
+    if not low <= dt <= high:
+        raise ValueError(f"dt must be in [{low:g}, {high:g}] seconds, got {dt:g}")
+    return dt
+
+
+def _count(name: str, value: object, low: int, default_ok: bool = False) -> int | None:
+    """``value`` as an int >= ``low`` (None passes when ``default_ok``), or an error naming
+    the argument and the range."""
+    if value is None and default_ok:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
+        none = " or None" if default_ok else ""
+        raise ValueError(f"{name} must be an integer >= {low}{none}, got {value!r}")
+    return int(value)
+
+
+def _train_freq(value: object) -> TrainFreq | None:
+    """``train_freq`` as SB3 takes it (an int, or a tuple ``(n, "step" | "episode")``, or a
+    ``TrainFreq``) with n >= 1, or an error naming it."""
+    if value is None:
+        return None
+    if isinstance(value, TrainFreq):
+        freq, unit = value.frequency, value.unit
+    else:
+        freq, unit = value if isinstance(value, tuple) and len(value) == 2 else (value, "step")
+        try:
+            unit = TrainFrequencyUnit(unit)
+        except ValueError:
+            raise ValueError(
+                f"the unit of train_freq must be 'step' or 'episode', got {unit!r}"
+            ) from None
+    if isinstance(freq, bool) or not isinstance(freq, numbers.Integral) or freq < 1:
+        raise ValueError(
+            "train_freq must be an integer >= 1 or a tuple (n >= 1, 'step' or 'episode'), "
+            f"got {value!r}"
+        )
+    return TrainFreq(int(freq), unit)
 
 
 def _env_dt(env: VecEnv) -> float | None:
@@ -133,7 +181,7 @@ class DAU(OffPolicyAlgorithm):
         updates_per_second: float = 50.0,
         learning_starts: int | None = None,
         batch_size: int = 256,
-        train_freq: int | None = None,
+        train_freq: int | tuple[int, str] | TrainFreq | None = None,
         gradient_steps: int | None = None,
         action_noise: ActionNoise | None = None,
         replay_buffer_class: type[ReplayBuffer] | None = None,
@@ -153,14 +201,19 @@ class DAU(OffPolicyAlgorithm):
             raise ValueError(f"gamma (per second) must be in (0, 1], got {gamma!r}")
         if reward not in ("integral", "rate"):
             raise ValueError(f"reward must be 'integral' or 'rate', got {reward!r}")
-        for name, value in (("train_freq", train_freq), ("gradient_steps", gradient_steps)):
-            if value is not None and (
-                isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1
-            ):
+        freq = _train_freq(train_freq)
+        gradient_steps = _count("gradient_steps", gradient_steps, -1, default_ok=True)
+        if freq is not None and freq.unit == TrainFrequencyUnit.EPISODE:
+            if gradient_steps is None or gradient_steps > 0:
                 raise ValueError(
-                    f"{name} must be None or an int >= 1 (environment steps; DAU's rates are "
-                    f"per second, so episodes and -1 are not accepted), got {value!r}"
+                    f"train_freq in episodes ({train_freq!r}) needs gradient_steps=-1 (one "
+                    "update per transition collected) or 0 (no training): DAU's rates are per "
+                    "second of physical time, and a fixed number of updates per episode would "
+                    "tie the time per update to the episodes' lengths"
                 )
+        learning_starts = _count("learning_starts", learning_starts, 0, default_ok=True)
+        _count("batch_size", batch_size, 1)
+        _count("buffer_size", buffer_size, 1)
         super().__init__(
             policy,
             env,
@@ -199,20 +252,31 @@ class DAU(OffPolicyAlgorithm):
         self.target_time = _positive("target_time", target_time, allow_zero=True)
         self.updates_per_second = _positive("updates_per_second", updates_per_second)
         env_dt = _env_dt(self.env) if self.env is not None else None
-        if dt is None:
-            dt = env_dt
-        self.dt = None if dt is None else _positive("dt", dt)
+        if dt is not None:
+            dt = _dt(dt)
+            if env_dt is not None and not math.isclose(env_dt, dt):
+                raise ValueError(
+                    f"dt={dt:g} is not the env's dt ({env_dt:g}): DAU's rates are set for the "
+                    "env's time step (leave dt out to use it, or re-time the env with "
+                    "advantage_updating.wrappers.TimeStep)"
+                )
+        elif env_dt is not None:
+            dt = _dt(env_dt)
+        self.dt = dt
         if self.dt is not None:
-            if train_freq is None and gradient_steps is None:
-                train_freq, gradient_steps = update_schedule(self.dt, self.updates_per_second)
-            elif train_freq is None:
-                train_freq = 1
+            if freq is None and gradient_steps is None:
+                n, gradient_steps = update_schedule(self.dt, self.updates_per_second)
+                freq = TrainFreq(n, TrainFrequencyUnit.STEP)
+            elif freq is None:
+                freq = TrainFreq(1, TrainFrequencyUnit.STEP)
             elif gradient_steps is None:
-                gradient_steps = max(1, round(self.updates_per_second * self.dt * train_freq))
-            self.train_freq = int(train_freq)
-            self.gradient_steps = int(gradient_steps)
+                n = freq.frequency
+                gradient_steps = max(1, round(self.updates_per_second * self.dt * n))
+            self.train_freq = freq
+            assert gradient_steps is not None
+            self.gradient_steps = gradient_steps
             self.learning_starts = (
-                math.ceil(1.0 / self.dt) if learning_starts is None else int(learning_starts)
+                math.ceil(1.0 / self.dt) if learning_starts is None else learning_starts
             )
         if _init_setup_model:
             if self.dt is None:
@@ -233,12 +297,19 @@ class DAU(OffPolicyAlgorithm):
 
     @property
     def seconds_per_update(self) -> float:
-        """Physical time per gradient step: dt * train_freq / gradient_steps."""
+        """Physical time per gradient step, per environment: dt * train_freq /
+        gradient_steps; with ``gradient_steps=-1`` (one update per transition, as in SB3)
+        dt / n_envs; with ``gradient_steps=0`` (no training) that of one update per
+        ``train_freq`` steps (or per step, for a ``train_freq`` in episodes)."""
         assert self.dt is not None
         freq = self.train_freq
         if isinstance(freq, TrainFreq):
-            freq = freq.frequency
-        return self.dt * int(freq) / self.gradient_steps
+            steps = freq.frequency if freq.unit == TrainFrequencyUnit.STEP else 1
+        else:
+            steps = int(freq)
+        if self.gradient_steps < 0:
+            return self.dt / max(1, int(self.n_envs or 1))
+        return self.dt * steps / max(1, self.gradient_steps)
 
     def _setup_lr_schedule(self) -> None:
         step = self.seconds_per_update
@@ -253,8 +324,11 @@ class DAU(OffPolicyAlgorithm):
     def _setup_model(self) -> None:
         assert self.dt is not None
         self._setup_lr_schedule()  # the actor's schedule, for the policy
-        kwargs = self.policy_kwargs
-        kwargs["actor_lr_schedule"] = self.actor_lr_schedule
+        # The policy is built with the actor's schedule and the default optimizer added to
+        # the caller's policy_kwargs; self.policy_kwargs stays the caller's (it is saved, and
+        # SB3's load compares a policy_kwargs= given to it with the saved one).
+        given = self.policy_kwargs
+        kwargs = {**given, "actor_lr_schedule": self.actor_lr_schedule}
         if "optimizer_class" not in kwargs:
             kwargs["optimizer_class"] = th.optim.Adam
             kwargs["optimizer_kwargs"] = {
@@ -263,15 +337,18 @@ class DAU(OffPolicyAlgorithm):
             }
         spu = self.seconds_per_update
         self.tau = -math.expm1(-spu / self.target_time) if self.target_time > 0 else 1.0
-        super()._setup_model()  # calls our _setup_lr_schedule
-        del kwargs["actor_lr_schedule"]  # a callable, not a constructor argument to save
+        self.policy_kwargs = kwargs
+        try:
+            super()._setup_model()  # calls our _setup_lr_schedule
+        finally:
+            self.policy_kwargs = given
         self._create_aliases()
         if self.action_noise is None:
             discrete = isinstance(self.action_space, spaces.Discrete)
-            size = (
+            size: int | tuple[int, ...] = (
                 int(self.action_space.n)  # type: ignore[attr-defined]
                 if discrete
-                else get_action_dim(self.action_space)
+                else self.action_space.shape  # type: ignore[assignment]
             )
             std = self.exploration_std
             if std is None:
@@ -282,6 +359,58 @@ class DAU(OffPolicyAlgorithm):
         self.actor = self.policy.actor
         self.critic = self.policy.critic
         self.value_target = self.policy.value_target
+        # Batch normalization's running statistics, copied into the target as SB3's TD3 and
+        # SAC copy their critics' (they are not parameters, so Polyak averaging skips them).
+        self._value_bn_stats = get_parameters_by_name(self.critic.value, ["running_"])
+        self._target_bn_stats = get_parameters_by_name(self.value_target, ["running_"])
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfDAU],
+        path: Any,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfDAU:
+        """As SB3's ``load``. The model keeps the dt it was made for: ``dt=`` other than it,
+        or an env whose ``dt`` differs from it, is refused (ValueError naming both), as
+        :meth:`set_env` refuses such an env. ``train_freq`` and ``gradient_steps`` given
+        here are checked as the constructor checks them."""
+        dt = kwargs.pop("dt", None)
+        if dt is not None:
+            dt = _dt(dt)
+        if "train_freq" in kwargs:
+            kwargs["train_freq"] = _train_freq(kwargs["train_freq"])
+        if "gradient_steps" in kwargs:
+            kwargs["gradient_steps"] = _count("gradient_steps", kwargs["gradient_steps"], -1)
+        for name, low in (("learning_starts", 0), ("batch_size", 1), ("buffer_size", 1)):
+            if name in kwargs:
+                kwargs[name] = _count(name, kwargs[name], low)
+        model = super().load(
+            path,
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
+        assert model.dt is not None
+        if dt is not None and not math.isclose(dt, model.dt):
+            raise ValueError(
+                f"dt={dt:g} is not the saved model's dt ({model.dt:g}): a model's rates are "
+                "set for its dt (create a new DAU for another dt)"
+            )
+        env_dt = _env_dt(model.env) if model.env is not None else None
+        if env_dt is not None and not math.isclose(env_dt, model.dt):
+            raise ValueError(
+                f"the env's dt ({env_dt:g}) is not the saved model's dt ({model.dt:g}): a "
+                "model's rates are set for its dt (create a new DAU for this env)"
+            )
+        return model
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """As SB3's, and the new env's ``dt`` (when it has one) must be the model's."""
@@ -378,6 +507,7 @@ class DAU(OffPolicyAlgorithm):
                 polyak_update(
                     self.critic.value.parameters(), self.value_target.parameters(), self.tau
                 )
+                polyak_update(self._value_bn_stats, self._target_bn_stats, 1.0)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/critic_loss", float(np.mean(critic_losses)))

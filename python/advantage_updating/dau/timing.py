@@ -31,13 +31,16 @@ class OrnsteinUhlenbeckNoise(ActionNoise):
     stationary std ``std`` and autocorrelation exp(-|t| / time) in physical time at every
     dt (stable-baselines3's ``OrnsteinUhlenbeckActionNoise`` is the Euler step of the same
     process, whose std drifts with dt). Each episode starts from the stationary
-    distribution. Draws come from NumPy's global generator, as SB3's noises do, so that
-    the algorithm's ``seed`` fixes them.
+    distribution. ``size`` is the number of independent coordinates or the shape of the
+    action (a Box of shape (2, 2) draws (2, 2) arrays). Draws come from NumPy's global
+    generator, as SB3's noises do, so that the algorithm's ``seed`` fixes them.
     """
 
-    def __init__(self, size: int, dt: float, std: float, time: float) -> None:
+    def __init__(self, size: int | tuple[int, ...], dt: float, std: float, time: float) -> None:
         super().__init__()
-        self.size = int(size)
+        self.size: int | tuple[int, ...] = (
+            int(size) if isinstance(size, numbers.Integral) else tuple(int(k) for k in size)
+        )
         self.dt = _positive("dt", dt)
         self.std = _positive("exploration_std", std, allow_zero=True)
         self.time = _positive("exploration_time", time)
