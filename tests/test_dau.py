@@ -515,3 +515,58 @@ def test_the_readme_example_runs_as_written() -> None:
     model, env = scope["model"], scope["env"]
     assert model.dt == 0.01 and model.num_timesteps == 500
     assert env.episode_time == 10.0 and scope["action"].shape == (1,)
+
+
+# -- the sb3 extra ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("missing", ["torch", "stable_baselines3"])
+@pytest.mark.parametrize(
+    ("module", "who"),
+    [
+        ("advantage_updating.sb3", "advantage_updating.sb3"),
+        ("advantage_updating.dau", "advantage_updating.dau (DAU)"),
+        ("advantage_updating.envs.sb3", "advantage_updating.sb3"),
+    ],
+)
+def test_without_the_sb3_extra_the_import_names_the_extra(
+    missing: str, module: str, who: str
+) -> None:
+    """Without torch or stable-baselines3 (simulated: sys.modules[name] = None, as Python
+    treats a module that cannot be imported), the import fails with one line naming the
+    extra to install, not a bare ModuleNotFoundError from deep inside."""
+    import subprocess
+    import sys
+
+    code = (
+        f"import sys; sys.modules[{missing!r}] = None\n"
+        "try:\n"
+        f"    import {module}\n"
+        "except ModuleNotFoundError as e:\n"
+        "    print(e)\n"
+        "    print(e.name)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.splitlines()
+    assert out == [
+        f"{who} needs {missing}, from the 'sb3' extra: pip install \"advantage-updating[sb3]\"",
+        missing,
+    ]
+
+
+# -- the dt of a saved model --------------------------------------------------------------
+
+
+def test_load_keeps_the_models_dt(tmp_path: Path) -> None:
+    """A model's rates are set for its dt: load refuses a dt= override other than it and
+    an env of another dt (as set_env does), naming both, and accepts the same dt."""
+    model = DAU("MlpPolicy", LQREnv(dt=0.1), **fast())
+    model.save(tmp_path / "dau")
+    with pytest.raises(ValueError, match=r"dt=0.05 is not the saved model's dt \(0.1\)"):
+        DAU.load(tmp_path / "dau", dt=0.05)
+    with pytest.raises(ValueError, match=r"the env's dt \(0.05\) is not the saved model's dt"):
+        DAU.load(tmp_path / "dau", env=LQREnv(dt=0.05))
+    assert DAU.load(tmp_path / "dau", dt=0.1, env=LQREnv(dt=0.1)).dt == 0.1
+    with pytest.raises(ValueError, match="gradient_steps must be an integer >= -1"):
+        DAU.load(tmp_path / "dau", gradient_steps=-3)

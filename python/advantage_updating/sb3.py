@@ -15,6 +15,12 @@ Discount with ``gamma=venv.step_discount`` (gamma**dt, the per-step discount of 
 not with the per-second ``gamma``.
 """
 
+# The extra is checked before its modules are imported (hence E402 below).
+# ruff: noqa: E402
+from advantage_updating._extras import require
+
+require("sb3", "advantage_updating.sb3")
+
 from advantage_updating.dau import DAU
 from advantage_updating.envs.sb3 import LQRVecEnv, make_vec_env
 

@@ -92,6 +92,12 @@ its algorithm, not its code) and why:
   extractor for more).
 """
 
+# The extra is checked before its modules are imported (hence E402 below).
+# ruff: noqa: E402
+from advantage_updating._extras import require
+
+require("sb3", "advantage_updating.dau (DAU)")
+
 # The names imported "as" themselves are here as in the former single module
 # advantage_updating/dau.py, by whose names pickles in SB3 saves (the policy class, the
 # schedules, the noise) find them.

@@ -35,6 +35,13 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium.vector import AutoresetMode
+
+# The extra is checked before its modules are imported (hence E402 below).
+# ruff: noqa: E402
+from advantage_updating._extras import require
+
+require("sb3", "advantage_updating.sb3")
+
 from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnv,
     VecEnvIndices,
