@@ -119,9 +119,10 @@ class DAU(OffPolicyAlgorithm):
     :param policy: ``"MlpPolicy"``, ``"CnnPolicy"``, ``"MultiInputPolicy"`` or a
         :class:`DAUPolicy` subclass.
     :param env: the environment (or its id); Box or Discrete actions, any number of envs.
-    :param dt: seconds between decisions. Default: the env's ``dt`` attribute
-        (``env.unwrapped.dt`` or a wrapper's, as ``LQR-v0``, Pendulum-v1 and
-        :class:`~advantage_updating.wrappers.TimeStep` have); required when it has none.
+    :param dt: seconds between decisions, in :data:`DT_RANGE` ([1e-6, 1e3]). Default: the
+        env's ``dt`` attribute (``env.unwrapped.dt`` or a wrapper's, as ``LQR-v0``,
+        Pendulum-v1 and :class:`~advantage_updating.wrappers.TimeStep` have); required when
+        it has none, and refused (naming both) when it differs from the env's.
     :param gamma: discount per second of physical time, in (0, 1]; each step discounts by
         gamma**dt.
     :param reward: ``"integral"``: the env's reward is integrated over the step (``LQR-v0``,
@@ -143,12 +144,16 @@ class DAU(OffPolicyAlgorithm):
     :param action_noise: an SB3 ``ActionNoise`` instead of the default noise above.
     :param target_time: time constant in seconds of V's target network; 0 (default): no
         target network, bootstrap from the current V.
-    :param train_freq, gradient_steps: as in SB3 (environment steps only); given, they
-        override ``updates_per_second``, and the learning rates still scale with the
-        physical time per update, dt * train_freq / gradient_steps.
-    :param learning_starts: environment steps before the first update (default: one second,
-        ceil(1 / dt)). There is no uniform-random warm-up: the policy and its noise act
-        from the start.
+    :param train_freq, gradient_steps: as in SB3 (``train_freq`` an int, ``(n, "step")``
+        or ``(n, "episode")``; ``gradient_steps`` 0 collects without training, -1 makes
+        one update per transition collected); given, they override
+        ``updates_per_second``, and the learning rates still scale with the physical time
+        per update (:attr:`seconds_per_update`). A ``train_freq`` in episodes needs
+        ``gradient_steps`` -1 or 0: a fixed number of updates per episode would tie the
+        time per update to the episodes' lengths.
+    :param learning_starts: environment steps before the first update, an int >= 0
+        (default: one second, ceil(1 / dt)). There is no uniform-random warm-up: the policy
+        and its noise act from the start.
     :param buffer_size, batch_size, replay_buffer_class, replay_buffer_kwargs,
         optimize_memory_usage, stats_window_size, tensorboard_log, policy_kwargs, verbose,
         seed, device: as in SB3's off-policy algorithms.
