@@ -447,9 +447,12 @@ class LinearQuadraticVectorEnv(_SystemProblem, _VectorEnv):
     Observations are float32 arrays (num_envs, n), rewards float64 and flags bool arrays
     (num_envs,), ``info["x"]`` the float64 states (num_envs, n); actions have shape
     (num_envs, m) (or (num_envs,) when m = 1). ``reset(seed=s)`` seeds sub-environment i
-    with s + i, so that it reproduces :class:`LinearQuadraticEnv` reset with that seed;
-    ``reset`` accepts the options ``"x0"`` (a state, or one row per sub-environment) and
-    ``"reset_mask"``.
+    with s + i, so that it reproduces :class:`LinearQuadraticEnv` reset with that seed (as
+    :attr:`np_random_seed` reports); ``reset`` accepts the options ``"x0"`` (a state, or one
+    row per sub-environment) and ``"reset_mask"`` (a first reset must reset all).
+    ``call``, ``get_attr`` and ``set_attr`` act on sub-environments one at a time, as on
+    :class:`LQRVectorEnv` (their ``state`` is a float64 array of shape (n,), and ``system``
+    is shared by all).
     """
 
     _core: LinearQuadraticVectorEnvCore
