@@ -26,19 +26,24 @@ class _UserError(Exception):
     """A mistake in the command's arguments, reported by its own parser."""
 
 
+class _MissingExtra(Exception):
+    """An optional dependency the command needs is not installed (one line, status 2)."""
+
+
 def _discounted_return(k1: float, dt: float, gamma: float, x0: float) -> float:
     """The discounted return of following pi*(x) = -k1 x from x0 with the exact step.
 
     Each step is x' = x + dt u = (1 - dt k1) x and earns R_dt(x, -k1 x) = -c x^2 (eq. 18,
     with the integrals I0, I1, I2 of ``discount_integrals``), so the return
     Sum_i gamma^(i dt) R_i is the geometric series -c x0^2 / (1 - gamma^dt (1 - dt k1)^2).
-    It is summed in 50-digit decimal arithmetic: in float64, 1 - gamma^dt (1 - dt k1)^2
-    cancels to ~dt and a step-by-step sum of its ~1/dt terms loses ~1e-16 / dt.
+    It is summed in decimal arithmetic of ``_digits(dt)`` digits: 1 - gamma^dt (1 - dt k1)^2
+    cancels to ~dt, losing log10(1/dt) digits (all of float64's at dt < 1e-16, all of 50
+    digits' at dt < 1e-50), and a step-by-step sum of its ~1/dt terms would lose ~1e-16 / dt.
     """
     import decimal
 
     with decimal.localcontext() as ctx:
-        ctx.prec = 50
+        ctx.prec = _digits(dt)
         d = decimal.Decimal
         i0, i1, i2 = (d(v) for v in discount_integrals(dt, gamma))
         k, h = d(k1), d(dt)
@@ -46,6 +51,12 @@ def _discounted_return(k1: float, dt: float, gamma: float, x0: float) -> float:
         g = (d(gamma).ln() * h).exp()
         s = 1 - h * k
         return float(-c * d(x0) ** 2 / (1 - g * s * s))
+
+
+def _digits(dt: float) -> int:
+    """Decimal digits for ``_discounted_return``: 40 beyond the log10(1/dt) that its
+    denominator's cancellation loses (at most ~364, for the smallest float dt)."""
+    return 40 + max(0, math.ceil(-math.log10(dt))) if dt > 0 else 40
 
 
 def _solve(args: argparse.Namespace) -> int:
@@ -66,7 +77,7 @@ def _solve(args: argparse.Namespace) -> int:
     ok = err < 1e-12
     print(
         f"check: following pi* from x0 = {x0} with the exact step returns {ret:.15g} "
-        f"(its geometric series in 50-digit arithmetic), V*(x0) = {s.value(x0):.15g}, "
+        f"(its geometric series in {_digits(dt)}-digit arithmetic), V*(x0) = {s.value(x0):.15g}, "
         f"relative error {err:.1e}: {'OK' if ok else 'FAILED'}"
     )
     shrink = 1.0 - dt * s.k1
@@ -77,9 +88,13 @@ def _solve(args: argparse.Namespace) -> int:
 
 
 def _check_jobs(args: argparse.Namespace) -> None:
-    """--jobs >= 1, before any work; more than the cores only gets a note."""
-    if args.jobs is not None and args.jobs < 1:
-        raise _UserError(f"--jobs must be >= 1, got {args.jobs}")
+    """--jobs from 1 to MAX_JOBS, before any work; more than the cores only gets a note."""
+    from advantage_updating.experiments._pool import check_jobs
+
+    try:
+        check_jobs(args.jobs)
+    except ValueError as e:
+        raise _UserError(str(e)) from None
     cores = os.cpu_count() or 1
     if args.jobs is not None and args.jobs > cores:
         print(
@@ -89,11 +104,54 @@ def _check_jobs(args: argparse.Namespace) -> None:
         )
 
 
+def _check_out(args: argparse.Namespace) -> None:
+    """The results folder, before any computing or any word that it will be written (the
+    same check as the run's own, which repeats it when it creates its staging folder)."""
+    from advantage_updating.experiments._results import check_output
+
+    try:
+        check_output(args.out)
+    except ValueError as e:
+        raise _UserError(str(e)) from None
+
+
+def _check_dt_min(args: argparse.Namespace) -> None:
+    """--dt-min within the supported range (or --force), and what its extension costs."""
+    from advantage_updating.experiments import reproduce as rp
+
+    try:
+        rp.check_dt_min(args.dt_min, args.force)
+    except ValueError as e:
+        raise _UserError(str(e)) from None
+    if args.dt_min is None or "2" not in _figures(args):
+        return
+    preset = rp.PRESETS[args.preset]
+    added = rp.figure2_dts(preset, args.dt_min)[len(preset.figure2_dts) :]
+    if not added:
+        return
+    ratio = rp.figure2_budget(args.preset, args.dt_min, args.maximizer) / rp.figure2_budget(
+        args.preset, None, args.maximizer
+    )
+    print(
+        f"note: --dt-min {args.dt_min:g} adds {len(added)} time step"
+        f"{'s' if len(added) != 1 else ''} to Figure 2 (down to dt = {added[-1]:g}); its step "
+        f"budget, and with it its wall time, grows about {ratio:,.1f}-fold (Q-learning's "
+        "budget grows like 1/dt)",
+        file=sys.stderr,
+    )
+
+
+def _figures(args: argparse.Namespace) -> tuple[str, ...]:
+    return ("1", "2") if args.figure == "all" else (args.figure,)
+
+
 def _reproduce(args: argparse.Namespace) -> int:
     from advantage_updating.experiments.reproduce import reproduce
 
     _check_jobs(args)
-    figures = ("1", "2") if args.figure == "all" else (args.figure,)
+    _check_out(args)
+    _check_dt_min(args)
+    figures = _figures(args)
     start = time.perf_counter()
     print(
         f"reproduce: preset {args.preset}, figures {', '.join(figures)}, readings "
@@ -109,6 +167,7 @@ def _reproduce(args: argparse.Namespace) -> int:
             seed=args.seed,
             maximizers=args.maximizer,
             dt_min=args.dt_min,
+            force=args.force,
         )
     except ValueError as e:
         raise _UserError(str(e)) from None
@@ -124,6 +183,11 @@ def _deep(args: argparse.Namespace) -> int:
     from advantage_updating.experiments import deep
 
     _check_jobs(args)
+    _check_out(args)
+    try:
+        deep._require_sb3()
+    except ModuleNotFoundError as e:
+        raise _MissingExtra(str(e)) from None
     specs = deep.runs(args.preset, args.seed)
     done = [0]
 
@@ -133,7 +197,19 @@ def _deep(args: argparse.Namespace) -> int:
         print(f"[{done[0]}/{len(specs)}] {r['env']} {r['algorithm']} dt={r['dt']} seed={r['seed']}")
 
     start = time.perf_counter()
-    deep.run_preset(args.preset, args.out, jobs=args.jobs, seed=args.seed, progress=progress)
+    print(
+        f"deep: preset {args.preset}, {len(specs)} runs; writing to {args.out}/ when done",
+        file=sys.stderr,
+        flush=True,
+    )
+    try:
+        deep.run_preset(args.preset, args.out, jobs=args.jobs, seed=args.seed, progress=progress)
+    except ModuleNotFoundError as e:
+        if (e.name or "").split(".")[0] not in deep.SB3_MODULES:
+            raise
+        raise _MissingExtra(str(e)) from None
+    except ValueError as e:
+        raise _UserError(str(e)) from None
     out = Path(args.out)
     print(f"wrote deep.csv, deep_*.png and deep.md in {out}/ ({time.perf_counter() - start:.0f} s)")
     print((out / "deep.md").read_text())
@@ -148,9 +224,20 @@ def _preset_options(cmd: argparse.ArgumentParser, full: str, out: str) -> None:
     )
     size.add_argument("--full", dest="preset", action="store_const", const="full", help=full)
     cmd.set_defaults(preset="default")
-    cmd.add_argument("--out", default=out, help=f"output directory (default: {out})")
+    _out_and_jobs(cmd, out)
+
+
+def _out_and_jobs(cmd: argparse.ArgumentParser, out: str) -> None:
+    """--out and --jobs, the same for every experiment command."""
+    from advantage_updating.experiments._pool import MAX_JOBS
+    from advantage_updating.experiments._results import OUT_HELP
+
+    cmd.add_argument("--out", default=out, help=f"{OUT_HELP} (default: {out})")
     cmd.add_argument(
-        "--jobs", type=int, default=None, help="parallel processes (default: all cores)"
+        "--jobs",
+        type=int,
+        default=None,
+        help=f"parallel processes, 1 to {MAX_JOBS} (default: all cores; never more than the runs)",
     )
 
 
@@ -158,6 +245,7 @@ def _lq(args: argparse.Namespace) -> int:
     from advantage_updating.experiments import lq
 
     _check_jobs(args)
+    _check_out(args)
     start = time.perf_counter()
     print(
         f"lq: preset {args.preset}; writing to {args.out}/ when done", file=sys.stderr, flush=True
@@ -276,16 +364,17 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
         type=float,
         default=None,
         metavar="DT",
-        help="extend Figure 2 by half decades down to DT (e.g. 3e-8; each half decade "
-        "costs about three times the one before, Q-learning's runs there minutes each)",
+        help="extend Figure 2 by half decades down to DT, in [1e-8, 1] (e.g. 3e-8; each half "
+        "decade costs about three times the one before, Q-learning's runs there minutes "
+        "each: the run says how much its Figure 2 grows before it starts)",
     )
-    rep.add_argument("--out", default="results", help="output directory (default: results)")
     rep.add_argument(
-        "--jobs",
-        type=int,
-        default=None,
-        help="parallel processes (default: all cores; never more than the cases)",
+        "--force",
+        action="store_true",
+        help="run a --dt-min below 1e-8 (where Q-learning cannot learn within its step "
+        "budget, and each dt costs hours) rather than refuse it",
     )
+    _out_and_jobs(rep, "results")
     rep.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     rep.set_defaults(run=_reproduce)
     solve = sub.add_parser(
@@ -330,6 +419,8 @@ def _run(args: argparse.Namespace, own: argparse.ArgumentParser) -> int:
         return int(args.run(args))
     except _UserError as e:
         own.error(str(e))
+    except _MissingExtra as e:
+        print(f"{own.prog}: error: {e}", file=sys.stderr)
     except ValueError as e:  # bad numbers for the solution (dt, gamma)
         own.error(str(e))
     except KeyboardInterrupt:

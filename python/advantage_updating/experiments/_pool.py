@@ -1,14 +1,29 @@
-"""The local worker pool of :func:`~advantage_updating.experiments.run_cases`: processes
-that die with their parent and are killed, not waited for, on Ctrl-C or a failure."""
+"""The local worker pool of the experiments (:func:`~advantage_updating.experiments.run_cases`,
+the ``lq`` and ``deep`` runs): processes that die with their parent and are killed, not
+waited for, on Ctrl-C or a failure."""
 
 from __future__ import annotations
 
+import numbers
 import os
 import signal
 import sys
 from collections.abc import Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor
 from contextlib import contextmanager
+
+#: The most worker processes a run may ask for (``--jobs``); a run never starts more than
+#: it has cases, and more than the cores only share them.
+MAX_JOBS = 1024
+
+
+def check_jobs(jobs: int | None) -> None:
+    """``jobs``: None (all cores) or a whole number from 1 to :data:`MAX_JOBS`."""
+    if jobs is None:
+        return
+    whole = isinstance(jobs, numbers.Integral) and not isinstance(jobs, bool)
+    if not whole or not 1 <= jobs <= MAX_JOBS:
+        raise ValueError(f"--jobs must be >= 1 and <= {MAX_JOBS} (worker processes), got {jobs!r}")
 
 
 @contextmanager

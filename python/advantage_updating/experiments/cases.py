@@ -10,7 +10,7 @@ from concurrent.futures import Executor
 from dataclasses import dataclass, replace
 from typing import Any
 
-from advantage_updating.experiments._pool import _local_pool
+from advantage_updating.experiments._pool import _local_pool, check_jobs
 from advantage_updating.experiments.learners import _algorithm, _Setting, default_max_steps
 from advantage_updating.experiments.rate_search import search_learning_rate
 from advantage_updating.experiments.tables import format_trials
@@ -147,6 +147,7 @@ def run_cases(
     ``progress`` is called with each finished row.
     """
     chains = [(c,) if isinstance(c, Case) else tuple(c) for c in cases]
+    check_jobs(jobs)
     if executor is None:
         jobs = min(jobs or os.cpu_count() or 1, max(len(chains), 1))
         if jobs == 1:

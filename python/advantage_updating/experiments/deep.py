@@ -34,14 +34,18 @@ import math
 import os
 import time
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from advantage_updating.experiments import _results
+from advantage_updating.experiments._pool import _local_pool, check_jobs
+
 __all__ = [
+    "OUTPUTS",
     "PRESETS",
     "Run",
     "plot_curves",
@@ -56,6 +60,8 @@ __all__ = [
 ]
 
 ALGORITHMS = ("dau", "ddpg", "sac")
+#: The files a run writes into its folder; only these are ever replaced or removed there.
+OUTPUTS = ("deep.csv", "deep_lqr.png", "deep_lqr_gain.png", "deep_pendulum.png", "deep.md")
 LABELS = {"dau": "DAU", "ddpg": "DDPG", "sac": "SAC"}
 GAMMA = {"lqr": 0.9, "pendulum": 0.8}  # per second (Pendulum: 0.99 per step at 0.05 s ~ 0.8)
 UPDATES_PER_SECOND = 50.0
@@ -248,27 +254,42 @@ def sweep(
     """Runs every spec, in parallel, and returns all rows in the order of ``specs``.
 
     ``executor``: any :class:`concurrent.futures.Executor`; by default a process pool over
-    ``jobs`` local cores (all of them). ``progress`` is called with each finished run's
-    rows.
+    ``jobs`` local cores (all of them, never more than the specs), whose workers are killed
+    at once on Ctrl-C or SIGTERM and die with this process. ``progress`` is called with
+    each finished run's rows.
     """
     specs = list(specs)
-    own = executor is None
-    if own:
-        jobs = jobs or os.cpu_count() or 1
-        if jobs == 1 or len(specs) == 1:
-            out: list[dict[str, Any]] = []
-            for s in specs:
-                rows = run(s)
-                out.extend(rows)
-                if progress:
-                    progress(rows)
-            return out
-        executor = ProcessPoolExecutor(max_workers=jobs)
-    assert executor is not None
+    check_jobs(jobs)
     try:
-        # Longest first (more environment steps at small dt), so that the pool ends evenly.
-        order = sorted(range(len(specs)), key=lambda i: specs[i].budget / specs[i].dt, reverse=True)
-        futures = {i: executor.submit(run, specs[i]) for i in order}
+        if executor is None:
+            _require_sb3()
+            jobs = min(jobs or os.cpu_count() or 1, max(len(specs), 1))
+            if jobs == 1:
+                out: list[dict[str, Any]] = []
+                for s in specs:
+                    rows = run(s)
+                    out.extend(rows)
+                    if progress:
+                        progress(rows)
+                return out
+            with _local_pool(jobs) as pool:
+                return _collect(pool, specs, progress)
+        return _collect(executor, specs, progress)
+    except ModuleNotFoundError as e:  # the extra missing in a worker (or on a cluster)
+        if (e.name or "").split(".")[0] in SB3_MODULES:
+            raise _missing_sb3(e.name or "") from None
+        raise
+
+
+def _collect(
+    executor: Executor,
+    specs: Sequence[Run],
+    progress: Callable[[list[dict[str, Any]]], None] | None,
+) -> list[dict[str, Any]]:
+    # Longest first (more environment steps at small dt), so that the pool ends evenly.
+    order = sorted(range(len(specs)), key=lambda i: specs[i].budget / specs[i].dt, reverse=True)
+    futures = {i: executor.submit(run, specs[i]) for i in order}
+    try:
         results: dict[int, list[dict[str, Any]]] = {}
         for i in order:
             results[i] = futures[i].result()
@@ -276,8 +297,34 @@ def sweep(
                 progress(results[i])
         return [row for i in range(len(specs)) for row in results[i]]
     finally:
-        if own:
-            executor.shutdown(cancel_futures=True)
+        for f in futures.values():
+            f.cancel()
+
+
+#: The modules of the ``sb3`` extra that the runs import.
+SB3_MODULES = ("torch", "stable_baselines3")
+
+
+def _missing_sb3(name: str) -> ModuleNotFoundError:
+    return ModuleNotFoundError(
+        f"the deep experiment needs the sb3 extra (stable-baselines3 and torch), and "
+        f"{name} cannot be imported: pip install 'advantage-updating[sb3]'",
+        name=name,
+    )
+
+
+def _require_sb3() -> None:
+    """ModuleNotFoundError naming the ``sb3`` extra unless torch and stable-baselines3 can be
+    found, before any run starts (a worker would report it as a long traceback)."""
+    import importlib.util
+
+    for name in SB3_MODULES:
+        try:
+            found = importlib.util.find_spec(name) is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            raise _missing_sb3(name)
 
 
 COLUMNS = (
@@ -571,14 +618,18 @@ def run_preset(
     seed: int = 0,
     progress: Callable[[list[dict[str, Any]]], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Runs a preset and writes ``deep.csv``, ``deep_lqr.png``, ``deep_lqr_gain.png``
-    (and ``deep_pendulum.png``) and ``deep.md`` (the report section) into ``out``."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    rows = sweep(runs(preset, seed), executor, jobs, progress)
-    seconds = time.perf_counter() - start
-    write_csv(rows, out / "deep.csv")
-    _plot_all(rows, out)
-    (out / "deep.md").write_text(report(rows, seconds, notes=f"Preset {preset!r}."))
+    """Runs a preset and writes :data:`OUTPUTS` (``deep_pendulum.png`` only for a preset
+    with Pendulum) into ``out``: checked writable before any computing, and the old files
+    replaced only once all new ones are written."""
+    specs = runs(preset, seed)
+    check_jobs(jobs)
+    if executor is None:
+        _require_sb3()
+    with _results.staged(out, OUTPUTS, "deep") as staging:
+        start = time.perf_counter()
+        rows = sweep(specs, executor, jobs, progress)
+        seconds = time.perf_counter() - start
+        write_csv(rows, staging / "deep.csv")
+        _plot_all(rows, staging)
+        (staging / "deep.md").write_text(report(rows, seconds, notes=f"Preset {preset!r}."))
     return rows

@@ -25,7 +25,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import shutil
 import statistics
 import time
 from collections.abc import Callable, Sequence
@@ -37,8 +36,15 @@ from typing import Any
 import numpy as np
 
 from advantage_updating import experiments
-from advantage_updating.experiments import LQ_COLUMNS, LQ_SYSTEMS, Case, lq_system, meanfield
-from advantage_updating.experiments._pool import _local_pool
+from advantage_updating.experiments import (
+    LQ_COLUMNS,
+    LQ_SYSTEMS,
+    Case,
+    _results,
+    lq_system,
+    meanfield,
+)
+from advantage_updating.experiments._pool import _local_pool, check_jobs
 from advantage_updating.experiments.cases import _run_chain
 
 __all__ = [
@@ -216,15 +222,14 @@ def run_preset(
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Runs a preset and writes :data:`OUTPUTS` into ``out`` (checked writable before any
     computing; the old files are replaced only once all new ones are written)."""
-    from advantage_updating.experiments.reproduce import _commit, cpu_model, prepare_output
+    from advantage_updating.experiments.reproduce import cpu_model
 
     try:
         spec = PRESETS[preset]
     except KeyError:
         raise ValueError(f"preset must be one of {tuple(PRESETS)}, got {preset!r}") from None
-    out_path = Path(out)
-    staging = prepare_output(out_path)
-    try:
+    check_jobs(jobs)
+    with _results.staged(out, OUTPUTS, "lq") as staging:
         start = time.perf_counter()
         chains = figure2_cases(spec)
         jobs_ = stability_rows(spec)
@@ -275,9 +280,6 @@ def run_preset(
             f"analyses in {seconds:.0f} s wall on {n} processes ({cpu_model()})."
         )
         (staging / "lq.md").write_text(report(rows, stab, spec, header))
-        _commit(staging, out_path, OUTPUTS)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
     return rows, stab
 
 

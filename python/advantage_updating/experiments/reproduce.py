@@ -20,20 +20,17 @@ from __future__ import annotations
 import math
 import os
 import platform
-import shutil
-import signal
 import sys
-import tempfile
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from advantage_updating import experiments as ex
-from advantage_updating.experiments.learners import _maximizers
+from advantage_updating.experiments import _results
+from advantage_updating.experiments.learners import _maximizers, default_max_steps
 
 __all__ = ["PRESETS", "Preset", "figure2_dts", "prepare_output", "report", "reproduce"]
 
@@ -111,52 +108,51 @@ def figure2_dts(preset: Preset, dt_min: float | None = None) -> tuple[float, ...
     return dts + tuple(extra)
 
 
+#: The smallest ``dt_min`` run without ``force``: below it Q-learning's step budget, capped
+#: at 2e9 steps (``default_max_steps``), is less than the ~7/dt to 10/dt steps it needs, so
+#: each further dt costs the whole budget of every candidate rate and measures nothing new.
+DT_MIN_SUPPORTED = 1e-8
+
+
+def check_dt_min(dt_min: float | None, force: bool = False) -> None:
+    """``dt_min``: None or a time step in (0, 1], at least :data:`DT_MIN_SUPPORTED` unless
+    ``force``; ValueError (naming ``--dt-min``) otherwise."""
+    if dt_min is None:
+        return
+    if isinstance(dt_min, bool) or not isinstance(dt_min, (int, float)):
+        raise ValueError(f"--dt-min must be a number, got {type(dt_min).__name__}")
+    if not (math.isfinite(dt_min) and 0 < dt_min <= 1):
+        raise ValueError(f"--dt-min must be a time step in (0, 1], got {dt_min:g}")
+    if dt_min < DT_MIN_SUPPORTED and not force:
+        raise ValueError(
+            f"--dt-min {dt_min:g} is below the supported {DT_MIN_SUPPORTED:g}: there "
+            "Q-learning's step budget (2e9 steps) is less than the ~10/dt steps it needs, and "
+            "every further dt costs hours; add --force to run it anyway"
+        )
+
+
+def figure2_budget(
+    preset: str, dt_min: float | None = None, maximizers: str | Sequence[str] = "both"
+) -> int:
+    """The step budget of Figure 2 (learner-steps: each case's step budget times its number
+    of systems, summed over the cases of every seed and reading) with ``dt_min``: the run's
+    cost scales with it, since each rate-search candidate runs up to that budget."""
+    p = PRESETS[preset]
+    dts = figure2_dts(p, dt_min)
+    items = _cases("2", p, list(p.seeds), _maximizers(maximizers), dts)
+    cases = [c for i in items for c in ((i,) if isinstance(i, ex.Case) else i)]
+    return sum((c.max_steps or default_max_steps(c.algorithm, c.dt)) * c.n_systems for c in cases)
+
+
 #: The files a run writes into ``out``; only these are ever replaced or removed there.
 OUTPUTS = ("figure1.csv", "figure1.png", "figure2.csv", "figure2.png", "report.md")
 
 
 def prepare_output(out: str | os.PathLike[str]) -> Path:
     """Checks that results can be written to ``out`` before any computing: creates it if
-    needed and returns a fresh staging folder inside it. ValueError says what is wrong."""
-    if str(out) == "":
-        raise ValueError("--out must name a folder, got an empty string")
-    path = Path(out)
-    if path.exists() and not path.is_dir():
-        raise ValueError(f"--out {str(out)!r} is a file, not a folder")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=".reproduce-", dir=path))
-        (staging / "probe").write_bytes(b"")
-        (staging / "probe").unlink()
-    except OSError as e:
-        raise ValueError(f"--out {str(out)!r} cannot be written: {e.strerror or e}") from None
-    return staging
-
-
-@contextmanager
-def _no_interrupt() -> Iterator[None]:
-    """Holds Ctrl-C (SIGINT) back while the block runs, delivering it afterwards."""
-    main = hasattr(signal, "pthread_sigmask")
-    if main:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        if main:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-def _commit(staging: Path, out: Path, outputs: Sequence[str] = OUTPUTS) -> None:
-    """Moves every file of ``staging`` into ``out`` and removes the run's other ``outputs``
-    left from an earlier run, as one step that Ctrl-C cannot cut."""
-    written = {p.name for p in staging.iterdir()}
-    with _no_interrupt():
-        for name in outputs:
-            if name in written:
-                os.replace(staging / name, out / name)
-            else:
-                (out / name).unlink(missing_ok=True)
-    shutil.rmtree(staging, ignore_errors=True)
+    needed (its last level only: its parent must exist) and returns a fresh staging folder
+    inside it. ValueError says what is wrong."""
+    return _results.prepare(out, "reproduce")[0]
 
 
 class _Progress:
@@ -242,26 +238,26 @@ def reproduce(
     maximizers: str | Sequence[str] = "both",
     dt_min: float | None = None,
     progress: bool = True,
+    force: bool = False,
 ) -> dict[str, list[dict[str, Any]]]:
     """Runs the figures, writes ``figure{N}.csv``, ``figure{N}.png`` and ``report.md``.
 
     ``out`` is checked before any computing (``prepare_output``), and written only once
     every result is there. ``maximizers``: "box", "linear", "both" or a sequence of them.
-    ``dt_min`` extends Figure 2 below the preset's smallest dt (see ``figure2_dts``).
+    ``dt_min`` extends Figure 2 below the preset's smallest dt (see ``figure2_dts``), down
+    to :data:`DT_MIN_SUPPORTED` unless ``force``.
     """
     if preset not in PRESETS:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
     for fig in figures:
         if fig not in ("1", "2"):
             raise ValueError(f"figure must be '1' or '2', got {fig!r}")
-    if dt_min is not None and not (math.isfinite(dt_min) and 0 < dt_min <= 1):
-        raise ValueError(f"--dt-min must be a time step in (0, 1], got {dt_min!r}")
+    check_dt_min(dt_min, force)
     readings = _maximizers(maximizers)
     p = PRESETS[preset]
     dts = figure2_dts(p, dt_min)
     seeds = [seed + s for s in p.seeds]
-    staging = prepare_output(out)
-    try:
+    with _results.staged(out, OUTPUTS, "reproduce") as staging:
         tables: dict[str, list[dict[str, Any]]] = {}
         start = time.perf_counter()
         for fig in figures:
@@ -287,9 +283,6 @@ def reproduce(
                 plt.close(draw(rows, staging / f"figure{fig}.png"))
         seconds = time.perf_counter() - start
         (staging / "report.md").write_text(report(tables, preset, seconds, jobs=jobs))
-        _commit(staging, Path(out))
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
     return tables
 
 
