@@ -189,6 +189,28 @@ def test_jobs_is_refused_by_the_functions_too(tmp_path: Path) -> None:
 
 @pytest.mark.usefixtures("no_computing")
 @pytest.mark.parametrize(
+    ("command", "seed", "says"),
+    [
+        ("reproduce", "-1", "from 0 to 18446744073709551615, got -1"),
+        ("reproduce", str(2**64), "from 0 to 18446744073709551615, got 18446744073709551616"),
+        ("deep", "-1", "from 0 to 4294967295, got -1"),
+        ("deep", str(2**32), "from 0 to 4294967295, got 4294967296"),
+        # The default preset runs seeds --seed, --seed + 1, --seed + 2: all must fit.
+        ("reproduce --default", str(2**64 - 2), "from 0 to 18446744073709551613 (the run uses 3"),
+        ("deep --default", str(2**32 - 1), "from 0 to 4294967294 (the run uses 2 seeds"),
+    ],
+)
+def test_a_seed_out_of_range_is_refused_before_computing(
+    command: str, seed: str, says: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    command, _, preset = command.partition(" --")
+    size = [] if preset == "default" else ["--quick"]
+    line = refused([command, *size, "--seed", seed, "--out", str(tmp_path / "r")], capsys)
+    assert f"--seed must be {says}" in line, line
+
+
+@pytest.mark.usefixtures("no_computing")
+@pytest.mark.parametrize(
     ("dt_min", "says"),
     [
         ("0", "in (0, 1], got 0"),
@@ -318,10 +340,19 @@ def test_a_stop_while_deep_writes_keeps_the_old_results(
     assert all((out / n).read_text() == "previous run" for n in deep.OUTPUTS)
 
 
-def _start_deep(out: Path) -> tuple[subprocess.Popen[str], list[int]]:
+def _start_deep(out: Path, *options: str) -> tuple[subprocess.Popen[str], list[int]]:
     """``deep --quick`` into ``out``, once its workers are training (importing torch)."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "advantage_updating", "deep", "--quick", "--out", str(out)],
+        [
+            sys.executable,
+            "-m",
+            "advantage_updating",
+            "deep",
+            "--quick",
+            *options,
+            "--out",
+            str(out),
+        ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -351,15 +382,24 @@ def _gone(children: list[int], seconds: float) -> bool:
     return not left
 
 
-@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize(
+    ("signum", "code", "options"),
+    [
+        (signal.SIGINT, 130, ()),
+        (signal.SIGTERM, 143, ()),
+        # One job is one worker too: the command itself never loads torch, whose teardown
+        # at exit would take seconds.
+        (signal.SIGINT, 130, ("--jobs", "1")),
+    ],
+)
 def test_deep_stops_within_two_seconds_and_keeps_the_old_results(
-    tmp_path: Path, signum: int, code: int
+    tmp_path: Path, signum: int, code: int, options: tuple[str, ...]
 ) -> None:
     out = tmp_path / "deep"
     out.mkdir()
     for name in deep.OUTPUTS:
         (out / name).write_text("previous run")
-    proc, children = _start_deep(out)
+    proc, children = _start_deep(out, *options)
     start = time.monotonic()
     proc.send_signal(signum)
     try:

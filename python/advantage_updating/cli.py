@@ -104,6 +104,14 @@ def _check_jobs(args: argparse.Namespace) -> None:
         )
 
 
+def _check_seed(args: argparse.Namespace, seeds: int, bound: int) -> None:
+    """--seed: the run uses seeds --seed ... --seed + seeds - 1, each at most ``bound``."""
+    top = bound - (seeds - 1)
+    if not 0 <= args.seed <= top:
+        why = f" (the run uses {seeds} seeds from it, each at most {bound})" if seeds > 1 else ""
+        raise _UserError(f"--seed must be from 0 to {top}{why}, got {args.seed}")
+
+
 def _check_out(args: argparse.Namespace) -> None:
     """The results folder, before any computing or any word that it will be written (the
     same check as the run's own, which repeats it when it creates its staging folder)."""
@@ -146,9 +154,10 @@ def _figures(args: argparse.Namespace) -> tuple[str, ...]:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from advantage_updating.experiments.reproduce import reproduce
+    from advantage_updating.experiments.reproduce import PRESETS, reproduce
 
     _check_jobs(args)
+    _check_seed(args, max(PRESETS[args.preset].seeds) + 1, 2**64 - 1)
     _check_out(args)
     _check_dt_min(args)
     figures = _figures(args)
@@ -183,6 +192,8 @@ def _deep(args: argparse.Namespace) -> int:
     from advantage_updating.experiments import deep
 
     _check_jobs(args)
+    # SB3 seeds numpy's legacy generator, which takes seeds below 2**32.
+    _check_seed(args, deep.PRESETS[args.preset]["seeds"], 2**32 - 1)
     _check_out(args)
     try:
         deep._require_sb3()

@@ -254,8 +254,9 @@ def sweep(
     """Runs every spec, in parallel, and returns all rows in the order of ``specs``.
 
     ``executor``: any :class:`concurrent.futures.Executor`; by default a process pool over
-    ``jobs`` local cores (all of them, never more than the specs), whose workers are killed
-    at once on Ctrl-C or SIGTERM and die with this process. ``progress`` is called with
+    ``jobs`` local cores (all of them, never more than the specs; a pool of one worker for
+    ``jobs=1``), whose workers are killed at once on Ctrl-C or SIGTERM and die with this
+    process. ``progress`` is called with
     each finished run's rows.
     """
     specs = list(specs)
@@ -263,15 +264,10 @@ def sweep(
     try:
         if executor is None:
             _require_sb3()
+            # Worker processes even for one job: Ctrl-C then stops a run at once (the
+            # worker is killed), and the caller never loads torch, whose teardown alone
+            # takes 1-2.5 s at exit on two busy cores, nor has its thread count changed.
             jobs = min(jobs or os.cpu_count() or 1, max(len(specs), 1))
-            if jobs == 1:
-                out: list[dict[str, Any]] = []
-                for s in specs:
-                    rows = run(s)
-                    out.extend(rows)
-                    if progress:
-                        progress(rows)
-                return out
             with _local_pool(jobs) as pool:
                 return _collect(pool, specs, progress)
         return _collect(executor, specs, progress)
