@@ -18,6 +18,8 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from test_interrupt import default_sigint
 from test_reproduce import _alive, _children
 
@@ -157,6 +159,10 @@ def test_a_sigterm_before_any_result_leaves_no_results_folder(tmp_path: Path) ->
     )
     assert proc.stderr is not None
     assert proc.stderr.readline().startswith("lq: preset default; writing to")
+    deadline = time.monotonic() + 20
+    while not out.is_dir() and time.monotonic() < deadline:  # the run made it, to stage in
+        time.sleep(0.01)
+    assert out.is_dir()
     time.sleep(0.5)
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=30) == 143
@@ -438,3 +444,91 @@ def test_the_block_helper_blocks_what_it_should() -> None:
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.stdout.strip() == "torch", proc.stderr
+
+
+# --- fuzz: any argument list ----------------------------------------------------------------
+
+_VALUES = st.sampled_from(
+    [
+        "0",
+        "1",
+        "-1",
+        "2",
+        "1e-30",
+        "5e-324",
+        "1e-300",
+        "1e308",
+        "nan",
+        "inf",
+        "-inf",
+        "0.03",
+        "3e-8",
+        "1e-8",
+        "0.9",
+        "1.0",
+        str(2**70),
+        str(-(2**70)),
+        "",
+        "x",
+        "1e",
+        "--",
+        " 1",
+    ]
+)
+
+
+@st.composite
+def _argv(draw: st.DrawFn, tmp: Path) -> list[str]:
+    command = draw(st.sampled_from(["reproduce", "lq", "deep", "solve"]))
+    options = {
+        "reproduce": ["--jobs", "--dt-min", "--seed", "--figure", "--maximizer", "--out"],
+        "lq": ["--jobs", "--out"],
+        "deep": ["--jobs", "--seed", "--out"],
+        "solve": ["--dt", "--gamma"],
+    }[command]
+    flags = {"reproduce": ["--quick", "--full", "--force"], "lq": ["--quick"], "deep": ["--quick"]}
+    argv = [command]
+    for _ in range(draw(st.integers(0, 4))):
+        if command in flags and draw(st.booleans()):
+            argv.append(draw(st.sampled_from(flags[command])))
+            continue
+        option = draw(st.sampled_from(options))
+        outs = ["", str(tmp / "f"), str(tmp / "new"), "/proc", "/proc/nope", str(tmp / "a/b")]
+        value = draw(st.sampled_from(outs) if option == "--out" else _VALUES)
+        argv += [option, value]
+    if command != "solve" and "--out" not in argv:
+        argv += ["--out", str(tmp / "new")]
+    return argv
+
+
+@pytest.mark.usefixtures("no_computing")
+def test_any_argument_list_is_a_run_or_one_error_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "f").write_text("keep")
+
+    # FUZZ_EXAMPLES raises the count, as in test_fuzz.py.
+    @settings(
+        max_examples=int(os.environ.get("FUZZ_EXAMPLES", "100")), deadline=5000, database=None
+    )
+    @given(_argv(tmp_path))
+    def check(argv: list[str]) -> None:
+        capsys.readouterr()
+        try:
+            code = cli.main(argv)
+        except Computed:
+            return
+        except SystemExit as e:
+            err = capsys.readouterr().err
+            assert e.code == 2, (argv, err)
+            assert "Traceback" not in err and err.strip().splitlines()[-1].startswith(
+                f"advantage-updating {argv[0]}: error: "
+            ), (argv, err)
+            return
+        out = capsys.readouterr().out
+        assert argv[0] == "solve" and code == 0, (argv, out)
+        assert ": OK" in out or "(dt = 0, " in out, (argv, out)  # dt = 0 has no steps to check
+
+    check()
+    # Nothing was created beside the file (the checks leave no probe, no folder).
+    assert [p.name for p in tmp_path.iterdir()] == ["f"]
