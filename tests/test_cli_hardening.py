@@ -148,6 +148,37 @@ def test_a_run_creates_only_the_last_level_and_removes_it_if_it_wrote_nothing(
     assert not (tmp_path / "a").exists()
 
 
+@pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="POSIX signal masks")
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_the_commit_waits_until_every_file_is_in_place(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, signum: int
+) -> None:
+    out = tmp_path / "r"
+    out.mkdir()
+    names = ("a.csv", "b.png", "c.md")
+    for name in names:
+        (out / name).write_text("old")
+    replace = os.replace
+
+    def replace_then_signal(src: object, dst: object) -> None:
+        replace(src, dst)  # type: ignore[arg-type]
+        signal.raise_signal(signum)  # in the middle of the commit
+
+    def stop(*_: object) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, stop)  # as the command line turns SIGTERM into a stop
+    try:
+        monkeypatch.setattr(_results.os, "replace", replace_then_signal)
+        with pytest.raises(KeyboardInterrupt), _results.staged(out, names) as staging:
+            for name in names:
+                (staging / name).write_text("new")
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    assert sorted(p.name for p in out.iterdir()) == sorted(names)
+    assert all((out / n).read_text() == "new" for n in names)
+
+
 def test_a_sigterm_before_any_result_leaves_no_results_folder(tmp_path: Path) -> None:
     out = tmp_path / "fresh"
     proc = subprocess.Popen(
