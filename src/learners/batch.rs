@@ -49,6 +49,10 @@ pub struct Layout<const K: usize> {
     /// of 0..K. The storage (and pickle) order is the vectors' own, which need not be the
     /// order the learners have always drawn them in.
     pub draw: [usize; K],
+    /// Vectors that are state rather than weights (running averages that start at zero,
+    /// e.g. the traces of the residual algorithms): not drawn, their `counts[j]` values per
+    /// system start at 0.0. They are saved and restored, and checked, as the weights are.
+    pub zeroed: [bool; K],
 }
 
 /// `n_systems` systems' weights, flags, streams and step count (see the module docs).
@@ -86,9 +90,14 @@ impl<const K: usize> Batch<K> {
         for (w, &count) in weights.iter_mut().zip(&layout.counts) {
             *w = weight_buffer(n_systems, count)?;
         }
+        for (j, w) in weights.iter_mut().enumerate() {
+            if layout.zeroed[j] {
+                w.resize(n_systems * layout.counts[j], 0.0);
+            }
+        }
         for s in streams.iter_mut() {
             let g = &mut s[STREAM_INIT];
-            for &j in &layout.draw {
+            for &j in layout.draw.iter().filter(|&&j| !layout.zeroed[j]) {
                 for _ in 0..layout.counts[j] {
                     weights[j].push(rng::uniform(g, -INIT_RANGE, INIT_RANGE));
                 }

@@ -433,6 +433,10 @@ pub(super) fn learn(
     max_steps: u64,
     tol: Option<f64>,
 ) -> Option<(u64, Option<Stop>)> {
+    if l.is_residual() {
+        // Advantage learning and the residual methods run through the scalar loop.
+        return None;
+    }
     let s = &l.config.system;
     let au = l.config.algorithm == Algorithm::AdvantageUpdating;
     let bx = l.config.maximizer == Reading::Box;
@@ -623,7 +627,7 @@ fn store_block<const NA: usize, const NV: usize>(
     b: &Block<NA, NV>,
 ) {
     let Split {
-        weights: [wa, wv],
+        weights: [wa, wv, ..],
         diverged,
         streams,
     } = l.batch.split_mut();
@@ -644,7 +648,7 @@ fn store_block<const NA: usize, const NV: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learners::linear_quadratic::Config;
+    use crate::learners::linear_quadratic::{Config, Method};
     use crate::systems::Preset;
     use std::sync::Arc;
 
@@ -671,6 +675,8 @@ mod tests {
                     normalizations_per_step: 1,
                     seed: 0,
                     maximizer: Reading::Linear,
+                    method: Method::Direct,
+                    k: 1.0,
                 })
                 .unwrap();
                 assert_eq!(learn(&mut l, 1, None).is_some(), supported(n, m), "{n} {m}");

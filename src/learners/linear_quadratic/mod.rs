@@ -70,8 +70,11 @@
 
 use std::sync::Arc;
 
+pub use residual::{Method, Phi};
+
 use super::Reading;
-use super::batch::{Batch, Batched, Layout, Split};
+use super::batch::{Batch, Batched, Layout, SavedState, Split};
+use residual::{Step, Traces};
 use super::checks::{check_explore_prob, check_n_systems, check_noise, check_rate, check_tol};
 use super::stopping::Stop;
 use super::streams::{N_STREAMS, STREAM_ACT, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL};
@@ -79,11 +82,14 @@ use crate::error::ParamError;
 use crate::rng::{self, Generator};
 use crate::systems::LinearQuadratic;
 
-/// Which of the paper's two algorithms.
+/// Which algorithm: the paper's two, or advantage learning (Baird 1995, `residual`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Algorithm {
     AdvantageUpdating,
     QLearning,
+    /// One function A(x, u), updated toward A_max(x) + [R + g A_max(x') - A_max(x)] / (k dt)
+    /// with Q-learning's protocol, streams and criterion (`residual` module docs).
+    AdvantageLearning,
 }
 
 /// The learners' parameters (see the module documentation).
@@ -105,6 +111,10 @@ pub struct Config {
     /// The reading of the greedy action: [`Reading::Linear`] for any m,
     /// [`Reading::Box`] for m = 1 only.
     pub maximizer: Reading,
+    /// The update's form: the paper's direct one, or Baird's (1995) residual ones.
+    pub method: Method,
+    /// Advantage learning only: k > 0 (units 1/time), the update dividing by k dt.
+    pub k: f64,
 }
 
 /// The number of weights of a symmetric k x k matrix: its upper triangle.
@@ -322,8 +332,10 @@ impl Greedy {
 pub struct Learners {
     config: Config,
     /// A's (or Q's) weights, `n_weights(n + m)` per system, then V's (advantage updating),
-    /// `n_weights(n)` per system (none for Q-learning), each system after system.
-    batch: Batch<2>,
+    /// `n_weights(n)` per system (none for Q-learning), each system after system; with
+    /// phi = "auto" ([`Phi::Auto`]) then the traces t_d and t_rg (A's then V's weights,
+    /// per system) and the last step's phi_mix (one per system), all starting at zero.
+    batch: Batch<5>,
     /// K row by row, for the criterion.
     k: Vec<f64>,
     /// The instruction set the column kernel runs with (the same numbers at every level).
@@ -337,14 +349,45 @@ impl Learners {
         check_noise(config.reward_noise_std)?;
         check_explore_prob(config.explore_prob)?;
         let s = &config.system;
-        if config.algorithm == Algorithm::AdvantageUpdating {
-            check_rate("beta", config.beta)?;
-            check_rate("omega", config.omega)?;
-        } else if s.dt() == 0.0 {
-            return Err(ParamError::new(
-                "dt",
-                "Q-learning has no continuous-time form: the system's dt must be > 0",
-            ));
+        config.method.check()?;
+        match config.algorithm {
+            Algorithm::AdvantageUpdating => {
+                check_rate("beta", config.beta)?;
+                check_rate("omega", config.omega)?;
+            }
+            Algorithm::QLearning if s.dt() == 0.0 => {
+                return Err(ParamError::new(
+                    "dt",
+                    "Q-learning has no continuous-time form: the system's dt must be > 0",
+                ));
+            }
+            Algorithm::AdvantageLearning if s.dt() == 0.0 => {
+                return Err(ParamError::new(
+                    "dt",
+                    "advantage learning divides by k dt: the system's dt must be > 0 \
+                     (continuous time, dt = 0, is advantage updating's domain)",
+                ));
+            }
+            Algorithm::AdvantageLearning => {
+                let (k, kdt) = (config.k, config.k * s.dt());
+                if !(k.is_finite() && k > 0.0) {
+                    return Err(ParamError::new(
+                        "k",
+                        format!("k must be a finite number > 0 (units 1/time), got {k}"),
+                    ));
+                }
+                if !(kdt >= f64::MIN_POSITIVE && (1.0 / kdt).is_finite()) {
+                    return Err(ParamError::new(
+                        "k",
+                        format!(
+                            "k * dt must be a normal float64 > 0 (the update divides by it), \
+                             got k = {k}, dt = {}",
+                            s.dt()
+                        ),
+                    ));
+                }
+            }
+            Algorithm::QLearning => {}
         }
         let (n, m) = (s.n_states(), s.n_actions());
         if config.maximizer == Reading::Box && m != 1 {
@@ -354,9 +397,16 @@ impl Learners {
             ));
         }
         let au = config.algorithm == Algorithm::AdvantageUpdating;
+        let nv = if au { n_weights(n) } else { 0 };
+        let (traces, phi) = if config.method.is_auto() {
+            (n_weights(n + m) + nv, 1)
+        } else {
+            (0, 0)
+        };
         let layout = Layout {
-            counts: [n_weights(n + m), if au { n_weights(n) } else { 0 }],
-            draw: [0, 1],
+            counts: [n_weights(n + m), nv, traces, traces, phi],
+            draw: [0, 1, 2, 3, 4],
+            zeroed: [false, false, true, true, true],
         };
         let k = s.k().transpose().as_slice().to_vec();
         Ok(Self {
@@ -375,9 +425,23 @@ impl Learners {
     pub fn wa(&self) -> &[f64] {
         self.batch.weights(0)
     }
-    /// V's weights, system after system (empty for Q-learning).
+    /// V's weights, system after system (empty for Q-learning and advantage learning).
     pub fn wv(&self) -> &[f64] {
         self.batch.weights(1)
+    }
+    /// With phi = "auto": the traces t_d and t_rg, per system A's weights then V's,
+    /// system after system (empty otherwise).
+    pub fn traces(&self) -> (&[f64], &[f64]) {
+        (self.batch.weights(2), self.batch.weights(3))
+    }
+    /// With phi = "auto": each system's phi_mix of its last step (0.0 before the first;
+    /// empty otherwise).
+    pub fn phi_auto(&self) -> &[f64] {
+        self.batch.weights(4)
+    }
+    /// Whether the update is not the paper's direct arithmetic (the `residual` module's).
+    fn is_residual(&self) -> bool {
+        self.config.method != Method::Direct || self.config.algorithm == Algorithm::AdvantageLearning
     }
 
     fn dims(&self) -> (usize, usize) {
@@ -507,10 +571,15 @@ impl Learners {
         let mut undo = Undo::new(na, nv);
         let mut scratch = vec![0.0; m * n];
         let bound = self.batch.bound();
+        let (method, al) = (c.method, c.algorithm == Algorithm::AdvantageLearning);
+        let residual = self.is_residual();
+        let kdt = c.k * dt;
+        let mut rs = Step::new(na, if au { nv } else { 0 });
+        let mut traces = Traces::new(method, na + if au { nv } else { 0 });
         for step in 0..max_steps {
             let (mut sum, mut count, mut any_diverged) = (0.0, 0usize, false);
             let Split {
-                weights: [all_wa, all_wv],
+                weights: [all_wa, all_wv, all_td, all_trg, all_phi],
                 diverged,
                 streams,
             } = self.batch.split_mut();
@@ -520,6 +589,9 @@ impl Learners {
                     continue;
                 }
                 let (wa, wv) = undo.weights(i, au, all_wa, all_wv);
+                if residual {
+                    traces.set_phi(&mut rs, i, all_td, all_trg);
+                }
                 let st = &mut streams[i];
                 // The protocol's draws: x, the coin, the exploratory action.
                 let gp = &mut st[STREAM_PROTOCOL];
@@ -554,9 +626,15 @@ impl Learners {
                     let td = reward_rate - d * vx
                         + g * (cross + dt * quadratic(wv, &y))
                         + if dt > 0.0 { noise / dt } else { noise };
-                    learn_advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, td, rates);
                     let gn = &mut st[STREAM_NORMALIZE];
-                    normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+                    if residual {
+                        let t = residual::Td { td, y: &y, d, g, dt };
+                        rs.advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, t, alpha, c.beta);
+                        rs.normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+                    } else {
+                        learn_advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, td, rates);
+                        normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+                    }
                 } else {
                     // Eq. 7: Q(x, u) <- R + g max_u' Q(x', u'), at the greedy u'.
                     for (k, v) in y.iter_mut().enumerate() {
@@ -564,15 +642,25 @@ impl Learners {
                             + dot(&bd_rows[k * m..(k + 1) * m], u);
                     }
                     let r = s.reward(x, u) + noise;
-                    learn_q(&mut greedy, wa, &z, &mut zg, &y, r, g, alpha);
+                    if al {
+                        let direct = method == Method::Direct;
+                        rs.advantage_learning(
+                            &mut greedy, wa, &z, &mut zg, &y, r, g, kdt, alpha, direct,
+                        );
+                    } else if residual {
+                        rs.q(&mut greedy, wa, &z, &mut zg, &y, r, g, alpha);
+                    } else {
+                        learn_q(&mut greedy, wa, &z, &mut zg, &y, r, g, alpha);
+                    }
                 }
                 let within = |w: &[f64]| w.iter().all(|v| v.abs() <= bound);
-                if !(within(wa) && within(wv)) {
+                if !(within(wa) && within(wv) && traces.next(&rs, i, all_td, all_trg, within)) {
                     undo.restore(wa, wv);
                     diverged[i] = true;
                     any_diverged = true;
                     continue;
                 }
+                traces.commit(&rs, i, all_td, all_trg, all_phi);
                 if tol.is_some() {
                     let wa = &all_wa[i * na..(i + 1) * na];
                     sum += gain_error(&self.k, &mut greedy, wa, &mut scratch);
@@ -702,8 +790,13 @@ impl Learners {
         let (mut z, mut zg, mut zn) = (vec![0.0; p], vec![0.0; p], vec![0.0; p]);
         let (mut d, mut sum, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         let mut undo = Undo::new(na, nv);
+        let (method, al) = (c.method, c.algorithm == Algorithm::AdvantageLearning);
+        let residual = self.is_residual();
+        let kdt = c.k * dt;
+        let mut rs = Step::new(na, if au { nv } else { 0 });
+        let mut traces = Traces::new(method, na + if au { nv } else { 0 });
         let Split {
-            weights: [all_wa, all_wv],
+            weights: [all_wa, all_wv, all_td, all_trg, all_phi],
             diverged,
             streams,
         } = self.batch.split_mut();
@@ -712,6 +805,9 @@ impl Learners {
                 continue;
             }
             let (wa, wv) = undo.weights(i, au, all_wa, all_wv);
+            if residual {
+                traces.set_phi(&mut rs, i, all_td, all_trg);
+            }
             let (xi, xn) = (&x[i * n..(i + 1) * n], &x_next[i * n..(i + 1) * n]);
             z[..n].copy_from_slice(xi);
             z[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
@@ -730,6 +826,11 @@ impl Learners {
                         sum[k] = xn[k] + xi[k];
                     }
                     let dv = 0.5 * bilinear(wv, &d, &sum);
+                    if residual {
+                        for (k, yk) in y.iter_mut().enumerate() {
+                            *yk = d[k] / dt;
+                        }
+                    }
                     (r + g * dv + g_minus_1 * vx) / dt
                 } else {
                     // Update 14: r + ln(gamma) V(x) + V'(x) dx/dt, dx/dt = Ax + Bu.
@@ -740,16 +841,34 @@ impl Learners {
                     }
                     r + ln_gamma * vx + bilinear(wv, xi, &y)
                 };
-                learn_advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, td, rates);
                 let gn = &mut streams[i][STREAM_NORMALIZE];
-                normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+                if residual {
+                    // grad_wv td in the scaled model, y = (x' - x)/dt (dx/dt at dt = 0).
+                    let d = if dt > 0.0 { -g_minus_1 / dt } else { -ln_gamma };
+                    let t = residual::Td { td, y: &y, d, g, dt };
+                    rs.advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, t, alpha, c.beta);
+                    rs.normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+                } else {
+                    learn_advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, td, rates);
+                    normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+                }
+            } else if al {
+                zg[..n].copy_from_slice(xi);
+                greedy.action(wa, &mut zg);
+                let direct = method == Method::Direct;
+                rs.advantage_learning(&mut greedy, wa, &z, &mut zg, xn, r, g, kdt, alpha, direct);
+            } else if residual {
+                rs.q(&mut greedy, wa, &z, &mut zg, xn, r, g, alpha);
             } else {
                 learn_q(&mut greedy, wa, &z, &mut zg, xn, r, g, alpha);
             }
-            if !(all_finite(wa) && all_finite(wv)) {
+            if !(all_finite(wa) && all_finite(wv) && traces.next(&rs, i, all_td, all_trg, all_finite))
+            {
                 undo.restore(wa, wv);
                 diverged[i] = true;
+                continue;
             }
+            traces.commit(&rs, i, all_td, all_trg, all_phi);
         }
         self.batch.add_steps(1);
         Ok(())
@@ -768,8 +887,12 @@ impl Learners {
         let omega = self.config.omega;
         let (mut zn, mut zg) = (vec![0.0; n + m], vec![0.0; n + m]);
         let mut saved = vec![0.0; na];
+        let residual = self.is_residual();
+        let nv = n_weights(n);
+        let mut rs = Step::new(na, nv);
+        let traces = Traces::new(self.config.method, na + nv);
         let Split {
-            weights: [all_wa, _],
+            weights: [all_wa, _, all_td, all_trg, _],
             diverged,
             ..
         } = self.batch.split_mut();
@@ -781,7 +904,13 @@ impl Learners {
             saved.copy_from_slice(wa);
             zn[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
             zn[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
-            normalize_at(&mut greedy, wa, &zn, &mut zg, omega);
+            if residual {
+                // The phi_mix the next step would take (the traces are not changed).
+                traces.set_phi(&mut rs, i, all_td, all_trg);
+                rs.normalize(&mut greedy, wa, &zn, &mut zg, omega);
+            } else {
+                normalize_at(&mut greedy, wa, &zn, &mut zg, omega);
+            }
             if !all_finite(wa) {
                 wa.copy_from_slice(&saved);
                 diverged[i] = true;
@@ -803,7 +932,7 @@ impl Learners {
         let mut zg = vec![0.0; n + m];
         let mut out = Vec::with_capacity(self.n_systems() * m);
         let Split {
-            weights: [wa, _],
+            weights: [wa, ..],
             streams,
             ..
         } = self.batch.split_mut();
@@ -896,13 +1025,29 @@ impl Learners {
 /// The saved state ([`Batched::save`]) holds A's (or Q's) weights, then V's, as
 /// little-endian f64, the diverged flags, the generators and the step count: the 1-D
 /// learners' format.
-impl Batched<2> for Learners {
-    fn batch(&self) -> &Batch<2> {
+impl Batched<5> for Learners {
+    fn batch(&self) -> &Batch<5> {
         &self.batch
     }
 
-    fn batch_mut(&mut self) -> &mut Batch<2> {
+    fn batch_mut(&mut self) -> &mut Batch<5> {
         &mut self.batch
+    }
+
+    /// [`Batch::restore`], and with phi = "auto" each system's last phi_mix in [0, 1].
+    fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
+        let total: usize = (0..5).map(|j| self.batch.weights(j).len()).sum();
+        let n_phi = self.phi_auto().len();
+        if saved.weights.len() == total * 8 {
+            let tail = &saved.weights[(total - n_phi) * 8..];
+            for c in tail.chunks_exact(8) {
+                let v = f64::from_le_bytes(c.try_into().expect("8 bytes"));
+                if !(0.0..=1.0).contains(&v) {
+                    return Err(format!("the state holds a phi_mix {v}, not in [0, 1]"));
+                }
+            }
+        }
+        self.batch.restore(saved)
     }
 }
 
@@ -1171,6 +1316,7 @@ fn bilinear(w: &[f64], x: &[f64], y: &[f64]) -> f64 {
 }
 
 mod columns;
+mod residual;
 
 #[cfg(test)]
 mod tests {
@@ -1198,6 +1344,8 @@ mod tests {
             normalizations_per_step: 1,
             seed: 0,
             maximizer: Reading::Linear,
+            method: Method::Direct,
+            k: 1.0,
         }
     }
 

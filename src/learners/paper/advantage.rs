@@ -304,6 +304,7 @@ impl AdvantageUpdating {
         let layout = Layout {
             counts: [1; 4],
             draw: [1, 2, 3, 0],
+            zeroed: [false; 4],
         };
         Ok(Self {
             config: c,

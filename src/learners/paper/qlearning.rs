@@ -148,6 +148,7 @@ impl QLearning {
         let layout = Layout {
             counts: [1; 3],
             draw: [0, 1, 2],
+            zeroed: [false; 3],
         };
         Ok(Self {
             config: c,

@@ -257,7 +257,7 @@ pub(super) fn learn_reference(
         let (mut sum, mut count, mut any_diverged) = (0.0, 0usize, false);
         for i in 0..l.config.n_systems {
             let Split {
-                weights: [all_wa, all_wv],
+                weights: [all_wa, all_wv, ..],
                 diverged,
                 streams,
             } = l.batch.split_mut();
@@ -393,7 +393,7 @@ fn bilinear(w: &[f64], x: &[f64], y: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learners::linear_quadratic::Config;
+    use crate::learners::linear_quadratic::{Config, Method};
     use crate::systems::{LinearQuadratic, Preset};
 
     /// Every piece of a batch's state, as bits: weights A and V, diverged flags, steps,
@@ -441,6 +441,8 @@ mod tests {
             normalizations_per_step: 1,
             seed: 3,
             maximizer: Reading::Linear,
+            method: Method::Direct,
+            k: 1.0,
         }
     }
 
