@@ -308,5 +308,8 @@ pub(crate) mod args {
         normalizations_per_step: integer_arg("normalizations_per_step") -> i128;
         seed: integer_arg("seed") -> i128;
         max_steps: integer_arg("max_steps") -> i128;
+        mu: real_arg("mu") -> f64;
+        trace: real_arg("trace") -> f64;
+        k: real_arg("k") -> f64;
     }
 }

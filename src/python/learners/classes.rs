@@ -15,7 +15,7 @@ use super::paper::{
     divergence_bound_arg, int_arg, opt_dt_arg, opt_gamma_arg, opt_maximizer_arg, paper_matrices,
     paper_weights_of, tol_arg, weights_arg,
 };
-use crate::learners::linear_quadratic::Learners;
+use crate::learners::linear_quadratic::{Learners, Method};
 use crate::learners::{
     AdvantageConfig, AdvantageUpdating, Batched, PaperLearner, QLearning, QLearningConfig, Reading,
 };
@@ -82,6 +82,20 @@ fn check_system_args(
     Ok(())
 }
 
+/// The paper's 1-D learners have the direct updates only.
+fn paper_method(method: Method) -> PyResult<()> {
+    if method == Method::Direct {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "method={:?} needs system=: the paper's 1-D learners have the direct updates only; \
+             pass system=LinearQuadratic.preset(\"paper\") for the same system through the \
+             n-dimensional learners",
+            method.name()
+        )))
+    }
+}
+
 /// The n-dimensional learners' reading: "linear" unless "box" is asked for.
 fn system_maximizer(m: Option<Reading>) -> Reading {
     m.unwrap_or(Reading::Linear)
@@ -101,12 +115,14 @@ impl PyAdvantageUpdating {
     #[pyo3(signature = (
         n_systems=100, dt=None, gamma=None, alpha=0.3, beta=0.3, omega=0.3,
         reward_noise_std=0.0, explore_prob=0.5, normalizations_per_step=1, seed=0,
-        maximizer=None, divergence_bound=None, *, system=None
+        maximizer=None, divergence_bound=None, *, system=None, method="direct", phi=None,
+        mu=0.1, trace=0.01
     ))]
     #[pyo3(
         text_signature = "(n_systems=100, dt=None, gamma=None, alpha=0.3, beta=0.3, \
         omega=0.3, reward_noise_std=0.0, explore_prob=0.5, normalizations_per_step=1, seed=0, \
-        maximizer=None, divergence_bound=None, *, system=None)"
+        maximizer=None, divergence_bound=None, *, system=None, method='direct', phi=None, \
+        mu=0.1, trace=0.01)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -124,7 +140,12 @@ impl PyAdvantageUpdating {
         #[pyo3(from_py_with = opt_maximizer_arg)] maximizer: Option<Reading>,
         #[pyo3(from_py_with = divergence_bound_arg)] divergence_bound: Option<f64>,
         system: Option<PyRef<'_, PyLinearQuadratic>>,
+        method: &str,
+        #[pyo3(from_py_with = lq::phi_arg)] phi: Option<lq::PhiArg>,
+        #[pyo3(from_py_with = crate::python::args::mu)] mu: f64,
+        #[pyo3(from_py_with = crate::python::args::trace)] trace: f64,
     ) -> PyResult<Self> {
+        let method = lq::method_arg(method, phi, mu, trace)?;
         let core = if let Some(system) = system {
             check_system_args(dt, gamma, divergence_bound)?;
             let args = lq::Args {
@@ -135,10 +156,12 @@ impl PyAdvantageUpdating {
                 explore_prob,
                 seed,
                 maximizer: system_maximizer(maximizer),
+                method,
             };
-            let advantage = (beta, omega, normalizations_per_step);
-            Core::LinearQuadratic(lq::new(args, Some(advantage))?)
+            let advantage = lq::Kind::AdvantageUpdating(beta, omega, normalizations_per_step);
+            Core::LinearQuadratic(lq::new(args, advantage)?)
         } else {
+            paper_method(method)?;
             let config = AdvantageConfig {
                 n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
                 dt: dt.unwrap_or(PAPER_DT),
@@ -342,7 +365,7 @@ impl PyAdvantageUpdating {
                 format!(
                     "AdvantageUpdating(n_systems={}, alpha={}, beta={}, omega={}, \
                      reward_noise_std={}, explore_prob={}, normalizations_per_step={}, seed={}, \
-                     maximizer='{}', system={}) after {} steps",
+                     maximizer='{}'{}, system={}) after {} steps",
                     c.n_systems,
                     c.alpha,
                     c.beta,
@@ -352,6 +375,7 @@ impl PyAdvantageUpdating {
                     c.normalizations_per_step,
                     c.seed,
                     c.maximizer.name(),
+                    lq::method_repr(g),
                     crate::python::systems::linear_quadratic::repr(&c.system),
                     g.steps_taken()
                 )
@@ -426,11 +450,12 @@ impl PyQLearning {
     #[new]
     #[pyo3(signature = (
         n_systems=100, dt=None, gamma=None, alpha=1.0, reward_noise_std=0.0,
-        explore_prob=0.5, seed=0, maximizer=None, divergence_bound=None, *, system=None
+        explore_prob=0.5, seed=0, maximizer=None, divergence_bound=None, *, system=None,
+        method="direct", phi=None, mu=0.1, trace=0.01
     ))]
     #[pyo3(text_signature = "(n_systems=100, dt=None, gamma=None, alpha=1.0, \
         reward_noise_std=0.0, explore_prob=0.5, seed=0, maximizer=None, divergence_bound=None, \
-        *, system=None)")]
+        *, system=None, method='direct', phi=None, mu=0.1, trace=0.01)")]
     #[allow(clippy::too_many_arguments)]
     fn new(
         #[pyo3(from_py_with = crate::python::args::n_systems)] n_systems: i128,
@@ -443,7 +468,12 @@ impl PyQLearning {
         #[pyo3(from_py_with = opt_maximizer_arg)] maximizer: Option<Reading>,
         #[pyo3(from_py_with = divergence_bound_arg)] divergence_bound: Option<f64>,
         system: Option<PyRef<'_, PyLinearQuadratic>>,
+        method: &str,
+        #[pyo3(from_py_with = lq::phi_arg)] phi: Option<lq::PhiArg>,
+        #[pyo3(from_py_with = crate::python::args::mu)] mu: f64,
+        #[pyo3(from_py_with = crate::python::args::trace)] trace: f64,
     ) -> PyResult<Self> {
+        let method = lq::method_arg(method, phi, mu, trace)?;
         let core = if let Some(system) = system {
             check_system_args(dt, gamma, divergence_bound)?;
             let args = lq::Args {
@@ -454,9 +484,11 @@ impl PyQLearning {
                 explore_prob,
                 seed,
                 maximizer: system_maximizer(maximizer),
+                method,
             };
-            Core::LinearQuadratic(lq::new(args, None)?)
+            Core::LinearQuadratic(lq::new(args, lq::Kind::QLearning)?)
         } else {
+            paper_method(method)?;
             let config = QLearningConfig {
                 n_systems: int_arg("n_systems", n_systems, 1, u32::MAX as u64)? as usize,
                 dt: dt.unwrap_or(PAPER_DT),
@@ -560,13 +592,14 @@ impl PyQLearning {
                 let c = g.config();
                 format!(
                     "QLearning(n_systems={}, alpha={}, reward_noise_std={}, explore_prob={}, \
-                     seed={}, maximizer='{}', system={}) after {} steps",
+                     seed={}, maximizer='{}'{}, system={}) after {} steps",
                     c.n_systems,
                     c.alpha,
                     c.reward_noise_std,
                     c.explore_prob,
                     c.seed,
                     c.maximizer.name(),
+                    lq::method_repr(g),
                     crate::python::systems::linear_quadratic::repr(&c.system),
                     g.steps_taken()
                 )
@@ -723,6 +756,41 @@ macro_rules! shared_learner_methods {
                 })
             }
             #[getter]
+            fn method(&self) -> PyResult<&'static str> {
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(_) => "direct",
+                    Core::LinearQuadratic(g) => g.config().method.name(),
+                })
+            }
+            #[getter]
+            fn phi<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+                match &*self.0.lock()? {
+                    Core::Paper(_) => Ok(py.None().into_bound(py)),
+                    Core::LinearQuadratic(g) => lq::phi_value(py, g),
+                }
+            }
+            #[getter]
+            fn mu(&self) -> PyResult<Option<f64>> {
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(_) => None,
+                    Core::LinearQuadratic(g) => lq::auto_params(g).map(|p| p.0),
+                })
+            }
+            #[getter]
+            fn trace(&self) -> PyResult<Option<f64>> {
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(_) => None,
+                    Core::LinearQuadratic(g) => lq::auto_params(g).map(|p| p.1),
+                })
+            }
+            #[getter]
+            fn phi_auto<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
+                Ok(match &*self.0.lock()? {
+                    Core::Paper(_) => None,
+                    Core::LinearQuadratic(g) => lq::phi_auto(py, g),
+                })
+            }
+            #[getter]
             fn k1(&self) -> PyResult<f64> {
                 let l = self.0.lock()?;
                 Ok(l.paper($name, "k1", "system.K")?.solution().k1)
@@ -828,5 +896,6 @@ config_getters!(PyQLearning: alpha: f64, reward_noise_std: f64, explore_prob: f6
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyAdvantageUpdating>()?;
     m.add_class::<PyQLearning>()?;
+    m.add_class::<super::advantage_learning::PyAdvantageLearning>()?;
     Ok(())
 }

@@ -11,9 +11,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use super::common::{PyLearnResult, array, learn_loop, matrices, matrices_arg, result};
-use crate::learners::linear_quadratic::{Algorithm, Config, Learners};
+use crate::learners::linear_quadratic::{Algorithm, Config, Learners, Method, Phi};
 use crate::learners::{Batched, Reading};
-use crate::python::convert::{real_shaped, real_vector};
+use crate::python::convert::{real_arg, real_shaped, real_vector};
 use crate::python::systems::linear_quadratic::PyLinearQuadratic;
 use crate::python::{no_panic, value_error};
 
@@ -84,10 +84,129 @@ fn actions_arg(name: &str, ob: &Bound<'_, PyAny>, l: &Learners) -> PyResult<Vec<
     real_shaped(name, ob, &[ns, m], "one action of n_actions per system")
 }
 
-/// The keyword arguments of both constructors, from a learner's configuration.
+/// `phi`: None, a real number, or "auto".
+#[derive(Debug, Clone, Copy)]
+pub(super) enum PhiArg {
+    Value(f64),
+    Auto,
+}
+
+pub(super) fn phi_arg(ob: &Bound<'_, PyAny>) -> PyResult<Option<PhiArg>> {
+    if ob.is_none() {
+        return Ok(None);
+    }
+    if let Ok(s) = ob.extract::<String>() {
+        return if s == "auto" {
+            Ok(Some(PhiArg::Auto))
+        } else {
+            Err(PyValueError::new_err(format!(
+                "phi must be a number in [0, 1] or 'auto', got {s:?}"
+            )))
+        };
+    }
+    real_arg("phi", ob).map(|v| Some(PhiArg::Value(v)))
+}
+
+/// The methods' names, for the error of an unknown one.
+const METHODS: &str = "'direct', 'residual' or 'residual_gradient'";
+
+/// The update's form from the constructors' `method`, `phi`, `mu` and `trace` (Baird
+/// 1995): `phi` only with "residual" (default "auto"); `mu` in [0, 1] and `trace` in
+/// (0, 1], used with phi = "auto" only.
+pub(super) fn method_arg(
+    method: &str,
+    phi: Option<PhiArg>,
+    mu: f64,
+    trace: f64,
+) -> PyResult<Method> {
+    if !(0.0..=1.0).contains(&mu) {
+        return Err(PyValueError::new_err(format!(
+            "mu must be in [0, 1], got {mu}"
+        )));
+    }
+    if !(trace > 0.0 && trace <= 1.0) {
+        return Err(PyValueError::new_err(format!(
+            "trace must be in (0, 1], got {trace}"
+        )));
+    }
+    let m = match (method, phi) {
+        ("direct", None) => Method::Direct,
+        ("residual_gradient", None) => Method::ResidualGradient,
+        ("residual", None | Some(PhiArg::Auto)) => Method::Residual(Phi::Auto { mu, trace }),
+        ("residual", Some(PhiArg::Value(v))) => Method::Residual(Phi::Fixed(v)),
+        ("direct" | "residual_gradient", Some(_)) => {
+            return Err(PyValueError::new_err(format!(
+                "phi must be None with method={method:?}: phi is the mix of method='residual' \
+                 (in [0, 1] or 'auto'; 'residual_gradient' is phi = 1, 'direct' phi = 0)"
+            )));
+        }
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "method must be {METHODS}, got {method:?}"
+            )));
+        }
+    };
+    m.check().map_err(value_error)?;
+    Ok(m)
+}
+
+/// `phi` as the attribute reads it: the fixed mix, "auto", 1.0 for the residual gradient,
+/// None for the direct method.
+pub(super) fn phi_value<'py>(py: Python<'py>, l: &Learners) -> PyResult<Bound<'py, PyAny>> {
+    Ok(match l.config().method {
+        Method::Direct => py.None().into_bound(py),
+        Method::ResidualGradient => 1.0f64.into_pyobject(py)?.into_any(),
+        Method::Residual(Phi::Fixed(v)) => v.into_pyobject(py)?.into_any(),
+        Method::Residual(Phi::Auto { .. }) => "auto".into_pyobject(py)?.into_any(),
+    })
+}
+
+/// (mu, trace) with phi = "auto", else None.
+pub(super) fn auto_params(l: &Learners) -> Option<(f64, f64)> {
+    match l.config().method {
+        Method::Residual(Phi::Auto { mu, trace }) => Some((mu, trace)),
+        _ => None,
+    }
+}
+
+/// Each system's phi_mix of its last step with phi = "auto", else None.
+pub(super) fn phi_auto<'py>(py: Python<'py>, l: &Learners) -> Option<Bound<'py, PyArray1<f64>>> {
+    auto_params(l).map(|_| array(py, l.phi_auto().to_vec()))
+}
+
+/// The `method` keywords of a learner's constructor (what the others default to).
+fn method_kwargs(kw: &Bound<'_, PyDict>, l: &Learners) -> PyResult<()> {
+    let m = l.config().method;
+    kw.set_item("method", m.name())?;
+    match m {
+        Method::Residual(Phi::Fixed(v)) => kw.set_item("phi", v)?,
+        Method::Residual(Phi::Auto { mu, trace }) => {
+            kw.set_item("phi", "auto")?;
+            kw.set_item("mu", mu)?;
+            kw.set_item("trace", trace)?;
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// The `method` part of a learner's repr (empty for the direct method, as before it).
+pub(super) fn method_repr(l: &Learners) -> String {
+    match l.config().method {
+        Method::Direct => String::new(),
+        Method::ResidualGradient => ", method='residual_gradient'".into(),
+        Method::Residual(Phi::Fixed(v)) => format!(", method='residual', phi={v}"),
+        Method::Residual(Phi::Auto { mu, trace }) => {
+            format!(", method='residual', phi='auto', mu={mu}, trace={trace}")
+        }
+    }
+}
+
+/// The keyword arguments of the constructors, from a learner's configuration.
 pub(super) fn shared_kwargs<'py>(py: Python<'py>, l: &Learners) -> PyResult<Bound<'py, PyDict>> {
     let c = l.config();
     let kw = PyDict::new(py);
+    method_kwargs(&kw, l)?;
     kw.set_item("n_systems", c.n_systems)?;
     kw.set_item("system", PyLinearQuadratic((*c.system).clone()))?;
     kw.set_item("alpha", c.alpha)?;
@@ -107,21 +226,31 @@ pub(super) struct Args<'a> {
     pub explore_prob: f64,
     pub seed: i128,
     pub maximizer: Reading,
+    pub method: Method,
 }
 
-/// The learners of a constructor: advantage updating with `advantage` = (beta, omega,
-/// normalizations_per_step), Q-learning without. The arguments are checked in the
-/// constructors' order.
-pub(super) fn new(a: Args<'_>, advantage: Option<(f64, f64, i128)>) -> PyResult<Learners> {
+/// Which learners a constructor makes, with the arguments only they have.
+pub(super) enum Kind {
+    /// (beta, omega, normalizations_per_step)
+    AdvantageUpdating(f64, f64, i128),
+    QLearning,
+    /// k
+    AdvantageLearning(f64),
+}
+
+/// The learners of a constructor. The arguments are checked in the constructors' order.
+pub(super) fn new(a: Args<'_>, kind: Kind) -> PyResult<Learners> {
     let n_systems = usize_arg("n_systems", a.n_systems, 1)?;
-    let (algorithm, beta, omega, normalizations_per_step) = match advantage {
-        Some((beta, omega, norms)) => (
+    let (algorithm, beta, omega, normalizations_per_step, k) = match kind {
+        Kind::AdvantageUpdating(beta, omega, norms) => (
             Algorithm::AdvantageUpdating,
             beta,
             omega,
             usize_arg("normalizations_per_step", norms, 0)?,
+            1.0,
         ),
-        None => (Algorithm::QLearning, 1.0, 1.0, 0),
+        Kind::QLearning => (Algorithm::QLearning, 1.0, 1.0, 0, 1.0),
+        Kind::AdvantageLearning(k) => (Algorithm::AdvantageLearning, 1.0, 1.0, 0, k),
     };
     let config = Config {
         algorithm,
@@ -135,6 +264,8 @@ pub(super) fn new(a: Args<'_>, advantage: Option<(f64, f64, i128)>) -> PyResult<
         normalizations_per_step,
         seed: seed_arg(a.seed)?,
         maximizer: a.maximizer,
+        method: a.method,
+        k,
     };
     Learners::new(config).map_err(value_error)
 }

@@ -3,6 +3,7 @@
 //! `linear_quadratic` (the n-dimensional half), and `classes` on top, the two Python
 //! classes that dispatch to either half.
 
+mod advantage_learning;
 mod classes;
 mod common;
 mod linear_quadratic;
