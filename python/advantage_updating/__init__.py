@@ -11,6 +11,7 @@ the experiments (:mod:`advantage_updating.experiments`), plotting
 from advantage_updating._compat import install as _install_former_paths
 from advantage_updating._core import (
     DT_MAX,
+    AdvantageLearning,
     AdvantageUpdating,
     LearnResult,
     LinearQuadratic,
@@ -29,6 +30,7 @@ from advantage_updating.envs import (
 
 __all__ = [
     "DT_MAX",
+    "AdvantageLearning",
     "AdvantageUpdating",
     "LQREnv",
     "LQRSolution",

@@ -8,6 +8,7 @@ import numpy.typing as npt
 __all__ = [
     "DT_MAX",
     "LQ_MAX_DIM",
+    "AdvantageLearning",
     "AdvantageUpdating",
     "LQREnvCore",
     "LQRSolution",
@@ -30,6 +31,7 @@ _Float = float | np.floating
 _ArrayLike = npt.ArrayLike
 _F64Array = npt.NDArray[np.float64]
 _Maximizer = Literal["box", "linear"]
+_Method = Literal["direct", "residual", "residual_gradient"]
 
 def discount_integrals(dt: float, gamma: float) -> tuple[float, float, float]:
     """I_k = Int_0^dt tau^k gamma^tau dtau for k = 0, 1, 2 (the integrals of eq. 18).
@@ -325,10 +327,38 @@ class AdvantageUpdating:
         divergence_bound: float | None = None,
         *,
         system: LinearQuadratic | None = None,
+        method: _Method = "direct",
+        phi: float | Literal["auto"] | None = None,
+        mu: float = 0.1,
+        trace: float = 0.01,
     ) -> AdvantageUpdating:
         """``dt=None`` and ``gamma=None`` are the paper's 0.03 and 0.9 (with ``system``, the
         system's: they must then be None); ``maximizer=None`` is ``"box"`` on the paper's
-        system and ``"linear"`` with ``system``."""
+        system and ``"linear"`` with ``system``.
+
+        ``method`` (with ``system`` only; the paper's 1-D learners are ``"direct"``, pass
+        ``system=LinearQuadratic.preset("paper")`` for the others): Baird's residual
+        algorithms (1995, sections 2-5). With delta the residual of update 11 (14),
+        delta = A_ref_old(x) + td - A(x, u), td = [R + g V(x') - V(x)] / dt, and features
+        phi(z) = (z_i z_j), psi(x) = (x_i x_j):
+
+        - ``"direct"``: the paper's updates 11/14, 12 and 13, bit for bit;
+        - ``"residual_gradient"``: gradient descent on delta^2 / 2 over every weight:
+          wa += alpha delta (phi(x, u) - phi(x, u*(x))), wv += -beta delta grad_wv td
+          (update 12's direct term is absent); normalization 13 descends A_ref(xn)^2 / 2:
+          wa += -omega A_ref(xn) phi(xn, u*(xn));
+        - ``"residual"``: the mix (1 - phi) direct + phi residual gradient of each update,
+          phi in [0, 1] fixed, or ``"auto"`` (the default with ``"residual"``): per system,
+          traces t_d, t_rg of the direct and residual-gradient changes (t <- (1 - trace) t +
+          trace dw, ``trace`` in (0, 1]) give phi0 = 0 if t_d . t_rg >= 0, else
+          t_d . t_rg / (t_d . t_rg - t_rg . t_rg), and phi = min(1, phi0 + ``mu``), ``mu`` in
+          [0, 1] (Baird 1995, section 5); ``mu`` and ``trace`` are used with "auto" only.
+
+        Gradients of the maximum A_ref are taken at the greedy action held fixed (Danskin):
+        exact wherever the maximizer is unique and unclipped or (m = 1) clipped at a bound.
+        One sample gives an unbiased residual gradient here: the transition is deterministic
+        given (x, u), so grad delta depends on (x, u, x') only, and the reward noise adds to
+        delta with zero mean, independently of (x, u); no second next state is needed."""
     def learn(self, max_steps: int, tol: float | None = None) -> LearnResult:
         """Runs up to ``max_steps`` time steps of the protocol for every system.
 
@@ -410,6 +440,23 @@ class AdvantageUpdating:
     @property
     def normalizations_per_step(self) -> int: ...
     @property
+    def method(self) -> _Method:
+        """The update's form: "direct" (the paper's), "residual" or "residual_gradient"."""
+    @property
+    def phi(self) -> float | Literal["auto"] | None:
+        """The residual mix: the fixed phi or "auto" (``method="residual"``), 1.0
+        (``"residual_gradient"``), None (``"direct"``)."""
+    @property
+    def mu(self) -> float | None:
+        """The margin added to phi0 with ``phi="auto"``, else None."""
+    @property
+    def trace(self) -> float | None:
+        """The traces' rate with ``phi="auto"``, else None."""
+    @property
+    def phi_auto(self) -> _F64Array | None:
+        """With ``phi="auto"``: each system's phi of its last step (0.0 before the
+        first), (n_systems,); else None. The traces are part of the pickled state."""
+    @property
     def seed(self) -> int: ...
     @property
     def w1(self) -> _F64Array: ...
@@ -484,8 +531,17 @@ class QLearning:
         divergence_bound: float | None = None,
         *,
         system: LinearQuadratic | None = None,
+        method: _Method = "direct",
+        phi: float | Literal["auto"] | None = None,
+        mu: float = 0.1,
+        trace: float = 0.01,
     ) -> QLearning:
-        """Defaults as ``AdvantageUpdating``'s: the paper's dt and gamma, or the system's."""
+        """Defaults as ``AdvantageUpdating``'s: the paper's dt and gamma, or the system's.
+
+        ``method``, ``phi``, ``mu``, ``trace`` as ``AdvantageUpdating``'s (Baird 1995), on
+        eq. 7's residual delta = R + g Q(x', u*(x')) - Q(x, u): the residual gradient is
+        wa += alpha delta (phi(x, u) - g phi(x', u*(x'))), the mix
+        wa += alpha delta (phi(x, u) - phi g phi(x', u*(x')))."""
     def learn(self, max_steps: int, tol: float | None = None) -> LearnResult:
         """Runs up to ``max_steps`` time steps of the protocol (see ``AdvantageUpdating``)."""
     def update(self, x: _ArrayLike, u: _ArrayLike, reward: _ArrayLike, x_next: _ArrayLike) -> None:
@@ -527,6 +583,23 @@ class QLearning:
     @property
     def explore_prob(self) -> float: ...
     @property
+    def method(self) -> _Method:
+        """The update's form: "direct" (the paper's), "residual" or "residual_gradient"."""
+    @property
+    def phi(self) -> float | Literal["auto"] | None:
+        """The residual mix: the fixed phi or "auto" (``method="residual"``), 1.0
+        (``"residual_gradient"``), None (``"direct"``)."""
+    @property
+    def mu(self) -> float | None:
+        """The margin added to phi0 with ``phi="auto"``, else None."""
+    @property
+    def trace(self) -> float | None:
+        """The traces' rate with ``phi="auto"``, else None."""
+    @property
+    def phi_auto(self) -> _F64Array | None:
+        """With ``phi="auto"``: each system's phi of its last step (0.0 before the
+        first), (n_systems,); else None. The traces are part of the pickled state."""
+    @property
     def seed(self) -> int: ...
     @property
     def w2(self) -> _F64Array: ...
@@ -546,6 +619,114 @@ class QLearning:
         system [[w2, w3/2], [w3/2, w4]]; settable as ``AdvantageUpdating.value_matrices``."""
     @q_matrices.setter
     def q_matrices(self, value: _ArrayLike) -> None: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int]]: ...
+    def __getstate__(self) -> tuple[bytes, bytes, bytes, int]: ...
+    def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None: ...
+
+@final
+class AdvantageLearning:
+    """``n_systems`` independent advantage learners (Baird 1995, section 6; Harmon and
+    Baird 1996) of a ``LinearQuadratic`` system with dt > 0: one function
+    A(x, u) = z'Wa z (z = (x, u)), no V and no normalization, updated toward
+
+        A_max(x) + [R + g A_max(x') - A_max(x)] / (k dt),   A_max(x) = A(x, u*(x)),
+
+    i.e. Baird's A(x, u) <- (1/(k dt)) <R + g A(x', u*)> + (1 - 1/(k dt)) A(x, u*), with
+    g = gamma^dt. k > 0 (units 1/time) keeps the action-dependent part of A O(1) as dt
+    shrinks (A = V + (Q - V)/(k dt)); k dt = 1 is Q-learning (eq. 7). dt = 0 is refused: the
+    update divides by k dt (continuous time is ``AdvantageUpdating``'s).
+
+    Q-learning's protocol, criterion (||K_hat - K||_F, K_hat = Wa_uu^-1 Wa_ux), greedy
+    reading, divergence rule and random streams: with the same ``seed`` it starts from the
+    same weights and sees the same states, coins, actions and noise as ``QLearning``.
+
+    ``method``, ``phi``, ``mu``, ``trace`` as ``AdvantageUpdating``'s (Baird 1995), with
+    delta = target - A(x, u): the residual gradient is wa += alpha delta (phi(x, u) -
+    (1 - 1/(k dt)) phi(x, u*(x)) - (g/(k dt)) phi(x', u*(x'))), the mix scales the
+    target's gradient by phi (unbiased from one sample for the reasons given there).
+
+    Default rate: alpha = 1.0, ``QLearning``'s default (not tuned for advantage learning;
+    with k dt = 1 the two are the same algorithm). ``maximizer=None`` is ``"linear"``.
+    """
+
+    def __new__(
+        cls,
+        n_systems: int = 100,
+        *,
+        system: LinearQuadratic,
+        k: float = 1.0,
+        alpha: float = 1.0,
+        explore_prob: float = 0.5,
+        reward_noise_std: float = 0.0,
+        seed: int = 0,
+        maximizer: _Maximizer | None = "linear",
+        method: _Method = "direct",
+        phi: float | Literal["auto"] | None = None,
+        mu: float = 0.1,
+        trace: float = 0.01,
+    ) -> AdvantageLearning: ...
+    def learn(self, max_steps: int, tol: float | None = None) -> LearnResult:
+        """Runs up to ``max_steps`` time steps of the protocol (see ``AdvantageUpdating``)."""
+    def update(self, x: _ArrayLike, u: _ArrayLike, reward: _ArrayLike, x_next: _ArrayLike) -> None:
+        """One advantage-learning update for every system; ``reward`` is R_dt."""
+    def act(self, x: _ArrayLike, explore: bool = False) -> _F64Array:
+        """Each system's greedy action under ``maximizer``, or with ``explore`` a uniform
+        action with probability ``explore_prob``."""
+    def advantage(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array:
+        """A(x, u) for every system."""
+    def value(self, x: _ArrayLike) -> _F64Array:
+        """V(x) = A_max(x), A at the greedy action under ``maximizer``, for every system."""
+    @property
+    def advantage_matrices(self) -> npt.NDArray[np.float64]:
+        """Wa of every system, (n_systems, n + m, n + m); settable as
+        ``AdvantageUpdating.advantage_matrices``."""
+    @advantage_matrices.setter
+    def advantage_matrices(self, value: _ArrayLike) -> None: ...
+    @property
+    def policy_gains(self) -> _F64Array: ...
+    @property
+    def policy_error(self) -> float: ...
+    @property
+    def steps_taken(self) -> int: ...
+    @property
+    def diverged(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def maximizer(self) -> _Maximizer: ...
+    @property
+    def system(self) -> LinearQuadratic: ...
+    @property
+    def n_systems(self) -> int: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def gamma(self) -> float: ...
+    @property
+    def k(self) -> float: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def reward_noise_std(self) -> float: ...
+    @property
+    def explore_prob(self) -> float: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def method(self) -> _Method:
+        """The update's form: "direct" (the paper's), "residual" or "residual_gradient"."""
+    @property
+    def phi(self) -> float | Literal["auto"] | None:
+        """The residual mix: the fixed phi or "auto" (``method="residual"``), 1.0
+        (``"residual_gradient"``), None (``"direct"``)."""
+    @property
+    def mu(self) -> float | None:
+        """The margin added to phi0 with ``phi="auto"``, else None."""
+    @property
+    def trace(self) -> float | None:
+        """The traces' rate with ``phi="auto"``, else None."""
+    @property
+    def phi_auto(self) -> _F64Array | None:
+        """With ``phi="auto"``: each system's phi of its last step (0.0 before the
+        first), (n_systems,); else None. The traces are part of the pickled state."""
     def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int]]: ...
     def __getstate__(self) -> tuple[bytes, bytes, bytes, int]: ...
     def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None: ...

@@ -31,7 +31,7 @@ impl PyAdvantageLearning {
     #[new]
     #[pyo3(signature = (
         n_systems=100, *, system, k=1.0, alpha=1.0, explore_prob=0.5, reward_noise_std=0.0,
-        seed=0, maximizer=None, method="direct", phi=None, mu=0.1, trace=0.01
+        seed=0, maximizer=Some(Reading::Linear), method="direct", phi=None, mu=0.1, trace=0.01
     ))]
     #[pyo3(text_signature = "(n_systems=100, *, system, k=1.0, alpha=1.0, explore_prob=0.5, \
         reward_noise_std=0.0, seed=0, maximizer='linear', method='direct', phi=None, mu=0.1, \
