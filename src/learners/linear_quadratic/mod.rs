@@ -74,13 +74,13 @@ pub use residual::{Method, Phi};
 
 use super::Reading;
 use super::batch::{Batch, Batched, Layout, SavedState, Split};
-use residual::{Step, Traces};
 use super::checks::{check_explore_prob, check_n_systems, check_noise, check_rate, check_tol};
 use super::stopping::Stop;
 use super::streams::{N_STREAMS, STREAM_ACT, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL};
 use crate::error::ParamError;
 use crate::rng::{self, Generator};
 use crate::systems::LinearQuadratic;
+use residual::{Step, Traces};
 
 /// Which algorithm: the paper's two, or advantage learning (Baird 1995, `residual`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -441,7 +441,8 @@ impl Learners {
     }
     /// Whether the update is not the paper's direct arithmetic (the `residual` module's).
     fn is_residual(&self) -> bool {
-        self.config.method != Method::Direct || self.config.algorithm == Algorithm::AdvantageLearning
+        self.config.method != Method::Direct
+            || self.config.algorithm == Algorithm::AdvantageLearning
     }
 
     fn dims(&self) -> (usize, usize) {
@@ -628,7 +629,13 @@ impl Learners {
                         + if dt > 0.0 { noise / dt } else { noise };
                     let gn = &mut st[STREAM_NORMALIZE];
                     if residual {
-                        let t = residual::Td { td, y: &y, d, g, dt };
+                        let t = residual::Td {
+                            td,
+                            y: &y,
+                            d,
+                            g,
+                            dt,
+                        };
                         rs.advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, t, alpha, c.beta);
                         rs.normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
                     } else {
@@ -645,7 +652,16 @@ impl Learners {
                     if al {
                         let direct = method == Method::Direct;
                         rs.advantage_learning(
-                            &mut greedy, wa, &z, &mut zg, &y, r, g, kdt, alpha, direct,
+                            &mut greedy,
+                            wa,
+                            &z,
+                            &mut zg,
+                            &y,
+                            r,
+                            g,
+                            kdt,
+                            alpha,
+                            direct,
                         );
                     } else if residual {
                         rs.q(&mut greedy, wa, &z, &mut zg, &y, r, g, alpha);
@@ -845,7 +861,13 @@ impl Learners {
                 if residual {
                     // grad_wv td in the scaled model, y = (x' - x)/dt (dx/dt at dt = 0).
                     let d = if dt > 0.0 { -g_minus_1 / dt } else { -ln_gamma };
-                    let t = residual::Td { td, y: &y, d, g, dt };
+                    let t = residual::Td {
+                        td,
+                        y: &y,
+                        d,
+                        g,
+                        dt,
+                    };
                     rs.advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, t, alpha, c.beta);
                     rs.normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
                 } else {
@@ -862,7 +884,9 @@ impl Learners {
             } else {
                 learn_q(&mut greedy, wa, &z, &mut zg, xn, r, g, alpha);
             }
-            if !(all_finite(wa) && all_finite(wv) && traces.next(&rs, i, all_td, all_trg, all_finite))
+            if !(all_finite(wa)
+                && all_finite(wv)
+                && traces.next(&rs, i, all_td, all_trg, all_finite))
             {
                 undo.restore(wa, wv);
                 diverged[i] = true;

@@ -83,12 +83,9 @@ impl Method {
             Method::Residual(Phi::Auto { mu, .. }) if !(0.0..=1.0).contains(&mu) => Err(
                 ParamError::new("mu", format!("mu must be in [0, 1], got {mu}")),
             ),
-            Method::Residual(Phi::Auto { trace, .. }) if !(trace > 0.0 && trace <= 1.0) => {
-                Err(ParamError::new(
-                    "trace",
-                    format!("trace must be in (0, 1], got {trace}"),
-                ))
-            }
+            Method::Residual(Phi::Auto { trace, .. }) if !(trace > 0.0 && trace <= 1.0) => Err(
+                ParamError::new("trace", format!("trace must be in (0, 1], got {trace}")),
+            ),
             _ => Ok(()),
         }
     }
@@ -230,8 +227,8 @@ impl Step {
         let mut k = 0;
         for i in 0..n {
             for j in i..n {
-                self.gtd[k] =
-                    -t.d * (x[i] * x[j]) + t.g * ((x[i] * y[j] + y[i] * x[j]) + t.dt * (y[i] * y[j]));
+                self.gtd[k] = -t.d * (x[i] * x[j])
+                    + t.g * ((x[i] * y[j] + y[i] * x[j]) + t.dt * (y[i] * y[j]));
                 k += 1;
             }
         }
@@ -388,7 +385,11 @@ impl Traces {
     pub fn set_phi(&self, rs: &mut Step, i: usize, t_d: &[f64], t_rg: &[f64]) {
         let l = self.len;
         if self.auto().is_some() {
-            rs.set_phi(self.method, &t_d[i * l..(i + 1) * l], &t_rg[i * l..(i + 1) * l]);
+            rs.set_phi(
+                self.method,
+                &t_d[i * l..(i + 1) * l],
+                &t_rg[i * l..(i + 1) * l],
+            );
         } else {
             rs.set_phi(self.method, &[], &[]);
         }
@@ -414,14 +415,7 @@ impl Traces {
     }
 
     /// Stores system `i`'s traces of [`Self::next`] and the step's phi_mix.
-    pub fn commit(
-        &self,
-        rs: &Step,
-        i: usize,
-        t_d: &mut [f64],
-        t_rg: &mut [f64],
-        phi: &mut [f64],
-    ) {
+    pub fn commit(&self, rs: &Step, i: usize, t_d: &mut [f64], t_rg: &mut [f64], phi: &mut [f64]) {
         if self.auto().is_none() {
             return;
         }

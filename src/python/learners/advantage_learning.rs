@@ -33,9 +33,11 @@ impl PyAdvantageLearning {
         n_systems=100, *, system, k=1.0, alpha=1.0, explore_prob=0.5, reward_noise_std=0.0,
         seed=0, maximizer=Some(Reading::Linear), method="direct", phi=None, mu=0.1, trace=0.01
     ))]
-    #[pyo3(text_signature = "(n_systems=100, *, system, k=1.0, alpha=1.0, explore_prob=0.5, \
+    #[pyo3(
+        text_signature = "(n_systems=100, *, system, k=1.0, alpha=1.0, explore_prob=0.5, \
         reward_noise_std=0.0, seed=0, maximizer='linear', method='direct', phi=None, mu=0.1, \
-        trace=0.01)")]
+        trace=0.01)"
+    )]
     #[allow(clippy::too_many_arguments)]
     fn new(
         #[pyo3(from_py_with = crate::python::args::n_systems)] n_systems: i128,

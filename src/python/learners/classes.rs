@@ -784,7 +784,10 @@ macro_rules! shared_learner_methods {
                 })
             }
             #[getter]
-            fn phi_auto<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
+            fn phi_auto<'py>(
+                &self,
+                py: Python<'py>,
+            ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
                 Ok(match &*self.0.lock()? {
                     Core::Paper(_) => None,
                     Core::LinearQuadratic(g) => lq::phi_auto(py, g),
