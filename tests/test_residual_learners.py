@@ -114,13 +114,13 @@ class Oracle:
         phi0 = 0.0 if a >= 0 else a / (a - b)
         return min(1.0, phi0 + self.mu)
 
-    def delta(self, wa, wv, x, u, r, xn) -> float:  # noqa: ANN001
+    def delta(self, wa, wv, x, u, r, xn) -> float:
         """The residual of the update as a function of the weights, the greedy actions at
         the given weights' reading held as they are computed (for the finite differences,
         at unclipped points)."""
         return self._parts(wa, wv, x, u, r, xn)[0]
 
-    def _parts(self, wa, wv, x, u, r, xn):  # noqa: ANN001, ANN202
+    def _parts(self, wa, wv, x, u, r, xn):
         s, m = self.system, len(u)
         dt, g = s.dt, GAMMA**s.dt
         z = np.concatenate([x, u])
@@ -148,7 +148,7 @@ class Oracle:
         grad = (1 - 1 / kdt) * feat(zg) + (g / kdt) * feat(zn)
         return delta, z, zg, grad, zn
 
-    def update(self, x, u, r, xn) -> None:  # noqa: ANN001
+    def update(self, x, u, r, xn) -> None:
         phi = self.step_phi()
         delta, z, zg, grad, _ = self._parts(self.wa, self.wv, x, u, r, xn)
         a = self.alpha * delta
@@ -171,7 +171,7 @@ class Oracle:
             self.t_rg = (1 - self.trace) * self.t_rg + self.trace * dw_rg
             self.last_phi = phi
 
-    def normalize(self, x, u) -> None:  # noqa: ANN001
+    def normalize(self, x, u) -> None:
         phi = self.step_phi()
         zn = np.concatenate([x, u])
         zg = np.concatenate([x, greedy(self.wa, x, len(u), self.box)])
@@ -425,21 +425,21 @@ def test_same_seed_same_bits_and_pickling_continues(algorithm: str, method: str,
 
 
 def test_a_corrupt_auto_state_is_refused_and_changes_nothing() -> None:
-    l = AdvantageUpdating(3, system=double_integrator(0.1), method="residual")
-    l.learn(5)
-    weights_b, flags, gens, steps = l.__getstate__()
-    before = l.__getstate__()
+    lr = AdvantageUpdating(3, system=double_integrator(0.1), method="residual")
+    lr.learn(5)
+    weights_b, flags, gens, steps = lr.__getstate__()
+    before = lr.__getstate__()
     bad_phi = weights_b[:-8] + np.float64(1.5).tobytes()
     with pytest.raises(ValueError, match="phi_mix"):
-        l.__setstate__((bad_phi, flags, gens, steps))
+        lr.__setstate__((bad_phi, flags, gens, steps))
     nan = weights_b[:-32] + np.float64(np.nan).tobytes() + weights_b[-24:]  # a trace
     with pytest.raises(ValueError, match="non-finite"):
-        l.__setstate__((nan, flags, gens, steps))
+        lr.__setstate__((nan, flags, gens, steps))
     # A direct learner's state does not fit a learner with traces.
     direct = AdvantageUpdating(3, system=double_integrator(0.1))
     with pytest.raises(ValueError, match="does not fit"):
-        l.__setstate__(direct.__getstate__())
-    assert l.__getstate__() == before
+        lr.__setstate__(direct.__getstate__())
+    assert lr.__getstate__() == before
 
 
 BAD = [

@@ -1456,11 +1456,27 @@ mod tests {
         let eye = nalgebra::DMatrix::identity(2, 2);
         let r = nalgebra::DMatrix::from_element(1, 1, 20.0);
         let sys = Arc::new(LinearQuadratic::new(a, b, eye, r, None, 0.1, 0.9).unwrap());
+        for method in [
+            Method::Direct,
+            Method::Residual(Phi::Fixed(0.25)),
+            Method::Residual(Phi::Auto {
+                mu: 0.1,
+                trace: 0.01,
+            }),
+            Method::ResidualGradient,
+        ] {
+            optimum_is_a_fixed_point(sys.clone(), method);
+        }
+    }
+
+    /// The optimum zeroes every residual (11's, 13's), so it is a fixed point of each method.
+    fn optimum_is_a_fixed_point(sys: Arc<LinearQuadratic>, method: Method) {
         let mut c = config(Algorithm::AdvantageUpdating, Preset::Paper, 0.1, 3);
         c.system = sys.clone();
         c.alpha = 0.01;
         c.beta = 0.01;
         c.omega = 0.01;
+        c.method = method;
         let mut l = Learners::new(c).unwrap();
         let wa: Vec<f64> = weights_of(&sys.advantage_matrix())
             .iter()
@@ -1558,10 +1574,26 @@ mod tests {
 
     #[test]
     fn update_on_the_protocols_transitions_is_a_step_of_learn() {
+        let methods = [
+            Method::Direct,
+            Method::Residual(Phi::Fixed(0.3)),
+            Method::Residual(Phi::Auto {
+                mu: 0.1,
+                trace: 0.05,
+            }),
+            Method::ResidualGradient,
+        ];
+        for method in methods {
+            update_is_a_step_of_learn(method);
+        }
+    }
+
+    fn update_is_a_step_of_learn(method: Method) {
         let cases = [
             (Algorithm::AdvantageUpdating, Preset::DoubleIntegrator, 0.03),
             (Algorithm::AdvantageUpdating, Preset::DoubleIntegrator, 0.0),
             (Algorithm::QLearning, Preset::DoubleIntegrator, 0.1),
+            (Algorithm::AdvantageLearning, Preset::DoubleIntegrator, 0.1),
             (
                 Algorithm::AdvantageUpdating,
                 Preset::Random {
@@ -1576,6 +1608,8 @@ mod tests {
             let mut c = config(alg, preset, dt, 6);
             c.normalizations_per_step = 2;
             c.alpha = 0.1;
+            c.method = method;
+            c.k = 3.0;
             let mut a = Learners::new(c.clone()).unwrap();
             a.learn(50, None).unwrap();
             let mut b = a.clone();
@@ -1587,9 +1621,11 @@ mod tests {
                 } else {
                     b.update(&x, &u, &rate, None).unwrap();
                 }
-                if alg == Algorithm::QLearning {
+                if alg != Algorithm::AdvantageUpdating {
                     // The same arithmetic on the same numbers.
                     assert_eq!(a.wa(), b.wa());
+                    assert_eq!(a.traces(), b.traces());
+                    assert_eq!(a.phi_auto(), b.phi_auto());
                 } else {
                     // learn's temporal difference is written in the scaled model.
                     assert_close(a.wa(), b.wa(), 1e-12);
@@ -1598,6 +1634,10 @@ mod tests {
                 // The weights agree to rounding only: carry on from the same ones.
                 b.batch.weights_mut(0).copy_from_slice(a.wa());
                 b.batch.weights_mut(1).copy_from_slice(a.wv());
+                for j in 2..5 {
+                    let w = a.batch.weights(j).to_vec();
+                    b.batch.weights_mut(j).copy_from_slice(&w);
+                }
                 // update draws the normalizing updates as learn does, and nothing else.
                 for i in 0..6 {
                     let st = |l: &Learners, k| rng::state(&l.batch.streams()[i][k]);
@@ -1820,9 +1860,54 @@ mod tests {
     }
 
     #[test]
+    fn advantage_learning_refuses_dt_0_and_a_bad_k() {
+        let mut c = config(
+            Algorithm::AdvantageLearning,
+            Preset::DoubleIntegrator,
+            0.0,
+            2,
+        );
+        assert_eq!(Learners::new(c.clone()).unwrap_err().name, "dt");
+        c.system = Arc::new(Preset::DoubleIntegrator.build(0.1, 0.9).unwrap());
+        for k in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e-320] {
+            c.k = k;
+            assert_eq!(Learners::new(c.clone()).unwrap_err().name, "k", "{k}");
+        }
+        c.k = 2.0;
+        c.method = Method::Residual(Phi::Fixed(2.0));
+        assert_eq!(Learners::new(c).unwrap_err().name, "phi");
+    }
+
+    #[test]
+    fn advantage_learning_with_k_dt_1_is_q_learning() {
+        let mut q = config(Algorithm::QLearning, Preset::DoubleIntegrator, 0.1, 8);
+        q.alpha = 0.5;
+        let mut al = q.clone();
+        al.algorithm = Algorithm::AdvantageLearning;
+        al.k = 10.0;
+        let (mut q, mut al) = (Learners::new(q).unwrap(), Learners::new(al).unwrap());
+        assert_eq!(q.wa(), al.wa());
+        q.learn(30, None).unwrap();
+        al.learn(30, None).unwrap();
+        assert_close(q.wa(), al.wa(), 1e-12);
+    }
+
+    #[test]
     fn a_saved_state_continues_bit_for_bit_and_bad_states_change_nothing() {
-        for alg in [Algorithm::AdvantageUpdating, Algorithm::QLearning] {
+        let auto = Method::Residual(Phi::Auto {
+            mu: 0.1,
+            trace: 0.01,
+        });
+        for (alg, method) in [
+            (Algorithm::AdvantageUpdating, Method::Direct),
+            (Algorithm::QLearning, Method::Direct),
+            (Algorithm::AdvantageUpdating, auto),
+            (Algorithm::QLearning, auto),
+            (Algorithm::AdvantageLearning, auto),
+        ] {
             let mut c = config(alg, Preset::DoubleIntegrator, 0.1, 5);
+            c.method = method;
+            c.alpha = 0.1;
             c.reward_noise_std = 0.2;
             let mut a = Learners::new(c.clone()).unwrap();
             a.learn(100, None).unwrap();
@@ -1837,6 +1922,7 @@ mod tests {
                 (a.wa(), a.wv(), a.steps_taken()),
                 (b.wa(), b.wv(), b.steps_taken())
             );
+            assert_eq!(a.save(), b.save());
             assert_eq!(a.act(&[0.2; 10], true), b.act(&[0.2; 10], true));
             let state = b.save();
             let mut short = saved.clone();
