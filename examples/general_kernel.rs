@@ -13,7 +13,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use _core::learners::Reading;
-use _core::learners::linear_quadratic::{Algorithm, Config, Learners};
+use _core::learners::linear_quadratic::{Algorithm, Config, Learners, Method};
 use _core::systems::Preset;
 
 fn main() {
@@ -45,6 +45,8 @@ fn main() {
         normalizations_per_step: 1,
         seed: 0,
         maximizer: Reading::Linear,
+        method: Method::Direct,
+        k: 1.0,
     };
     let mut best = f64::INFINITY;
     for _ in 0..5 {

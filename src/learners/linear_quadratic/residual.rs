@@ -24,8 +24,8 @@
 //! - advantage updating (eqs 11/14, 12, 13): delta = A_ref(x) + td - A(z), td =
 //!   [R + g V(x') - V(x)] / dt (update 14's at dt = 0);
 //!   wa += alpha delta (phi(z) - phi_mix phi(zg(x))), then, with A_ref_new at the new wa,
-//!   wv += (1 - phi_mix) beta (A_ref_new - A_ref_old) / alpha psi(x)
-//!   - phi_mix beta delta grad_wv td; the normalizing update 13 at (xn, un):
+//!   wv += (1 - phi_mix) beta (A_ref_new - A_ref_old) / alpha psi(x) + phi_mix dwv_rg,
+//!   dwv_rg = -beta delta grad_wv td; the normalizing update 13 at (xn, un):
 //!   wa += -omega A_ref(xn) [(1 - phi_mix) phi(zn) + phi_mix phi(zg(xn))];
 //! - Q-learning (eq 7): delta = R + g Q(x', u*(x')) - Q(z),
 //!   wa += alpha delta (phi(z) - phi_mix g phi(x', u*(x')));
@@ -152,6 +152,8 @@ pub(super) struct Td<'a> {
     pub dt: f64,
 }
 
+// Indices run over several slices of one length at once.
+#[allow(clippy::needless_range_loop)]
 impl Step {
     pub fn new(na: usize, nv: usize) -> Self {
         Self {
