@@ -460,11 +460,12 @@ impl Learners {
         greedy
     }
 
-    /// Whether `learn` runs the column kernel (n <= 4 states, m <= 2 actions), which is
-    /// 10 to 20 times faster than the scalar loop of the other sizes.
+    /// Whether `learn` runs the column kernel (n <= 4 states, m <= 2 actions, the direct
+    /// method of advantage updating or Q-learning), which is 10 to 20 times faster than the
+    /// scalar loop of the other sizes and of the residual methods and advantage learning.
     pub fn has_column_kernel(&self) -> bool {
         let (n, m) = self.dims();
-        columns::supported(n, m)
+        columns::supported(n, m) && !self.is_residual()
     }
 
     /// K_hat of every system, (n_systems, m, n) row by row.
