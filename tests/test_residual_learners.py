@@ -156,8 +156,10 @@ class Oracle:
         if self.algorithm == "au":
             fg = feat(zg)
             wa = self.wa + a * (fz - phi * fg)
-            aref_new = quad(wa, np.concatenate([x, greedy(wa, x, len(u), self.box)]))
-            dv_d = self.beta * (aref_new - quad(self.wa, zg)) / self.alpha * feat(x)
+            # Baird's mix: update 12's direct change is the one the direct A step makes.
+            wd = self.wa + a * fz
+            aref_d = quad(wd, np.concatenate([x, greedy(wd, x, len(u), self.box)]))
+            dv_d = self.beta * (aref_d - quad(self.wa, zg)) / self.alpha * feat(x)
             dv_rg = -self.beta * delta * grad
             self.wv = self.wv + (1 - phi) * dv_d + phi * dv_rg
             dw_d = np.concatenate([a * fz, dv_d])

@@ -23,9 +23,13 @@
 //! at the weights before the update, g = gamma^dt):
 //! - advantage updating (eqs 11/14, 12, 13): delta = A_ref(x) + td - A(z), td =
 //!   [R + g V(x') - V(x)] / dt (update 14's at dt = 0);
-//!   wa += alpha delta (phi(z) - phi_mix phi(zg(x))), then, with A_ref_new at the new wa,
-//!   wv += (1 - phi_mix) beta (A_ref_new - A_ref_old) / alpha psi(x) + phi_mix dwv_rg,
-//!   dwv_rg = -beta delta grad_wv td; the normalizing update 13 at (xn, un):
+//!   wa += alpha delta (phi(z) - phi_mix phi(zg(x))) and
+//!   wv += (1 - phi_mix) beta (A_ref_d - A_ref_old) / alpha psi(x) + phi_mix dwv_rg,
+//!   dwv_rg = -beta delta grad_wv td, where A_ref_d is A_ref(x) after the direct A step
+//!   wa + alpha delta phi(z) (the greedy action recomputed there): Baird's
+//!   dw = (1 - phi_mix) dw_direct + phi_mix dw_rg, both whole changes from the same weights,
+//!   update 12's direct change the one the direct algorithm makes; the normalizing update
+//!   13 at (xn, un):
 //!   wa += -omega A_ref(xn) [(1 - phi_mix) phi(zn) + phi_mix phi(zg(xn))];
 //! - Q-learning (eq 7): delta = R + g Q(x', u*(x')) - Q(z),
 //!   wa += alpha delta (phi(z) - phi_mix g phi(x', u*(x')));
@@ -135,6 +139,8 @@ pub(super) struct Step {
     fn_: Vec<f64>,
     psi: Vec<f64>,
     gtd: Vec<f64>,
+    /// A's weights after the direct A step (update 12's direct change is taken there).
+    wd: Vec<f64>,
     /// The direct and residual-gradient changes of the last main update (na + nv each).
     pub dw_d: Vec<f64>,
     pub dw_rg: Vec<f64>,
@@ -163,6 +169,7 @@ impl Step {
             fn_: vec![0.0; na],
             psi: vec![0.0; nv],
             gtd: vec![0.0; nv],
+            wd: vec![0.0; na],
             dw_d: vec![0.0; na + nv],
             dw_rg: vec![0.0; na + nv],
         }
@@ -217,12 +224,16 @@ impl Step {
         let delta = aref_old + t.td - quadratic(wa, z);
         features(z, &mut self.fz);
         features(zg, &mut self.fg);
-        self.mix_a(wa, alpha * delta, phi);
+        let step = alpha * delta;
+        for k in 0..wa.len() {
+            self.wd[k] = wa[k] + step * self.fz[k];
+        }
+        self.mix_a(wa, step, phi);
         let x = &z[..n];
         zg[..n].copy_from_slice(x);
-        gr.action(wa, zg);
-        let aref_new = quadratic(wa, zg);
-        let direct = beta * (aref_new - aref_old) / alpha;
+        gr.action(&self.wd, zg);
+        let aref_direct = quadratic(&self.wd, zg);
+        let direct = beta * (aref_direct - aref_old) / alpha;
         features(x, &mut self.psi);
         // grad_wv td: -d x_i x_j + g [(x_i y_j + y_i x_j) + dt y_i y_j].
         let y = t.y;
