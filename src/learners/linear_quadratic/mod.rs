@@ -70,20 +70,26 @@
 
 use std::sync::Arc;
 
+pub use residual::{Method, Phi};
+
 use super::Reading;
-use super::batch::{Batch, Batched, Layout, Split};
+use super::batch::{Batch, Batched, Layout, SavedState, Split};
 use super::checks::{check_explore_prob, check_n_systems, check_noise, check_rate, check_tol};
 use super::stopping::Stop;
 use super::streams::{N_STREAMS, STREAM_ACT, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL};
 use crate::error::ParamError;
 use crate::rng::{self, Generator};
 use crate::systems::LinearQuadratic;
+use residual::{Step, Traces};
 
-/// Which of the paper's two algorithms.
+/// Which algorithm: the paper's two, or advantage learning (Baird 1995, `residual`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Algorithm {
     AdvantageUpdating,
     QLearning,
+    /// One function A(x, u), updated toward A_max(x) + [R + g A_max(x') - A_max(x)] / (k dt)
+    /// with Q-learning's protocol, streams and criterion (`residual` module docs).
+    AdvantageLearning,
 }
 
 /// The learners' parameters (see the module documentation).
@@ -105,6 +111,10 @@ pub struct Config {
     /// The reading of the greedy action: [`Reading::Linear`] for any m,
     /// [`Reading::Box`] for m = 1 only.
     pub maximizer: Reading,
+    /// The update's form: the paper's direct one, or Baird's (1995) residual ones.
+    pub method: Method,
+    /// Advantage learning only: k > 0 (units 1/time), the update dividing by k dt.
+    pub k: f64,
 }
 
 /// The number of weights of a symmetric k x k matrix: its upper triangle.
@@ -322,8 +332,10 @@ impl Greedy {
 pub struct Learners {
     config: Config,
     /// A's (or Q's) weights, `n_weights(n + m)` per system, then V's (advantage updating),
-    /// `n_weights(n)` per system (none for Q-learning), each system after system.
-    batch: Batch<2>,
+    /// `n_weights(n)` per system (none for Q-learning), each system after system; with
+    /// phi = "auto" ([`Phi::Auto`]) then the traces t_d and t_rg (A's then V's weights,
+    /// per system) and the last step's phi_mix (one per system), all starting at zero.
+    batch: Batch<5>,
     /// K row by row, for the criterion.
     k: Vec<f64>,
     /// The instruction set the column kernel runs with (the same numbers at every level).
@@ -337,14 +349,45 @@ impl Learners {
         check_noise(config.reward_noise_std)?;
         check_explore_prob(config.explore_prob)?;
         let s = &config.system;
-        if config.algorithm == Algorithm::AdvantageUpdating {
-            check_rate("beta", config.beta)?;
-            check_rate("omega", config.omega)?;
-        } else if s.dt() == 0.0 {
-            return Err(ParamError::new(
-                "dt",
-                "Q-learning has no continuous-time form: the system's dt must be > 0",
-            ));
+        config.method.check()?;
+        match config.algorithm {
+            Algorithm::AdvantageUpdating => {
+                check_rate("beta", config.beta)?;
+                check_rate("omega", config.omega)?;
+            }
+            Algorithm::QLearning if s.dt() == 0.0 => {
+                return Err(ParamError::new(
+                    "dt",
+                    "Q-learning has no continuous-time form: the system's dt must be > 0",
+                ));
+            }
+            Algorithm::AdvantageLearning if s.dt() == 0.0 => {
+                return Err(ParamError::new(
+                    "dt",
+                    "advantage learning divides by k dt: the system's dt must be > 0 \
+                     (continuous time, dt = 0, is advantage updating's domain)",
+                ));
+            }
+            Algorithm::AdvantageLearning => {
+                let (k, kdt) = (config.k, config.k * s.dt());
+                if !(k.is_finite() && k > 0.0) {
+                    return Err(ParamError::new(
+                        "k",
+                        format!("k must be a finite number > 0 (units 1/time), got {k}"),
+                    ));
+                }
+                if !(kdt >= f64::MIN_POSITIVE && (1.0 / kdt).is_finite()) {
+                    return Err(ParamError::new(
+                        "k",
+                        format!(
+                            "k * dt must be a normal float64 > 0 (the update divides by it), \
+                             got k = {k}, dt = {}",
+                            s.dt()
+                        ),
+                    ));
+                }
+            }
+            Algorithm::QLearning => {}
         }
         let (n, m) = (s.n_states(), s.n_actions());
         if config.maximizer == Reading::Box && m != 1 {
@@ -354,9 +397,16 @@ impl Learners {
             ));
         }
         let au = config.algorithm == Algorithm::AdvantageUpdating;
+        let nv = if au { n_weights(n) } else { 0 };
+        let (traces, phi) = if config.method.is_auto() {
+            (n_weights(n + m) + nv, 1)
+        } else {
+            (0, 0)
+        };
         let layout = Layout {
-            counts: [n_weights(n + m), if au { n_weights(n) } else { 0 }],
-            draw: [0, 1],
+            counts: [n_weights(n + m), nv, traces, traces, phi],
+            draw: [0, 1, 2, 3, 4],
+            zeroed: [false, false, true, true, true],
         };
         let k = s.k().transpose().as_slice().to_vec();
         Ok(Self {
@@ -375,9 +425,24 @@ impl Learners {
     pub fn wa(&self) -> &[f64] {
         self.batch.weights(0)
     }
-    /// V's weights, system after system (empty for Q-learning).
+    /// V's weights, system after system (empty for Q-learning and advantage learning).
     pub fn wv(&self) -> &[f64] {
         self.batch.weights(1)
+    }
+    /// With phi = "auto": the traces t_d and t_rg, per system A's weights then V's,
+    /// system after system (empty otherwise).
+    pub fn traces(&self) -> (&[f64], &[f64]) {
+        (self.batch.weights(2), self.batch.weights(3))
+    }
+    /// With phi = "auto": each system's phi_mix of its last step (0.0 before the first;
+    /// empty otherwise).
+    pub fn phi_auto(&self) -> &[f64] {
+        self.batch.weights(4)
+    }
+    /// Whether the update is not the paper's direct arithmetic (the `residual` module's).
+    fn is_residual(&self) -> bool {
+        self.config.method != Method::Direct
+            || self.config.algorithm == Algorithm::AdvantageLearning
     }
 
     fn dims(&self) -> (usize, usize) {
@@ -395,11 +460,12 @@ impl Learners {
         greedy
     }
 
-    /// Whether `learn` runs the column kernel (n <= 4 states, m <= 2 actions), which is
-    /// 10 to 20 times faster than the scalar loop of the other sizes.
+    /// Whether `learn` runs the column kernel (n <= 4 states, m <= 2 actions, the direct
+    /// method of advantage updating or Q-learning), which is 10 to 20 times faster than the
+    /// scalar loop of the other sizes and of the residual methods and advantage learning.
     pub fn has_column_kernel(&self) -> bool {
         let (n, m) = self.dims();
-        columns::supported(n, m)
+        columns::supported(n, m) && !self.is_residual()
     }
 
     /// K_hat of every system, (n_systems, m, n) row by row.
@@ -507,10 +573,15 @@ impl Learners {
         let mut undo = Undo::new(na, nv);
         let mut scratch = vec![0.0; m * n];
         let bound = self.batch.bound();
+        let (method, al) = (c.method, c.algorithm == Algorithm::AdvantageLearning);
+        let residual = self.is_residual();
+        let kdt = c.k * dt;
+        let mut rs = Step::new(na, if au { nv } else { 0 });
+        let mut traces = Traces::new(method, na + if au { nv } else { 0 });
         for step in 0..max_steps {
             let (mut sum, mut count, mut any_diverged) = (0.0, 0usize, false);
             let Split {
-                weights: [all_wa, all_wv],
+                weights: [all_wa, all_wv, all_td, all_trg, all_phi],
                 diverged,
                 streams,
             } = self.batch.split_mut();
@@ -520,6 +591,9 @@ impl Learners {
                     continue;
                 }
                 let (wa, wv) = undo.weights(i, au, all_wa, all_wv);
+                if residual {
+                    traces.set_phi(&mut rs, i, all_td, all_trg);
+                }
                 let st = &mut streams[i];
                 // The protocol's draws: x, the coin, the exploratory action.
                 let gp = &mut st[STREAM_PROTOCOL];
@@ -554,9 +628,21 @@ impl Learners {
                     let td = reward_rate - d * vx
                         + g * (cross + dt * quadratic(wv, &y))
                         + if dt > 0.0 { noise / dt } else { noise };
-                    learn_advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, td, rates);
                     let gn = &mut st[STREAM_NORMALIZE];
-                    normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+                    if residual {
+                        let t = residual::Td {
+                            td,
+                            y: &y,
+                            d,
+                            g,
+                            dt,
+                        };
+                        rs.advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, t, alpha, c.beta);
+                        rs.normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+                    } else {
+                        learn_advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, td, rates);
+                        normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+                    }
                 } else {
                     // Eq. 7: Q(x, u) <- R + g max_u' Q(x', u'), at the greedy u'.
                     for (k, v) in y.iter_mut().enumerate() {
@@ -564,15 +650,34 @@ impl Learners {
                             + dot(&bd_rows[k * m..(k + 1) * m], u);
                     }
                     let r = s.reward(x, u) + noise;
-                    learn_q(&mut greedy, wa, &z, &mut zg, &y, r, g, alpha);
+                    if al {
+                        let direct = method == Method::Direct;
+                        rs.advantage_learning(
+                            &mut greedy,
+                            wa,
+                            &z,
+                            &mut zg,
+                            &y,
+                            r,
+                            g,
+                            kdt,
+                            alpha,
+                            direct,
+                        );
+                    } else if residual {
+                        rs.q(&mut greedy, wa, &z, &mut zg, &y, r, g, alpha);
+                    } else {
+                        learn_q(&mut greedy, wa, &z, &mut zg, &y, r, g, alpha);
+                    }
                 }
                 let within = |w: &[f64]| w.iter().all(|v| v.abs() <= bound);
-                if !(within(wa) && within(wv)) {
+                if !(within(wa) && within(wv) && traces.next(&rs, i, all_td, all_trg, within)) {
                     undo.restore(wa, wv);
                     diverged[i] = true;
                     any_diverged = true;
                     continue;
                 }
+                traces.commit(&rs, i, all_td, all_trg, all_phi);
                 if tol.is_some() {
                     let wa = &all_wa[i * na..(i + 1) * na];
                     sum += gain_error(&self.k, &mut greedy, wa, &mut scratch);
@@ -702,8 +807,13 @@ impl Learners {
         let (mut z, mut zg, mut zn) = (vec![0.0; p], vec![0.0; p], vec![0.0; p]);
         let (mut d, mut sum, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         let mut undo = Undo::new(na, nv);
+        let (method, al) = (c.method, c.algorithm == Algorithm::AdvantageLearning);
+        let residual = self.is_residual();
+        let kdt = c.k * dt;
+        let mut rs = Step::new(na, if au { nv } else { 0 });
+        let mut traces = Traces::new(method, na + if au { nv } else { 0 });
         let Split {
-            weights: [all_wa, all_wv],
+            weights: [all_wa, all_wv, all_td, all_trg, all_phi],
             diverged,
             streams,
         } = self.batch.split_mut();
@@ -712,6 +822,9 @@ impl Learners {
                 continue;
             }
             let (wa, wv) = undo.weights(i, au, all_wa, all_wv);
+            if residual {
+                traces.set_phi(&mut rs, i, all_td, all_trg);
+            }
             let (xi, xn) = (&x[i * n..(i + 1) * n], &x_next[i * n..(i + 1) * n]);
             z[..n].copy_from_slice(xi);
             z[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
@@ -730,6 +843,11 @@ impl Learners {
                         sum[k] = xn[k] + xi[k];
                     }
                     let dv = 0.5 * bilinear(wv, &d, &sum);
+                    if residual {
+                        for (k, yk) in y.iter_mut().enumerate() {
+                            *yk = d[k] / dt;
+                        }
+                    }
                     (r + g * dv + g_minus_1 * vx) / dt
                 } else {
                     // Update 14: r + ln(gamma) V(x) + V'(x) dx/dt, dx/dt = Ax + Bu.
@@ -740,16 +858,42 @@ impl Learners {
                     }
                     r + ln_gamma * vx + bilinear(wv, xi, &y)
                 };
-                learn_advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, td, rates);
                 let gn = &mut streams[i][STREAM_NORMALIZE];
-                normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+                if residual {
+                    // grad_wv td in the scaled model, y = (x' - x)/dt (dx/dt at dt = 0).
+                    let d = if dt > 0.0 { -g_minus_1 / dt } else { -ln_gamma };
+                    let t = residual::Td {
+                        td,
+                        y: &y,
+                        d,
+                        g,
+                        dt,
+                    };
+                    rs.advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, t, alpha, c.beta);
+                    rs.normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+                } else {
+                    learn_advantage(&mut greedy, wa, wv, &z, &mut zg, aref_old, td, rates);
+                    normalize_drawn(&mut greedy, wa, gn, norms, &mut zn, &mut zg, omega);
+                }
+            } else if al {
+                zg[..n].copy_from_slice(xi);
+                greedy.action(wa, &mut zg);
+                let direct = method == Method::Direct;
+                rs.advantage_learning(&mut greedy, wa, &z, &mut zg, xn, r, g, kdt, alpha, direct);
+            } else if residual {
+                rs.q(&mut greedy, wa, &z, &mut zg, xn, r, g, alpha);
             } else {
                 learn_q(&mut greedy, wa, &z, &mut zg, xn, r, g, alpha);
             }
-            if !(all_finite(wa) && all_finite(wv)) {
+            if !(all_finite(wa)
+                && all_finite(wv)
+                && traces.next(&rs, i, all_td, all_trg, all_finite))
+            {
                 undo.restore(wa, wv);
                 diverged[i] = true;
+                continue;
             }
+            traces.commit(&rs, i, all_td, all_trg, all_phi);
         }
         self.batch.add_steps(1);
         Ok(())
@@ -768,8 +912,12 @@ impl Learners {
         let omega = self.config.omega;
         let (mut zn, mut zg) = (vec![0.0; n + m], vec![0.0; n + m]);
         let mut saved = vec![0.0; na];
+        let residual = self.is_residual();
+        let nv = n_weights(n);
+        let mut rs = Step::new(na, nv);
+        let traces = Traces::new(self.config.method, na + nv);
         let Split {
-            weights: [all_wa, _],
+            weights: [all_wa, _, all_td, all_trg, _],
             diverged,
             ..
         } = self.batch.split_mut();
@@ -781,7 +929,13 @@ impl Learners {
             saved.copy_from_slice(wa);
             zn[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
             zn[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
-            normalize_at(&mut greedy, wa, &zn, &mut zg, omega);
+            if residual {
+                // The phi_mix the next step would take (the traces are not changed).
+                traces.set_phi(&mut rs, i, all_td, all_trg);
+                rs.normalize(&mut greedy, wa, &zn, &mut zg, omega);
+            } else {
+                normalize_at(&mut greedy, wa, &zn, &mut zg, omega);
+            }
             if !all_finite(wa) {
                 wa.copy_from_slice(&saved);
                 diverged[i] = true;
@@ -803,7 +957,7 @@ impl Learners {
         let mut zg = vec![0.0; n + m];
         let mut out = Vec::with_capacity(self.n_systems() * m);
         let Split {
-            weights: [wa, _],
+            weights: [wa, ..],
             streams,
             ..
         } = self.batch.split_mut();
@@ -896,13 +1050,29 @@ impl Learners {
 /// The saved state ([`Batched::save`]) holds A's (or Q's) weights, then V's, as
 /// little-endian f64, the diverged flags, the generators and the step count: the 1-D
 /// learners' format.
-impl Batched<2> for Learners {
-    fn batch(&self) -> &Batch<2> {
+impl Batched<5> for Learners {
+    fn batch(&self) -> &Batch<5> {
         &self.batch
     }
 
-    fn batch_mut(&mut self) -> &mut Batch<2> {
+    fn batch_mut(&mut self) -> &mut Batch<5> {
         &mut self.batch
+    }
+
+    /// [`Batch::restore`], and with phi = "auto" each system's last phi_mix in [0, 1].
+    fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
+        let total: usize = (0..5).map(|j| self.batch.weights(j).len()).sum();
+        let n_phi = self.phi_auto().len();
+        if saved.weights.len() == total * 8 {
+            let tail = &saved.weights[(total - n_phi) * 8..];
+            for c in tail.chunks_exact(8) {
+                let v = f64::from_le_bytes(c.try_into().expect("8 bytes"));
+                if !(0.0..=1.0).contains(&v) {
+                    return Err(format!("the state holds a phi_mix {v}, not in [0, 1]"));
+                }
+            }
+        }
+        self.batch.restore(saved)
     }
 }
 
@@ -1171,6 +1341,7 @@ fn bilinear(w: &[f64], x: &[f64], y: &[f64]) -> f64 {
 }
 
 mod columns;
+mod residual;
 
 #[cfg(test)]
 mod tests {
@@ -1198,6 +1369,8 @@ mod tests {
             normalizations_per_step: 1,
             seed: 0,
             maximizer: Reading::Linear,
+            method: Method::Direct,
+            k: 1.0,
         }
     }
 
@@ -1284,11 +1457,27 @@ mod tests {
         let eye = nalgebra::DMatrix::identity(2, 2);
         let r = nalgebra::DMatrix::from_element(1, 1, 20.0);
         let sys = Arc::new(LinearQuadratic::new(a, b, eye, r, None, 0.1, 0.9).unwrap());
+        for method in [
+            Method::Direct,
+            Method::Residual(Phi::Fixed(0.25)),
+            Method::Residual(Phi::Auto {
+                mu: 0.1,
+                trace: 0.01,
+            }),
+            Method::ResidualGradient,
+        ] {
+            optimum_is_a_fixed_point(sys.clone(), method);
+        }
+    }
+
+    /// The optimum zeroes every residual (11's, 13's), so it is a fixed point of each method.
+    fn optimum_is_a_fixed_point(sys: Arc<LinearQuadratic>, method: Method) {
         let mut c = config(Algorithm::AdvantageUpdating, Preset::Paper, 0.1, 3);
         c.system = sys.clone();
         c.alpha = 0.01;
         c.beta = 0.01;
         c.omega = 0.01;
+        c.method = method;
         let mut l = Learners::new(c).unwrap();
         let wa: Vec<f64> = weights_of(&sys.advantage_matrix())
             .iter()
@@ -1386,10 +1575,26 @@ mod tests {
 
     #[test]
     fn update_on_the_protocols_transitions_is_a_step_of_learn() {
+        let methods = [
+            Method::Direct,
+            Method::Residual(Phi::Fixed(0.3)),
+            Method::Residual(Phi::Auto {
+                mu: 0.1,
+                trace: 0.05,
+            }),
+            Method::ResidualGradient,
+        ];
+        for method in methods {
+            update_is_a_step_of_learn(method);
+        }
+    }
+
+    fn update_is_a_step_of_learn(method: Method) {
         let cases = [
             (Algorithm::AdvantageUpdating, Preset::DoubleIntegrator, 0.03),
             (Algorithm::AdvantageUpdating, Preset::DoubleIntegrator, 0.0),
             (Algorithm::QLearning, Preset::DoubleIntegrator, 0.1),
+            (Algorithm::AdvantageLearning, Preset::DoubleIntegrator, 0.1),
             (
                 Algorithm::AdvantageUpdating,
                 Preset::Random {
@@ -1404,6 +1609,8 @@ mod tests {
             let mut c = config(alg, preset, dt, 6);
             c.normalizations_per_step = 2;
             c.alpha = 0.1;
+            c.method = method;
+            c.k = 3.0;
             let mut a = Learners::new(c.clone()).unwrap();
             a.learn(50, None).unwrap();
             let mut b = a.clone();
@@ -1415,9 +1622,11 @@ mod tests {
                 } else {
                     b.update(&x, &u, &rate, None).unwrap();
                 }
-                if alg == Algorithm::QLearning {
+                if alg != Algorithm::AdvantageUpdating {
                     // The same arithmetic on the same numbers.
                     assert_eq!(a.wa(), b.wa());
+                    assert_eq!(a.traces(), b.traces());
+                    assert_eq!(a.phi_auto(), b.phi_auto());
                 } else {
                     // learn's temporal difference is written in the scaled model.
                     assert_close(a.wa(), b.wa(), 1e-12);
@@ -1426,6 +1635,10 @@ mod tests {
                 // The weights agree to rounding only: carry on from the same ones.
                 b.batch.weights_mut(0).copy_from_slice(a.wa());
                 b.batch.weights_mut(1).copy_from_slice(a.wv());
+                for j in 2..5 {
+                    let w = a.batch.weights(j).to_vec();
+                    b.batch.weights_mut(j).copy_from_slice(&w);
+                }
                 // update draws the normalizing updates as learn does, and nothing else.
                 for i in 0..6 {
                     let st = |l: &Learners, k| rng::state(&l.batch.streams()[i][k]);
@@ -1648,9 +1861,54 @@ mod tests {
     }
 
     #[test]
+    fn advantage_learning_refuses_dt_0_and_a_bad_k() {
+        let mut c = config(
+            Algorithm::AdvantageLearning,
+            Preset::DoubleIntegrator,
+            0.0,
+            2,
+        );
+        assert_eq!(Learners::new(c.clone()).unwrap_err().name, "dt");
+        c.system = Arc::new(Preset::DoubleIntegrator.build(0.1, 0.9).unwrap());
+        for k in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e-320] {
+            c.k = k;
+            assert_eq!(Learners::new(c.clone()).unwrap_err().name, "k", "{k}");
+        }
+        c.k = 2.0;
+        c.method = Method::Residual(Phi::Fixed(2.0));
+        assert_eq!(Learners::new(c).unwrap_err().name, "phi");
+    }
+
+    #[test]
+    fn advantage_learning_with_k_dt_1_is_q_learning() {
+        let mut q = config(Algorithm::QLearning, Preset::DoubleIntegrator, 0.1, 8);
+        q.alpha = 0.5;
+        let mut al = q.clone();
+        al.algorithm = Algorithm::AdvantageLearning;
+        al.k = 10.0;
+        let (mut q, mut al) = (Learners::new(q).unwrap(), Learners::new(al).unwrap());
+        assert_eq!(q.wa(), al.wa());
+        q.learn(30, None).unwrap();
+        al.learn(30, None).unwrap();
+        assert_close(q.wa(), al.wa(), 1e-12);
+    }
+
+    #[test]
     fn a_saved_state_continues_bit_for_bit_and_bad_states_change_nothing() {
-        for alg in [Algorithm::AdvantageUpdating, Algorithm::QLearning] {
+        let auto = Method::Residual(Phi::Auto {
+            mu: 0.1,
+            trace: 0.01,
+        });
+        for (alg, method) in [
+            (Algorithm::AdvantageUpdating, Method::Direct),
+            (Algorithm::QLearning, Method::Direct),
+            (Algorithm::AdvantageUpdating, auto),
+            (Algorithm::QLearning, auto),
+            (Algorithm::AdvantageLearning, auto),
+        ] {
             let mut c = config(alg, Preset::DoubleIntegrator, 0.1, 5);
+            c.method = method;
+            c.alpha = 0.1;
             c.reward_noise_std = 0.2;
             let mut a = Learners::new(c.clone()).unwrap();
             a.learn(100, None).unwrap();
@@ -1665,6 +1923,7 @@ mod tests {
                 (a.wa(), a.wv(), a.steps_taken()),
                 (b.wa(), b.wv(), b.steps_taken())
             );
+            assert_eq!(a.save(), b.save());
             assert_eq!(a.act(&[0.2; 10], true), b.act(&[0.2; 10], true));
             let state = b.save();
             let mut short = saved.clone();
