@@ -261,13 +261,15 @@ class NumpyLQLearner:
             grad_td = (self.g * self.value_features(xn) - phi_v) / self.dt
             td = r / self.dt + self.form(wv, grad_td)
             delta = aref_old + td - self.form(wa, phi)
-            new_a = wa + (alpha * delta)[:, None] * (phi - mix * phi_g)
-            # Update 12: V(x) toward V(x) + (A_ref_new - A_ref_old) / alpha, at rate beta.
-            aref_new = self.quadratic(new_a, np.concatenate([x, self.greedy(new_a, x)], axis=1))
-            dv_d = (self.beta * (aref_new - aref_old) / alpha)[:, None] * phi_v
+            da = (alpha * delta)[:, None] * phi
+            new_a = wa + da - (alpha * delta)[:, None] * mix * phi_g
+            # Update 12's direct change, the one the direct A step makes (Baird's mix takes
+            # both whole changes from the same weights).
+            wd = wa + da
+            aref_d = self.quadratic(wd, np.concatenate([x, self.greedy(wd, x)], axis=1))
+            dv_d = (self.beta * (aref_d - aref_old) / alpha)[:, None] * phi_v
             dv_rg = -(self.beta * delta)[:, None] * grad_td
             new_v = wv + (1.0 - mix) * dv_d + mix * dv_rg
-            da = (alpha * delta)[:, None] * phi
             self.traces(
                 np.concatenate([da, dv_d], axis=1),
                 np.concatenate([da - (alpha * delta)[:, None] * phi_g, dv_rg], axis=1),

@@ -190,3 +190,75 @@ def test_one_advantage_update_is_the_1d_rust_learners() -> None:
         ours.wa, np.stack([theirs.w2, theirs.w3, theirs.w4], axis=1), rtol=1e-10, atol=1e-13
     )
     assert not np.allclose(ours.wa, np.stack([w2, w3, w4], axis=1))
+
+
+def _matrices(w: np.ndarray, k: int) -> np.ndarray:
+    """The symmetric matrices of upper-triangle weights (the inverse of weights_of)."""
+    i, j = np.triu_indices(k)
+    m = np.zeros((len(w), k, k))
+    m[:, i, j] = np.where(i == j, w, w / 2)
+    m[:, j, i] = m[:, i, j]
+    return m
+
+
+@pytest.mark.parametrize(
+    ("name", "advantage", "method", "phi"),
+    [v for v in bench.LEARNERS if v[2] != "direct" or v[1] == "al"],
+    ids=[v[0] for v in bench.LEARNERS if v[2] != "direct" or v[1] == "al"],
+)
+def test_the_numpy_residual_forms_are_the_rust_learners(
+    name: str, advantage: bool | str, method: str, phi: float | str | None
+) -> None:
+    # The benchmark's NumPy versions of Baird's residual forms and of advantage learning do
+    # the Rust learners' arithmetic: a few updates from the same weights and transitions
+    # (clipped greedy actions included), with the normalizing update 13 at a fixed phi.
+    s = double_integrator(0.1)
+    n, rng = 5, np.random.default_rng(4)
+    ours = bench.numpy_learner(s, n, advantage, method=method, phi=phi)
+    theirs = bench.rust_learner(s, n, advantage, method=method, phi=phi)
+    if advantage is True:
+        theirs = AdvantageUpdating(
+            n,
+            system=s,
+            alpha=ours.alpha,
+            beta=ours.beta,
+            omega=ours.omega,
+            normalizations_per_step=0,
+            **bench._options(method, phi),
+        )
+    mats = []
+    for i in range(n):
+        a = rng.uniform(-1.0, 1.0, (3, 3))
+        m = (a + a.T) / 2
+        m[2, 2] = -1.5 if i < 3 else -0.05  # the last two systems' greedy actions clip
+        mats.append(m)
+    ours.wa = np.array([weights_of(m) for m in mats])
+    matrices = "q_matrices" if advantage is False else "advantage_matrices"
+    setattr(theirs, matrices, _matrices(ours.wa, 3))
+    if advantage is True:
+        ours.wv = np.array([weights_of(-np.eye(2) * c) for c in rng.uniform(1, 3, n)])
+        theirs.value_matrices = _matrices(ours.wv, 2)
+    normalize = advantage is True and phi != "auto"
+    moved = False
+    for _ in range(8 if phi == "auto" else 3):
+        x, u = rng.uniform(-1.0, 1.0, (n, 2)), rng.uniform(-1.0, 1.0, (n, 1))
+        xn, r = s.step(x, u)
+        zs = rng.uniform(-1.0, 1.0, (n, 3)) if normalize else None
+        used = ours.mix()
+        moved |= bool((used > ours.mu).any())
+        ours.update(x, u, r, xn, zs)
+        theirs.update(x, u, r, xn)
+        if normalize:
+            theirs.normalize(zs[:, :2], zs[:, 2:])
+        scale = np.abs(ours.wa).max()
+        np.testing.assert_allclose(
+            _matrices(ours.wa, 3), getattr(theirs, matrices), rtol=0, atol=1e-11 * scale
+        )
+        if advantage is True:
+            np.testing.assert_allclose(
+                _matrices(ours.wv, 2), theirs.value_matrices, rtol=0, atol=1e-11 * scale
+            )
+    if phi == "auto":
+        # The phi of the last step (Baird's rule from the traces before it).
+        np.testing.assert_allclose(used, theirs.phi_auto, rtol=0, atol=1e-9)
+        assert moved  # the rule moved some phi off its floor, mu, at some step

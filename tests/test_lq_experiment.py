@@ -117,7 +117,7 @@ def test_an_lq_table_round_trips_through_csv(tmp_path: Path) -> None:
 def test_the_optimum_is_a_fixed_point_where_the_box_does_not_bind(name: str, dt: float) -> None:
     s = lq_system(name, dt)
     for alg in experiments.ALGORITHMS:
-        if alg == "q_learning" and dt == 0:
+        if alg != "advantage_updating" and dt == 0:
             continue
         w = meanfield.optimal_weights(s, alg)
         g = meanfield.expected_update(s, alg, w, n_samples=5_000)
