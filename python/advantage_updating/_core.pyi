@@ -347,12 +347,14 @@ class AdvantageUpdating:
           wa += alpha delta (phi(x, u) - phi(x, u*(x))), wv += -beta delta grad_wv td
           (update 12's direct term is absent); normalization 13 descends A_ref(xn)^2 / 2:
           wa += -omega A_ref(xn) phi(xn, u*(xn));
-        - ``"residual"``: the mix (1 - phi) direct + phi residual gradient of each update, both whole
-          changes from the same weights (update 12's direct change the one the direct A step makes),
-          phi in [0, 1] fixed, or ``"auto"`` (the default with ``"residual"``): per system, traces
-          t_d, t_rg of the direct and residual-gradient changes (t <- (1 - trace) t + trace dw,
-          ``trace`` in (0, 1]) give phi0 = 0 if t_d . t_rg >= 0, else t_d . t_rg / (t_d . t_rg - t_rg
-          . t_rg), and phi = min(1, phi0 + ``mu``), ``mu`` in [0, 1] (Baird 1995, section 5); ``mu`` and ``trace`` are used with "auto" only.
+        - ``"residual"``: the mix (1 - phi) direct + phi residual gradient of each update,
+          both whole changes from the same weights (update 12's direct change the one the
+          direct A step makes), phi in [0, 1] fixed, or ``"auto"`` (the default with
+          ``"residual"``): per system, traces t_d, t_rg of the direct and residual-gradient
+          changes (t <- (1 - trace) t + trace dw, ``trace`` in (0, 1]) give phi0 = 0 if
+          t_d . t_rg >= 0, else t_d . t_rg / (t_d . t_rg - t_rg . t_rg), and
+          phi = min(1, phi0 + ``mu``), ``mu`` in [0, 1] (Baird 1995, section 5); ``mu`` and
+          ``trace`` are used with "auto" only.
 
         Gradients of the maximum A_ref are taken at the greedy action held fixed (Danskin):
         exact wherever the maximizer is unique and unclipped or (m = 1) clipped at a bound.
