@@ -59,6 +59,16 @@ LOOPS = {
             sol.advantage([0.5], [0.25])
             sol.value(np.arange(3))
     """,
+    # Issue 24: the n-dimensional batch's float64 actions were tried as float32 first, and
+    # the failed attempt's message (a dtype formatted) swallowed the interrupt.
+    "n-dimensional vector env step, float64 actions": """
+        env = au.LinearQuadraticVectorEnv(4, system="double_integrator")
+        env.reset(seed=0)
+        a = np.zeros((4, 1))
+        READY
+        while True:
+            env.step(a)
+    """,
     "one long learn": """
         learners = au.AdvantageUpdating(n_systems=100_000)
         READY
@@ -75,9 +85,9 @@ def default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def run_and_interrupt(body: str) -> tuple[float, int, str]:
-    """Starts ``body`` in a fresh interpreter, sends SIGINT once it is in its loop, and
-    returns (seconds from the signal to the exit, exit code, stderr)."""
+def run_and_interrupt(body: str, delay: float = 0.3) -> tuple[float, int, str]:
+    """Starts ``body`` in a fresh interpreter, sends SIGINT ``delay`` seconds after it is in
+    its loop, and returns (seconds from the signal to the exit, exit code, stderr)."""
     code = SETUP + textwrap.dedent(body).replace("READY", "print('ready', flush=True)")
     p = subprocess.Popen(
         [sys.executable, "-c", code],
@@ -88,7 +98,7 @@ def run_and_interrupt(body: str) -> tuple[float, int, str]:
     )
     try:
         assert p.stdout is not None and p.stdout.readline() == "ready\n"
-        time.sleep(0.3)
+        time.sleep(delay)
         start = time.monotonic()
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=10)
@@ -109,3 +119,31 @@ def test_ctrl_c_stops_a_loop_of_calls_promptly(case: str) -> None:
         assert "Exception ignored" not in err, err
         assert code != 0
         assert seconds < 2.0, seconds
+
+
+# Issue 24: n-dimensional `learn` chunked its work by a count of system-updates, so the work
+# between two checks grew as (n + m)^3: 4.5 s at n = 8, m = 3; 25 s at n = 16, m = 8; 400 s
+# at n = m = 32. The column kernel (n <= 4, m <= 2) is sized by time, the scalar loop checks
+# within its steps; 5,000 systems at n = m = 32 make one time step (with tol) about 2 s.
+LEARN_SIZES = [(4, 2, 100_000), (8, 3, 1000), (16, 8, 1000), (32, 32, 1), (32, 32, 5000)]
+
+
+@pytest.mark.parametrize(("n", "m", "n_systems"), LEARN_SIZES)
+@pytest.mark.parametrize("algorithm", ["AdvantageUpdating", "QLearning"])
+def test_ctrl_c_stops_n_dimensional_learn_at_every_size(
+    n: int, m: int, n_systems: int, algorithm: str
+) -> None:
+    # Small rates: no system diverges (which would end the run).
+    rates = "alpha=1e-6" + (", beta=1e-6, omega=1e-6" if algorithm == "AdvantageUpdating" else "")
+    body = f"""
+        system = au.LinearQuadratic.preset("random", n_states={n}, n_actions={m}, dt=0.1)
+        learners = au.{algorithm}({n_systems}, system=system, {rates})
+        READY
+        learners.learn(10**9, tol=1e-12)
+    """
+    for delay in (0.3, 1.1):
+        seconds, code, err = run_and_interrupt(body, delay)
+        lines = err.strip().splitlines()
+        assert lines and lines[-1].startswith("KeyboardInterrupt"), err
+        assert code != 0
+        assert seconds < 2.0, (n, m, n_systems, delay, seconds)

@@ -47,6 +47,33 @@ pub(crate) fn check_finite_scalar(name: &str, v: f64) -> PyResult<f64> {
 /// Runs `f`, turning a panic (a bug: inputs are validated before the core sees them) into
 /// an ordinary RuntimeError, which `except Exception` catches, instead of pyo3's
 /// PanicException, which derives from BaseException.
+/// Runs `f` (a construction or a learning run, given a cancellation hook) without the GIL,
+/// checking for Ctrl-C in the hook: a KeyboardInterrupt (or whatever a signal handler
+/// raised) is raised as is, whatever `f` returned after it stopped; a refused argument as
+/// `value_error` makes it.
+pub(crate) fn interruptible<T: Send>(
+    py: Python<'_>,
+    f: impl FnOnce(crate::systems::Interrupt<'_>) -> Result<T, ParamError> + Send,
+) -> PyResult<T> {
+    let pending: std::sync::Mutex<Option<PyErr>> = std::sync::Mutex::new(None);
+    let out = py.detach(|| {
+        let check = || {
+            Python::attach(|py| match py.check_signals() {
+                Ok(()) => false,
+                Err(e) => {
+                    *pending.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                    true
+                }
+            })
+        };
+        no_panic(|| f(&check))
+    });
+    if let Some(e) = pending.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        return Err(e);
+    }
+    out?.map_err(value_error)
+}
+
 pub(crate) fn no_panic<T>(f: impl FnOnce() -> T) -> PyResult<T> {
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|payload| {
         let what = payload

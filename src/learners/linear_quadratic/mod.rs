@@ -77,7 +77,7 @@ use super::stopping::Stop;
 use super::streams::{N_STREAMS, STREAM_ACT, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL};
 use crate::error::ParamError;
 use crate::rng::{self, Generator};
-use crate::systems::LinearQuadratic;
+use crate::systems::{Interrupt, LinearQuadratic};
 
 /// Which of the paper's two algorithms.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -453,6 +453,24 @@ impl Learners {
         max_steps: u64,
         tol: Option<f64>,
     ) -> Result<(u64, Option<Stop>), ParamError> {
+        self.learn_interruptible(max_steps, tol, &|| false)
+    }
+
+    /// [`Self::learn`] with a cancellation hook for the scalar loop, whose time step costs
+    /// O((n + m)^3) per system: `interrupt` is called at most every [`CHECK_INTERVAL`] of
+    /// work, between time steps and, within a long time step, between systems. When it
+    /// returns true the call returns the whole time steps done so far (a step it stopped
+    /// in is undone: every system's weights, flags and generators put back from a journal
+    /// of what the step changed), so an interrupted run is, to the bit, a run of fewer
+    /// steps. A journal that cannot be allocated only defers the stop to the step's end.
+    /// The column kernel's steps are short (under 0.3 us per system): it calls no hook,
+    /// and its caller bounds the work per call by time.
+    pub fn learn_interruptible(
+        &mut self,
+        max_steps: u64,
+        tol: Option<f64>,
+        interrupt: Interrupt<'_>,
+    ) -> Result<(u64, Option<Stop>), ParamError> {
         if let Some(t) = tol {
             check_tol(t)?;
         }
@@ -507,7 +525,17 @@ impl Learners {
         let mut undo = Undo::new(na, nv);
         let mut scratch = vec![0.0; m * n];
         let bound = self.batch.bound();
+        let mut clock = Clock::new(interrupt);
+        // The first step keeps a journal; later ones only when a step is long enough for
+        // the hook to be due within it.
+        let mut journal = Journal::default();
+        let mut keep_journal = true;
         for step in 0..max_steps {
+            if clock.stop() {
+                return Ok((step, None));
+            }
+            let started = std::time::Instant::now();
+            journal.start(keep_journal);
             let (mut sum, mut count, mut any_diverged) = (0.0, 0usize, false);
             let Split {
                 weights: [all_wa, all_wv],
@@ -515,11 +543,16 @@ impl Learners {
                 streams,
             } = self.batch.split_mut();
             for i in 0..self.config.n_systems {
+                if i % 8 == 7 && journal.usable() && clock.stop() {
+                    journal.roll_back((na, nv), all_wa, all_wv, diverged, streams);
+                    return Ok((step, None));
+                }
                 if diverged[i] {
                     any_diverged = true;
                     continue;
                 }
                 let (wa, wv) = undo.weights(i, au, all_wa, all_wv);
+                journal.record(i, wa, wv, &streams[i]);
                 let st = &mut streams[i];
                 // The protocol's draws: x, the coin, the exploratory action.
                 let gp = &mut st[STREAM_PROTOCOL];
@@ -580,6 +613,7 @@ impl Learners {
                 }
             }
             self.batch.add_steps(1);
+            keep_journal = started.elapsed() > CHECK_INTERVAL / 4;
             if let Some(t) = tol
                 && let Some(why) = Stop::after_step(any_diverged, sum, count, t)
             {
@@ -970,6 +1004,104 @@ fn dot(r: &[f64], v: &[f64]) -> f64 {
     r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>()
 }
 
+/// The most work between two calls of `learn`'s interrupt hook.
+pub const CHECK_INTERVAL: std::time::Duration = std::time::Duration::from_millis(20);
+
+/// Calls an interrupt hook when [`CHECK_INTERVAL`] has passed since the last call.
+struct Clock<'a> {
+    interrupt: Interrupt<'a>,
+    last: std::time::Instant,
+}
+
+impl<'a> Clock<'a> {
+    fn new(interrupt: Interrupt<'a>) -> Self {
+        Self {
+            interrupt,
+            last: std::time::Instant::now(),
+        }
+    }
+
+    /// Whether the hook, if due, asks to stop.
+    fn stop(&mut self) -> bool {
+        if self.last.elapsed() < CHECK_INTERVAL {
+            return false;
+        }
+        self.last = std::time::Instant::now();
+        (self.interrupt)()
+    }
+}
+
+/// What the systems of the current time step held before it, system by system, to undo a
+/// step that was interrupted: their weights, generators (their flags were all clear, as
+/// diverged systems are skipped). Grown fallibly: when it cannot grow it is dropped, and
+/// the step can no longer be undone ([`Journal::usable`]).
+#[derive(Default)]
+struct Journal {
+    on: bool,
+    systems: Vec<usize>,
+    a: Vec<f64>,
+    v: Vec<f64>,
+    streams: Vec<[Generator; N_STREAMS]>,
+}
+
+impl Journal {
+    /// Starts a time step, keeping a journal of it or not (then freeing it).
+    fn start(&mut self, keep: bool) {
+        if keep {
+            self.on = true;
+            self.systems.clear();
+            self.a.clear();
+            self.v.clear();
+            self.streams.clear();
+        } else if self.on || self.a.capacity() > 0 {
+            *self = Self::default();
+        }
+    }
+
+    /// Whether the current step can be undone.
+    fn usable(&self) -> bool {
+        self.on
+    }
+
+    /// Notes system `i`'s state before its update.
+    fn record(&mut self, i: usize, wa: &[f64], wv: &[f64], streams: &[Generator; N_STREAMS]) {
+        if !self.on {
+            return;
+        }
+        let grown = self.systems.try_reserve(1).is_ok()
+            && self.a.try_reserve(wa.len()).is_ok()
+            && self.v.try_reserve(wv.len()).is_ok()
+            && self.streams.try_reserve(1).is_ok();
+        if !grown {
+            *self = Self::default();
+            return;
+        }
+        self.systems.push(i);
+        self.a.extend_from_slice(wa);
+        self.v.extend_from_slice(wv);
+        self.streams.push(streams.clone());
+    }
+
+    /// Puts back every recorded system's state (`na`, `nv` weights each; `nv` = 0 for
+    /// Q-learning's empty V).
+    fn roll_back(
+        &self,
+        (na, nv): (usize, usize),
+        wa: &mut [f64],
+        wv: &mut [f64],
+        diverged: &mut [bool],
+        streams: &mut [[Generator; N_STREAMS]],
+    ) {
+        let nv = if wv.is_empty() { 0 } else { nv };
+        for (k, &i) in self.systems.iter().enumerate() {
+            wa[i * na..(i + 1) * na].copy_from_slice(&self.a[k * na..(k + 1) * na]);
+            wv[i * nv..(i + 1) * nv].copy_from_slice(&self.v[k * nv..(k + 1) * nv]);
+            streams[i] = self.streams[k].clone();
+            diverged[i] = false;
+        }
+    }
+}
+
 /// One system's weights as they were before an update, to undo an update that diverged.
 struct Undo {
     a: Vec<f64>,
@@ -1337,6 +1469,37 @@ mod tests {
         big.learn(300, None).unwrap();
         let na = n_weights(3);
         assert_eq!(a.wa()[..5 * na], big.wa()[..5 * na]);
+    }
+
+    #[test]
+    fn an_interrupted_learn_is_a_shorter_run_to_the_bit() {
+        // The scalar kernel, with steps long enough (tens of ms) for the hook to be due
+        // within one: the interrupted step is undone from the journal.
+        let preset = Preset::Random {
+            n_states: 8,
+            n_actions: 3,
+            seed: 1,
+        };
+        for alg in [Algorithm::AdvantageUpdating, Algorithm::QLearning] {
+            for (stop_at, tol) in [(1, None), (3, None), (2, Some(1e-12))] {
+                let c = Config {
+                    reward_noise_std: 0.1,
+                    ..config(alg, preset, 0.03, 40_000)
+                };
+                let mut a = Learners::new(c.clone()).unwrap();
+                let calls = std::cell::Cell::new(0);
+                let hook = || {
+                    calls.set(calls.get() + 1);
+                    calls.get() >= stop_at
+                };
+                let (done, why) = a.learn_interruptible(1000, tol, &hook).unwrap();
+                assert!(done < 1000 && why.is_none() && calls.get() == stop_at);
+                assert_eq!(a.steps_taken(), done);
+                let mut b = Learners::new(c).unwrap();
+                b.learn(done, tol).unwrap();
+                assert!(a.save() == b.save(), "{alg:?} stopped after {done} steps");
+            }
+        }
     }
 
     /// The protocol's transition of every system for the next time step of `l`, drawn from

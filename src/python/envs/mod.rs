@@ -114,6 +114,52 @@ fn seed_masked(
     Ok(())
 }
 
+/// Actions as agents send them: float32 (SB3, gymnasium's Box samples) or float64, a
+/// `D`-dimensional array (1-d for `LQRVectorEnv`, one row per sub-environment for
+/// `LinearQuadraticVectorEnv`).
+enum ActionArray<'py, D: numpy::ndarray::Dimension> {
+    F32(numpy::PyReadonlyArray<'py, f32, D>),
+    F64(numpy::PyReadonlyArray<'py, f64, D>),
+}
+
+impl<'py, D: numpy::ndarray::Dimension> ActionArray<'py, D> {
+    /// The actions a vector env hands over (a float32 or float64 array of `D`'s
+    /// dimensionality in native byte order), told apart by dtype number: trying one typed
+    /// extraction after another would format a dtype in the failed attempt's message,
+    /// which runs Python code and would swallow a pending Ctrl-C.
+    fn read(ob: &Bound<'py, PyAny>) -> PyResult<Self> {
+        use numpy::npyffi::NPY_TYPES;
+        use numpy::{
+            PyArray, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods,
+        };
+        let ndim = D::NDIM.unwrap_or(0);
+        let refuse = || {
+            PyTypeError::new_err(format!(
+                "actions must be a {ndim}-d float32 or float64 array in native byte order"
+            ))
+        };
+        let a = ob.cast::<PyUntypedArray>().map_err(|_| refuse())?;
+        let dtype = a.dtype();
+        if a.ndim() != ndim || dtype.is_native_byteorder() == Some(false) {
+            return Err(refuse());
+        }
+        // SAFETY: the element type and dimensionality were just checked.
+        unsafe {
+            if dtype.num() == NPY_TYPES::NPY_FLOAT as i32 {
+                Ok(Self::F32(
+                    a.cast_unchecked::<PyArray<f32, D>>().try_readonly()?,
+                ))
+            } else if dtype.num() == NPY_TYPES::NPY_DOUBLE as i32 {
+                Ok(Self::F64(
+                    a.cast_unchecked::<PyArray<f64, D>>().try_readonly()?,
+                ))
+            } else {
+                Err(refuse())
+            }
+        }
+    }
+}
+
 /// A step's actions as agents send them: float32 (SB3, gymnasium's Box samples) or
 /// float64, row by row.
 enum Actions<'a> {

@@ -1,62 +1,19 @@
 //! Bindings of the paper's 1-D batch (`crate::envs::paper_vector`): `LQRVectorEnvCore`,
 //! numpy arrays in, fresh numpy arrays out, one Rust loop per call.
 
-use numpy::npyffi::NPY_TYPES;
-use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyArrayDescrMethods, PyArrayMethods, PyReadonlyArray1,
-    PyUntypedArray, PyUntypedArrayMethods,
-};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
 use super::super::value_error;
-use super::{Actions, batch_methods, config_getters, step_batch, vector_env_error};
+use super::{ActionArray, Actions, batch_methods, config_getters, step_batch, vector_env_error};
 use crate::envs::{AutoresetMode, EpisodeConfig, PaperVectorEnv, StepOutput};
 use crate::systems::PaperSystem;
 
 /// From this many sub-environments on, a step runs with the GIL released. A step costs
 /// ~5 ns per sub-environment, so below this the release would cost more than it frees.
 const DETACH_MIN_ENVS: usize = 1 << 11;
-
-/// Actions as agents send them: float32 (SB3, gymnasium's Box samples) or float64.
-enum ActionArray<'py> {
-    F32(PyReadonlyArray1<'py, f32>),
-    F64(PyReadonlyArray1<'py, f64>),
-}
-
-impl<'py> ActionArray<'py> {
-    /// The actions `LQRVectorEnv` hands over (a 1-d float32 or float64 array in native byte
-    /// order), told apart by dtype number: trying one typed extraction after another would
-    /// format a dtype in the failed attempt's message, which runs Python code and would
-    /// swallow a pending Ctrl-C.
-    fn read(ob: &Bound<'py, PyAny>) -> PyResult<Self> {
-        let refuse = || {
-            pyo3::exceptions::PyTypeError::new_err(
-                "actions must be a 1-d float32 or float64 array in native byte order",
-            )
-        };
-        let a = ob.cast::<PyUntypedArray>().map_err(|_| refuse())?;
-        let dtype = a.dtype();
-        if a.ndim() != 1 || dtype.is_native_byteorder() == Some(false) {
-            return Err(refuse());
-        }
-        // SAFETY: the element type and dimensionality were just checked.
-        unsafe {
-            if dtype.num() == NPY_TYPES::NPY_FLOAT as i32 {
-                Ok(Self::F32(
-                    a.cast_unchecked::<PyArray1<f32>>().try_readonly()?,
-                ))
-            } else if dtype.num() == NPY_TYPES::NPY_DOUBLE as i32 {
-                Ok(Self::F64(
-                    a.cast_unchecked::<PyArray1<f64>>().try_readonly()?,
-                ))
-            } else {
-                Err(refuse())
-            }
-        }
-    }
-}
 
 type Obs<'py> = Bound<'py, PyArray2<f32>>;
 type F64s<'py> = Bound<'py, PyArray1<f64>>;
@@ -177,7 +134,7 @@ impl PyLqrVectorEnvCore {
         Option<Obs<'py>>,
         Option<F64s<'py>>,
     )> {
-        let actions = ActionArray::read(actions)?;
+        let actions = ActionArray::<numpy::Ix1>::read(actions)?;
         let mut env = slf.get().env.lock()?;
         let n = env.num_envs();
         let same_step = env.mode() == AutoresetMode::SameStep;

@@ -8,7 +8,7 @@ use pyo3::types::PyTuple;
 
 use super::super::systems::linear_quadratic::PyLinearQuadratic;
 use super::super::value_error;
-use super::{Actions, batch_methods, config_getters, step_batch, vector_env_error};
+use super::{ActionArray, Actions, batch_methods, config_getters, step_batch, vector_env_error};
 use crate::envs::vector::observation;
 use crate::envs::{AutoresetMode, EpisodeConfig, StepOutput, VectorEnv};
 use crate::systems::LinearQuadratic;
@@ -17,13 +17,6 @@ use crate::systems::LinearQuadratic;
 const DETACH_MIN_ENVS: usize = 1 << 10;
 
 type F64s<'py> = Bound<'py, PyArray1<f64>>;
-
-/// Actions as agents send them: float32 or float64, one row per sub-environment.
-#[derive(FromPyObject)]
-enum ActionRows<'py> {
-    F32(PyReadonlyArray2<'py, f32>),
-    F64(PyReadonlyArray2<'py, f64>),
-}
 
 /// The state machine of `num_envs` n-dimensional environments; `LinearQuadraticVectorEnv`
 /// is its gymnasium face.
@@ -146,7 +139,7 @@ impl PyLinearQuadraticVectorEnvCore {
     fn step<'py>(
         &self,
         py: Python<'py>,
-        actions: ActionRows<'py>,
+        actions: &Bound<'py, PyAny>,
     ) -> PyResult<(
         Bound<'py, PyArray2<f32>>,
         Bound<'py, PyArray2<f64>>,
@@ -156,6 +149,7 @@ impl PyLinearQuadraticVectorEnvCore {
         Option<Bound<'py, PyArray2<f32>>>,
         Option<Bound<'py, PyArray2<f64>>>,
     )> {
+        let actions = ActionArray::<numpy::Ix2>::read(actions)?;
         let mut env = self.env.lock()?;
         let (num, n) = (env.num_envs(), env.config().n_states());
         let mut obs = vec![0f32; num * n];
@@ -176,8 +170,8 @@ impl PyLinearQuadraticVectorEnvCore {
             final_obs: same_step.then_some(&mut final_obs[..]),
         };
         let actions = match &actions {
-            ActionRows::F32(a) => Actions::F32(a.as_slice()?),
-            ActionRows::F64(a) => Actions::F64(a.as_slice()?),
+            ActionArray::F32(a) => Actions::F32(a.as_slice()?),
+            ActionArray::F64(a) => Actions::F64(a.as_slice()?),
         };
         step_batch!(py, &mut *env, actions, out, num >= DETACH_MIN_ENVS)?;
         let rows = |v: Vec<f64>| {

@@ -659,7 +659,7 @@ macro_rules! shared_learner_methods {
                     .map_err(value_error)?;
                 let n = l.n_systems();
                 let (steps, learned) =
-                    learn_loop(py, CHUNK_UPDATES, n, max_steps, tol.is_some(), |py, s| {
+                    learn_loop(py, CHUNK_UPDATES, n, max_steps, tol.is_some(), None, |py, s| {
                         py.detach(|| no_panic(|| l.learn(s, tol)))
                     })?;
                 Ok(result(steps, learned, l.policy_error(), l.diverged()))

@@ -99,29 +99,47 @@ impl PyLearnResult {
 /// Time steps of the first chunk when a stopping criterion is watched.
 const FIRST_WATCHED_STEPS: u64 = 256;
 
+/// System-updates of the first chunk of a timed loop: little enough for any size (about
+/// 70 ms at n = m = 32), so that its time can size the next.
+const FIRST_TIMED_UPDATES: u64 = 1 << 10;
+
 /// The shared `learn` loop: chunks with the GIL released, Ctrl-C checked between them.
 ///
-/// A watched run (`tol` given) computes a whole chunk before it looks for the stopping step
-/// (and then reruns up to it), so its chunks start small and double: a run that stops after
-/// s steps costs at most about 2s + 256 steps, not a full chunk of up to millions.
+/// A chunk has at most `chunk_updates` system-updates (at least one time step). A watched
+/// run (`tol` given) computes a whole chunk before it looks for the stopping step (and
+/// then reruns up to it), so its chunks start small and double: a run that stops after s
+/// steps costs at most about 2s + 256 steps, not a full chunk of up to millions. A timed
+/// loop (`seconds` given), for kernels whose cost per update varies with the system's
+/// size, starts with a small chunk and sizes each next one from the time the last took,
+/// to about `seconds` (growing at most fourfold). None of this changes the results: a
+/// kernel's time steps are whole, and a run cut into chunks gives the numbers of one call.
 pub(crate) fn learn_loop(
     py: Python<'_>,
     chunk_updates: u64,
     n_systems: usize,
     max_steps: u64,
     watched: bool,
+    seconds: Option<f64>,
     mut run: impl FnMut(Python<'_>, u64) -> PyResult<(u64, Option<Stop>)>,
 ) -> PyResult<(u64, bool)> {
-    let chunk = (chunk_updates / n_systems as u64).max(1);
-    let mut next = if watched {
-        FIRST_WATCHED_STEPS.min(chunk)
-    } else {
-        chunk
+    let per_system = |updates: u64| (updates / n_systems as u64).max(1);
+    let chunk = per_system(chunk_updates);
+    let mut next = match (watched, seconds.is_some()) {
+        (_, true) => per_system(FIRST_TIMED_UPDATES).min(chunk),
+        (true, false) => FIRST_WATCHED_STEPS.min(chunk),
+        (false, false) => chunk,
     };
     let mut done = 0;
     while done < max_steps {
+        let started = std::time::Instant::now();
         let (steps, stop) = run(py, next.min(max_steps - done))?;
-        next = (2 * next).min(chunk);
+        let elapsed = started.elapsed().as_secs_f64();
+        next = if let Some(target) = seconds {
+            let fits = target * steps.max(1) as f64 / elapsed.max(1e-9);
+            (fits.min(4.0 * next as f64) as u64).clamp(1, chunk)
+        } else {
+            (2 * next).min(chunk)
+        };
         done += steps;
         match stop {
             Some(Stop::Learned) => return Ok((done, true)),

@@ -15,16 +15,19 @@ use crate::learners::linear_quadratic::{Algorithm, Config, Learners};
 use crate::learners::{Batched, Reading};
 use crate::python::convert::{real_shaped, real_vector};
 use crate::python::systems::linear_quadratic::PyLinearQuadratic;
-use crate::python::{no_panic, value_error};
+use crate::python::{interruptible, no_panic, value_error};
 
-/// System-updates per call into the kernel between two checks for Ctrl-C: a chunk should
-/// take well under a second. The scalar kernel (larger systems) runs ~1e7 updates per second
-/// at n = 2 and slower beyond; the column kernel (n <= 4, m <= 2) 5e7 to 2e8, and each
-/// call streams every system's weights and generators through its blocks once, which with
-/// 100,000 systems costs about as much as 6 time steps (measured): at that size its chunk
-/// runs 83 steps (10 with 2^20).
+/// System-updates per call into the kernel at most. The scalar kernel (larger systems)
+/// checks for Ctrl-C itself, at most `CHECK_INTERVAL` of work apart, so its calls can be
+/// long: ~1e7 updates per second at n = 2, 1e4 at n = m = 32. The column kernel (n <= 4,
+/// m <= 2) runs 5e6 to 2e7 updates per second and calls no hook, so its calls are sized by
+/// time, to [`COLUMN_CHUNK_SECONDS`]: each call streams every system's weights and
+/// generators through its blocks once, which costs about as much as 2 to 3 time steps
+/// (measured at 100,000 systems: 30 ms against 12 ms per step), so a shorter chunk would
+/// mostly load and store.
 const CHUNK_UPDATES: u64 = 1 << 20;
 const COLUMN_CHUNK_UPDATES: u64 = 1 << 23;
+const COLUMN_CHUNK_SECONDS: f64 = 0.3;
 
 fn usize_arg(name: &str, v: i128, min: usize) -> PyResult<usize> {
     usize::try_from(v)
@@ -53,15 +56,15 @@ pub(super) fn learn(
     })?;
     l.check_more_steps(max_steps, "max_steps")
         .map_err(value_error)?;
-    let updates = if l.has_column_kernel() {
-        COLUMN_CHUNK_UPDATES
+    let (updates, seconds) = if l.has_column_kernel() {
+        (COLUMN_CHUNK_UPDATES, Some(COLUMN_CHUNK_SECONDS))
     } else {
-        CHUNK_UPDATES
+        (CHUNK_UPDATES, None)
     };
-    // Chunks all of one size (unwatched): the kernel checks `tol` at every step.
-    let (done, learned) = learn_loop(py, updates, l.n_systems(), max_steps, false, |py, s| {
-        py.detach(|| no_panic(|| l.learn(s, tol)))?
-            .map_err(value_error)
+    // Unwatched: the kernels check `tol` at every step.
+    let n = l.n_systems();
+    let (done, learned) = learn_loop(py, updates, n, max_steps, false, seconds, |py, s| {
+        interruptible(py, |stop| l.learn_interruptible(s, tol, stop))
     })?;
     Ok(result(done, learned, l.policy_error(), l.diverged()))
 }

@@ -1,17 +1,14 @@
 //! Bindings of the n-dimensional linear quadratic problem (`crate::systems::linear_quadratic`).
 
-use std::sync::Mutex;
-
 use nalgebra::DMatrix;
 use ndarray::{ArrayD, ArrayViewD, IxDyn};
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArrayDyn};
 use pyo3::exceptions::{PyMemoryError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
-use crate::error::ParamError;
 use crate::python::convert::{self, integer_arg, shape_str};
-use crate::python::{check_finite, into_py, no_panic, value_error};
-use crate::systems::{self as lq, Interrupt, LinearQuadratic, Preset};
+use crate::python::{check_finite, interruptible, into_py};
+use crate::systems::{self as lq, LinearQuadratic, Preset};
 
 /// Above this many states a batch evaluation runs with the GIL released.
 const DETACH_MIN_ROWS: usize = 1 << 12;
@@ -208,32 +205,6 @@ fn run<T: Send>(py: Python<'_>, len: usize, f: impl FnOnce() -> T + Send) -> T {
 fn shaped(lead: &[usize], width: Option<usize>, v: Vec<f64>) -> ArrayD<f64> {
     ArrayD::from_shape_vec(IxDyn(&full_shape(lead, width)), v)
         .expect("the length matches the shape")
-}
-
-/// Runs a construction (`f`, given the solver's cancellation hook) without the GIL, checking
-/// for Ctrl-C in the hook: a KeyboardInterrupt (or whatever a signal handler raised) is
-/// raised as is, a refused argument as `value_error` makes it.
-fn interruptible<T: Send>(
-    py: Python<'_>,
-    f: impl FnOnce(Interrupt<'_>) -> Result<T, ParamError> + Send,
-) -> PyResult<T> {
-    let pending: Mutex<Option<PyErr>> = Mutex::new(None);
-    let out = py.detach(|| {
-        let check = || {
-            Python::attach(|py| match py.check_signals() {
-                Ok(()) => false,
-                Err(e) => {
-                    *pending.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
-                    true
-                }
-            })
-        };
-        no_panic(|| f(&check))
-    });
-    if let Some(e) = pending.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        return Err(e);
-    }
-    out?.map_err(value_error)
 }
 
 /// An optional dimension of the random preset, in [1, MAX_DIM].
