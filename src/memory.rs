@@ -14,10 +14,35 @@ pub fn try_with_capacity<T>(name: &'static str, n: usize) -> Result<Vec<T>, Para
     }
 }
 
+/// An empty vector with room for `len` elements, for a buffer that `name = n` sizes, or an
+/// error naming `name` when the allocator refuses.
+pub fn try_buffer<T>(name: &'static str, n: usize, len: usize) -> Result<Vec<T>, ParamError> {
+    let mut v = Vec::new();
+    match v.try_reserve_exact(len) {
+        Ok(()) => Ok(v),
+        Err(_) => Err(out_of_memory(name, n, len.checked_mul(size_of::<T>()))),
+    }
+}
+
 /// `n` copies of `value`, or an error naming `name` when they cannot be allocated.
 pub fn try_filled<T: Clone>(name: &'static str, n: usize, value: T) -> Result<Vec<T>, ParamError> {
     let mut v = try_with_capacity(name, n)?;
     v.resize(n, value);
+    Ok(v)
+}
+
+/// The items of `items` (whose length it knows) in a new vector, or an error naming `name`
+/// (whose value is `n`) when they cannot be allocated.
+pub fn try_collect<T>(
+    name: &'static str,
+    n: usize,
+    items: impl ExactSizeIterator<Item = T>,
+) -> Result<Vec<T>, ParamError> {
+    let len = items.len();
+    let mut v = Vec::new();
+    v.try_reserve_exact(len)
+        .map_err(|_| out_of_memory(name, n, len.checked_mul(size_of::<T>())))?;
+    v.extend(items);
     Ok(v)
 }
 

@@ -270,6 +270,12 @@ def default_sigint() -> None:
     ],
 )
 def test_ctrl_c_stops_a_loop_of_large_constructions(construction: str) -> None:
+    # Three trials at different points of a construction (issue 24: 2 of 3 stopped in time).
+    for delay in (0.3, 1.0, 1.7):
+        ctrl_c_a_loop_of_constructions(construction, delay)
+
+
+def ctrl_c_a_loop_of_constructions(construction: str, delay: float) -> None:
     code = f"""
 import numpy as np
 from advantage_updating import LinearQuadratic
@@ -290,7 +296,7 @@ while True:
     )
     try:
         assert p.stdout is not None and p.stdout.readline() == "ready\n"
-        time.sleep(1.0)
+        time.sleep(delay)
         start = time.monotonic()
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=30)

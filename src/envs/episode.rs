@@ -26,6 +26,12 @@ pub trait EpisodeSystem: Clone + fmt::Debug {
     fn zero_state(&self) -> Self::State;
     fn zero_action(&self) -> Self::Action;
 
+    /// [`Self::zero_state`] and [`Self::zero_action`], or None when they cannot be
+    /// allocated (a batch of many environments allocates them fallibly).
+    fn try_zeros(&self) -> Option<(Self::State, Self::Action, Self::State)> {
+        Some((self.zero_state(), self.zero_action(), self.zero_state()))
+    }
+
     /// One step from `x` with the (clipped) action `u`: writes the next state to `next`
     /// and returns the exact discounted reward of the step.
     fn transition(&self, x: &Self::State, u: &Self::Action, next: &mut Self::State) -> f64;
@@ -180,6 +186,18 @@ impl<S: EpisodeSystem> Episode<S> {
             u: config.system.zero_action(),
             next: config.system.zero_state(),
         }
+    }
+
+    /// [`Self::new`], or None when its state vectors cannot be allocated.
+    pub fn try_new(config: &EpisodeConfig<S>, seed: u64) -> Option<Self> {
+        let (x, u, next) = config.system.try_zeros()?;
+        Some(Self {
+            x,
+            steps: 0,
+            rng: rng::generator(seed),
+            u,
+            next,
+        })
     }
 
     pub fn x(&self) -> &[f64] {

@@ -176,6 +176,19 @@ impl EpisodeSystem for Arc<LinearQuadratic> {
         vec![0.0; self.n_actions()]
     }
 
+    fn try_zeros(&self) -> Option<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+        // No error message here: the allocator has just refused, and the caller frees
+        // memory before it writes one.
+        let zeros = |k: usize| {
+            let mut v = Vec::new();
+            v.try_reserve_exact(k).ok()?;
+            v.resize(k, 0.0);
+            Some(v)
+        };
+        let n = self.n_states();
+        Some((zeros(n)?, zeros(self.n_actions())?, zeros(n)?))
+    }
+
     /// O(n^2 + nm): it dominates a step.
     #[inline]
     fn transition(&self, x: &Vec<f64>, u: &Vec<f64>, next: &mut Vec<f64>) -> f64 {

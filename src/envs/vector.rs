@@ -541,7 +541,15 @@ impl<S: EpisodeSystem> VectorEnv<S> {
         // an abort (the environments' own state vectors are small once these fit).
         let mut envs = crate::memory::try_with_capacity("num_envs", num_envs)?;
         let status = crate::memory::try_filled("num_envs", num_envs, Status::NeedsReset)?;
-        envs.extend((0..num_envs).map(|i| Episode::new(&config, seed.wrapping_add(i as u64))));
+        for i in 0..num_envs {
+            let Some(env) = Episode::try_new(&config, seed.wrapping_add(i as u64)) else {
+                // Freed before the message is written: nothing else may be left to allocate.
+                drop((envs, status));
+                let bytes = num_envs.checked_mul(size_of::<Episode<S>>());
+                return Err(crate::memory::out_of_memory("num_envs", num_envs, bytes));
+            };
+            envs.push(env);
+        }
         Ok(Self {
             obs_bound: float32_bound(config.x_bound),
             config,
@@ -570,12 +578,13 @@ impl<S: EpisodeSystem> VectorEnv<S> {
         &self.status
     }
 
-    /// Every environment's current state, row by row.
-    pub fn x(&self) -> Vec<f64> {
-        self.envs
-            .iter()
-            .flat_map(|e| e.x().iter().copied())
-            .collect()
+    /// Every environment's current state, row by row (an error naming num_envs when it
+    /// cannot be allocated).
+    pub fn x(&self) -> Result<Vec<f64>, ParamError> {
+        let n = self.config.n_states();
+        let mut x = crate::memory::try_with_capacity("num_envs", self.num_envs() * n)?;
+        x.extend(self.envs.iter().flat_map(|e| e.x().iter().copied()));
+        Ok(x)
     }
 
     /// Steps taken in the current episode of every environment.

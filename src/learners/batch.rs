@@ -184,17 +184,23 @@ impl<const K: usize> Batch<K> {
     /// The mutable state as bytes, for pickling: the weight vectors one after another as
     /// little-endian f64 (in storage order), the diverged flags one byte each, the
     /// generators (`streams::streams_to_bytes`) and the step count.
-    pub fn save(&self) -> SavedState {
-        SavedState {
-            weights: self
-                .weights
+    /// An error naming n_systems when the bytes cannot be allocated.
+    pub fn save(&self) -> Result<SavedState, ParamError> {
+        let n = self.n_systems();
+        let total: usize = self.weights.iter().map(Vec::len).sum();
+        let mut weights = memory::try_buffer("n_systems", n, total.saturating_mul(8))?;
+        weights.extend(
+            self.weights
                 .iter()
-                .flat_map(|w| w.iter().flat_map(|v| v.to_le_bytes()))
-                .collect(),
-            diverged: self.diverged.iter().map(|&d| d as u8).collect(),
-            streams: streams_to_bytes(&self.streams),
+                .flat_map(|w| w.iter().flat_map(|v| v.to_le_bytes())),
+        );
+        let diverged = memory::try_collect("n_systems", n, self.diverged.iter().map(|&d| d as u8))?;
+        Ok(SavedState {
+            weights,
+            diverged,
+            streams: streams_to_bytes(&self.streams)?,
             steps_taken: self.steps,
-        }
+        })
     }
 
     /// Restores what [`Self::save`] gave, all or nothing, with the checks construction and
@@ -299,8 +305,8 @@ pub trait Batched<const K: usize> {
     }
 
     /// The mutable state (weights, diverged flags, generators, step count), for pickling
-    /// ([`Batch::save`]).
-    fn save(&self) -> SavedState {
+    /// ([`Batch::save`]; an error naming n_systems when it cannot be allocated).
+    fn save(&self) -> Result<SavedState, ParamError> {
         self.batch().save()
     }
 

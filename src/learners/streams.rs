@@ -43,12 +43,13 @@ pub(crate) fn system_streams(
     Ok(out)
 }
 
-/// The generators of every system as bytes (N_STREAMS x 32 per system), for pickling.
-pub(crate) fn streams_to_bytes(streams: &[[Generator; N_STREAMS]]) -> Vec<u8> {
-    streams
-        .iter()
-        .flat_map(|s| s.iter().flat_map(rng::state))
-        .collect()
+/// The generators of every system as bytes (N_STREAMS x 32 per system), for pickling, or an
+/// error naming n_systems when they cannot be allocated.
+pub(crate) fn streams_to_bytes(streams: &[[Generator; N_STREAMS]]) -> Result<Vec<u8>, ParamError> {
+    let n = streams.len();
+    let mut out = memory::try_buffer("n_systems", n, n.saturating_mul(N_STREAMS * 32))?;
+    out.extend(streams.iter().flat_map(|s| s.iter().flat_map(rng::state)));
+    Ok(out)
 }
 
 /// Generators restored from [`streams_to_bytes`]; None unless the length fits `n` systems.

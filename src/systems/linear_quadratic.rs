@@ -165,7 +165,16 @@ impl LinearQuadratic {
             ));
         }
         let rate = -gamma.ln();
+        // The checks and the discretization take tens of ms at n = 32 before the solver
+        // first calls the hook: it is called between them too.
+        let interrupted = || err(INTERRUPTED, "the construction was interrupted");
+        if interrupt() {
+            return Err(interrupted());
+        }
         check_modes(&a, &b, &q_tilde, &nn, &chol, rate)?;
+        if interrupt() {
+            return Err(interrupted());
+        }
 
         let Discretized {
             ad,
@@ -173,6 +182,9 @@ impl LinearQuadratic {
             b: b_scaled,
             w,
         } = discretize(&a, &b, &q, &r, &nn, dt, rate)?;
+        if interrupt() {
+            return Err(interrupted());
+        }
         let z = dt * rate;
         let g = (-z).exp();
         // (1 - g)/dt and (1/g - 1)/dt are rate (1 + O(z)); below the normal range z has lost

@@ -402,19 +402,21 @@ impl Learners {
         columns::supported(n, m)
     }
 
-    /// K_hat of every system, (n_systems, m, n) row by row.
-    pub fn policy_gains(&self) -> Vec<f64> {
+    /// K_hat of every system, (n_systems, m, n) row by row (an error naming n_systems when
+    /// it cannot be allocated).
+    pub fn policy_gains(&self) -> Result<Vec<f64>, ParamError> {
         let (n, m) = self.dims();
         let na = n_weights(n + m);
         let mut g = Greedy::new(n, m);
-        let mut out = vec![0.0; self.n_systems() * m * n];
+        let ns = self.n_systems();
+        let mut out = crate::memory::try_filled("n_systems", ns.saturating_mul(m * n), 0.0)?;
         for i in 0..self.n_systems() {
             g.gain(
                 &self.wa()[i * na..(i + 1) * na],
                 &mut out[i * m * n..(i + 1) * m * n],
             );
         }
-        out
+        Ok(out)
     }
 
     /// ||K_hat - K||_F of one system (+inf when undefined).
@@ -1497,7 +1499,10 @@ mod tests {
                 assert_eq!(a.steps_taken(), done);
                 let mut b = Learners::new(c).unwrap();
                 b.learn(done, tol).unwrap();
-                assert!(a.save() == b.save(), "{alg:?} stopped after {done} steps");
+                assert!(
+                    a.save().unwrap() == b.save().unwrap(),
+                    "{alg:?} stopped after {done} steps"
+                );
             }
         }
     }
@@ -1620,10 +1625,10 @@ mod tests {
         assert_eq!(l.wa()[6..12], wa[6..12]);
         assert_eq!(l.wv()[3..6], wv[3..6]);
         assert_ne!(l.wa()[..6], wa[..6]);
-        let before = l.save();
+        let before = l.save().unwrap();
         let x = vec![0.3; 6];
         l.update(&x, &u, &r, Some(&x)).unwrap();
-        let after = l.save();
+        let after = l.save().unwrap();
         // The frozen system's weights and generators are untouched.
         assert_eq!(l.wa()[6..12], wa[6..12]);
         assert_eq!(before.streams[160..320], after.streams[160..320]);
@@ -1640,7 +1645,7 @@ mod tests {
             2,
         );
         let mut l = Learners::new(c).unwrap();
-        let before = l.save();
+        let before = l.save().unwrap();
         let (x, u, r) = (vec![0.1; 4], vec![0.2; 2], vec![0.0; 2]);
         let name = |e: ParamError| e.name;
         assert_eq!(name(l.update(&x[..3], &u, &r, Some(&x)).unwrap_err()), "x");
@@ -1659,7 +1664,7 @@ mod tests {
         assert_eq!(name(l.update(&x, &u, &r, None).unwrap_err()), "x_next");
         assert_eq!(name(l.normalize(&x, &[2.0, 0.0]).unwrap_err()), "u");
         assert_eq!(name(l.act(&x[..2], false).unwrap_err()), "x");
-        assert_eq!(l.save(), before);
+        assert_eq!(l.save().unwrap(), before);
         let c0 = config(
             Algorithm::AdvantageUpdating,
             Preset::DoubleIntegrator,
@@ -1773,7 +1778,7 @@ mod tests {
             .unwrap();
         assert_eq!(&l.wa()[..6], [1.0, 4.0, 6.0, 4.0, 10.0, 6.0]);
         assert_eq!(matrix_of(&l.wa()[6..], 3), -matrix_of(&l.wa()[..6], 3));
-        let before = l.save();
+        let before = l.save().unwrap();
         let mut asym = two.clone();
         asym[10] += 1e-6; // system 1, [0, 1]
         let e = l
@@ -1798,7 +1803,7 @@ mod tests {
             l.set_value_matrices(&[1.0, 2.0, 2.5, 3.0, 0.0, 0.0, 0.0, 0.0])
                 .is_err()
         );
-        assert_eq!(l.save(), before);
+        assert_eq!(l.save().unwrap(), before);
         // Rounding-level asymmetry is accepted; the quadratic form is kept.
         let mut nearly = two.clone();
         nearly[1] *= 1.0 + 1e-14;
@@ -1818,10 +1823,10 @@ mod tests {
             let mut a = Learners::new(c.clone()).unwrap();
             a.learn(100, None).unwrap();
             a.act(&[0.1; 10], true).unwrap();
-            let saved = a.save();
+            let saved = a.save().unwrap();
             let mut b = Learners::new(c.clone()).unwrap();
             b.restore(&saved).unwrap();
-            assert_eq!(b.save(), saved);
+            assert_eq!(b.save().unwrap(), saved);
             a.learn(100, None).unwrap();
             b.learn(100, None).unwrap();
             assert_eq!(
@@ -1829,7 +1834,7 @@ mod tests {
                 (b.wa(), b.wv(), b.steps_taken())
             );
             assert_eq!(a.act(&[0.2; 10], true), b.act(&[0.2; 10], true));
-            let state = b.save();
+            let state = b.save().unwrap();
             let mut short = saved.clone();
             short.weights.pop();
             let mut nan = saved.clone();
@@ -1843,7 +1848,8 @@ mod tests {
                 ..c.clone()
             })
             .unwrap()
-            .save();
+            .save()
+            .unwrap();
             for (bad, why) in [
                 (short, "does not fit"),
                 (nan, "non-finite"),
@@ -1852,7 +1858,7 @@ mod tests {
                 (other, "does not fit"),
             ] {
                 assert!(b.restore(&bad).unwrap_err().contains(why), "{why}");
-                assert_eq!(b.save(), state);
+                assert_eq!(b.save().unwrap(), state);
             }
         }
     }

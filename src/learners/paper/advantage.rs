@@ -1025,7 +1025,11 @@ mod tests {
             assert_eq!(l.w2(), reference.w2(), "{what}");
             assert_eq!(l.w3(), reference.w3(), "{what}");
             assert_eq!(l.w4(), reference.w4(), "{what}");
-            assert_eq!(l.save().streams, reference.save().streams, "{what}");
+            assert_eq!(
+                l.save().unwrap().streams,
+                reference.save().unwrap().streams,
+                "{what}"
+            );
         }
     }
 
@@ -1074,7 +1078,7 @@ mod tests {
             .iter()
             .flat_map(|w| w.iter().flat_map(|v| v.to_le_bytes()))
             .collect();
-        assert_eq!(l.save().weights, bytes);
+        assert_eq!(l.save().unwrap().weights, bytes);
     }
 
     #[test]

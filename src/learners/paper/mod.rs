@@ -640,19 +640,19 @@ mod tests {
         };
         let mut a = QLearning::new(config(10)).unwrap();
         a.learn(50, None);
-        let saved = a.save();
+        let saved = a.save().unwrap();
         let mut b = QLearning::new(config(10)).unwrap();
         assert!(b.restore(&saved).is_ok());
-        assert_eq!(b.save(), saved);
+        assert_eq!(b.save().unwrap(), saved);
         a.learn(50, None);
         b.learn(50, None);
-        assert_eq!(a.save(), b.save());
+        assert_eq!(a.save().unwrap(), b.save().unwrap());
         // Another number of systems: refused, and nothing changed.
         let mut c = QLearning::new(config(11)).unwrap();
-        let before = c.save();
+        let before = c.save().unwrap();
         assert!(c.restore(&saved).is_err());
-        assert_eq!(c.save(), before);
-        let state = b.save();
+        assert_eq!(c.save().unwrap(), before);
+        let state = b.save().unwrap();
         let mut bad = saved.clone();
         bad.diverged.pop();
         // Each kind of bad content: refused, and nothing changed.
@@ -664,13 +664,13 @@ mod tests {
         zero.streams[32..64].fill(0);
         for bad in [bad, nan, flag, zero] {
             assert!(b.restore(&bad).is_err());
-            assert_eq!(b.save(), state);
+            assert_eq!(b.save().unwrap(), state);
         }
         // A weight beyond an explicit bound is refused too.
         let mut bounded = config(10);
         bounded.divergence_bound = Some(1e-6);
         let mut d = QLearning::new(bounded).unwrap();
-        let mut big = d.save();
+        let mut big = d.save().unwrap();
         big.weights[0..8].copy_from_slice(&1.0f64.to_le_bytes());
         assert!(d.restore(&big).unwrap_err().contains("divergence_bound"));
     }

@@ -586,8 +586,8 @@ mod tests {
                 (reference.w2(), reference.w3(), reference.w4())
             );
             assert_eq!(
-                l.save().streams,
-                reference.save().streams,
+                l.save().unwrap().streams,
+                reference.save().unwrap().streams,
                 "{level:?} {maximizer:?}"
             );
         }

@@ -18,6 +18,18 @@ const DETACH_MIN_ENVS: usize = 1 << 10;
 
 type F64s<'py> = Bound<'py, PyArray1<f64>>;
 
+/// A buffer of `len` copies of `v` for every sub-environment, or a MemoryError naming
+/// num_envs: a batch that fits may still not have room for its results.
+fn zeros<T: Clone>(len: usize, v: T) -> PyResult<Vec<T>> {
+    crate::memory::try_filled("num_envs", len, v).map_err(value_error)
+}
+
+/// The items in a new vector, or a MemoryError naming num_envs.
+fn collect<T>(items: impl ExactSizeIterator<Item = T>) -> PyResult<Vec<T>> {
+    let n = items.len();
+    crate::memory::try_collect("num_envs", n, items).map_err(value_error)
+}
+
 /// The state machine of `num_envs` n-dimensional environments; `LinearQuadraticVectorEnv`
 /// is its gymnasium face.
 #[pyclass(
@@ -120,13 +132,17 @@ impl PyLinearQuadraticVectorEnvCore {
     ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f64>>)> {
         let mut env = self.env.lock()?;
         let (num, n) = (env.num_envs(), env.config().n_states());
-        let mask_v: Option<Vec<bool>> = mask.map(|m| m.as_array().to_vec());
-        let x0_v: Option<Vec<f64>> = x0.map(|a| a.as_array().iter().copied().collect());
-        let mut x = vec![0.0; num * n];
+        let mask_v = mask
+            .map(|m| collect(m.as_array().iter().copied()))
+            .transpose()?;
+        let x0_v = x0
+            .map(|a| collect(a.as_array().iter().copied()))
+            .transpose()?;
+        let mut x = zeros(num * n, 0.0)?;
         env.reset(mask_v.as_deref(), x0_v.as_deref(), &mut x)
             .map_err(|e| vector_env_error(py, e))?;
         let b = env.obs_bound();
-        let obs: Vec<f32> = x.iter().map(|&v| observation(b, v)).collect();
+        let obs = collect(x.iter().map(|&v| observation(b, v)))?;
         let obs = numpy::ndarray::Array2::from_shape_vec((num, n), obs).expect("shape");
         let x = numpy::ndarray::Array2::from_shape_vec((num, n), x).expect("shape");
         Ok((obs.into_pyarray(py), x.into_pyarray(py)))
@@ -152,14 +168,14 @@ impl PyLinearQuadraticVectorEnvCore {
         let actions = ActionArray::<numpy::Ix2>::read(actions)?;
         let mut env = self.env.lock()?;
         let (num, n) = (env.num_envs(), env.config().n_states());
-        let mut obs = vec![0f32; num * n];
-        let mut x = vec![0.0; num * n];
-        let mut reward = vec![0.0; num];
-        let mut terminated = vec![false; num];
-        let mut truncated = vec![false; num];
+        let mut obs = zeros(num * n, 0f32)?;
+        let mut x = zeros(num * n, 0.0)?;
+        let mut reward = zeros(num, 0.0)?;
+        let mut terminated = zeros(num, false)?;
+        let mut truncated = zeros(num, false)?;
         let same_step = env.mode() == AutoresetMode::SameStep;
-        let mut final_obs = vec![0f32; if same_step { num * n } else { 0 }];
-        let mut final_x = vec![0.0; if same_step { num * n } else { 0 }];
+        let mut final_obs = zeros(if same_step { num * n } else { 0 }, 0f32)?;
+        let mut final_x = zeros(if same_step { num * n } else { 0 }, 0.0)?;
         let out = StepOutput {
             obs: &mut obs,
             x: &mut x,
@@ -200,9 +216,11 @@ impl PyLinearQuadraticVectorEnvCore {
     fn x<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let env = self.env.lock()?;
         let (num, n) = (env.num_envs(), env.config().n_states());
-        Ok(numpy::ndarray::Array2::from_shape_vec((num, n), env.x())
-            .expect("shape")
-            .into_pyarray(py))
+        Ok(
+            numpy::ndarray::Array2::from_shape_vec((num, n), env.x().map_err(value_error)?)
+                .expect("shape")
+                .into_pyarray(py),
+        )
     }
     #[getter]
     fn system(&self) -> PyResult<PyLinearQuadratic> {

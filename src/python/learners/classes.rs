@@ -276,8 +276,8 @@ impl PyAdvantageUpdating {
     #[getter]
     fn value_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         Ok(match &*self.0.lock()? {
-            Core::Paper(l) => paper_matrices(py, &[l.w1()]),
-            Core::LinearQuadratic(g) => lq::value_matrices(py, g),
+            Core::Paper(l) => paper_matrices(py, &[l.w1()])?,
+            Core::LinearQuadratic(g) => lq::value_matrices(py, g)?,
         })
     }
     #[setter]
@@ -297,8 +297,8 @@ impl PyAdvantageUpdating {
     #[getter]
     fn advantage_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         Ok(match &*self.0.lock()? {
-            Core::Paper(l) => paper_matrices(py, &[l.w2(), l.w3(), l.w4()]),
-            Core::LinearQuadratic(g) => lq::advantage_matrices(py, g),
+            Core::Paper(l) => paper_matrices(py, &[l.w2(), l.w3(), l.w4()])?,
+            Core::LinearQuadratic(g) => lq::advantage_matrices(py, g)?,
         })
     }
     #[setter]
@@ -527,8 +527,8 @@ impl PyQLearning {
     #[getter]
     fn q_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         Ok(match &*self.0.lock()? {
-            Core::Paper(l) => paper_matrices(py, &[l.w2(), l.w3(), l.w4()]),
-            Core::LinearQuadratic(g) => lq::advantage_matrices(py, g),
+            Core::Paper(l) => paper_matrices(py, &[l.w2(), l.w3(), l.w4()])?,
+            Core::LinearQuadratic(g) => lq::advantage_matrices(py, g)?,
         })
     }
     #[setter]
@@ -613,7 +613,8 @@ macro_rules! shared_learner_methods {
                 let saved = match &*self.0.lock()? {
                     Core::Paper(l) => l.save(),
                     Core::LinearQuadratic(g) => g.save(),
-                };
+                }
+                .map_err(value_error)?;
                 state_tuple(py, &saved)
             }
             /// Pickling by constructor arguments and state, for every pickle protocol.
@@ -658,10 +659,15 @@ macro_rules! shared_learner_methods {
                 l.check_more_steps(max_steps, "max_steps")
                     .map_err(value_error)?;
                 let n = l.n_systems();
-                let (steps, learned) =
-                    learn_loop(py, CHUNK_UPDATES, n, max_steps, tol.is_some(), None, |py, s| {
-                        py.detach(|| no_panic(|| l.learn(s, tol)))
-                    })?;
+                let (steps, learned) = learn_loop(
+                    py,
+                    CHUNK_UPDATES,
+                    n,
+                    max_steps,
+                    tol.is_some(),
+                    None,
+                    |py, s| py.detach(|| no_panic(|| l.learn(s, tol))),
+                )?;
                 Ok(result(steps, learned, l.policy_error(), l.diverged()))
             }
             #[pyo3(signature = (x, explore=false))]
@@ -683,7 +689,7 @@ macro_rules! shared_learner_methods {
             fn policy_gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
                 Ok(match &*self.0.lock()? {
                     Core::Paper(l) => array(py, l.policy_gains()).into_any(),
-                    Core::LinearQuadratic(g) => lq::policy_gains(py, g),
+                    Core::LinearQuadratic(g) => lq::policy_gains(py, g)?,
                 })
             }
             #[getter]

@@ -11,6 +11,7 @@ use pyo3::types::{PyByteArray, PyBytes, PyTuple};
 use crate::learners::linear_quadratic::{matrix_of, n_weights};
 use crate::learners::{SavedState, Stop};
 use crate::python::convert::{integer_arg, real_shaped};
+use crate::python::value_error;
 
 /// A new float64 array of one value per system.
 pub(crate) fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
@@ -19,10 +20,17 @@ pub(crate) fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f6
 
 /// `__getstate__` of every learner: (weights, diverged, generators, steps).
 pub(crate) fn state_tuple<'py>(py: Python<'py>, s: &SavedState) -> PyResult<Bound<'py, PyTuple>> {
+    // `new_with` reports a failed allocation as MemoryError (`new` would panic).
+    let bytes = |b: &[u8]| {
+        PyBytes::new_with(py, b.len(), |out| {
+            out.copy_from_slice(b);
+            Ok(())
+        })
+    };
     (
-        PyBytes::new(py, &s.weights),
-        PyBytes::new(py, &s.diverged),
-        PyBytes::new(py, &s.streams),
+        bytes(&s.weights)?,
+        bytes(&s.diverged)?,
+        bytes(&s.streams)?,
         s.steps_taken,
     )
         .into_pyobject(py)
@@ -167,20 +175,29 @@ pub(crate) fn result(
     }
 }
 
-/// The symmetric matrices of each system's weights: (n_systems, k, k).
-pub(crate) fn matrices<'py>(py: Python<'py>, w: &[f64], k: usize) -> Bound<'py, PyArray3<f64>> {
+/// The symmetric matrices of each system's weights: (n_systems, k, k), or a MemoryError
+/// naming n_systems when they cannot be allocated.
+pub(crate) fn matrices<'py>(
+    py: Python<'py>,
+    w: &[f64],
+    k: usize,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let per = n_weights(k);
     let systems = w.len().checked_div(per).unwrap_or(0);
-    let mut out = numpy::ndarray::Array3::zeros((systems, k, k));
+    let len = systems.saturating_mul(k * k);
+    let mut out = crate::memory::try_buffer("n_systems", systems, len).map_err(value_error)?;
+    out.resize(len, 0.0);
     for s in 0..systems {
         let m = matrix_of(&w[s * per..(s + 1) * per], k);
         for i in 0..k {
             for j in 0..k {
-                out[[s, i, j]] = m[(i, j)];
+                out[(s * k + i) * k + j] = m[(i, j)];
             }
         }
     }
-    out.into_pyarray(py)
+    Ok(numpy::ndarray::Array3::from_shape_vec((systems, k, k), out)
+        .expect("the length matches the shape")
+        .into_pyarray(py))
 }
 
 /// Symmetric k x k matrices, one per system.

@@ -219,16 +219,20 @@ pub(super) fn advantage_ref<'py>(
 }
 
 /// K_hat = Wa_uu^-1 Wa_ux of every system, (n_systems, m, n).
-pub(super) fn policy_gains<'py>(py: Python<'py>, l: &Learners) -> Bound<'py, PyAny> {
+pub(super) fn policy_gains<'py>(py: Python<'py>, l: &Learners) -> PyResult<Bound<'py, PyAny>> {
     let (ns, n, m) = dims(l);
-    numpy::ndarray::Array3::from_shape_vec((ns, m, n), l.policy_gains())
+    let gains = l.policy_gains().map_err(value_error)?;
+    Ok(numpy::ndarray::Array3::from_shape_vec((ns, m, n), gains)
         .expect("policy_gains has n_systems * m * n entries")
         .into_pyarray(py)
-        .into_any()
+        .into_any())
 }
 
 /// The value weights as matrices, (n_systems, n, n).
-pub(super) fn value_matrices<'py>(py: Python<'py>, l: &Learners) -> Bound<'py, PyArray3<f64>> {
+pub(super) fn value_matrices<'py>(
+    py: Python<'py>,
+    l: &Learners,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
     matrices(py, l.wv(), dims(l).1)
 }
 
@@ -239,7 +243,10 @@ pub(super) fn set_value_matrices(l: &mut Learners, v: &Bound<'_, PyAny>) -> PyRe
 }
 
 /// The advantage (or Q) weights as matrices, (n_systems, n + m, n + m).
-pub(super) fn advantage_matrices<'py>(py: Python<'py>, l: &Learners) -> Bound<'py, PyArray3<f64>> {
+pub(super) fn advantage_matrices<'py>(
+    py: Python<'py>,
+    l: &Learners,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let (_, n, m) = dims(l);
     matrices(py, l.wa(), n + m)
 }

@@ -108,9 +108,14 @@ pub(super) const PAPER_GAMMA: f64 = 0.9;
 
 /// The 1-D weights as matrices: V's (n_systems, 1, 1) from [w1], A's or Q's
 /// (n_systems, 2, 2) from [w2, w3, w4] (w3 x u is the off-diagonal pair of z'Wz).
-pub(super) fn paper_matrices<'py>(py: Python<'py>, w: &[&[f64]]) -> Bound<'py, PyArray3<f64>> {
+pub(super) fn paper_matrices<'py>(
+    py: Python<'py>,
+    w: &[&[f64]],
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let n = w[0].len();
-    let per_system: Vec<f64> = (0..n).flat_map(|i| w.iter().map(move |w| w[i])).collect();
+    let items = (0..n * w.len()).map(|j| w[j % w.len()][j / w.len()]);
+    let per_system =
+        crate::memory::try_collect("n_systems", n, items).map_err(crate::python::value_error)?;
     let k = if w.len() == 1 { 1 } else { 2 };
     matrices(py, &per_system, k)
 }
