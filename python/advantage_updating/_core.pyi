@@ -334,8 +334,10 @@ class AdvantageUpdating:
 
         With ``tol``, stops right after the first time step after which mean |k_hat - k1| <
         ``tol`` (learned), or at which a system diverged (the criterion can then never be
-        met). Releases the GIL; Ctrl-C raises KeyboardInterrupt within a chunk of work, and
-        the learner then holds the state after the last completed chunk. ValueError if
+        met). Releases the GIL; Ctrl-C raises KeyboardInterrupt within a fraction of a second
+        at every size (the work between two checks is bounded by time), and the learner then
+        holds the state after a whole number of time steps (``steps_taken``): a time step
+        the interrupt fell into is undone. ValueError if
         ``max_steps`` more steps would overflow ``steps_taken``.
         """
     def update(
@@ -357,7 +359,9 @@ class AdvantageUpdating:
     def act(self, x: _ArrayLike, explore: bool = False) -> _F64Array:
         """Each system's greedy action at its ``x`` under ``maximizer`` (argmax of A over
         [-1, 1], or the linear policy's clipped action); with ``explore``, a uniform action
-        with probability ``explore_prob`` instead."""
+        with probability ``explore_prob`` instead. With ``system`` and the linear reading,
+        where Wa_uu is singular a component of -Wa_uu^-1 Wa_ux x that is infinite is clipped
+        to its end point and one that is undefined (0/0) is 0: never NaN."""
     def value(self, x: _ArrayLike) -> _F64Array:
         """V(x) = w1 x^2 (x'Wv x) for every system."""
     def advantage(self, x: _ArrayLike, u: _ArrayLike) -> _F64Array:
@@ -368,7 +372,8 @@ class AdvantageUpdating:
     @property
     def policy_gains(self) -> _F64Array:
         """k_hat = w3 / (2 w4) for every system (the policy u = -k_hat x): (n_systems,); with
-        ``system``, K_hat = Wa_uu^-1 Wa_ux, (n_systems, m, n)."""
+        ``system``, K_hat = Wa_uu^-1 Wa_ux, (n_systems, m, n), an entry that a singular
+        Wa_uu leaves undefined (0/0) being 0, as the greedy action's component is."""
     @property
     def policy_error(self) -> float:
         """Mean |k_hat - k1| over all systems (the paper's criterion); +inf if a system has

@@ -48,6 +48,19 @@ fn is_boolean(ob: &Bound<'_, PyAny>) -> PyResult<bool> {
     Ok(ob.is_instance_of::<PyBool>() || matches!(type_name(ob)?.as_str(), "bool" | "bool_"))
 }
 
+/// A boolean argument (Python's or numpy's bool), with a TypeError naming it for anything
+/// else: an integer or a float is not taken for a flag.
+pub(crate) fn bool_arg(name: &str, ob: &Bound<'_, PyAny>) -> PyResult<bool> {
+    if is_boolean(ob)? {
+        ob.is_truthy()
+    } else {
+        Err(PyTypeError::new_err(format!(
+            "{name} must be a bool (True or False), got {}",
+            type_name(ob)?
+        )))
+    }
+}
+
 /// A real-number argument, with a TypeError naming it for anything that is not one
 /// (booleans and complex numbers included: `float()` would take numpy's with a warning).
 pub(crate) fn real_arg(name: &str, ob: &Bound<'_, PyAny>) -> PyResult<f64> {

@@ -319,7 +319,7 @@ macro_rules! named_args {
 
 /// Extractors for the scalar arguments of the public constructors and functions.
 pub(crate) mod args {
-    use super::convert::{integer_arg, opt_real_arg, real_arg};
+    use super::convert::{bool_arg, integer_arg, opt_real_arg, real_arg};
     use pyo3::prelude::*;
 
     named_args! {
@@ -335,5 +335,6 @@ pub(crate) mod args {
         normalizations_per_step: integer_arg("normalizations_per_step") -> i128;
         seed: integer_arg("seed") -> i128;
         max_steps: integer_arg("max_steps") -> i128;
+        explore: bool_arg("explore") -> bool;
     }
 }

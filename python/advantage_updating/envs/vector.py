@@ -213,6 +213,15 @@ class _VectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         n = self.num_envs
         if seed is None:
             return [None] * n
+        if isinstance(seed, np.ndarray) and seed.ndim != 1:
+            # A 0-d integer array is an int; anything else has no length to match num_envs.
+            if seed.ndim == 0 and seed.dtype.kind in "iu":
+                seed = int(seed)
+            else:
+                raise TypeError(
+                    f"seed must be an int, a list of num_envs ints or None, or None, got a "
+                    f"{seed.ndim}-d array of {seed.dtype}"
+                )
         if isinstance(seed, numbers.Integral) and not isinstance(seed, bool):
             s = checks.seed64(seed)
             if s + n > checks.SEED_LIMIT:

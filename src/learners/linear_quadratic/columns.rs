@@ -169,12 +169,12 @@ fn greedy<const N: usize, const M: usize, const NA: usize, const BOX: bool>(
             }
             u[0] = best;
         } else {
-            u[0] = (-(rhs[0] / a[0][0])).clamp(-1.0, 1.0);
+            u[0] = super::clip_action(-(rhs[0] / a[0][0]));
         }
     } else {
         let v = solve2::<1>(a, [[rhs[0]], [rhs[1 % M]]]);
         for k in 0..M {
-            u[k] = (-v[k][0]).clamp(-1.0, 1.0);
+            u[k] = super::clip_action(-v[k][0]);
         }
     }
     u

@@ -176,6 +176,15 @@ pub fn matrix_of(w: &[f64], k: usize) -> nalgebra::DMatrix<f64> {
     m
 }
 
+/// A component of the linear reading's action, clip(-Wa_uu^-1 Wa_ux x) to [-1, 1]: where
+/// Wa_uu is singular the solve gives +-inf (clipped to the end point, as the 1-D reading's
+/// -sign(k_hat x) at w4 = 0) or NaN (0/0, undefined), and an undefined component is 0, as
+/// the 1-D reading's u = 0 where its end point is undefined. Never NaN.
+#[inline(always)]
+pub(crate) fn clip_action(v: f64) -> f64 {
+    if v.is_nan() { 0.0 } else { v.clamp(-1.0, 1.0) }
+}
+
 /// Scratch for the greedy action: Wa_uu and Wa_ux x, solved by Gaussian elimination with
 /// partial pivoting (m <= 32, no allocation per call).
 struct Greedy {
@@ -293,7 +302,7 @@ impl Greedy {
         }
         self.solve(1);
         for k in 0..m {
-            z[n + k] = (-self.rhs[k]).clamp(-1.0, 1.0);
+            z[n + k] = clip_action(-self.rhs[k]);
         }
     }
 
@@ -402,8 +411,8 @@ impl Learners {
         columns::supported(n, m)
     }
 
-    /// K_hat of every system, (n_systems, m, n) row by row (an error naming n_systems when
-    /// it cannot be allocated).
+    /// K_hat of every system, (n_systems, m, n) row by row, an undefined entry (where Wa_uu
+    /// is singular) 0 (an error naming n_systems when it cannot be allocated).
     pub fn policy_gains(&self) -> Result<Vec<f64>, ParamError> {
         let (n, m) = self.dims();
         let na = n_weights(n + m);
@@ -415,6 +424,11 @@ impl Learners {
                 &self.wa()[i * na..(i + 1) * na],
                 &mut out[i * m * n..(i + 1) * m * n],
             );
+        }
+        // An entry that Wa_uu's singularity leaves undefined (0/0) is 0, as the greedy
+        // action's component is there ([`clip_action`]); infinite entries stay.
+        for v in out.iter_mut().filter(|v| v.is_nan()) {
+            *v = 0.0;
         }
         Ok(out)
     }

@@ -675,7 +675,7 @@ macro_rules! shared_learner_methods {
                 &self,
                 py: Python<'py>,
                 x: &Bound<'py, PyAny>,
-                explore: bool,
+                #[pyo3(from_py_with = crate::python::args::explore)] explore: bool,
             ) -> PyResult<Bound<'py, PyAny>> {
                 match &mut *self.0.lock()? {
                     Core::Paper(l) => {

@@ -169,7 +169,13 @@ pub(crate) fn result(
     PyLearnResult {
         steps,
         learned,
-        policy_error,
+        // The mean over all systems, a diverged one counting as +inf: the n-dimensional
+        // learners' `policy_error` leaves diverged systems out of its mean.
+        policy_error: if n_diverged > 0 {
+            f64::INFINITY
+        } else {
+            policy_error
+        },
         diverged: n_diverged > 0,
         n_diverged,
     }
