@@ -60,7 +60,7 @@ def test_act_names_explore(cls: type, system: str | None) -> None:
     n = 1 if system is None else 2
     x = np.zeros(2) if system is None else np.zeros((2, n))
     for bad in (0.0, 1, "yes", None):
-        with pytest.raises(TypeError, match="^explore must be a bool"):
+        with pytest.raises(TypeError, match=r"^explore must be a bool"):
             learners.act(x, explore=bad)
     learners.act(x, explore=np.True_)
 
@@ -68,7 +68,7 @@ def test_act_names_explore(cls: type, system: str | None) -> None:
 @pytest.mark.parametrize("seed", [np.array(0.1), np.zeros((2, 2), dtype=int)])
 def test_vector_env_reset_names_seed(seed: np.ndarray) -> None:
     env = au.LQRVectorEnv(2)
-    with pytest.raises(TypeError, match="^seed must be an int"):
+    with pytest.raises(TypeError, match=r"^seed must be an int"):
         env.reset(seed=seed)
 
 
