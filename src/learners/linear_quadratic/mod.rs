@@ -79,7 +79,7 @@ use super::stopping::Stop;
 use super::streams::{N_STREAMS, STREAM_ACT, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL};
 use crate::error::ParamError;
 use crate::rng::{self, Generator};
-use crate::systems::LinearQuadratic;
+use crate::systems::{Interrupt, LinearQuadratic};
 use residual::{Step, Traces};
 
 /// Which algorithm: the paper's two, or advantage learning (Baird 1995, `residual`).
@@ -184,6 +184,15 @@ pub fn matrix_of(w: &[f64], k: usize) -> nalgebra::DMatrix<f64> {
         }
     }
     m
+}
+
+/// A component of the linear reading's action, clip(-Wa_uu^-1 Wa_ux x) to [-1, 1]: where
+/// Wa_uu is singular the solve gives +-inf (clipped to the end point, as the 1-D reading's
+/// -sign(k_hat x) at w4 = 0) or NaN (0/0, undefined), and an undefined component is 0, as
+/// the 1-D reading's u = 0 where its end point is undefined. Never NaN.
+#[inline(always)]
+pub(crate) fn clip_action(v: f64) -> f64 {
+    if v.is_nan() { 0.0 } else { v.clamp(-1.0, 1.0) }
 }
 
 /// Scratch for the greedy action: Wa_uu and Wa_ux x, solved by Gaussian elimination with
@@ -303,7 +312,7 @@ impl Greedy {
         }
         self.solve(1);
         for k in 0..m {
-            z[n + k] = (-self.rhs[k]).clamp(-1.0, 1.0);
+            z[n + k] = clip_action(-self.rhs[k]);
         }
     }
 
@@ -468,19 +477,26 @@ impl Learners {
         columns::supported(n, m) && !self.is_residual()
     }
 
-    /// K_hat of every system, (n_systems, m, n) row by row.
-    pub fn policy_gains(&self) -> Vec<f64> {
+    /// K_hat of every system, (n_systems, m, n) row by row, an undefined entry (where Wa_uu
+    /// is singular) 0 (an error naming n_systems when it cannot be allocated).
+    pub fn policy_gains(&self) -> Result<Vec<f64>, ParamError> {
         let (n, m) = self.dims();
         let na = n_weights(n + m);
         let mut g = Greedy::new(n, m);
-        let mut out = vec![0.0; self.n_systems() * m * n];
+        let ns = self.n_systems();
+        let mut out = crate::memory::try_filled("n_systems", ns.saturating_mul(m * n), 0.0)?;
         for i in 0..self.n_systems() {
             g.gain(
                 &self.wa()[i * na..(i + 1) * na],
                 &mut out[i * m * n..(i + 1) * m * n],
             );
         }
-        out
+        // An entry that Wa_uu's singularity leaves undefined (0/0) is 0, as the greedy
+        // action's component is there ([`clip_action`]); infinite entries stay.
+        for v in out.iter_mut().filter(|v| v.is_nan()) {
+            *v = 0.0;
+        }
+        Ok(out)
     }
 
     /// ||K_hat - K||_F of one system (+inf when undefined).
@@ -518,6 +534,24 @@ impl Learners {
         &mut self,
         max_steps: u64,
         tol: Option<f64>,
+    ) -> Result<(u64, Option<Stop>), ParamError> {
+        self.learn_interruptible(max_steps, tol, &|| false)
+    }
+
+    /// [`Self::learn`] with a cancellation hook for the scalar loop, whose time step costs
+    /// O((n + m)^3) per system: `interrupt` is called at most every [`CHECK_INTERVAL`] of
+    /// work, between time steps and, within a long time step, between systems. When it
+    /// returns true the call returns the whole time steps done so far (a step it stopped
+    /// in is undone: every system's weights, flags and generators put back from a journal
+    /// of what the step changed), so an interrupted run is, to the bit, a run of fewer
+    /// steps. A journal that cannot be allocated only defers the stop to the step's end.
+    /// The column kernel's steps are short (under 0.3 us per system): it calls no hook,
+    /// and its caller bounds the work per call by time.
+    pub fn learn_interruptible(
+        &mut self,
+        max_steps: u64,
+        tol: Option<f64>,
+        interrupt: Interrupt<'_>,
     ) -> Result<(u64, Option<Stop>), ParamError> {
         if let Some(t) = tol {
             check_tol(t)?;
@@ -578,7 +612,17 @@ impl Learners {
         let kdt = c.k * dt;
         let mut rs = Step::new(na, if au { nv } else { 0 });
         let mut traces = Traces::new(method, na + if au { nv } else { 0 });
+        let mut clock = Clock::new(interrupt);
+        // The first step keeps a journal; later ones only when a step is long enough for
+        // the hook to be due within it.
+        let mut journal = Journal::default();
+        let mut keep_journal = true;
         for step in 0..max_steps {
+            if clock.stop() {
+                return Ok((step, None));
+            }
+            let started = std::time::Instant::now();
+            journal.start(keep_journal);
             let (mut sum, mut count, mut any_diverged) = (0.0, 0usize, false);
             let Split {
                 weights: [all_wa, all_wv, all_td, all_trg, all_phi],
@@ -586,11 +630,24 @@ impl Learners {
                 streams,
             } = self.batch.split_mut();
             for i in 0..self.config.n_systems {
+                if i % 8 == 7 && journal.usable() && clock.stop() {
+                    let traces = [&mut *all_td, &mut *all_trg, &mut *all_phi];
+                    journal.roll_back((na, nv), all_wa, all_wv, traces, diverged, streams);
+                    return Ok((step, None));
+                }
                 if diverged[i] {
                     any_diverged = true;
                     continue;
                 }
                 let (wa, wv) = undo.weights(i, au, all_wa, all_wv);
+                let ns = self.config.n_systems;
+                journal.record(
+                    (i, ns),
+                    wa,
+                    wv,
+                    [&*all_td, &*all_trg, &*all_phi],
+                    &streams[i],
+                );
                 if residual {
                     traces.set_phi(&mut rs, i, all_td, all_trg);
                 }
@@ -685,6 +742,7 @@ impl Learners {
                 }
             }
             self.batch.add_steps(1);
+            keep_journal = started.elapsed() > CHECK_INTERVAL / 4;
             if let Some(t) = tol
                 && let Some(why) = Stop::after_step(any_diverged, sum, count, t)
             {
@@ -1140,6 +1198,135 @@ fn dot(r: &[f64], v: &[f64]) -> f64 {
     r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>()
 }
 
+/// The most work between two calls of `learn`'s interrupt hook.
+pub const CHECK_INTERVAL: std::time::Duration = std::time::Duration::from_millis(20);
+
+/// Calls an interrupt hook when [`CHECK_INTERVAL`] has passed since the last call.
+struct Clock<'a> {
+    interrupt: Interrupt<'a>,
+    last: std::time::Instant,
+}
+
+impl<'a> Clock<'a> {
+    fn new(interrupt: Interrupt<'a>) -> Self {
+        Self {
+            interrupt,
+            last: std::time::Instant::now(),
+        }
+    }
+
+    /// Whether the hook, if due, asks to stop.
+    fn stop(&mut self) -> bool {
+        if self.last.elapsed() < CHECK_INTERVAL {
+            return false;
+        }
+        self.last = std::time::Instant::now();
+        (self.interrupt)()
+    }
+}
+
+/// What the systems of the current time step held before it, system by system, to undo a
+/// step that was interrupted: their weights, generators (their flags were all clear, as
+/// diverged systems are skipped). Grown fallibly: when it cannot grow it is dropped, and
+/// the step can no longer be undone ([`Journal::usable`]).
+#[derive(Default)]
+struct Journal {
+    on: bool,
+    systems: Vec<usize>,
+    a: Vec<f64>,
+    v: Vec<f64>,
+    /// The residual form's traces and phi of each recorded system (phi = "auto"; empty
+    /// otherwise), the three per-system rows one after another.
+    t: Vec<f64>,
+    streams: Vec<[Generator; N_STREAMS]>,
+}
+
+impl Journal {
+    /// Starts a time step, keeping a journal of it or not (then freeing it).
+    fn start(&mut self, keep: bool) {
+        if keep {
+            self.on = true;
+            self.systems.clear();
+            self.a.clear();
+            self.v.clear();
+            self.t.clear();
+            self.streams.clear();
+        } else if self.on || self.a.capacity() > 0 {
+            *self = Self::default();
+        }
+    }
+
+    /// Whether the current step can be undone.
+    fn usable(&self) -> bool {
+        self.on
+    }
+
+    /// Notes system `i`'s state before its update: its weights, generators and its rows of
+    /// the batch-wide `traces` (each one row per system of `n_systems`, or empty).
+    fn record(
+        &mut self,
+        (i, n_systems): (usize, usize),
+        wa: &[f64],
+        wv: &[f64],
+        traces: [&[f64]; 3],
+        streams: &[Generator; N_STREAMS],
+    ) {
+        if !self.on {
+            return;
+        }
+        let rows = traces.map(|t| {
+            let w = t.len() / n_systems;
+            &t[i * w..(i + 1) * w]
+        });
+        let width: usize = rows.iter().map(|r| r.len()).sum();
+        let grown = self.systems.try_reserve(1).is_ok()
+            && self.a.try_reserve(wa.len()).is_ok()
+            && self.v.try_reserve(wv.len()).is_ok()
+            && self.t.try_reserve(width).is_ok()
+            && self.streams.try_reserve(1).is_ok();
+        if !grown {
+            *self = Self::default();
+            return;
+        }
+        self.systems.push(i);
+        self.a.extend_from_slice(wa);
+        self.v.extend_from_slice(wv);
+        for r in rows {
+            self.t.extend_from_slice(r);
+        }
+        self.streams.push(streams.clone());
+    }
+
+    /// Puts back every recorded system's state (`na`, `nv` weights each; `nv` = 0 for
+    /// Q-learning's empty V) and its rows of `traces`.
+    fn roll_back(
+        &self,
+        (na, nv): (usize, usize),
+        wa: &mut [f64],
+        wv: &mut [f64],
+        traces: [&mut [f64]; 3],
+        diverged: &mut [bool],
+        streams: &mut [[Generator; N_STREAMS]],
+    ) {
+        let nv = if wv.is_empty() { 0 } else { nv };
+        let n_systems = diverged.len();
+        let widths = traces.each_ref().map(|t| t.len() / n_systems);
+        let width: usize = widths.iter().sum();
+        let mut traces = traces;
+        for (k, &i) in self.systems.iter().enumerate() {
+            wa[i * na..(i + 1) * na].copy_from_slice(&self.a[k * na..(k + 1) * na]);
+            wv[i * nv..(i + 1) * nv].copy_from_slice(&self.v[k * nv..(k + 1) * nv]);
+            let mut at = k * width;
+            for (t, &w) in traces.iter_mut().zip(&widths) {
+                t[i * w..(i + 1) * w].copy_from_slice(&self.t[at..at + w]);
+                at += w;
+            }
+            streams[i] = self.streams[k].clone();
+            diverged[i] = false;
+        }
+    }
+}
+
 /// One system's weights as they were before an update, to undo an update that diverged.
 struct Undo {
     a: Vec<f64>,
@@ -1528,6 +1715,51 @@ mod tests {
         assert_eq!(a.wa()[..5 * na], big.wa()[..5 * na]);
     }
 
+    #[test]
+    fn an_interrupted_learn_is_a_shorter_run_to_the_bit() {
+        // The scalar kernel, with steps long enough (tens of ms) for the hook to be due
+        // within one: the interrupted step is undone from the journal.
+        let preset = Preset::Random {
+            n_states: 8,
+            n_actions: 3,
+            seed: 1,
+        };
+        // Baird's phi = "auto" too: its traces are part of what the journal puts back.
+        let auto = Method::Residual(residual::Phi::Auto {
+            mu: 0.1,
+            trace: 0.01,
+        });
+        for (alg, method) in [
+            (Algorithm::AdvantageUpdating, Method::Direct),
+            (Algorithm::QLearning, Method::Direct),
+            (Algorithm::AdvantageUpdating, auto),
+            (Algorithm::AdvantageLearning, auto),
+        ] {
+            for (stop_at, tol) in [(1, None), (3, None), (2, Some(1e-12))] {
+                let c = Config {
+                    reward_noise_std: 0.1,
+                    method,
+                    ..config(alg, preset, 0.03, 40_000)
+                };
+                let mut a = Learners::new(c.clone()).unwrap();
+                let calls = std::cell::Cell::new(0);
+                let hook = || {
+                    calls.set(calls.get() + 1);
+                    calls.get() >= stop_at
+                };
+                let (done, why) = a.learn_interruptible(1000, tol, &hook).unwrap();
+                assert!(done < 1000 && why.is_none() && calls.get() == stop_at);
+                assert_eq!(a.steps_taken(), done);
+                let mut b = Learners::new(c).unwrap();
+                b.learn(done, tol).unwrap();
+                assert!(
+                    a.save().unwrap() == b.save().unwrap(),
+                    "{alg:?} stopped after {done} steps"
+                );
+            }
+        }
+    }
+
     /// The protocol's transition of every system for the next time step of `l`, drawn from
     /// copies of the streams as `learn` draws them: (x, u, R_dt, x', r(x, u)).
     #[allow(clippy::type_complexity)]
@@ -1670,10 +1902,10 @@ mod tests {
         assert_eq!(l.wa()[6..12], wa[6..12]);
         assert_eq!(l.wv()[3..6], wv[3..6]);
         assert_ne!(l.wa()[..6], wa[..6]);
-        let before = l.save();
+        let before = l.save().unwrap();
         let x = vec![0.3; 6];
         l.update(&x, &u, &r, Some(&x)).unwrap();
-        let after = l.save();
+        let after = l.save().unwrap();
         // The frozen system's weights and generators are untouched.
         assert_eq!(l.wa()[6..12], wa[6..12]);
         assert_eq!(before.streams[160..320], after.streams[160..320]);
@@ -1690,7 +1922,7 @@ mod tests {
             2,
         );
         let mut l = Learners::new(c).unwrap();
-        let before = l.save();
+        let before = l.save().unwrap();
         let (x, u, r) = (vec![0.1; 4], vec![0.2; 2], vec![0.0; 2]);
         let name = |e: ParamError| e.name;
         assert_eq!(name(l.update(&x[..3], &u, &r, Some(&x)).unwrap_err()), "x");
@@ -1709,7 +1941,7 @@ mod tests {
         assert_eq!(name(l.update(&x, &u, &r, None).unwrap_err()), "x_next");
         assert_eq!(name(l.normalize(&x, &[2.0, 0.0]).unwrap_err()), "u");
         assert_eq!(name(l.act(&x[..2], false).unwrap_err()), "x");
-        assert_eq!(l.save(), before);
+        assert_eq!(l.save().unwrap(), before);
         let c0 = config(
             Algorithm::AdvantageUpdating,
             Preset::DoubleIntegrator,
@@ -1823,7 +2055,7 @@ mod tests {
             .unwrap();
         assert_eq!(&l.wa()[..6], [1.0, 4.0, 6.0, 4.0, 10.0, 6.0]);
         assert_eq!(matrix_of(&l.wa()[6..], 3), -matrix_of(&l.wa()[..6], 3));
-        let before = l.save();
+        let before = l.save().unwrap();
         let mut asym = two.clone();
         asym[10] += 1e-6; // system 1, [0, 1]
         let e = l
@@ -1848,7 +2080,7 @@ mod tests {
             l.set_value_matrices(&[1.0, 2.0, 2.5, 3.0, 0.0, 0.0, 0.0, 0.0])
                 .is_err()
         );
-        assert_eq!(l.save(), before);
+        assert_eq!(l.save().unwrap(), before);
         // Rounding-level asymmetry is accepted; the quadratic form is kept.
         let mut nearly = two.clone();
         nearly[1] *= 1.0 + 1e-14;
@@ -1913,10 +2145,10 @@ mod tests {
             let mut a = Learners::new(c.clone()).unwrap();
             a.learn(100, None).unwrap();
             a.act(&[0.1; 10], true).unwrap();
-            let saved = a.save();
+            let saved = a.save().unwrap();
             let mut b = Learners::new(c.clone()).unwrap();
             b.restore(&saved).unwrap();
-            assert_eq!(b.save(), saved);
+            assert_eq!(b.save().unwrap(), saved);
             a.learn(100, None).unwrap();
             b.learn(100, None).unwrap();
             assert_eq!(
@@ -1925,7 +2157,7 @@ mod tests {
             );
             assert_eq!(a.save(), b.save());
             assert_eq!(a.act(&[0.2; 10], true), b.act(&[0.2; 10], true));
-            let state = b.save();
+            let state = b.save().unwrap();
             let mut short = saved.clone();
             short.weights.pop();
             let mut nan = saved.clone();
@@ -1939,7 +2171,8 @@ mod tests {
                 ..c.clone()
             })
             .unwrap()
-            .save();
+            .save()
+            .unwrap();
             for (bad, why) in [
                 (short, "does not fit"),
                 (nan, "non-finite"),
@@ -1948,7 +2181,7 @@ mod tests {
                 (other, "does not fit"),
             ] {
                 assert!(b.restore(&bad).unwrap_err().contains(why), "{why}");
-                assert_eq!(b.save(), state);
+                assert_eq!(b.save().unwrap(), state);
             }
         }
     }

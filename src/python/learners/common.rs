@@ -11,6 +11,7 @@ use pyo3::types::{PyByteArray, PyBytes, PyTuple};
 use crate::learners::linear_quadratic::{matrix_of, n_weights};
 use crate::learners::{SavedState, Stop};
 use crate::python::convert::{integer_arg, real_shaped};
+use crate::python::value_error;
 
 /// A new float64 array of one value per system.
 pub(crate) fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
@@ -19,10 +20,17 @@ pub(crate) fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f6
 
 /// `__getstate__` of every learner: (weights, diverged, generators, steps).
 pub(crate) fn state_tuple<'py>(py: Python<'py>, s: &SavedState) -> PyResult<Bound<'py, PyTuple>> {
+    // `new_with` reports a failed allocation as MemoryError (`new` would panic).
+    let bytes = |b: &[u8]| {
+        PyBytes::new_with(py, b.len(), |out| {
+            out.copy_from_slice(b);
+            Ok(())
+        })
+    };
     (
-        PyBytes::new(py, &s.weights),
-        PyBytes::new(py, &s.diverged),
-        PyBytes::new(py, &s.streams),
+        bytes(&s.weights)?,
+        bytes(&s.diverged)?,
+        bytes(&s.streams)?,
         s.steps_taken,
     )
         .into_pyobject(py)
@@ -99,29 +107,47 @@ impl PyLearnResult {
 /// Time steps of the first chunk when a stopping criterion is watched.
 const FIRST_WATCHED_STEPS: u64 = 256;
 
+/// System-updates of the first chunk of a timed loop: little enough for any size (about
+/// 70 ms at n = m = 32), so that its time can size the next.
+const FIRST_TIMED_UPDATES: u64 = 1 << 10;
+
 /// The shared `learn` loop: chunks with the GIL released, Ctrl-C checked between them.
 ///
-/// A watched run (`tol` given) computes a whole chunk before it looks for the stopping step
-/// (and then reruns up to it), so its chunks start small and double: a run that stops after
-/// s steps costs at most about 2s + 256 steps, not a full chunk of up to millions.
+/// A chunk has at most `chunk_updates` system-updates (at least one time step). A watched
+/// run (`tol` given) computes a whole chunk before it looks for the stopping step (and
+/// then reruns up to it), so its chunks start small and double: a run that stops after s
+/// steps costs at most about 2s + 256 steps, not a full chunk of up to millions. A timed
+/// loop (`seconds` given), for kernels whose cost per update varies with the system's
+/// size, starts with a small chunk and sizes each next one from the time the last took,
+/// to about `seconds` (growing at most fourfold). None of this changes the results: a
+/// kernel's time steps are whole, and a run cut into chunks gives the numbers of one call.
 pub(crate) fn learn_loop(
     py: Python<'_>,
     chunk_updates: u64,
     n_systems: usize,
     max_steps: u64,
     watched: bool,
+    seconds: Option<f64>,
     mut run: impl FnMut(Python<'_>, u64) -> PyResult<(u64, Option<Stop>)>,
 ) -> PyResult<(u64, bool)> {
-    let chunk = (chunk_updates / n_systems as u64).max(1);
-    let mut next = if watched {
-        FIRST_WATCHED_STEPS.min(chunk)
-    } else {
-        chunk
+    let per_system = |updates: u64| (updates / n_systems as u64).max(1);
+    let chunk = per_system(chunk_updates);
+    let mut next = match (watched, seconds.is_some()) {
+        (_, true) => per_system(FIRST_TIMED_UPDATES).min(chunk),
+        (true, false) => FIRST_WATCHED_STEPS.min(chunk),
+        (false, false) => chunk,
     };
     let mut done = 0;
     while done < max_steps {
+        let started = std::time::Instant::now();
         let (steps, stop) = run(py, next.min(max_steps - done))?;
-        next = (2 * next).min(chunk);
+        let elapsed = started.elapsed().as_secs_f64();
+        next = if let Some(target) = seconds {
+            let fits = target * steps.max(1) as f64 / elapsed.max(1e-9);
+            (fits.min(4.0 * next as f64) as u64).clamp(1, chunk)
+        } else {
+            (2 * next).min(chunk)
+        };
         done += steps;
         match stop {
             Some(Stop::Learned) => return Ok((done, true)),
@@ -143,26 +169,41 @@ pub(crate) fn result(
     PyLearnResult {
         steps,
         learned,
-        policy_error,
+        // The mean over all systems, a diverged one counting as +inf: the n-dimensional
+        // learners' `policy_error` leaves diverged systems out of its mean.
+        policy_error: if n_diverged > 0 {
+            f64::INFINITY
+        } else {
+            policy_error
+        },
         diverged: n_diverged > 0,
         n_diverged,
     }
 }
 
-/// The symmetric matrices of each system's weights: (n_systems, k, k).
-pub(crate) fn matrices<'py>(py: Python<'py>, w: &[f64], k: usize) -> Bound<'py, PyArray3<f64>> {
+/// The symmetric matrices of each system's weights: (n_systems, k, k), or a MemoryError
+/// naming n_systems when they cannot be allocated.
+pub(crate) fn matrices<'py>(
+    py: Python<'py>,
+    w: &[f64],
+    k: usize,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let per = n_weights(k);
     let systems = w.len().checked_div(per).unwrap_or(0);
-    let mut out = numpy::ndarray::Array3::zeros((systems, k, k));
+    let len = systems.saturating_mul(k * k);
+    let mut out = crate::memory::try_buffer("n_systems", systems, len).map_err(value_error)?;
+    out.resize(len, 0.0);
     for s in 0..systems {
         let m = matrix_of(&w[s * per..(s + 1) * per], k);
         for i in 0..k {
             for j in 0..k {
-                out[[s, i, j]] = m[(i, j)];
+                out[(s * k + i) * k + j] = m[(i, j)];
             }
         }
     }
-    out.into_pyarray(py)
+    Ok(numpy::ndarray::Array3::from_shape_vec((systems, k, k), out)
+        .expect("the length matches the shape")
+        .into_pyarray(py))
 }
 
 /// Symmetric k x k matrices, one per system.

@@ -15,16 +15,19 @@ use crate::learners::linear_quadratic::{Algorithm, Config, Learners, Method, Phi
 use crate::learners::{Batched, Reading};
 use crate::python::convert::{real_arg, real_shaped, real_vector};
 use crate::python::systems::linear_quadratic::PyLinearQuadratic;
-use crate::python::{no_panic, value_error};
+use crate::python::{interruptible, no_panic, value_error};
 
-/// System-updates per call into the kernel between two checks for Ctrl-C: a chunk should
-/// take well under a second. The scalar kernel (larger systems) runs ~1e7 updates per second
-/// at n = 2 and slower beyond; the column kernel (n <= 4, m <= 2) 5e7 to 2e8, and each
-/// call streams every system's weights and generators through its blocks once, which with
-/// 100,000 systems costs about as much as 6 time steps (measured): at that size its chunk
-/// runs 83 steps (10 with 2^20).
+/// System-updates per call into the kernel at most. The scalar kernel (larger systems)
+/// checks for Ctrl-C itself, at most `CHECK_INTERVAL` of work apart, so its calls can be
+/// long: ~1e7 updates per second at n = 2, 1e4 at n = m = 32. The column kernel (n <= 4,
+/// m <= 2) runs 5e6 to 2e7 updates per second and calls no hook, so its calls are sized by
+/// time, to [`COLUMN_CHUNK_SECONDS`]: each call streams every system's weights and
+/// generators through its blocks once, which costs about as much as 2 to 3 time steps
+/// (measured at 100,000 systems: 30 ms against 12 ms per step), so a shorter chunk would
+/// mostly load and store.
 const CHUNK_UPDATES: u64 = 1 << 20;
 const COLUMN_CHUNK_UPDATES: u64 = 1 << 23;
+const COLUMN_CHUNK_SECONDS: f64 = 0.3;
 
 fn usize_arg(name: &str, v: i128, min: usize) -> PyResult<usize> {
     usize::try_from(v)
@@ -53,15 +56,15 @@ pub(super) fn learn(
     })?;
     l.check_more_steps(max_steps, "max_steps")
         .map_err(value_error)?;
-    let updates = if l.has_column_kernel() {
-        COLUMN_CHUNK_UPDATES
+    let (updates, seconds) = if l.has_column_kernel() {
+        (COLUMN_CHUNK_UPDATES, Some(COLUMN_CHUNK_SECONDS))
     } else {
-        CHUNK_UPDATES
+        (CHUNK_UPDATES, None)
     };
-    // Chunks all of one size (unwatched): the kernel checks `tol` at every step.
-    let (done, learned) = learn_loop(py, updates, l.n_systems(), max_steps, false, |py, s| {
-        py.detach(|| no_panic(|| l.learn(s, tol)))?
-            .map_err(value_error)
+    // Unwatched: the kernels check `tol` at every step.
+    let n = l.n_systems();
+    let (done, learned) = learn_loop(py, updates, n, max_steps, false, seconds, |py, s| {
+        interruptible(py, |stop| l.learn_interruptible(s, tol, stop))
     })?;
     Ok(result(done, learned, l.policy_error(), l.diverged()))
 }
@@ -347,16 +350,20 @@ pub(super) fn advantage_ref<'py>(
 }
 
 /// K_hat = Wa_uu^-1 Wa_ux of every system, (n_systems, m, n).
-pub(super) fn policy_gains<'py>(py: Python<'py>, l: &Learners) -> Bound<'py, PyAny> {
+pub(super) fn policy_gains<'py>(py: Python<'py>, l: &Learners) -> PyResult<Bound<'py, PyAny>> {
     let (ns, n, m) = dims(l);
-    numpy::ndarray::Array3::from_shape_vec((ns, m, n), l.policy_gains())
+    let gains = l.policy_gains().map_err(value_error)?;
+    Ok(numpy::ndarray::Array3::from_shape_vec((ns, m, n), gains)
         .expect("policy_gains has n_systems * m * n entries")
         .into_pyarray(py)
-        .into_any()
+        .into_any())
 }
 
 /// The value weights as matrices, (n_systems, n, n).
-pub(super) fn value_matrices<'py>(py: Python<'py>, l: &Learners) -> Bound<'py, PyArray3<f64>> {
+pub(super) fn value_matrices<'py>(
+    py: Python<'py>,
+    l: &Learners,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
     matrices(py, l.wv(), dims(l).1)
 }
 
@@ -367,7 +374,10 @@ pub(super) fn set_value_matrices(l: &mut Learners, v: &Bound<'_, PyAny>) -> PyRe
 }
 
 /// The advantage (or Q) weights as matrices, (n_systems, n + m, n + m).
-pub(super) fn advantage_matrices<'py>(py: Python<'py>, l: &Learners) -> Bound<'py, PyArray3<f64>> {
+pub(super) fn advantage_matrices<'py>(
+    py: Python<'py>,
+    l: &Learners,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let (_, n, m) = dims(l);
     matrices(py, l.wa(), n + m)
 }
