@@ -25,7 +25,7 @@
 //! they are written as plain chains of additions. Frozen systems and the padding of a
 //! partial block compute too, but neither their weights nor their generators change.
 
-use super::{Algorithm, Learners, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL};
+use super::{Algorithm, Learners, Method, Phi, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL};
 use crate::learners::Reading;
 use crate::learners::batch::Split;
 use crate::learners::stopping::Stop;
@@ -50,6 +50,12 @@ pub(crate) struct Consts<const N: usize, const M: usize, const P: usize> {
     omega: f64,
     explore: f64,
     norms: usize,
+    /// The residual methods' (`residual`): k dt (advantage learning), the fixed phi_mix
+    /// (1 for the residual gradient), and with phi = "auto" mu and the traces' rate.
+    kdt: f64,
+    phi: f64,
+    mu: f64,
+    trace: f64,
 }
 
 /// One block of systems in columns: system j's weight k in `wa[k][j]`.
@@ -433,17 +439,18 @@ pub(super) fn learn(
     max_steps: u64,
     tol: Option<f64>,
 ) -> Option<(u64, Option<Stop>)> {
-    if l.is_residual() {
-        // Advantage learning and the residual methods run through the scalar loop.
-        return None;
-    }
     let s = &l.config.system;
-    let au = l.config.algorithm == Algorithm::AdvantageUpdating;
-    let bx = l.config.maximizer == Reading::Box;
     macro_rules! sizes {
         ($(($n:literal, $m:literal)),*) => {
             match (s.n_states(), s.n_actions()) {
-                $(($n, $m) => Some(by_algorithm::<$n, $m, { $n + $m }, { ($n + $m) * ($n + $m + 1) / 2 }, { $n * ($n + 1) / 2 }>(l, au, bx, max_steps, tol)),)*
+                $(($n, $m) => Some(by_algorithm::<
+                    $n,
+                    $m,
+                    { $n + $m },
+                    { ($n + $m) * ($n + $m + 1) / 2 },
+                    { $n * ($n + 1) / 2 },
+                    { ($n + $m) * ($n + $m + 1) / 2 + $n * ($n + 1) / 2 },
+                >(l, max_steps, tol)),)*
                 _ => None,
             }
         };
@@ -460,25 +467,106 @@ pub(super) fn learn(
     )
 }
 
+/// The kernel of the learner's algorithm, method and reading: the direct `run`, or
+/// `residual::run` (T = NA + NV traces with phi = "auto", NTA for advantage updating).
 fn by_algorithm<
     const N: usize,
     const M: usize,
     const P: usize,
     const NA: usize,
     const NV: usize,
+    const NTA: usize,
 >(
     l: &mut Learners,
-    au: bool,
-    bx: bool,
     max_steps: u64,
     tol: Option<f64>,
 ) -> (u64, Option<Stop>) {
-    match (au, bx && M == 1) {
-        (true, false) => learn_sized::<N, M, P, NA, NV, true, false>(l, max_steps, tol),
-        (true, true) => learn_sized::<N, M, P, NA, NV, true, true>(l, max_steps, tol),
-        (false, false) => learn_sized::<N, M, P, NA, 0, false, false>(l, max_steps, tol),
-        (false, true) => learn_sized::<N, M, P, NA, 0, false, true>(l, max_steps, tol),
+    use residual::{ADVANTAGE_LEARNING as AL, ADVANTAGE_UPDATING as AU, Q_LEARNING as Q};
+    let algorithm = l.config.algorithm;
+    let auto = l.config.method.is_auto();
+    let direct = l.config.method == Method::Direct;
+    let au = algorithm == Algorithm::AdvantageUpdating;
+    // The direct kernels take no traces.
+    macro_rules! direct {
+        ($nv:expr, $au:literal, $box:literal) => {
+            learn_sized::<N, M, P, NA, $nv, 0>(l, max_steps, tol, $au, |lv, c, b, _, s, k, n, e| {
+                run::<N, M, P, NA, $nv, $au, $box>(lv, c, b, s, k, n, e)
+            })
+        };
     }
+    macro_rules! residual {
+        ($nv:expr, $t:expr, $alg:ident, $mix:literal, $box:literal) => {
+            learn_sized::<N, M, P, NA, $nv, $t>(l, max_steps, tol, au, |lv, c, b, t, s, k, n, e| {
+                residual::run::<N, M, P, NA, $nv, $t, $alg, $mix, $box>(lv, c, b, t, s, k, n, e)
+            })
+        };
+    }
+    macro_rules! kernels {
+        ($box:literal) => {
+            match (algorithm, direct, auto) {
+                (Algorithm::AdvantageUpdating, true, _) => direct!(NV, true, $box),
+                (Algorithm::QLearning, true, _) => direct!(0, false, $box),
+                (Algorithm::AdvantageUpdating, false, false) => residual!(NV, 0, AU, true, $box),
+                (Algorithm::AdvantageUpdating, false, true) => residual!(NV, NTA, AU, true, $box),
+                (Algorithm::QLearning, false, false) => residual!(0, 0, Q, true, $box),
+                (Algorithm::QLearning, false, true) => residual!(0, NA, Q, true, $box),
+                (Algorithm::AdvantageLearning, true, _) => residual!(0, 0, AL, false, $box),
+                (Algorithm::AdvantageLearning, false, false) => residual!(0, 0, AL, true, $box),
+                (Algorithm::AdvantageLearning, false, true) => residual!(0, NA, AL, true, $box),
+            }
+        };
+    }
+    if l.config.maximizer == Reading::Box && M == 1 {
+        kernels!(true)
+    } else {
+        kernels!(false)
+    }
+}
+
+/// One block's kernel: (level, constants, block, its traces, its systems' streams, steps,
+/// noise std, where to write the criterion's terms).
+trait Kernel<
+    const N: usize,
+    const M: usize,
+    const P: usize,
+    const NA: usize,
+    const NV: usize,
+    const T: usize,
+>:
+    Fn(
+    lanes::Level,
+    &Consts<N, M, P>,
+    &mut Block<NA, NV>,
+    &mut residual::Traces<T>,
+    &mut [[Generator; super::N_STREAMS]],
+    u64,
+    f64,
+    Option<&mut [f64; BLOCK]>,
+)
+{
+}
+
+impl<
+    F,
+    const N: usize,
+    const M: usize,
+    const P: usize,
+    const NA: usize,
+    const NV: usize,
+    const T: usize,
+> Kernel<N, M, P, NA, NV, T> for F
+where
+    F: Fn(
+        lanes::Level,
+        &Consts<N, M, P>,
+        &mut Block<NA, NV>,
+        &mut residual::Traces<T>,
+        &mut [[Generator; super::N_STREAMS]],
+        u64,
+        f64,
+        Option<&mut [f64; BLOCK]>,
+    ),
+{
 }
 
 fn learn_sized<
@@ -487,14 +575,15 @@ fn learn_sized<
     const P: usize,
     const NA: usize,
     const NV: usize,
-    const AU: bool,
-    const BOX: bool,
+    const T: usize,
 >(
     l: &mut Learners,
     max_steps: u64,
     tol: Option<f64>,
+    au: bool,
+    kernel: impl Kernel<N, M, P, NA, NV, T>,
 ) -> (u64, Option<Stop>) {
-    let c = consts::<N, M, P>(l, AU);
+    let c = consts::<N, M, P>(l, au);
     let n_systems = l.config.n_systems;
     let noise_std = l.config.reward_noise_std;
     let level = l.level;
@@ -505,24 +594,28 @@ fn learn_sized<
         // meanwhile (a batch's worth of columns would be a large allocation per call).
         for i in 0..n_blocks {
             let range = block(i);
-            let mut b = load_block::<NA, NV>(l, range.clone());
+            let (mut b, mut tr) = load_block::<NA, NV, T>(l, range.clone());
             let streams = &mut l.batch.streams_mut()[range.clone()];
-            run::<N, M, P, NA, NV, AU, BOX>(level, &c, &mut b, streams, max_steps, noise_std, None);
-            store_block(l, range.start, &b);
+            kernel(
+                level, &c, &mut b, &mut tr, streams, max_steps, noise_std, None,
+            );
+            store_block(l, range.start, &b, &tr);
         }
         l.batch.add_steps(max_steps);
         return (max_steps, None);
     };
     // The criterion is over all systems after each step: every block stays in columns for
     // the whole call and the blocks take turns, one step each.
-    let mut blocks: Vec<Block<NA, NV>> = (0..n_blocks).map(|i| load_block(l, block(i))).collect();
+    let mut blocks: Vec<_> = (0..n_blocks)
+        .map(|i| load_block::<NA, NV, T>(l, block(i)))
+        .collect();
     let mut result = (max_steps, None);
     let mut errors = [0.0; BLOCK];
     for step in 0..max_steps {
         let (mut sum, mut count, mut any_diverged) = (0.0, 0usize, false);
-        for (i, b) in blocks.iter_mut().enumerate() {
+        for (i, (b, tr)) in blocks.iter_mut().enumerate() {
             let streams = &mut l.batch.streams_mut()[block(i)];
-            run::<N, M, P, NA, NV, AU, BOX>(level, &c, b, streams, 1, noise_std, Some(&mut errors));
+            kernel(level, &c, b, tr, streams, 1, noise_std, Some(&mut errors));
             // Summed in system order, as the scalar kernel does.
             for (j, &e) in errors[..b.len].iter().enumerate() {
                 if b.frozen[j] != 0 {
@@ -539,8 +632,8 @@ fn learn_sized<
             break;
         }
     }
-    for (i, b) in blocks.iter().enumerate() {
-        store_block(l, block(i).start, b);
+    for (i, (b, tr)) in blocks.iter().enumerate() {
+        store_block(l, block(i).start, b, tr);
     }
     result
 }
@@ -583,15 +676,28 @@ fn consts<const N: usize, const M: usize, const P: usize>(
         omega: cfg.omega,
         explore: cfg.explore_prob,
         norms: cfg.normalizations_per_step,
+        kdt: cfg.k * dt,
+        phi: match cfg.method {
+            Method::Residual(Phi::Fixed(phi)) => phi,
+            _ => 1.0,
+        },
+        mu: match cfg.method {
+            Method::Residual(Phi::Auto { mu, .. }) => mu,
+            _ => 0.0,
+        },
+        trace: match cfg.method {
+            Method::Residual(Phi::Auto { trace, .. }) => trace,
+            _ => 0.0,
+        },
     }
 }
 
 /// Systems `range` (at most BLOCK) into columns; the padding up to whole vectors copies the
 /// last system and is frozen.
-fn load_block<const NA: usize, const NV: usize>(
+fn load_block<const NA: usize, const NV: usize, const T: usize>(
     l: &Learners,
     range: std::ops::Range<usize>,
-) -> Block<NA, NV> {
+) -> (Block<NA, NV>, residual::Traces<T>) {
     let len = range.len();
     let lanes = len.div_ceil(LANES) * LANES;
     let batch = &l.batch;
@@ -618,16 +724,20 @@ fn load_block<const NA: usize, const NV: usize>(
         }
         b.frozen[j] = frozen_mask(j >= len || diverged[i]);
     }
-    b
+    let mut traces = residual::Traces::new();
+    let all = (batch.weights(2), batch.weights(3), batch.weights(4));
+    traces.load(all, range, lanes);
+    (b, traces)
 }
 
-fn store_block<const NA: usize, const NV: usize>(
+fn store_block<const NA: usize, const NV: usize, const T: usize>(
     l: &mut Learners,
     start: usize,
     b: &Block<NA, NV>,
+    traces: &residual::Traces<T>,
 ) {
     let Split {
-        weights: [wa, wv, ..],
+        weights: [wa, wv, td, trg, phi],
         diverged,
         streams,
     } = l.batch.split_mut();
@@ -643,7 +753,10 @@ fn store_block<const NA: usize, const NV: usize>(
         }
         diverged[i] = b.frozen[j] != 0;
     }
+    traces.store((td, trg, phi), start, b.len);
 }
+
+mod residual;
 
 #[cfg(test)]
 mod tests {

@@ -57,10 +57,11 @@
 //!
 //! # Kernels
 //! Systems with n <= 4 states and m <= 2 actions run through the column kernel of
-//! `columns` (systems in SIMD columns, sizes as const parameters); the others through the
-//! scalar loop of [`Learners::learn`]. Both give the same bits (the tests compare
-//! them, and the column kernel with every chunking and stopping rule, against a frozen copy
-//! of the scalar kernel, `reference`).
+//! `columns` (systems in SIMD columns, sizes as const parameters), every algorithm and
+//! method (the residual ones and advantage learning in `columns::residual`); the others
+//! through the scalar loop of [`Learners::learn`]. Both give the same bits (the tests
+//! compare them with every chunking and stopping rule, and both against a frozen copy of
+//! the scalar kernel of the direct updates, `reference`).
 //!
 //! # Divergence
 //! As the 1-D learners' default (the paper has no divergence rule): a system diverges only
@@ -460,12 +461,12 @@ impl Learners {
         greedy
     }
 
-    /// Whether `learn` runs the column kernel (n <= 4 states, m <= 2 actions, the direct
-    /// method of advantage updating or Q-learning), which is 10 to 20 times faster than the
-    /// scalar loop of the other sizes and of the residual methods and advantage learning.
+    /// Whether `learn` runs the column kernel (n <= 4 states, m <= 2 actions; every
+    /// algorithm and method), which is 10 to 20 times faster than the scalar loop of the
+    /// other sizes.
     pub fn has_column_kernel(&self) -> bool {
         let (n, m) = self.dims();
-        columns::supported(n, m) && !self.is_residual()
+        columns::supported(n, m)
     }
 
     /// K_hat of every system, (n_systems, m, n) row by row.
@@ -528,6 +529,12 @@ impl Learners {
         if let Some(done) = columns::learn(self, max_steps, tol) {
             return Ok(done);
         }
+        Ok(self.learn_scalar(max_steps, tol))
+    }
+
+    /// The scalar loop of [`Self::learn`] (its arguments checked): every size, method and
+    /// algorithm, system after system; the column kernel gives the same bits.
+    fn learn_scalar(&mut self, max_steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
         let (n, m) = self.dims();
         let p = n + m;
         let (na, nv) = (n_weights(p), n_weights(n));
@@ -688,10 +695,10 @@ impl Learners {
             if let Some(t) = tol
                 && let Some(why) = Stop::after_step(any_diverged, sum, count, t)
             {
-                return Ok((step + 1, Some(why)));
+                return (step + 1, Some(why));
             }
         }
-        Ok((max_steps, None))
+        (max_steps, None)
     }
 }
 

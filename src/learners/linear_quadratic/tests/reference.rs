@@ -393,24 +393,51 @@ fn bilinear(w: &[f64], x: &[f64], y: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learners::linear_quadratic::{Config, Method};
+    use crate::learners::linear_quadratic::{Config, Method, Phi};
     use crate::systems::{LinearQuadratic, Preset};
 
-    /// Every piece of a batch's state, as bits: weights A and V, diverged flags, steps,
-    /// generators and the criterion.
-    type State = (Vec<u64>, Vec<u64>, Vec<bool>, u64, Vec<[u8; 32]>, u64);
+    /// Every piece of a batch's state, as bits: weights A and V, with phi = "auto" the
+    /// traces and the last phi_mix, diverged flags, steps, generators and the criterion.
+    type State = (Vec<Vec<u64>>, Vec<bool>, u64, Vec<[u8; 32]>, u64);
 
     fn state(l: &Learners) -> State {
         let bits = |w: &[f64]| w.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         (
-            bits(l.wa()),
-            bits(l.wv()),
+            (0..5).map(|j| bits(l.batch.weights(j))).collect(),
             l.diverged().to_vec(),
             l.steps_taken(),
             l.batch.streams().iter().flatten().map(rng::state).collect(),
             l.policy_error().to_bits(),
         )
     }
+
+    /// The scalar oracle of `learn`: the frozen reference for the paper's direct updates
+    /// (which today's scalar loop must also match), today's scalar loop for the residual
+    /// methods and advantage learning.
+    fn oracle(l: &mut Learners, steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
+        let c = l.config.clone();
+        if c.method == Method::Direct && c.algorithm != Algorithm::AdvantageLearning {
+            let mut scalar = l.clone();
+            let r = learn_reference(l, steps, tol).unwrap();
+            assert_eq!(scalar.learn_scalar(steps, tol), r);
+            assert!(state(&scalar) == state(l), "{c:?}: the scalar loop");
+            r
+        } else {
+            l.learn_scalar(steps, tol)
+        }
+    }
+
+    /// The methods of the tests: direct, a fixed mix, phi = "auto" (a fast trace, so that
+    /// phi_mix moves within the runs), the residual gradient.
+    const METHODS: [Method; 4] = [
+        Method::Direct,
+        Method::Residual(Phi::Fixed(0.3)),
+        Method::Residual(Phi::Auto {
+            mu: 0.1,
+            trace: 0.2,
+        }),
+        Method::ResidualGradient,
+    ];
 
     /// A small deterministic generator for the configurations.
     struct Pick(rng::Generator);
@@ -446,8 +473,8 @@ mod tests {
         }
     }
 
-    /// Runs `c` for `steps` steps through the reference and through `learn` cut into the
-    /// calls `chunks` (then the rest), and with `tol` both ways; asserts equal bits.
+    /// Runs `c` for `steps` steps through the scalar oracle and through `learn` cut into
+    /// the calls `chunks` (then the rest), and with `tol` both ways; asserts equal bits.
     fn check(
         c: &Config,
         steps: u64,
@@ -456,14 +483,14 @@ mod tests {
     ) -> (Learners, Vec<Option<Stop>>) {
         let start = Learners::new(c.clone()).unwrap();
         let mut want = start.clone();
-        let r = learn_reference(&mut want, steps, None).unwrap();
+        let r = oracle(&mut want, steps, None);
         assert_eq!(r, (steps, None));
         let mut wanted = vec![];
         if let Some(t) = tol {
             // Continues from there, with the stopping rule, twice (a second call right
             // after a stop must also agree, e.g. right after a divergence).
             for _ in 0..2 {
-                let r = learn_reference(&mut want, steps, Some(t)).unwrap();
+                let r = oracle(&mut want, steps, Some(t));
                 wanted.push((r, state(&want)));
             }
         }
@@ -481,7 +508,7 @@ mod tests {
             let what = format!("{c:?} at {level:?}: {steps} steps in {chunks:?}");
             let mut stops = vec![];
             let mut plain = start.clone();
-            learn_reference(&mut plain, steps, None).unwrap();
+            oracle(&mut plain, steps, None);
             assert!(state(&got) == state(&plain), "{what}");
             if let Some(t) = tol {
                 for (r, st) in &wanted {
@@ -510,8 +537,9 @@ mod tests {
         levels
     }
 
-    #[test]
-    fn fixed_configurations_match_the_reference() {
+    /// The fixed configurations (direct method) and their stopping tolerances: every size
+    /// class, dt = 0, pivots on ties and zeros, divergence, noise, the box reading.
+    fn fixed_cases() -> Vec<(Config, Option<f64>)> {
         let paper = |dt| Preset::Paper.build(dt, 0.9).unwrap();
         let di = |dt| Preset::DoubleIntegrator.build(dt, 0.9).unwrap();
         let random = |n, m, seed, dt| {
@@ -572,6 +600,12 @@ mod tests {
                 cases.push((boxed, Some(0.3)));
             }
         }
+        cases
+    }
+
+    #[test]
+    fn fixed_configurations_match_the_reference() {
+        let cases = fixed_cases();
         let (mut diverged, mut learned) = (0, 0);
         for (c, tol) in &cases {
             let (l, stops) = check(c, 150, &[1, 7, 50], *tol);
@@ -584,6 +618,106 @@ mod tests {
             "the divergence cases must diverge: {diverged}"
         );
         assert!(learned >= 3, "some cases must learn: {learned}");
+    }
+
+    #[test]
+    fn fixed_configurations_of_every_method_match_the_scalar_loop() {
+        let mut cases = vec![];
+        for (c, tol) in fixed_cases() {
+            for method in METHODS {
+                if method != Method::Direct {
+                    cases.push((
+                        Config {
+                            method,
+                            ..c.clone()
+                        },
+                        tol,
+                    ));
+                }
+                if c.algorithm == Algorithm::QLearning {
+                    // Advantage learning with k dt = 3 (k dt = 1 is Q-learning).
+                    let k = 3.0 / c.system.dt();
+                    let algorithm = Algorithm::AdvantageLearning;
+                    cases.push((
+                        Config {
+                            algorithm,
+                            method,
+                            k,
+                            ..c.clone()
+                        },
+                        tol,
+                    ));
+                }
+            }
+        }
+        let (mut diverged, mut learned, mut moved) = (0, 0, 0);
+        for (c, tol) in &cases {
+            let (l, stops) = check(c, 150, &[1, 7, 50], *tol);
+            diverged += l.diverged().iter().any(|&d| d) as usize;
+            learned += stops.contains(&Some(Stop::Learned)) as usize;
+            // phi = "auto": the traces moved phi_mix off its first value, min(1, mu).
+            moved += l.phi_auto().iter().any(|&p| p != 0.1) as usize;
+        }
+        assert!(
+            diverged >= 3,
+            "the divergence cases must diverge: {diverged}"
+        );
+        assert!(learned >= 3, "some cases must learn: {learned}");
+        assert!(moved >= 10, "phi_mix must move: {moved}");
+    }
+
+    #[test]
+    fn random_configurations_of_every_method_match_the_scalar_loop() {
+        let mut pick = Pick(rng::generator(12));
+        for case in 0..80 {
+            // Mostly the column kernel's sizes.
+            let n = 1 + pick.below(4);
+            let m = 1 + pick.below(2);
+            let algorithm = pick.of(&[
+                Algorithm::AdvantageUpdating,
+                Algorithm::QLearning,
+                Algorithm::AdvantageLearning,
+            ]);
+            let dt = if algorithm == Algorithm::AdvantageUpdating {
+                pick.of(&[0.0, 0.01, 0.1, 0.5])
+            } else {
+                pick.of(&[0.01, 0.1, 0.5])
+            };
+            let system = Preset::Random {
+                n_states: n,
+                n_actions: m,
+                seed: case,
+            }
+            .build(dt, pick.of(&[0.5, 0.9, 0.99]))
+            .unwrap();
+            let mut c = config(
+                algorithm,
+                system,
+                1 + pick.below(140),
+                pick.of(&[1e-3, 0.03, 0.3, 3.0, 100.0]),
+            );
+            c.beta = pick.of(&[1e-3, 0.1, 1.0]);
+            c.omega = pick.of(&[1e-3, 0.1, 1.0]);
+            c.reward_noise_std = pick.of(&[0.0, 0.0, 0.1, 2.0]);
+            c.explore_prob = pick.of(&[0.0, 0.3, 1.0]);
+            c.normalizations_per_step = pick.below(4);
+            c.seed = case;
+            c.k = pick.of(&[0.5, 1.0, 3.0]) / dt.max(0.01);
+            c.method = match pick.below(4) {
+                0 => Method::Direct,
+                1 => Method::Residual(Phi::Fixed(pick.of(&[0.0, 0.5, 1.0]))),
+                2 => Method::Residual(Phi::Auto {
+                    mu: pick.of(&[0.0, 0.1, 1.0]),
+                    trace: pick.of(&[0.01, 0.3, 1.0]),
+                }),
+                _ => Method::ResidualGradient,
+            };
+            if m == 1 && pick.below(2) == 0 {
+                c.maximizer = Reading::Box;
+            }
+            let chunks = [1 + pick.below(20) as u64, 1 + pick.below(20) as u64];
+            check(&c, 60, &chunks, Some(pick.of(&[0.1, 1.0, 10.0])));
+        }
     }
 
     #[test]
