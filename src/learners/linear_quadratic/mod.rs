@@ -563,12 +563,17 @@ impl Learners {
         if let Some(done) = columns::learn(self, max_steps, tol) {
             return Ok(done);
         }
-        Ok(self.learn_scalar(max_steps, tol))
+        Ok(self.learn_scalar(max_steps, tol, interrupt))
     }
 
-    /// The scalar loop of [`Self::learn`] (its arguments checked): every size, method and
-    /// algorithm, system after system; the column kernel gives the same bits.
-    fn learn_scalar(&mut self, max_steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
+    /// The scalar loop of [`Self::learn_interruptible`] (its arguments checked): every size,
+    /// method and algorithm, system after system; the column kernel gives the same bits.
+    fn learn_scalar(
+        &mut self,
+        max_steps: u64,
+        tol: Option<f64>,
+        interrupt: Interrupt<'_>,
+    ) -> (u64, Option<Stop>) {
         let (n, m) = self.dims();
         let p = n + m;
         let (na, nv) = (n_weights(p), n_weights(n));
@@ -626,7 +631,7 @@ impl Learners {
         let mut keep_journal = true;
         for step in 0..max_steps {
             if clock.stop() {
-                return Ok((step, None));
+                return (step, None);
             }
             let started = std::time::Instant::now();
             journal.start(keep_journal);
@@ -640,7 +645,7 @@ impl Learners {
                 if i % 8 == 7 && journal.usable() && clock.stop() {
                     let traces = [&mut *all_td, &mut *all_trg, &mut *all_phi];
                     journal.roll_back((na, nv), all_wa, all_wv, traces, diverged, streams);
-                    return Ok((step, None));
+                    return (step, None);
                 }
                 if diverged[i] {
                     any_diverged = true;

@@ -419,11 +419,11 @@ mod tests {
         if c.method == Method::Direct && c.algorithm != Algorithm::AdvantageLearning {
             let mut scalar = l.clone();
             let r = learn_reference(l, steps, tol).unwrap();
-            assert_eq!(scalar.learn_scalar(steps, tol), r);
+            assert_eq!(scalar.learn_scalar(steps, tol, &|| false), r);
             assert!(state(&scalar) == state(l), "{c:?}: the scalar loop");
             r
         } else {
-            l.learn_scalar(steps, tol)
+            l.learn_scalar(steps, tol, &|| false)
         }
     }
 
