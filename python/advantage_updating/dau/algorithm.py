@@ -10,7 +10,7 @@ from typing import Any, ClassVar, Literal, TypeVar
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.buffers import NStepReplayBuffer, ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
@@ -100,7 +100,10 @@ def _train_freq(value: object) -> TrainFreq | None:
 
 def _env_dt(env: VecEnv) -> float | None:
     """The ``dt`` attribute of the (first sub-) environment or one of its wrappers."""
+    # has_attr first: a SubprocVecEnv's worker dies on the AttributeError of a get_attr.
     try:
+        if not env.has_attr("dt"):
+            return None
         values = env.get_attr("dt", indices=[0])
     except AttributeError:
         return None
@@ -154,6 +157,11 @@ class DAU(OffPolicyAlgorithm):
     :param learning_starts: environment steps before the first update, an int >= 0
         (default: one second, ceil(1 / dt)). There is no uniform-random warm-up: the policy
         and its noise act from the start.
+    :param n_steps: as in SB3: n-step returns over ``n_steps`` environment steps (SB3's
+        ``NStepReplayBuffer``), discounted by the step discount gamma**dt; the residual is
+        still divided by dt, since only the first action's advantage is not the greedy
+        policy's. An ``NStepReplayBuffer`` passed as ``replay_buffer_class`` gets the step
+        discount as its ``gamma`` (another ``gamma`` there is refused).
     :param buffer_size, batch_size, replay_buffer_class, replay_buffer_kwargs,
         optimize_memory_usage, stats_window_size, tensorboard_log, policy_kwargs, verbose,
         seed, device: as in SB3's off-policy algorithms.
@@ -192,6 +200,7 @@ class DAU(OffPolicyAlgorithm):
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         optimize_memory_usage: bool = False,
+        n_steps: int = 1,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -219,6 +228,7 @@ class DAU(OffPolicyAlgorithm):
         learning_starts = _count("learning_starts", learning_starts, 0, default_ok=True)
         _count("batch_size", batch_size, 1)
         _count("buffer_size", buffer_size, 1)
+        n_steps = _count("n_steps", n_steps, 1)
         super().__init__(
             policy,
             env,
@@ -234,6 +244,7 @@ class DAU(OffPolicyAlgorithm):
             replay_buffer_class=replay_buffer_class,
             replay_buffer_kwargs=replay_buffer_kwargs,
             optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
             # A copy: _setup_model adds the optimizer's settings, not to the caller's dict.
             policy_kwargs=None if policy_kwargs is None else dict(policy_kwargs),
             stats_window_size=stats_window_size,
@@ -340,13 +351,18 @@ class DAU(OffPolicyAlgorithm):
                 "betas": (0.0, math.exp(-self.seconds_per_update / self.optimizer_time)),
                 **(kwargs.get("optimizer_kwargs") or {}),
             }
+        self._setup_n_step_buffer()
         spu = self.seconds_per_update
         self.tau = -math.expm1(-spu / self.target_time) if self.target_time > 0 else 1.0
         self.policy_kwargs = kwargs
+        # n_steps is set up above, with the step discount; SB3's set-up would use the
+        # discount per second (and warn that a buffer class was given).
+        n_steps, self.n_steps = self.n_steps, 1
         try:
             super()._setup_model()  # calls our _setup_lr_schedule
         finally:
             self.policy_kwargs = given
+            self.n_steps = n_steps
         self._create_aliases()
         if self.action_noise is None:
             discrete = isinstance(self.action_space, spaces.Discrete)
@@ -359,6 +375,29 @@ class DAU(OffPolicyAlgorithm):
             if std is None:
                 std = 1.0 if discrete else 0.3
             self.action_noise = OrnsteinUhlenbeckNoise(size, self.dt, std, self.exploration_time)
+
+    def _setup_n_step_buffer(self) -> None:
+        """n-step returns as SB3 sets them up, with the discount per step (gamma**dt),
+        not per second: an ``NStepReplayBuffer`` discounts each later reward by its
+        ``gamma`` per step."""
+        if self.n_steps > 1 and self.replay_buffer_class is None:
+            if isinstance(self.observation_space, spaces.Dict):
+                raise ValueError(
+                    f"n_steps={self.n_steps}: n-step returns are not supported for Dict "
+                    "observation spaces (SB3's NStepReplayBuffer takes Box observations)"
+                )
+            self.replay_buffer_class = NStepReplayBuffer
+            self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_steps": self.n_steps}
+        cls = self.replay_buffer_class
+        if cls is None or not issubclass(cls, NStepReplayBuffer):
+            return
+        gamma = self.replay_buffer_kwargs.setdefault("gamma", self.step_discount)
+        if not math.isclose(gamma, self.step_discount):
+            raise ValueError(
+                f"replay_buffer_kwargs gamma={gamma!r} is not DAU's discount per step, "
+                f"gamma**dt = {self.step_discount!r}: the n-step returns would be discounted "
+                "by another horizon than the bootstrap (leave it out to get gamma**dt)"
+            )
 
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor
@@ -391,7 +430,8 @@ class DAU(OffPolicyAlgorithm):
             kwargs["train_freq"] = _train_freq(kwargs["train_freq"])
         if "gradient_steps" in kwargs:
             kwargs["gradient_steps"] = _count("gradient_steps", kwargs["gradient_steps"], -1)
-        for name, low in (("learning_starts", 0), ("batch_size", 1), ("buffer_size", 1)):
+        checked = (("learning_starts", 0), ("batch_size", 1), ("buffer_size", 1), ("n_steps", 1))
+        for name, low in checked:
             if name in kwargs:
                 kwargs[name] = _count(name, kwargs[name], low)
         model = super().load(
@@ -478,7 +518,9 @@ class DAU(OffPolicyAlgorithm):
             reward = data.rewards if self.reward == "integral" else data.rewards * dt
             with th.no_grad():
                 next_v = self._target_value(data.next_observations)
-                target = reward + (1.0 - data.dones) * g * next_v
+                # n-step returns: the buffer gives gamma**dt to the number of steps taken.
+                discounts = g if data.discounts is None else data.discounts
+                target = reward + (1.0 - data.dones) * discounts * next_v
                 if self.actor is not None:
                     greedy = self.actor(data.observations)
             v = self.critic.value(data.observations)

@@ -121,6 +121,8 @@ class DAUPolicy(BasePolicy):
         (``qf`` for V and A~); default [64, 64] for vector observations.
     :param optimizer_class, optimizer_kwargs: the optimizer of every network; the
         algorithm passes its own default (see :class:`DAU`).
+    :param share_features_extractor: False, the only choice: V, A~ and the actor each have
+        their own features extractor (True is refused; SB3's TD3 and SAC can share one).
     """
 
     actor: Actor | None
@@ -140,7 +142,16 @@ class DAUPolicy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         actor_lr_schedule: Schedule | None = None,
+        share_features_extractor: bool = False,
     ) -> None:
+        if share_features_extractor is not False:
+            raise ValueError(
+                "share_features_extractor must be False: V, A~ and the actor each have their "
+                "own features extractor (the critic's loss is a reward per second, whose "
+                "gradient in V is 1/dt times that in A~, the actor's is A~ alone: a shared "
+                f"extractor would be pulled at scales that change with dt), got "
+                f"{share_features_extractor!r}"
+            )
         discrete = isinstance(action_space, spaces.Discrete)
         super().__init__(
             observation_space,
