@@ -1282,3 +1282,115 @@ def test_an_env_without_dt_under_subproc_vec_env_stays_alive() -> None:
         assert env.has_attr("eps") and not env.has_attr("dt")
     finally:
         env.close()
+
+
+# -- test_run.py (the cases test_peer_conventions_lq.py does not run) ---------------------------
+
+
+@OFF_POLICY
+@pytest.mark.parametrize("noise", ["normal", "ornstein-uhlenbeck"])
+def test_deterministic_pg(cls: type, noise: str) -> None:
+    """test_run.py::test_deterministic_pg: SB3's action noises in place of DAU's own."""
+    from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
+
+    kind = NormalActionNoise if noise == "normal" else OrnsteinUhlenbeckActionNoise
+    model = make(
+        cls,
+        "MlpPolicy",
+        "Pendulum-v1",
+        policy_kwargs=dict(net_arch=[16, 16]),
+        learning_starts=100,
+        verbose=1,
+        buffer_size=250,
+        action_noise=kind(np.zeros(1), 0.1 * np.ones(1)),
+    )
+    model.learn(total_timesteps=200)
+
+
+@OFF_POLICY
+def test_offpolicy_multi_env(cls: type) -> None:
+    """test_run.py::test_offpolicy_multi_env, its first half: two envs with time limits,
+    an action noise given for one env made a VectorizedActionNoise."""
+    from stable_baselines3.common.noise import VectorizedActionNoise
+
+    env = make_vec_env(lambda: gym.wrappers.TimeLimit(gym.make("Pendulum-v1"), 50), n_envs=2)
+    model = make(
+        cls,
+        "MlpPolicy",
+        env,
+        policy_kwargs=dict(net_arch=[16]),
+        learning_starts=100,
+        buffer_size=10000,
+        train_freq=5,
+        action_noise=NormalActionNoise(np.zeros(1), 0.1 * np.ones(1)),
+    )
+    model.learn(total_timesteps=150)
+    assert isinstance(model.action_noise, VectorizedActionNoise)
+    assert model.action_noise.n_envs == 2
+
+
+@pytest.mark.parametrize("cls", [DAU, SAC], ids=["DAU", "SAC"])
+def test_her_normalization(cls: type) -> None:
+    """test_vec_normalize.py::test_her_normalization (SAC there): HER under VecNormalize,
+    set_env between a training and an evaluation VecNormalize."""
+
+    class GoalEnv(gym.Env):
+        """test_vec_normalize.py's DummyDictEnv: a goal env of random 4-vectors."""
+
+        def __init__(self) -> None:
+            box = spaces.Box(low=-20.0, high=20.0, shape=(4,), dtype=np.float32)
+            self.observation_space = spaces.Dict(
+                {"observation": box, "achieved_goal": box, "desired_goal": box}
+            )
+            self.action_space = spaces.Box(low=-1, high=1, shape=(3,), dtype=np.float32)
+
+        def reset(self, *, seed: int | None = None, options: dict | None = None) -> Any:
+            if seed is not None:
+                super().reset(seed=seed)
+            return self.observation_space.sample(), {}
+
+        def step(self, action: Any) -> Any:
+            obs = self.observation_space.sample()
+            reward = self.compute_reward(obs["achieved_goal"], obs["desired_goal"], {})
+            return obs, float(reward), np.random.rand() > 0.8, False, {}  # noqa: NPY002
+
+        def compute_reward(self, achieved_goal: Any, desired_goal: Any, _info: Any) -> Any:
+            distance = np.linalg.norm(achieved_goal - desired_goal, axis=-1)
+            return -(distance > 0).astype(np.float32)
+
+    def make_dict_env() -> gym.Env:
+        return Monitor(GoalEnv())
+
+    env = VecNormalize(
+        DummyVecEnv([make_dict_env]),
+        norm_obs=True,
+        norm_reward=True,
+        clip_obs=10.0,
+        clip_reward=10.0,
+    )
+    eval_env = VecNormalize(
+        DummyVecEnv([make_dict_env]),
+        training=False,
+        norm_obs=True,
+        norm_reward=False,
+        clip_obs=10.0,
+        clip_reward=10.0,
+    )
+    model = make(
+        cls,
+        "MultiInputPolicy",
+        env,
+        verbose=1,
+        learning_starts=100,
+        policy_kwargs=dict(net_arch=[16]),
+        replay_buffer_kwargs=dict(n_sampled_goal=2),
+        replay_buffer_class=HerReplayBuffer,
+        seed=2,
+    )
+    assert model.get_vec_normalize_env() is env
+    model.set_env(eval_env)
+    assert model.get_vec_normalize_env() is eval_env
+    model.learn(total_timesteps=10)
+    model.set_env(env)
+    model.learn(total_timesteps=150)
+    assert isinstance(model.get_vec_normalize_env(), VecNormalize)
