@@ -1273,7 +1273,12 @@ def test_callbacks_can_cancel_runs(cls: type, callback_false_value: Any) -> None
 def test_an_env_without_dt_under_subproc_vec_env_stays_alive() -> None:
     """DAU looks for the env's dt with has_attr: a get_attr of a missing attribute kills a
     SubprocVecEnv's worker (the AttributeError ends its loop), and the env with it."""
-    env = make_vec_env(lambda: IdentityEnvBox(-1, 1), n_envs=2, vec_env_cls=SubprocVecEnv)
+    env = make_vec_env(
+        lambda: IdentityEnvBox(-1, 1),
+        n_envs=2,
+        vec_env_cls=SubprocVecEnv,
+        vec_env_kwargs=dict(start_method="fork"),  # the workers need no torch: fork is quick
+    )
     try:
         with pytest.raises(ValueError, match="dt is required"):
             DAU("MlpPolicy", env)
