@@ -14,7 +14,7 @@ use crate::learners::Batched;
 use crate::learners::Reading;
 use crate::learners::linear_quadratic::Learners;
 use crate::python::systems::linear_quadratic::PyLinearQuadratic;
-use crate::python::{Guarded, no_panic};
+use crate::python::{Guarded, no_panic, value_error};
 
 const NAME: &str = "AdvantageLearning";
 
@@ -118,7 +118,7 @@ impl PyAdvantageLearning {
 
     #[getter]
     fn advantage_matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        Ok(lq::advantage_matrices(py, &*self.0.lock()?))
+        lq::advantage_matrices(py, &*self.0.lock()?)
     }
     #[setter]
     fn set_advantage_matrices(&self, v: &Bound<'_, PyAny>) -> PyResult<()> {
@@ -127,7 +127,7 @@ impl PyAdvantageLearning {
 
     #[getter]
     fn policy_gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(lq::policy_gains(py, &*self.0.lock()?))
+        lq::policy_gains(py, &*self.0.lock()?)
     }
     #[getter]
     fn policy_error(&self) -> PyResult<f64> {
@@ -203,7 +203,8 @@ impl PyAdvantageLearning {
     }
 
     fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        state_tuple(py, &self.0.lock()?.save())
+        let saved = self.0.lock()?.save().map_err(value_error)?;
+        state_tuple(py, &saved)
     }
     fn __setstate__(&self, state: &Bound<'_, PyAny>) -> PyResult<()> {
         let saved = state_arg(NAME, state)?;
