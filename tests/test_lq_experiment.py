@@ -215,7 +215,13 @@ def test_meanfield_refuses_bad_input() -> None:
 def test_the_cases_of_a_preset() -> None:
     p = lq.PRESETS["default"]
     chains = lq.figure2_cases(p)
-    assert len(chains) == len(p.systems) * len(p.seeds) * len(p.learners)
+    assert len(chains) == len(p.seeds) * sum(len(p.learners_of(s)) for s in p.systems)
+    # Where the box binds only the paper's learners run (no learner's optimum is a fixed
+    # point there); everywhere else every learner.
+    for name in p.systems:
+        mine = {c[0].method for c in chains if c[0].system == name}
+        assert mine == ({"direct"} if name in p.paper_only else set(experiments.METHODS))
+    assert set(p.paper_only) == set(lq.SYSTEMS) - set(lq.UNCLIPPED)
     assert {c[0].beta_ratio for c in chains} == {1.0, 0.1}
     assert {c[0].method for c in chains} == set(experiments.METHODS)
     assert {c[0].algorithm for c in chains} == set(experiments.ALGORITHMS)

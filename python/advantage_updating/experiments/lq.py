@@ -142,6 +142,16 @@ class LQPreset:
     stability_samples: int = 50_000
     #: The learners of the sweep.
     learners: tuple[Learner, ...] = LEARNERS
+    #: Systems on which only the paper's learners run (:data:`PAPERS_LEARNERS`): where the
+    #: optimal action leaves the box, the optimum is a fixed point of no learner's expected
+    #: update (the mean field shows it), so the other forms cost their whole budgets there.
+    paper_only: tuple[str, ...] = ()
+
+    def learners_of(self, system: str) -> tuple[Learner, ...]:
+        """The learners that run on ``system``."""
+        if system in self.paper_only:
+            return tuple(v for v in self.learners if v.label in PAPERS_LEARNERS)
+        return self.learners
 
 
 #: The systems of the default and full runs: the paper's own (learned by the n-dimensional
@@ -183,7 +193,8 @@ PRESETS = {
     ),
     "default": LQPreset(
         systems=SYSTEMS,
-        dts=(0.1, 0.03, 0.01, 0.003, 0.001),
+        dts=(0.1, 0.01, 0.001),
+        paper_only=("double_integrator", "random_4x2"),
         au_max_steps=10_000,
         q_max_steps=20_000,
         q_steps_per_second=200.0,
@@ -192,10 +203,10 @@ PRESETS = {
     ),
     "full": LQPreset(
         systems=SYSTEMS,
-        dts=(0.1, 0.03, 0.01, 0.003, 0.001, 3e-4),
+        dts=(0.1, 0.03, 0.01, 0.003, 0.001),
         seeds=(0, 1, 2),
-        au_max_steps=100_000,
-        stability_dts=(0.1, 0.01, 0.001, 3e-4),
+        au_max_steps=20_000,
+        stability_dts=(0.1, 0.01, 0.001),
         stability_samples=100_000,
     ),
 }
@@ -216,6 +227,11 @@ STABILITY_COLUMNS = (
 
 def _tol(system: str, dt: float, rel_tol: float) -> float:
     return rel_tol * float(np.linalg.norm(lq_system(system, dt).K))
+
+
+#: The paper's two algorithms in its direct form (and advantage updating's slower value
+#: update), as the experiment ran them before the residual forms.
+PAPERS_LEARNERS = ("advantage updating", "advantage updating, beta = alpha / 10", "Q-learning")
 
 
 def _key(row: dict[str, Any]) -> tuple[Any, ...]:
@@ -249,7 +265,7 @@ def figure2_cases(preset: LQPreset) -> list[list[Case]]:
     chains = []
     for name in preset.systems:
         for seed in preset.seeds:
-            for learner in preset.learners:
+            for learner in preset.learners_of(name):
                 au = learner.algorithm == "advantage_updating"
                 dts = [*preset.dts, 0.0] if au and preset.continuous else list(preset.dts)
                 chain = []
@@ -318,6 +334,7 @@ def stability_rows(preset: LQPreset) -> list[tuple[str, float, Learner, int]]:
         for name in preset.systems
         for dt in preset.stability_dts
         for v in _meanfield_learners(preset)
+        if v in preset.learners_of(name)
     ]
 
 
@@ -501,7 +518,7 @@ def _invariance(rows: Sequence[dict[str, Any]], preset: LQPreset) -> list[str]:
     lines = []
     for name in preset.systems:
         kept, lost, failed = [], [], []
-        for v in preset.learners:
+        for v in preset.learners_of(name):
             g = _growth(_steps_by_dt(_of(rows, name, v.label)))
             if g is None:
                 failed.append(v.label)
@@ -537,7 +554,7 @@ def _best_residual(rows: Sequence[dict[str, Any]], name: str, algorithm: str) ->
 def _against_q(rows: Sequence[dict[str, Any]], name: str, preset: LQPreset) -> list[str]:
     q = _steps_by_dt(_of(rows, name, "Q-learning"))
     lines = []
-    for v in preset.learners:
+    for v in preset.learners_of(name):
         if v.algorithm == "q_learning" and v.method == "direct":
             continue
         steps = _steps_by_dt(_of(rows, name, v.label))
@@ -572,7 +589,7 @@ def _cost(rows: Sequence[dict[str, Any]], preset: LQPreset) -> list[str]:
             if not base or any(s is None for s in base.values()):
                 continue
             cells = []
-            for v in preset.learners:
+            for v in preset.learners_of(name):
                 if v.algorithm != alg or v.method == "direct":
                     continue
                 steps = _steps_by_dt(_of(rows, name, v.label))
@@ -738,7 +755,7 @@ def report(
             "| learner | seed | " + " | ".join(f"dt = {dt:g}" for dt in dts) + " |",
             "|---|---:|" + "---:|" * len(dts),
         ]
-        for v in preset.learners:
+        for v in preset.learners_of(name):
             for seed in preset.seeds:
                 these = [r for r in _of(mine, name, v.label) if r["seed"] == seed]
                 if not these:
