@@ -160,6 +160,6 @@ def test_the_command_reproduces_quickly_end_to_end(tmp_path) -> None:
     for name in ("figure1.csv", "figure2.csv", "figure1.png", "figure2.png", "report.md"):
         assert (out / name).stat().st_size > 0, name
     rows = ex.read_csv(out / "figure2.csv")
-    assert {r["algorithm"] for r in rows} == set(ex.ALGORITHMS)
+    assert {r["algorithm"] for r in rows} == set(ex.PAPER_ALGORITHMS)
     report = (out / "report.md").read_text()
     assert "216" in report and "160,000" in report and "10/dt" in report

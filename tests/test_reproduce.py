@@ -155,7 +155,7 @@ def _allowed_numbers(tables: dict[str, list[dict]]) -> set[float]:
             x = "dt" if rows[0]["figure"] == "2" else "reward_noise_std"
             med = {
                 alg: rp._steps([r for r in rows if r["maximizer"] == m], alg, x)
-                for alg in ex.ALGORITHMS
+                for alg in ex.PAPER_ALGORITHMS
             }
             for by_x in med.values():
                 for k, v in by_x.items():

@@ -516,7 +516,9 @@ def plot_lq_figure2(
     )
     styles = [_lq_style(k) for k in learners]
     failed = _any_failed(rows)
-    fig, axes, strips, spare = _grid(len(systems), strip=len(learners) * failed, row=2.6)
+    # Each learner adds a row to the strip: the panel grows with them, to keep its plot.
+    row = 2.6 + 0.13 * len(learners) * failed
+    fig, axes, strips, spare = _grid(len(systems), strip=len(learners) * failed, row=row)
     continuous = False
     for i, (ax, s, name) in enumerate(zip(axes, strips, systems, strict=True)):
         for level, (key, style) in enumerate(zip(learners, styles, strict=True)):

@@ -7,7 +7,7 @@ from concurrent.futures import Executor
 from typing import Any
 
 from advantage_updating.experiments.cases import Case, run_cases
-from advantage_updating.experiments.learners import ALGORITHMS, _maximizers
+from advantage_updating.experiments.learners import PAPER_ALGORITHMS, _maximizers
 
 __all__ = [
     "FIGURE1_DT",
@@ -44,7 +44,7 @@ def figure1_cases(
         Case("1", alg, dt, float(noise), seed=seed, maximizer=m, **kwargs)
         for m in _maximizers(maximizer)
         for noise in noise_levels
-        for alg in ALGORITHMS
+        for alg in PAPER_ALGORITHMS
     ]
 
 
@@ -62,7 +62,7 @@ def figure2_cases(
         cases += [
             Case("2", alg, float(dt), seed=seed, maximizer=m, **kwargs)
             for dt in dts
-            for alg in ALGORITHMS
+            for alg in PAPER_ALGORITHMS
         ]
         if continuous:
             cases.append(Case("2", "advantage_updating", 0.0, seed=seed, maximizer=m, **kwargs))

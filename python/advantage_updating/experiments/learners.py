@@ -14,6 +14,7 @@ __all__ = [
     "ALGORITHMS",
     "MAXIMIZERS",
     "METHODS",
+    "PAPER_ALGORITHMS",
     "Rates",
     "default_max_steps",
     "make_learner",
@@ -21,6 +22,8 @@ __all__ = [
 ]
 
 ALGORITHMS = ("advantage_updating", "q_learning", "advantage_learning")
+#: The paper's two, the algorithms of its figures (the 1-D learners have no other).
+PAPER_ALGORITHMS = ALGORITHMS[:2]
 #: Baird's (1995) forms of every algorithm's update: the direct gradient step (the paper's),
 #: the residual gradient, and their mix with weight ``phi``.
 METHODS = ("direct", "residual", "residual_gradient")
