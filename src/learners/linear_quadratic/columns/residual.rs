@@ -119,6 +119,26 @@ fn features<const K: usize, const NW: usize>(z: &[f64; K]) -> [f64; NW] {
     out
 }
 
+/// w + step (z_i z_j)_{i<=j} rounded as `super::add_gradient` rounds it, (step z_i) z_j,
+/// written as one expression per weight like the mixed updates.
+#[inline(always)]
+fn gradient_step<const K: usize, const NW: usize>(
+    w: &[f64; NW],
+    z: &[f64; K],
+    step: f64,
+) -> [f64; NW] {
+    let (mut left, mut right) = ([0.0; NW], [0.0; NW]);
+    let mut k = 0;
+    for i in 0..K {
+        for zj in &z[i..] {
+            left[k] = z[i];
+            right[k] = *zj;
+            k += 1;
+        }
+    }
+    std::array::from_fn(|k| w[k] + (step * left[k]) * right[k])
+}
+
 /// The scaled transition y = a x + b u (advantage updating) or x' = Ad x + Bd u, as the
 /// scalar loop's `dot`s (sums from the first product).
 #[inline(always)]
@@ -281,28 +301,28 @@ pub(super) fn run_body<
                     let target = amax + (r + c.g * amax_next - amax) / c.kdt;
                     let delta = target - quadratic(&w, &zu);
                     if !MIX {
-                        // The direct update: the parent's gradient step along phi(z).
-                        let mut w = w;
-                        super::add_gradient(&mut w, &zu, c.alpha * delta);
-                        store(&mut s.na, j, w);
-                        store(&mut s.x, j, x);
-                        continue;
+                        // The direct update: no features (below).
+                        (c.alpha * delta, [0.0; NA], [0.0; NA])
+                    } else {
+                        // grad_wa target = (1 - 1/kdt) phi(zg(x)) + (g/kdt) phi(zg(x')).
+                        let (fx, fnx): ([f64; NA], [f64; NA]) = (features(&zg), features(&zn));
+                        let (cx, cn) = (1.0 - 1.0 / c.kdt, c.g / c.kdt);
+                        let fg = std::array::from_fn(|k| cx * fx[k] + cn * fnx[k]);
+                        (c.alpha * delta, features(&zu), fg)
                     }
-                    // grad_wa target = (1 - 1/kdt) phi(zg(x)) + (g/kdt) phi(zg(x')).
-                    let (fx, fnx): ([f64; NA], [f64; NA]) = (features(&zg), features(&zn));
-                    let (cx, cn) = (1.0 - 1.0 / c.kdt, c.g / c.kdt);
-                    let fg = std::array::from_fn(|k| cx * fx[k] + cn * fnx[k]);
-                    (c.alpha * delta, features(&zu), fg)
                 }
             };
             if au {
                 store(&mut s.wd, j, std::array::from_fn(|k| w[k] + step * fz[k]));
             }
-            store(
-                &mut s.na,
-                j,
-                std::array::from_fn(|k| w[k] + step * (fz[k] - phi * fg[k])),
-            );
+            let na = if ALG == ADVANTAGE_LEARNING && !MIX {
+                // Advantage learning's direct update: the parent's gradient step along phi(z)
+                // (a branch per system would keep the loop from vectorizing).
+                gradient_step(&w, &zu, step)
+            } else {
+                std::array::from_fn(|k| w[k] + step * (fz[k] - phi * fg[k]))
+            };
+            store(&mut s.na, j, na);
             if auto {
                 let (td, trg) = (load(&t.td, j), load(&t.trg, j));
                 for k in 0..NA {
