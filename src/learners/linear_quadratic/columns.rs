@@ -1,7 +1,9 @@
 //! The column kernel of [`Learners::learn`] for small systems (n <= 4 states,
 //! m <= 2 actions, [`supported`]): the same numbers as the scalar loop of
-//! `Learners::learn` (and its frozen copy, the test oracle `tests::reference`), bit
-//! for bit, ten to twenty times faster.
+//! `Learners::learn` (and, for the paper's direct updates, as its frozen copy, the test
+//! oracle `tests::reference`), bit for bit, ten to twenty times faster. The paper's direct
+//! updates run in [`run`]; Baird's residual methods and advantage learning in
+//! `residual::run`, laid out alike, with the traces of phi = "auto" in columns too.
 //!
 //! What makes it fast, as in the 1-D kernels (`crate::learners::paper::advantage`):
 //! - the sizes are const parameters, so every loop over states, actions and weights unrolls
