@@ -763,38 +763,62 @@ mod residual;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learners::linear_quadratic::{Config, Method};
+    use crate::learners::linear_quadratic::Config;
     use crate::systems::Preset;
     use std::sync::Arc;
 
     #[test]
-    fn supported_names_the_instantiated_sizes() {
+    fn supported_names_the_instantiated_sizes_of_every_algorithm_and_method() {
+        let auto = Method::Residual(Phi::Auto {
+            mu: 0.1,
+            trace: 0.01,
+        });
+        let methods = [
+            Method::Direct,
+            Method::Residual(Phi::Fixed(0.5)),
+            auto,
+            Method::ResidualGradient,
+        ];
+        let algorithms = [
+            Algorithm::AdvantageUpdating,
+            Algorithm::QLearning,
+            Algorithm::AdvantageLearning,
+        ];
         for n in 1..=6 {
             for m in 1..=3 {
-                let system = Preset::Random {
-                    n_states: n,
-                    n_actions: m,
-                    seed: 1,
+                let system = Arc::new(
+                    Preset::Random {
+                        n_states: n,
+                        n_actions: m,
+                        seed: 1,
+                    }
+                    .build(0.1, 0.9)
+                    .unwrap(),
+                );
+                for (algorithm, method) in algorithms
+                    .iter()
+                    .flat_map(|&a| methods.iter().map(move |&m| (a, m)))
+                {
+                    let mut l = Learners::new(Config {
+                        algorithm,
+                        n_systems: 3,
+                        system: system.clone(),
+                        alpha: 0.1,
+                        beta: 0.1,
+                        omega: 0.1,
+                        reward_noise_std: 0.0,
+                        explore_prob: 0.5,
+                        normalizations_per_step: 1,
+                        seed: 0,
+                        maximizer: Reading::Linear,
+                        method,
+                        k: 1.0,
+                    })
+                    .unwrap();
+                    let what = format!("{n} {m} {algorithm:?} {method:?}");
+                    assert_eq!(l.has_column_kernel(), supported(n, m), "{what}");
+                    assert_eq!(learn(&mut l, 1, None).is_some(), supported(n, m), "{what}");
                 }
-                .build(0.1, 0.9)
-                .unwrap();
-                let mut l = Learners::new(Config {
-                    algorithm: Algorithm::QLearning,
-                    n_systems: 3,
-                    system: Arc::new(system),
-                    alpha: 0.1,
-                    beta: 0.1,
-                    omega: 0.1,
-                    reward_noise_std: 0.0,
-                    explore_prob: 0.5,
-                    normalizations_per_step: 1,
-                    seed: 0,
-                    maximizer: Reading::Linear,
-                    method: Method::Direct,
-                    k: 1.0,
-                })
-                .unwrap();
-                assert_eq!(learn(&mut l, 1, None).is_some(), supported(n, m), "{n} {m}");
             }
         }
     }
