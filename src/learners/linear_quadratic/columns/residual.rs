@@ -155,8 +155,11 @@ fn transition<const N: usize, const M: usize, const P: usize>(
 }
 
 /// Scratch columns of one time step.
-struct Scratch<const N: usize, const NA: usize, const NV: usize, const T: usize> {
+struct Scratch<const N: usize, const M: usize, const NA: usize, const NV: usize, const T: usize> {
     x: [Col<f64>; N],
+    /// The exploratory action and the coin (all ones when the system explores).
+    ue: [Col<f64>; M],
+    explores: Col<u64>,
     y: [Col<f64>; N],
     aref_old: Col<f64>,
     delta: Col<f64>,
@@ -197,8 +200,10 @@ pub(super) fn run_body<
     let au = ALG == ADVANTAGE_UPDATING;
     let auto = T > 0;
     let z = Col::splat(0.0);
-    let mut s = Scratch::<N, NA, NV, T> {
+    let mut s = Scratch::<N, M, NA, NV, T> {
         x: [z; N],
+        ue: [z; M],
+        explores: Col::splat(0),
         y: [z; N],
         aref_old: z,
         delta: z,
@@ -231,7 +236,9 @@ pub(super) fn run_body<
                 s.phi[j] = auto_phi(c.mu, &load(&t.td, j), &load(&t.trg, j));
             }
         }
-        // (1) The protocol's draws, the greedy action and the main update of A's weights.
+        // (1) The protocol's draws, in a loop of their own: the generator's integer work
+        // (which AVX2 vectorizes poorly) would otherwise keep the update's arithmetic from
+        // vectorizing.
         for j in 0..lanes {
             let frozen = b.frozen[j] != 0;
             let mut st = b.gp.get(j);
@@ -239,6 +246,14 @@ pub(super) fn run_body<
             let explores = lanes::unit(lanes::next(&mut st)) < c.explore;
             let u_explore: [f64; M] = draw(&mut st);
             b.gp.set_unless(j, frozen, st);
+            store(&mut s.x, j, x);
+            store(&mut s.ue, j, u_explore);
+            s.explores[j] = frozen_mask(explores);
+        }
+        // (2) The greedy action and the main update of A's weights.
+        for j in 0..lanes {
+            let (x, u_explore) = (load(&s.x, j), load(&s.ue, j));
+            let explores = s.explores[j] != 0;
             let w = load(&b.wa, j);
             let ug = greedy::<N, M, NA, BOX>(&w, &x);
             let u: [f64; M] = std::array::from_fn(|k| if explores { u_explore[k] } else { ug[k] });
@@ -330,10 +345,9 @@ pub(super) fn run_body<
                     s.trg[k][j] = keep * trg[k] + take * (step * (fz[k] - fg[k]));
                 }
             }
-            store(&mut s.x, j, x);
         }
         if au {
-            // (2) The value update: (1 - phi) update 12's direct change, at the direct A
+            // (3) The value update: (1 - phi) update 12's direct change, at the direct A
             // step's maximum, plus phi the residual gradient's -beta delta grad_wv td.
             for j in 0..lanes {
                 let wd = load(&s.wd, j);
@@ -365,7 +379,7 @@ pub(super) fn run_body<
                 }
                 store(&mut s.nv, j, nv);
             }
-            // (3) The normalizing updates 13, mixed.
+            // (4) The normalizing updates 13, mixed.
             for _ in 0..c.norms {
                 for j in 0..lanes {
                     let frozen = b.frozen[j] != 0;
@@ -385,7 +399,7 @@ pub(super) fn run_body<
                 }
             }
         }
-        // (4) The divergence check: commit the new weights and traces if all are finite,
+        // (5) The divergence check: commit the new weights and traces if all are finite,
         // else keep the old ones and freeze the system.
         for j in 0..lanes {
             let (na, nv) = (load(&s.na, j), load(&s.nv, j));
