@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Every test, from a fresh clone: sets up .venv (Python dependencies and a release build of
 # the extension, via scripts/setup.sh, with the test and docs extras), then runs the linters,
-# cargo test, pytest over tests/ and the notebooks (nbmake), and builds and checks the
+# cargo test, pytest over tests/ and the notebooks (nbmake, on every core), and builds and checks the
 # documentation site (scripts/docs.sh: mkdocs build --strict and headless Chromium).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,7 +22,10 @@ cargo test --quiet
 echo "== pytest (tests and notebooks)"
 paths=(tests)
 compgen -G "notebooks/*.ipynb" >/dev/null && paths+=(notebooks)
-pytest "${paths[@]}" --nbmake -p no:cacheprovider "$@"
+# On every core (pytest-xdist), except the tests that assert how soon a signal is honoured
+# (marked `serial`), which run alone afterwards so that a loaded machine cannot fail them.
+pytest "${paths[@]}" --nbmake -p no:cacheprovider -n "${PYTEST_WORKERS:-auto}" -m "not serial" "$@" || [ $? -eq 5 ]
+pytest tests -p no:cacheprovider -m serial "$@" || [ $? -eq 5 ]  # 5: nothing selected
 
 echo "== docs (mkdocs build --strict, headless Chromium)"
 bash scripts/docs.sh

@@ -6,9 +6,11 @@
 # in scripts/test.sh already and exercise no code the tests do not: they are not run twice.
 # Nor are the tests of pure-Python layers whose code is the same file in the wheel and in
 # the checkout, which scripts/test.sh ran against the same compiled core: the deep learners
-# (torch; test_sb3, test_dau), the experiments and the reproduction (test_experiments,
-# test_reproduce, test_lq_experiment) and the NumPy benchmark's check (test_bench_lq). What
-# runs here is every test of the compiled core and of what the wheel itself must get right:
+# (torch; test_sb3, test_dau and the port of SB3's suites over DAU, test_peer_conventions_dau),
+# the experiments, the mean field and the reproduction (test_experiments, test_meanfield,
+# test_reproduce, test_lq_experiment, test_qlearning_protocol), the plots (test_plotting),
+# the documentation's code blocks (test_docs) and the NumPy benchmark's check
+# (test_bench_lq). What runs here is every test of the compiled core and of what the wheel itself must get right:
 # its stubs (stubtest), the README's wheel commands, the environments, learners, hardening,
 # fuzzing and Ctrl-C.
 set -euo pipefail
@@ -43,7 +45,11 @@ mkdir "$work"
 cp -r tests pyproject.toml README.md "$work/"
 cd "$work"
 "$venv/bin/python" -c "import advantage_updating, sys; print('testing', advantage_updating.__file__)"
-skip=(test_sb3 test_dau test_experiments test_reproduce test_lq_experiment test_bench_lq)
+skip=(test_sb3 test_dau test_peer_conventions_dau test_experiments test_meanfield test_reproduce
+  test_lq_experiment test_qlearning_protocol test_plotting test_docs test_bench_lq)
 ignore=()
 for t in "${skip[@]}"; do ignore+=(--ignore "tests/$t.py"); done
-CI= "$venv/bin/python" -m pytest tests "${ignore[@]}" -p no:cacheprovider -q "$@"
+# As in scripts/test.sh: on every core, then the tests that time a signal's handling, alone.
+CI= "$venv/bin/python" -m pytest tests "${ignore[@]}" -p no:cacheprovider -q \
+  -n "${PYTEST_WORKERS:-auto}" -m "not serial" "$@" || [ $? -eq 5 ]
+CI= "$venv/bin/python" -m pytest tests "${ignore[@]}" -p no:cacheprovider -q -m serial "$@" || [ $? -eq 5 ]  # 5: nothing selected

@@ -5,10 +5,17 @@ reproduction and training commands) run only in CI, i.e. when the environment va
 from __future__ import annotations
 
 import os
+import tempfile
 
 import pytest
 
 IN_CI = os.environ.get("CI", "").lower() == "true"
+
+# stable-baselines3 makes a fresh SB3-<time> folder under the temporary directory for every
+# model's default logger unless SB3_LOGDIR names one: one shared folder, not hundreds.
+os.environ.setdefault(
+    "SB3_LOGDIR", os.path.join(tempfile.gettempdir(), "advantage-updating-sb3-logs")
+)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

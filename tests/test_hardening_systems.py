@@ -262,6 +262,7 @@ def default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+@pytest.mark.serial
 @pytest.mark.parametrize(
     "construction",
     [
@@ -311,6 +312,7 @@ while True:
     assert seconds < 2.0, seconds
 
 
+@pytest.mark.serial
 @pytest.mark.parametrize(
     "construction",
     [

@@ -12,6 +12,9 @@ import time
 
 import pytest
 
+# Every test here asserts how soon a signal is honoured: they run alone (scripts/test.sh).
+pytestmark = pytest.mark.serial
+
 SETUP = """
 import numpy as np
 import advantage_updating as au

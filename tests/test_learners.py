@@ -694,6 +694,7 @@ def test_bad_state_is_refused_and_changes_nothing(cls):
 # --- Ctrl-C ---
 
 
+@pytest.mark.serial
 @pytest.mark.parametrize("cls", [AdvantageUpdating, QLearning])
 def test_ctrl_c_interrupts_learn_promptly(cls):
     learner = cls(1000, seed=1)
@@ -717,6 +718,7 @@ def test_ctrl_c_interrupts_learn_promptly(cls):
     learner.learn(1)  # and still usable
 
 
+@pytest.mark.serial
 def test_learn_releases_the_gil():
     # While one thread runs a long `learn`, a pure-Python loop in this thread must keep
     # running; with the GIL held it would stall until `learn` returned.

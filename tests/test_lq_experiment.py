@@ -311,6 +311,7 @@ def test_the_command_refuses_an_output_that_is_a_file(tmp_path: Path) -> None:
     assert "Traceback" not in done.stderr and f.read_text() == "keep"
 
 
+@pytest.mark.serial
 def test_an_interrupted_run_keeps_the_old_results(tmp_path: Path) -> None:
     from test_interrupt import default_sigint
 

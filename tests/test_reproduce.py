@@ -211,6 +211,7 @@ def test_a_reduced_run_says_so_beside_each_claim() -> None:
 # --- The results folder ---
 
 
+@pytest.mark.serial
 def test_the_output_folder_is_checked_before_computing(tmp_path) -> None:
     afile = tmp_path / "f.txt"
     afile.write_text("x")
@@ -260,6 +261,7 @@ def _start_reproduce(out: Path) -> tuple[subprocess.Popen[str], list[int]]:
     return proc, children
 
 
+@pytest.mark.serial
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_ctrl_c_or_kill_stops_reproduce_within_seconds_and_keeps_the_old_results(
     tmp_path, signum: int, code: int
@@ -278,6 +280,7 @@ def test_ctrl_c_or_kill_stops_reproduce_within_seconds_and_keeps_the_old_results
     assert all((out / n).read_text() == "previous run" for n in rp.OUTPUTS)
 
 
+@pytest.mark.serial
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
 def test_workers_die_with_a_killed_run(tmp_path) -> None:
     """SIGKILL leaves no cleanup to the run itself: the workers must not compute on."""
