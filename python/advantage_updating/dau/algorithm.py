@@ -134,7 +134,8 @@ class DAU(OffPolicyAlgorithm):
         each gradient step uses ``learning_rate * seconds_per_update``. A float or a
         schedule of the remaining progress, as in SB3.
     :param actor_learning_rate: the actor's, likewise (default: ``learning_rate / 5``, the
-        authors' ratio: an actor as fast as the critic chases the early, wrong critic into
+        ratio of the authors' README commands, which their code does not apply: an actor
+        as fast as the critic chases the early, wrong critic into
         tanh saturation, where its gradient vanishes for good).
     :param updates_per_second: gradient steps per second of physical time (sets
         ``train_freq`` and ``gradient_steps`` when they are not given).

@@ -93,7 +93,9 @@ class _Scaled:
         return float(self.schedule(progress_remaining)) * self.factor
 
 
-#: The actor's default learning rate relative to the critic's (the authors': 0.02 / 0.1).
+#: The actor's default learning rate relative to the critic's: 0.02 / 0.1, the ``--policy_lr``
+#: and ``--lr`` of the authors' README commands (their code parses ``--policy_lr`` in
+#: ``code/parse.py`` and never reads it: ``code/config.py`` gives the actor ``--lr``).
 ACTOR_RATE_RATIO = 0.2
 
 
