@@ -163,6 +163,12 @@ class DAU(OffPolicyAlgorithm):
         still divided by dt, since only the first action's advantage is not the greedy
         policy's. An ``NStepReplayBuffer`` passed as ``replay_buffer_class`` gets the step
         discount as its ``gamma`` (another ``gamma`` there is refused).
+    :param actor_penalty: c >= 0 adds c * mean(z**2) to the actor's loss, z the actor's
+        pre-tanh output (one coordinate per action dimension): a pull away from tanh's flat
+        tails, where the actor's gradient vanishes and a saturated actor (u = +-1
+        everywhere) cannot recover. c is in the units of A~ (a reward per second). Default
+        0 (off). The policy's ``layer_norm`` and ``last_layer`` (``policy_kwargs``) are the
+        other options against saturation.
     :param buffer_size, batch_size, replay_buffer_class, replay_buffer_kwargs,
         optimize_memory_usage, stats_window_size, tensorboard_log, policy_kwargs, verbose,
         seed, device: as in SB3's off-policy algorithms.
@@ -208,6 +214,7 @@ class DAU(OffPolicyAlgorithm):
         verbose: int = 0,
         seed: int | None = None,
         device: th.device | str = "auto",
+        actor_penalty: float = 0.0,
         _init_setup_model: bool = True,
     ) -> None:
         if isinstance(gamma, bool) or not isinstance(gamma, numbers.Real):
@@ -267,6 +274,7 @@ class DAU(OffPolicyAlgorithm):
         )
         self.exploration_time = _positive("exploration_time", exploration_time)
         self.target_time = _positive("target_time", target_time, allow_zero=True)
+        self.actor_penalty = _positive("actor_penalty", actor_penalty, allow_zero=True)
         self.updates_per_second = _positive("updates_per_second", updates_per_second)
         env_dt = _env_dt(self.env) if self.env is not None else None
         if dt is not None:
@@ -340,6 +348,11 @@ class DAU(OffPolicyAlgorithm):
 
     def _setup_model(self) -> None:
         assert self.dt is not None
+        if self.actor_penalty > 0.0 and isinstance(self.action_space, spaces.Discrete):
+            raise ValueError(
+                f"actor_penalty={self.actor_penalty!r} needs Box actions: with Discrete "
+                "actions there is no actor (the policy is argmax A~), leave it at 0"
+            )
         self._setup_lr_schedule()  # the actor's schedule, for the policy
         # The policy is built with the actor's schedule and the default optimizer added to
         # the caller's policy_kwargs; self.policy_kwargs stays the caller's (it is saved, and
@@ -431,6 +444,10 @@ class DAU(OffPolicyAlgorithm):
             kwargs["train_freq"] = _train_freq(kwargs["train_freq"])
         if "gradient_steps" in kwargs:
             kwargs["gradient_steps"] = _count("gradient_steps", kwargs["gradient_steps"], -1)
+        if "actor_penalty" in kwargs:
+            kwargs["actor_penalty"] = _positive(
+                "actor_penalty", kwargs["actor_penalty"], allow_zero=True
+            )
         checked = (("learning_starts", 0), ("batch_size", 1), ("buffer_size", 1), ("n_steps", 1))
         for name, low in checked:
             if name in kwargs:
@@ -543,9 +560,16 @@ class DAU(OffPolicyAlgorithm):
 
             if self.actor is not None:
                 # Maximize A~(s, pi(s)): the advantage's gradient in the action, through pi.
-                actor_loss = -self.critic.advantage(
-                    data.observations, self.actor(data.observations)
-                ).mean()
+                if self.actor_penalty > 0.0:
+                    z = self._pre_tanh(data.observations)
+                    actor_loss = (
+                        -self.critic.advantage(data.observations, th.tanh(z)).mean()
+                        + self.actor_penalty * (z**2).mean()
+                    )
+                else:
+                    actor_loss = -self.critic.advantage(
+                        data.observations, self.actor(data.observations)
+                    ).mean()
                 self.actor.optimizer.zero_grad()
                 actor_loss.backward()
                 self.actor.optimizer.step()
@@ -563,6 +587,17 @@ class DAU(OffPolicyAlgorithm):
         self.logger.record("train/advantage", float(np.mean(advantages)))
         if actor_losses:
             self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
+
+    def _pre_tanh(self, obs: PyTorchObs) -> th.Tensor:
+        """The actor's output before its tanh (SB3's TD3 actor: ``mu`` ends with Tanh)."""
+        assert self.actor is not None
+        mu = self.actor.mu
+        if not isinstance(mu[-1], th.nn.Tanh):
+            raise ValueError(
+                "actor_penalty needs an actor whose network ends with a Tanh (SB3's TD3 actor, "
+                f"as DAUPolicy builds it), got {type(mu[-1]).__name__}"
+            )
+        return mu[:-1](self.actor.extract_features(obs, self.actor.features_extractor))
 
     def _target_value(self, obs: PyTorchObs) -> th.Tensor:
         # Without a target network (tau = 1) the target is the current V itself.

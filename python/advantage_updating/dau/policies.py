@@ -14,7 +14,6 @@ from stable_baselines3.common.torch_layers import (
     CombinedExtractor,
     FlattenExtractor,
     NatureCNN,
-    create_mlp,
     get_actor_critic_arch,
 )
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
@@ -22,6 +21,7 @@ from stable_baselines3.td3.policies import Actor
 from torch import nn
 
 __all__ = [
+    "LAST_LAYER_INITS",
     "AdvantageNetwork",
     "CnnPolicy",
     "Critic",
@@ -30,6 +30,43 @@ __all__ = [
     "MultiInputPolicy",
     "ValueNetwork",
 ]
+
+#: The initializations of a network's last layer (the policy's ``last_layer``): PyTorch's
+#: default, the authors' (bias zeroed, weights default: ``code/models.py``, ``MLP``, of
+#: ctallec/continuous-rl), or weights and bias zeroed (the network starts at 0 everywhere:
+#: the actor at u = 0, away from tanh's saturation).
+LAST_LAYER_INITS = ("default", "zero_bias", "zero")
+
+
+def _mlp(
+    n_in: int,
+    n_out: int,
+    arch: list[int],
+    activation_fn: type[nn.Module],
+    layer_norm: bool = False,
+    last_layer: str = "default",
+    squash_output: bool = False,
+) -> list[nn.Module]:
+    """SB3's ``create_mlp``, with a LayerNorm after each hidden Linear when ``layer_norm``
+    (Linear, LayerNorm, activation, as the authors' ``MLP``) and the last Linear
+    initialized as ``last_layer`` says (:data:`LAST_LAYER_INITS`)."""
+    layers: list[nn.Module] = []
+    width = n_in
+    for h in arch:
+        layers.append(nn.Linear(width, h))
+        if layer_norm:
+            layers.append(nn.LayerNorm(h))
+        layers.append(activation_fn())
+        width = h
+    last = nn.Linear(width, n_out)
+    if last_layer in ("zero_bias", "zero"):
+        nn.init.zeros_(last.bias)
+    if last_layer == "zero":
+        nn.init.zeros_(last.weight)
+    layers.append(last)
+    if squash_output:
+        layers.append(nn.Tanh())
+    return layers
 
 
 class ValueNetwork(BaseModel):
@@ -44,6 +81,8 @@ class ValueNetwork(BaseModel):
         features_dim: int,
         activation_fn: type[nn.Module] = nn.ReLU,
         normalize_images: bool = True,
+        layer_norm: bool = False,
+        last_layer: str = "default",
     ) -> None:
         super().__init__(
             observation_space,
@@ -51,7 +90,9 @@ class ValueNetwork(BaseModel):
             features_extractor=features_extractor,
             normalize_images=normalize_images,
         )
-        self.v_net = nn.Sequential(*create_mlp(features_dim, 1, net_arch, activation_fn))
+        self.v_net = nn.Sequential(
+            *_mlp(features_dim, 1, net_arch, activation_fn, layer_norm, last_layer)
+        )
 
     def forward(self, obs: PyTorchObs) -> th.Tensor:
         return self.v_net(self.extract_features(obs, self.features_extractor))
@@ -70,6 +111,8 @@ class AdvantageNetwork(BaseModel):
         features_dim: int,
         activation_fn: type[nn.Module] = nn.ReLU,
         normalize_images: bool = True,
+        layer_norm: bool = False,
+        last_layer: str = "default",
     ) -> None:
         super().__init__(
             observation_space,
@@ -82,7 +125,7 @@ class AdvantageNetwork(BaseModel):
             n_out, n_in = int(action_space.n), features_dim  # type: ignore[attr-defined]
         else:
             n_out, n_in = 1, features_dim + get_action_dim(action_space)
-        layers = create_mlp(n_in, n_out, net_arch, activation_fn)
+        layers = _mlp(n_in, n_out, net_arch, activation_fn, layer_norm, last_layer)
         self.a_net = nn.Sequential(*layers)
 
     def forward(self, obs: PyTorchObs, actions: th.Tensor | None = None) -> th.Tensor:
@@ -123,6 +166,13 @@ class DAUPolicy(BasePolicy):
         algorithm passes its own default (see :class:`DAU`).
     :param share_features_extractor: False, the only choice: V, A~ and the actor each have
         their own features extractor (True is refused; SB3's TD3 and SAC can share one).
+    :param layer_norm: a LayerNorm after every hidden layer's Linear, in every network (V,
+        A~, the actor), as the authors' ``MLP`` (``code/models.py`` of
+        ctallec/continuous-rl: Linear, LayerNorm, ReLU). Default False.
+    :param last_layer: the last Linear's initialization in every network, one of
+        :data:`LAST_LAYER_INITS`: ``"default"`` (PyTorch's), ``"zero_bias"`` (the authors':
+        bias zeroed, weights default) or ``"zero"`` (weights and bias: every network starts
+        at 0, the actor at u = 0).
     """
 
     actor: Actor | None
@@ -143,7 +193,18 @@ class DAUPolicy(BasePolicy):
         optimizer_kwargs: dict[str, Any] | None = None,
         actor_lr_schedule: Schedule | None = None,
         share_features_extractor: bool = False,
+        layer_norm: bool = False,
+        last_layer: str = "default",
     ) -> None:
+        if not isinstance(layer_norm, bool):
+            raise ValueError(f"layer_norm must be True or False, got {layer_norm!r}")
+        if last_layer not in LAST_LAYER_INITS:
+            raise ValueError(
+                f"last_layer must be one of {', '.join(map(repr, LAST_LAYER_INITS))}, "
+                f"got {last_layer!r}"
+            )
+        self.layer_norm = layer_norm
+        self.last_layer = last_layer
         if share_features_extractor is not False:
             raise ValueError(
                 "share_features_extractor must be False: V, A~ and the actor each have their "
@@ -186,24 +247,45 @@ class DAUPolicy(BasePolicy):
             normalize_images=self.normalize_images,
         )
 
+    def _options(self) -> dict[str, Any]:
+        return dict(layer_norm=self.layer_norm, last_layer=self.last_layer)
+
     def _build(self, lr_schedule: Schedule) -> None:
         self.critic = Critic(
-            ValueNetwork(**self._net_kwargs(self._critic_arch)),
-            AdvantageNetwork(**self._net_kwargs(self._critic_arch)),
+            ValueNetwork(**self._net_kwargs(self._critic_arch), **self._options()),
+            AdvantageNetwork(**self._net_kwargs(self._critic_arch), **self._options()),
         ).to(self.device)
         self.critic.optimizer = self.optimizer_class(
             self.critic.parameters(),
             lr=lr_schedule(1),  # type: ignore[call-arg]
             **self.optimizer_kwargs,
         )
-        self.value_target = ValueNetwork(**self._net_kwargs(self._critic_arch)).to(self.device)
+        self.value_target = ValueNetwork(
+            **self._net_kwargs(self._critic_arch), **self._options()
+        ).to(self.device)
         self.value_target.load_state_dict(self.critic.value.state_dict())
         self.value_target.set_training_mode(False)
         if self.discrete:
             self.actor = None
         else:
             actor_schedule = self.actor_lr_schedule or lr_schedule
-            self.actor = Actor(**self._net_kwargs(self._actor_arch)).to(self.device)  # type: ignore[arg-type]
+            kwargs = self._net_kwargs(self._actor_arch)
+            actor = Actor(**kwargs)  # type: ignore[arg-type]
+            if self.layer_norm or self.last_layer != "default":
+                # SB3's TD3 actor, its mu rebuilt with the options (the same layers
+                # otherwise: Linear and activation, then Linear and Tanh).
+                actor.mu = nn.Sequential(
+                    *_mlp(
+                        kwargs["features_dim"],
+                        get_action_dim(self.action_space),
+                        self._actor_arch,
+                        self.activation_fn,
+                        self.layer_norm,
+                        self.last_layer,
+                        squash_output=True,
+                    )
+                )
+            self.actor = actor.to(self.device)
             self.actor.optimizer = self.optimizer_class(
                 self.actor.parameters(),
                 lr=actor_schedule(1),  # type: ignore[call-arg]
@@ -221,6 +303,8 @@ class DAUPolicy(BasePolicy):
                 optimizer_kwargs=self.optimizer_kwargs,
                 features_extractor_class=self.features_extractor_class,
                 features_extractor_kwargs=self.features_extractor_kwargs,
+                layer_norm=self.layer_norm,
+                last_layer=self.last_layer,
             )
         )
         return data
