@@ -234,7 +234,8 @@ def test_jobs_is_refused_by_the_functions_too(tmp_path: Path) -> None:
         ("deep", str(2**32), "from 0 to 4294967295, got 4294967296"),
         # The default preset runs seeds --seed, --seed + 1, --seed + 2: all must fit.
         ("reproduce --default", str(2**64 - 2), "from 0 to 18446744073709551613 (the run uses 3"),
-        ("deep --default", str(2**32 - 1), "from 0 to 4294967294 (the run uses 2 seeds"),
+        # deep's default: 3 reported seeds, then the tuning grid's 2.
+        ("deep --default", str(2**32 - 1), "from 0 to 4294967291 (the run uses 5 seeds"),
     ],
 )
 def test_a_seed_out_of_range_is_refused_before_computing(

@@ -481,7 +481,7 @@ def test_the_deep_command_writes_its_tables_plots_and_report(tmp_path: Path) -> 
         assert r["time"] == pytest.approx(r["steps"] * r["dt"])
         assert r["return_ratio"] > 0.99  # no controller beats pi*
     md = (out / "deep.md").read_text()
-    assert "| 0.03 | 0.935 |" in md and "DAU gain" in md
+    assert "| 0.03 | 0.935 | DAU |" in md and "### Protocol: defaults" in md
     assert md in proc.stdout
 
 

@@ -286,11 +286,11 @@ def test_figure2_with_fewer_seeds_at_small_dt_says_so() -> None:
     assert "median of 3 seeds (2 at dt <= 0.0001)" in legend
 
 
-def test_the_deep_curves_show_the_median_and_the_range_of_the_seeds() -> None:
+def test_the_deep_curves_show_the_mean_and_the_range_of_the_seeds() -> None:
     fig = deep.plot_curves(_deep_rows(), "lqr")
     ax = _main_axes(fig)[0]  # DAU
     lines = [ln for ln in ax.get_lines() if ln.get_marker() == "o"]
-    # return_ratio: seed 0 -> 1 + k, seed 1 -> 2 + k: median 1.5 + k, band [1 + k, 2 + k].
+    # return_ratio: seed 0 -> 1 + k, seed 1 -> 2 + k: mean 1.5 + k, band [1 + k, 2 + k].
     assert list(lines[0].get_ydata()) == pytest.approx([1.5, 2.5])
     polys = [c for c in ax.collections if isinstance(c, PolyCollection)]
     ys = [v for c in polys[:1] for p in c.get_paths() for v in p.vertices[:, 1]]
@@ -298,7 +298,7 @@ def test_the_deep_curves_show_the_median_and_the_range_of_the_seeds() -> None:
     texts = [
         t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()
     ]
-    assert "line: median of 2 seeds; band: min to max" in texts
+    assert "line: mean of 2 seeds; band: min to max" in texts
 
 
 def test_redraw_rewrites_the_pngs_of_a_results_folder(tmp_path: Any) -> None:

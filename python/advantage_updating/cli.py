@@ -193,23 +193,24 @@ def _deep(args: argparse.Namespace) -> int:
 
     _check_jobs(args)
     # SB3 seeds numpy's legacy generator, which takes seeds below 2**32.
-    _check_seed(args, deep.PRESETS[args.preset]["seeds"], 2**32 - 1)
+    _check_seed(args, deep.seed_span(args.preset), 2**32 - 1)
     _check_out(args)
     try:
         deep._require_sb3()
     except ModuleNotFoundError as e:
         raise _MissingExtra(str(e)) from None
-    specs = deep.runs(args.preset, args.seed)
+    total = deep.count(args.preset)
     done = [0]
 
     def progress(rows: list[dict[str, object]]) -> None:
         done[0] += 1
         r = rows[-1]
-        print(f"[{done[0]}/{len(specs)}] {r['env']} {r['algorithm']} dt={r['dt']} seed={r['seed']}")
+        what = f"{r['env']} {r['algorithm']} dt={r['dt']} seed={r['seed']}"
+        print(f"[{done[0]}/{total}] {what} {r['protocol']} {r['stage']}")
 
     start = time.perf_counter()
     print(
-        f"deep: preset {args.preset}, {len(specs)} runs; writing to {args.out}/ when done",
+        f"deep: preset {args.preset}, {total} runs; writing to {args.out}/ when done",
         file=sys.stderr,
         flush=True,
     )
@@ -227,8 +228,11 @@ def _deep(args: argparse.Namespace) -> int:
     return 0
 
 
-def _preset_options(cmd: argparse.ArgumentParser, full: str, out: str) -> None:
-    """--quick / --full (else the default preset), --out and --jobs."""
+def _preset_options(
+    cmd: argparse.ArgumentParser, full: str, out: str
+) -> argparse._MutuallyExclusiveGroup:
+    """--quick / --full (else the default preset), --out and --jobs; returns the group of
+    --quick and --full, for a command's other presets."""
     size = cmd.add_mutually_exclusive_group()
     size.add_argument(
         "--quick", dest="preset", action="store_const", const="quick", help="a smoke test"
@@ -236,6 +240,7 @@ def _preset_options(cmd: argparse.ArgumentParser, full: str, out: str) -> None:
     size.add_argument("--full", dest="preset", action="store_const", const="full", help=full)
     cmd.set_defaults(preset="default")
     _out_and_jobs(cmd, out)
+    return size
 
 
 def _out_and_jobs(cmd: argparse.ArgumentParser, out: str) -> None:
@@ -308,10 +313,21 @@ def _add_deep(
         "deep.csv, learning curves and LQR-v0's final gains (PNG) and deep.md, a report "
         "section.",
     )
-    _preset_options(
+    from advantage_updating.experiments.deep import PRESETS
+
+    presets = _preset_options(
         deep,
-        "three seeds, 120 s runs, and Pendulum-v1 (about 9 times the default's work)",
+        "the authors' benchmarks too: Pendulum-v1 and CartPole-v1 re-timed (dt over 20x), "
+        "five seeds, both protocols",
         "results-deep",
+    )
+    presets.add_argument(
+        "--preset",
+        dest="preset",
+        choices=sorted(PRESETS),
+        help="a preset by name: tiny (the plumbing, seconds), quick, default (the fair "
+        "protocol on LQR-v0: tuned and package defaults, 180 s runs, 3 seeds), full, "
+        "failures (DAU's failure rate per variant, 20 seeds per dt), failures-tiny",
     )
     deep.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     deep.set_defaults(run=_deep)

@@ -1,30 +1,50 @@
-"""The dt-sweep of deep RL algorithms: DAU against stable-baselines3's DDPG and SAC.
+"""The dt-sweep of deep RL algorithms: DAU against stable-baselines3's DDPG and SAC (and
+DQN on CartPole-v1's discrete actions), under a protocol that gives each the same chance.
 
 The hypothesis (Tallec, Blier and Ollivier 2019, after Baird 1994): with every rate stated
 per second of physical time, deep advantage updating learns alike at every time step dt,
-while Q-function methods (DDPG, SAC) degrade as dt shrinks, since their Q(s, a) keeps only
-an O(dt) trace of the action.
+while Q-function methods (DDPG, SAC, DQN) degrade as dt shrinks, since their Q(s, a) keeps
+only an O(dt) trace of the action.
 
-Every run gets the same budget of *physical* time (seconds of experience), at every dt, and
-every algorithm the same number of gradient steps per second (``UPDATES_PER_SECOND``, the
-same ``train_freq`` and ``gradient_steps``), the same networks and batch size, a discount
-of gamma per second (gamma**dt per step) and one second of experience before learning.
-DAU runs with its defaults except the learning-rate schedule; DDPG and SAC with
-stable-baselines3's learning rates and their own exploration, DDPG's noise being the same
-Ornstein-Uhlenbeck process in physical time as DAU's (independent noise per step would
-explore less at small dt). Nothing is tuned per dt.
+**The protocol.** Every run gets the same budget of *physical* time (seconds of
+experience) at every dt, long enough that every algorithm learns the LQR at dt = 0.1 (180 s:
+SAC needed ~180 s there); every algorithm the same number of gradient steps per second
+(:data:`UPDATES_PER_SECOND`: the same ``train_freq`` and ``gradient_steps``), the same
+networks (:data:`NET_ARCH`) and batch size, a discount of gamma per second (gamma**dt per
+step), one second of experience before learning, and learning rates per second of physical
+time (each gradient step's rate is the rate per second times the seconds per update).
+DDPG explores with the same Ornstein-Uhlenbeck process in physical time as DAU (independent
+noise per step would explore less at small dt; SB3's DDPG has no noise by default). Two
+protocols, each run and reported on its own:
+
+- ``"tuned"``: the same tuning effort for every algorithm, DAU included. At the largest dt
+  of each environment, every point of a small grid (:data:`LR_GRID`, learning rates per
+  second, the same for critic and actor; for SAC also :data:`ENT_GRID`, its entropy
+  coefficient per second, ent_coef = c * dt per step) is run over ``tune_seeds`` seeds of
+  their own (those after the reported seeds: the choice is not made on them); the point with the
+  best median final score is then held fixed at every dt. All networks use ELU
+  activations (DAU's default) so that the networks are the same.
+- ``"defaults"``: every algorithm at its package's defaults (DAU's ``learning_rate`` 0.1 per
+  second and an actor at a fifth of it; SB3's DDPG 1e-3 and SAC 3e-4 per gradient step with
+  SAC's automatic entropy coefficient; SB3's DQN 1e-4, its epsilon-greedy exploration and a
+  target network copied every second), each with its own activations.
+
+DAU's ``variant`` selects its options against actor saturation (:data:`VARIANTS`).
 
 - ``LQR-v0`` (Baird's LQR, gamma = 0.9): every ``budget / evals`` seconds the deterministic
   policy is measured: its gain (least-squares u = -k x on [-0.5, 0.5]) against k1, and its
   discounted return from x0 in {-0.8, -0.4, 0.3, 0.6} over ``EVAL_TIME`` seconds, with the
   exact dynamics, divided by V*(x0) (1 is optimal; costs are negative, so larger is worse).
-- ``Pendulum-v1`` re-timed by :class:`~advantage_updating.wrappers.TimeStep`: the return of
-  the deterministic policy over one 10 s episode (reward per second kept), mean over five
-  fixed initial states.
+  A run *fails* (:func:`failed`) when its final return is more than :data:`FAIL_RETURN`
+  times V* or its final gain is off k1 by more than :data:`FAIL_GAIN` of k1.
+- ``Pendulum-v1`` and ``CartPole-v1`` (discrete actions: DAU against DQN) re-timed by
+  :class:`~advantage_updating.wrappers.TimeStep`: the return of the deterministic policy over
+  one episode (reward per second kept), mean over five fixed initial states.
 
 Runs go to any :class:`concurrent.futures.Executor` (by default a process pool over the
 local cores; a ``dask.distributed`` client's executor works too); each run uses one torch
-thread (:data:`TORCH_THREADS`), measured fastest on two shared cores.
+thread (:data:`TORCH_THREADS`), measured fastest on two shared cores. A preset with the
+tuned protocol runs in two stages (the grid and the defaults' runs, then the tuned runs).
 """
 
 from __future__ import annotations
@@ -36,6 +56,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Executor
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +68,11 @@ from advantage_updating.experiments._pool import _local_pool, check_jobs
 __all__ = [
     "OUTPUTS",
     "PRESETS",
+    "VARIANTS",
     "Run",
+    "choose",
+    "count",
+    "failed",
     "plot_curves",
     "plot_final",
     "read_csv",
@@ -55,38 +80,129 @@ __all__ = [
     "run",
     "run_preset",
     "runs",
+    "seed_span",
     "sweep",
+    "tuned_runs",
     "write_csv",
 ]
 
-ALGORITHMS = ("dau", "ddpg", "sac")
+ALGORITHMS = ("dau", "ddpg", "sac", "dqn")
+#: The algorithms of each environment: DQN for CartPole-v1's discrete actions, which DDPG
+#: and SAC do not take.
+ENV_ALGORITHMS = {
+    "lqr": ("dau", "ddpg", "sac"),
+    "pendulum": ("dau", "ddpg", "sac"),
+    "cartpole": ("dau", "dqn"),
+}
+ENVS = tuple(ENV_ALGORITHMS)
+PROTOCOLS = ("tuned", "defaults")
 #: The files a run writes into its folder; only these are ever replaced or removed there.
-OUTPUTS = ("deep.csv", "deep_lqr.png", "deep_lqr_gain.png", "deep_pendulum.png", "deep.md")
-LABELS = {"dau": "DAU", "ddpg": "DDPG", "sac": "SAC"}
-GAMMA = {"lqr": 0.9, "pendulum": 0.8}  # per second (Pendulum: 0.99 per step at 0.05 s ~ 0.8)
+OUTPUTS = (
+    "deep.csv",
+    "deep_lqr.png",
+    "deep_lqr_gain.png",
+    "deep_pendulum.png",
+    "deep_cartpole.png",
+    "deep.md",
+)
+LABELS = {"dau": "DAU", "ddpg": "DDPG", "sac": "SAC", "dqn": "DQN"}
+ENV_LABELS = {
+    "lqr": "LQR-v0",
+    "pendulum": "Pendulum-v1 (TimeStep)",
+    "cartpole": "CartPole-v1 (TimeStep)",
+}
+#: Discount per second (Pendulum: the authors' 0.8; CartPole: 0.99 per 0.02 s step ~ 0.6).
+GAMMA = {"lqr": 0.9, "pendulum": 0.8, "cartpole": 0.6}
 UPDATES_PER_SECOND = 50.0
 NET_ARCH = [64, 64]
 BATCH_SIZE = 64
 EVAL_TIME = 6.0  # seconds of an LQR evaluation episode (x has fallen below 1% of x0)
 LQR_X0 = (-0.8, -0.4, 0.3, 0.6)
 LQR_EPISODE_TIME = 3.0
-PENDULUM_EVAL_SEEDS = (0, 1, 2, 3, 4)
+EPISODE_EVAL_SEEDS = (0, 1, 2, 3, 4)
+PENDULUM_EVAL_SEEDS = EPISODE_EVAL_SEEDS
 TORCH_THREADS = 1
+#: The tuned protocol's grid: learning rates per second of physical time (at 50 updates per
+#: second, 3e-4 to 1e-2 per gradient step: SB3's SAC and DDPG defaults, 3e-4 and 1e-3, are
+#: in it, DAU's 0.1 per second between two points).
+LR_GRID = (0.015, 0.05, 0.15, 0.5)
+#: SAC's entropy coefficients per second in the tuned protocol (ent_coef = c * dt per step,
+#: against LQR rewards of about -0.3 dt per step).
+ENT_GRID = (0.01, 0.1)
+#: A run fails when its final return is more than FAIL_RETURN times V*, or its final gain
+#: is off k1 by more than FAIL_GAIN times k1 (LQR-v0).
+FAIL_RETURN = 2.0
+FAIL_GAIN = 0.5
+#: DAU's options against actor saturation: the keyword arguments of each variant.
+VARIANTS: dict[str, dict[str, Any]] = {
+    "plain": {},
+    "penalty": {"actor_penalty": 0.01},
+    "layernorm": {"policy_kwargs": {"layer_norm": True, "last_layer": "zero_bias"}},
+    "zero_last": {"policy_kwargs": {"last_layer": "zero"}},
+}
 
-#: name -> (environments and their dt, seeds, physical-time budget per env (s), evals)
+#: name -> environments and their dt, seeds, physical-time budget per env (s), evals,
+#: protocols, DAU's variants, the grid and its seeds (tuned protocol).
 PRESETS: dict[str, dict[str, Any]] = {
-    "quick": {"dts": {"lqr": (0.1, 0.03)}, "seeds": 1, "budget": {"lqr": 2.0}, "evals": 2},
+    # The plumbing in seconds, for the tests: both protocols, the grid, two DAU variants.
+    "tiny": {
+        "dts": {"lqr": (0.1, 0.03)},
+        "seeds": 1,
+        "budget": {"lqr": 2.0},
+        "evals": 2,
+        "protocols": ("tuned", "defaults"),
+        "variants": ("plain", "penalty"),
+        "grid": {"learning_rate": (0.05, 0.15), "ent_coef": (0.1,)},
+        "tune_seeds": 1,
+    },
+    "quick": {
+        "dts": {"lqr": (0.1, 0.03)},
+        "seeds": 1,
+        "budget": {"lqr": 2.0},
+        "evals": 2,
+        "protocols": ("defaults",),
+    },
     "default": {
         "dts": {"lqr": (0.1, 0.03, 0.01, 0.003)},
-        "seeds": 2,
-        "budget": {"lqr": 60.0},
-        "evals": 6,
-    },
-    "full": {
-        "dts": {"lqr": (0.1, 0.03, 0.01, 0.003), "pendulum": (0.05, 0.01, 0.002)},
         "seeds": 3,
-        "budget": {"lqr": 120.0, "pendulum": 300.0},
+        "budget": {"lqr": 180.0},
+        "evals": 9,
+        "protocols": ("tuned", "defaults"),
+        "grid": {"learning_rate": LR_GRID, "ent_coef": ENT_GRID},
+        "tune_seeds": 2,
+    },
+    # The authors' benchmarks: dt spanning 20x (they use 5e-4 to 5e-2).
+    "full": {
+        "dts": {
+            "lqr": (0.1, 0.03, 0.01, 0.003),
+            "pendulum": (0.05, 0.01, 0.0025),
+            "cartpole": (0.02, 0.005, 0.001),
+        },
+        "seeds": 5,
+        "budget": {"lqr": 180.0, "pendulum": 300.0, "cartpole": 300.0},
         "evals": 10,
+        "protocols": ("tuned", "defaults"),
+        "grid": {"learning_rate": LR_GRID, "ent_coef": ENT_GRID},
+        "tune_seeds": 2,
+    },
+    # DAU's failure rate per variant: 20 seeds per dt, at its package defaults.
+    "failures": {
+        "dts": {"lqr": (0.1, 0.03, 0.01, 0.003)},
+        "seeds": 20,
+        "budget": {"lqr": 60.0},
+        "evals": 3,
+        "protocols": ("defaults",),
+        "algorithms": ("dau",),
+        "variants": tuple(VARIANTS),
+    },
+    "failures-tiny": {
+        "dts": {"lqr": (0.1, 0.03)},
+        "seeds": 2,
+        "budget": {"lqr": 2.0},
+        "evals": 1,
+        "protocols": ("defaults",),
+        "algorithms": ("dau",),
+        "variants": tuple(VARIANTS),
     },
 }
 
@@ -94,7 +210,10 @@ PRESETS: dict[str, dict[str, Any]] = {
 @dataclass(frozen=True)
 class Run:
     """One training run: ``algorithm`` on ``env`` at time step ``dt`` for ``budget``
-    seconds of physical time, measured ``evals`` times along the way."""
+    seconds of physical time, measured ``evals`` times along the way, under ``protocol``
+    (``"tuned"`` or ``"defaults"``); ``learning_rate`` per second (None: the package's
+    default), SAC's ``ent_coef`` per second (None: SB3's automatic one), DAU's ``variant``
+    (:data:`VARIANTS`), and ``stage`` (``"tune"``: a grid point, ``"eval"``: reported)."""
 
     env: str
     algorithm: str
@@ -102,27 +221,128 @@ class Run:
     seed: int
     budget: float
     evals: int
+    protocol: str = "defaults"
+    learning_rate: float | None = None
+    ent_coef: float | None = None
+    variant: str = "plain"
+    stage: str = "eval"
 
 
-def runs(preset: str = "default", seed: int = 0) -> list[Run]:
-    """The runs of a preset ("quick", "default", "full"), seeds ``seed``, ``seed + 1``..."""
+def _check_preset(preset: str) -> dict[str, Any]:
     if preset not in PRESETS:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
-    p = PRESETS[preset]
+    return PRESETS[preset]
+
+
+def _configs(p: dict[str, Any], env: str) -> list[tuple[str, str]]:
+    """(algorithm, variant) of a preset on one env: DAU in each variant, the others once."""
+    algos = [a for a in ENV_ALGORITHMS[env] if a in p.get("algorithms", ALGORITHMS)]
     return [
-        Run(env, algo, dt, seed + s, p["budget"][env], p["evals"])
-        for env, dts in p["dts"].items()
-        for dt in dts
-        for algo in ALGORITHMS
-        for s in range(p["seeds"])
+        (a, v) for a in algos for v in (p.get("variants", ("plain",)) if a == "dau" else ("plain",))
     ]
 
 
+def _grid_points(p: dict[str, Any], algo: str) -> list[tuple[float, float | None]]:
+    grid = p.get("grid", {})
+    ents = grid.get("ent_coef", ()) if algo == "sac" else (None,)
+    return [(lr, ent) for lr in grid.get("learning_rate", ()) for ent in ents]
+
+
+def runs(preset: str = "default", seed: int = 0) -> list[Run]:
+    """The runs of a preset's first stage: the tuning grid at each env's largest dt (the
+    seeds after the reported ones: ``seed + seeds``...) and every run of the defaults
+    protocol (seeds ``seed``, ``seed + 1``...). The tuned protocol's runs follow from the
+    grid (:func:`tuned_runs`), on the reported seeds."""
+    p = _check_preset(preset)
+    out: list[Run] = []
+    for env, dts in p["dts"].items():
+        for algo, variant in _configs(p, env):
+            if "tuned" in p["protocols"]:
+                for lr, ent in _grid_points(p, algo):
+                    out += [
+                        Run(
+                            env,
+                            algo,
+                            max(dts),
+                            seed + p["seeds"] + s,
+                            p["budget"][env],
+                            p["evals"],
+                            "tuned",
+                            lr,
+                            ent,
+                            variant,
+                            "tune",
+                        )
+                        for s in range(p["tune_seeds"])
+                    ]
+            if "defaults" in p["protocols"]:
+                out += [
+                    Run(env, algo, dt, seed + s, p["budget"][env], p["evals"], variant=variant)
+                    for dt in dts
+                    for s in range(p["seeds"])
+                ]
+    return out
+
+
+def seed_span(preset: str = "default") -> int:
+    """How many consecutive seeds from ``seed`` a preset uses (the reported ones, then the
+    tuning grid's)."""
+    p = _check_preset(preset)
+    return p["seeds"] + (p.get("tune_seeds", 0) if "tuned" in p["protocols"] else 0)
+
+
+def count(preset: str = "default") -> int:
+    """The number of runs of a preset, both stages."""
+    p = _check_preset(preset)
+    tuned = 0
+    if "tuned" in p["protocols"]:
+        tuned = sum(len(dts) * len(_configs(p, env)) * p["seeds"] for env, dts in p["dts"].items())
+    return len(runs(preset)) + tuned
+
+
+def _score(row: dict[str, Any]) -> float:
+    """Larger is better: minus the LQR's return ratio, or the episode's return."""
+    return -row["return_ratio"] if row["env"] == "lqr" else row["return"]
+
+
+def choose(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, str, str], tuple[float, Any]]:
+    """(env, algorithm, variant) -> the grid point (learning_rate, ent_coef) whose median
+    final score over its tuning seeds is best (ties: the first in grid order)."""
+    final = [r for r in _final(rows) if r.get("stage") == "tune"]
+    scores: dict[tuple[str, str, str], dict[tuple[float, Any], list[float]]] = {}
+    for r in final:
+        key = (r["env"], r["algorithm"], r.get("variant") or "plain")
+        scores.setdefault(key, {}).setdefault((r["learning_rate"], r["ent_coef"]), []).append(
+            _score(r)
+        )
+    return {
+        k: max(points, key=lambda pt: float(np.median(points[pt]))) for k, points in scores.items()
+    }
+
+
+def tuned_runs(
+    preset: str, chosen: dict[tuple[str, str, str], tuple[float, Any]], seed: int = 0
+) -> list[Run]:
+    """The tuned protocol's runs: every dt and seed, with the grid point ``chosen`` for each
+    (env, algorithm, variant)."""
+    p = _check_preset(preset)
+    if "tuned" not in p["protocols"]:
+        return []
+    out = []
+    for env, dts in p["dts"].items():
+        for algo, variant in _configs(p, env):
+            lr, ent = chosen[(env, algo, variant)]
+            out += [
+                Run(
+                    env, algo, dt, seed + s, p["budget"][env], p["evals"], "tuned", lr, ent, variant
+                )
+                for dt in dts
+                for s in range(p["seeds"])
+            ]
+    return out
+
+
 # -- one run ----------------------------------------------------------------------------
-
-
-def _dau_learning_rate(progress_remaining: float) -> float:
-    return 0.3 * progress_remaining  # per second, decaying linearly to 0 (as the tests)
 
 
 def _make_env(run: Run) -> Any:
@@ -130,50 +350,81 @@ def _make_env(run: Run) -> Any:
         from advantage_updating import LQREnv
 
         return LQREnv(dt=run.dt, gamma=GAMMA["lqr"], episode_time=LQR_EPISODE_TIME)
-    if run.env == "pendulum":
+    if run.env in ("pendulum", "cartpole"):
         import gymnasium
 
         from advantage_updating.envs.wrappers import TimeStep
 
-        return TimeStep(gymnasium.make("Pendulum-v1"), dt=run.dt)
-    raise ValueError(f"env must be 'lqr' or 'pendulum', got {run.env!r}")
+        if run.env == "pendulum":
+            return TimeStep(gymnasium.make("Pendulum-v1"), dt=run.dt)
+        return TimeStep(gymnasium.make("CartPole-v1"), dt=run.dt, attr="tau")
+    raise ValueError(f"env must be one of {ENVS}, got {run.env!r}")
 
 
 def _make_model(run: Run, env: Any) -> Any:
-    from stable_baselines3 import DDPG, SAC
+    import torch
+    from stable_baselines3 import DDPG, DQN, SAC
 
     from advantage_updating.dau import DAU, OrnsteinUhlenbeckNoise, update_schedule
 
+    if run.protocol not in PROTOCOLS:
+        raise ValueError(f"protocol must be one of {PROTOCOLS}, got {run.protocol!r}")
+    if run.variant not in VARIANTS or (run.algorithm != "dau" and run.variant != "plain"):
+        raise ValueError(
+            f"variant must be one of {sorted(VARIANTS)} for DAU, 'plain' for the others, got "
+            f"{run.variant!r} for {run.algorithm!r}"
+        )
     gamma = GAMMA[run.env]
+    # The same network for every algorithm in the tuned protocol: DAU's ELU activations.
+    net: dict[str, Any] = {"net_arch": NET_ARCH}
+    if run.protocol == "tuned":
+        net["activation_fn"] = torch.nn.ELU
     if run.algorithm == "dau":
+        options = dict(VARIANTS[run.variant])
+        rates = (
+            {}
+            if run.learning_rate is None
+            else {
+                "learning_rate": run.learning_rate,
+                "actor_learning_rate": run.learning_rate,
+            }
+        )
         return DAU(
             "MlpPolicy",
             env,
             dt=run.dt,
             gamma=gamma,
-            learning_rate=_dau_learning_rate,
             updates_per_second=UPDATES_PER_SECOND,
             batch_size=BATCH_SIZE,
-            policy_kwargs={"net_arch": NET_ARCH},
+            policy_kwargs={**net, **options.pop("policy_kwargs", {})},
             seed=run.seed,
+            **rates,
+            **options,
         )
     # The same updates per second as DAU's, and one second before learning.
     train_freq, gradient_steps = update_schedule(run.dt, UPDATES_PER_SECOND)
+    seconds_per_update = run.dt * train_freq / gradient_steps
     common: dict[str, Any] = dict(
         gamma=gamma**run.dt,
         train_freq=train_freq,
         gradient_steps=gradient_steps,
         learning_starts=math.ceil(1.0 / run.dt),
         batch_size=BATCH_SIZE,
-        policy_kwargs={"net_arch": NET_ARCH},
+        policy_kwargs=net,
         seed=run.seed,
     )
+    if run.learning_rate is not None:
+        common["learning_rate"] = run.learning_rate * seconds_per_update
     if run.algorithm == "ddpg":
         dim = int(np.prod(env.action_space.shape))
         noise = OrnsteinUhlenbeckNoise(dim, run.dt, std=0.3, time=0.3)
         return DDPG("MlpPolicy", env, action_noise=noise, **common)
     if run.algorithm == "sac":
-        return SAC("MlpPolicy", env, **common)
+        ent = "auto" if run.ent_coef is None else run.ent_coef * run.dt
+        return SAC("MlpPolicy", env, ent_coef=ent, **common)
+    if run.algorithm == "dqn":
+        # Its target network copied every second of physical time (SB3 counts steps).
+        return DQN("MlpPolicy", env, target_update_interval=math.ceil(1.0 / run.dt), **common)
     raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {run.algorithm!r}")
 
 
@@ -195,13 +446,11 @@ def _lqr_measure(model: Any, dt: float) -> dict[str, float]:
     return {"gain": k, "k1": sol.k1, "return_ratio": ratio}
 
 
-def _pendulum_measure(model: Any, dt: float) -> dict[str, float]:
-    import gymnasium
-
-    from advantage_updating.envs.wrappers import TimeStep
-
-    envs = [TimeStep(gymnasium.make("Pendulum-v1"), dt=dt) for _ in PENDULUM_EVAL_SEEDS]
-    obs = np.stack([e.reset(seed=s)[0] for e, s in zip(envs, PENDULUM_EVAL_SEEDS, strict=True)])
+def _episode_measure(model: Any, run: Run) -> dict[str, float]:
+    """The deterministic policy's return over one episode (of the re-timed env), mean over
+    :data:`EPISODE_EVAL_SEEDS`."""
+    envs = [_make_env(run) for _ in EPISODE_EVAL_SEEDS]
+    obs = np.stack([e.reset(seed=s)[0] for e, s in zip(envs, EPISODE_EVAL_SEEDS, strict=True)])
     ret = np.zeros(len(envs))
     done = np.zeros(len(envs), dtype=bool)
     while not done.all():
@@ -225,7 +474,11 @@ def run(spec: Run) -> list[dict[str, Any]]:
     model = _make_model(spec, env)
     total = round(spec.budget / spec.dt)
     marks = {round(total * (i + 1) / spec.evals) for i in range(spec.evals)}
-    measure = _lqr_measure if spec.env == "lqr" else _pendulum_measure
+    measure: Callable[[Any], dict[str, float]] = (
+        partial(_lqr_measure, dt=spec.dt)
+        if spec.env == "lqr"
+        else partial(_episode_measure, run=spec)
+    )
     rows: list[dict[str, Any]] = []
 
     class Measure(BaseCallback):
@@ -233,7 +486,7 @@ def run(spec: Run) -> list[dict[str, Any]]:
             if self.num_timesteps in marks:
                 row = {**asdict(spec), "steps": self.num_timesteps}
                 row["time"] = round(self.num_timesteps * spec.dt, 6)
-                row.update(measure(self.model, spec.dt))
+                row.update(measure(self.model))
                 row["seconds"] = round(time.perf_counter() - start, 2)
                 rows.append(row)
             return True
@@ -330,6 +583,11 @@ COLUMNS = (
     "seed",
     "budget",
     "evals",
+    "protocol",
+    "learning_rate",
+    "ent_coef",
+    "variant",
+    "stage",
     "steps",
     "time",
     "gain",
@@ -364,7 +622,7 @@ def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
                     row[k] = None
                 elif k in ints:
                     row[k] = int(v)
-                elif k in ("env", "algorithm"):
+                elif k in ("env", "algorithm", "protocol", "variant", "stage"):
                     row[k] = v
                 else:
                     row[k] = float(v)
@@ -378,23 +636,50 @@ def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
 def _metric(env: str) -> tuple[str, str]:
     if env == "lqr":
         return "return_ratio", "return / V*(x0)  (1 = optimal)"
-    return "return", "return over a 10 s episode"
+    return "return", "return over an episode"
+
+
+def _reported(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows of the reported runs (not the tuning grid's)."""
+    return [r for r in rows if (r.get("stage") or "eval") == "eval"]
+
+
+Config = tuple[str, str, str]  # (protocol, algorithm, variant)
+
+
+def _config(row: dict[str, Any]) -> Config:
+    return (row.get("protocol") or "defaults", row["algorithm"], row.get("variant") or "plain")
+
+
+def _configs_of(rows: Sequence[dict[str, Any]]) -> list[Config]:
+    """The configurations present, in the order of PROTOCOLS, ALGORITHMS and VARIANTS."""
+    order = {
+        c: (PROTOCOLS.index(c[0]), ALGORITHMS.index(c[1]), list(VARIANTS).index(c[2]))
+        for c in {_config(r) for r in rows}
+    }
+    return sorted(order, key=order.__getitem__)
+
+
+def _label(config: Config, protocols: int = 1) -> str:
+    protocol, algo, variant = config
+    text = LABELS[algo] + ("" if variant == "plain" else f" {variant}")
+    return text + (f" ({protocol})" if protocols > 1 else "")
 
 
 def _curves(
-    rows: Sequence[dict[str, Any]], env: str, algo: str, key: str
+    rows: Sequence[dict[str, Any]], env: str, config: Config, key: str
 ) -> dict[float, tuple[list[float], list[float], list[float], list[float], int]]:
-    """dt -> (times, median over seeds, min, max, number of seeds)."""
+    """dt -> (times, mean over seeds, min, max, number of seeds)."""
     by: dict[float, dict[float, list[float]]] = {}
     for r in rows:
-        if r["env"] == env and r["algorithm"] == algo and r.get(key) is not None:
+        if r["env"] == env and _config(r) == config and r.get(key) is not None:
             by.setdefault(r["dt"], {}).setdefault(r["time"], []).append(r[key])
     out = {}
     for dt, ts in sorted(by.items()):
         t = sorted(ts)
         out[dt] = (
             t,
-            [float(np.median(ts[x])) for x in t],
+            [float(np.mean(ts[x])) for x in t],
             [float(min(ts[x])) for x in t],
             [float(max(ts[x])) for x in t],
             max(len(v) for v in ts.values()),
@@ -405,29 +690,31 @@ def _curves(
 def plot_curves(
     rows: Sequence[dict[str, Any]], env: str = "lqr", path: str | os.PathLike[str] | None = None
 ) -> Any:
-    """Learning curves against physical time, one panel per algorithm (two columns, shared
-    axes), dt as colour: the median over seeds as the line, the range over them (min to
-    max) as the band."""
+    """Learning curves against physical time, one panel per algorithm (and protocol and DAU
+    variant; two columns, shared axes), dt as colour: the mean over seeds as the line, the
+    range over them (min to max) as the band. The tuning grid's runs are not drawn."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     from advantage_updating import plotting
 
     plt = plotting._pyplot()
+    rows = [r for r in _reported(rows) if r["env"] == env]
     key, label = _metric(env)
-    algos = [a for a in ALGORITHMS if any(r["algorithm"] == a and r["env"] == env for r in rows)]
-    dts = sorted({r["dt"] for r in rows if r["env"] == env})
+    configs = _configs_of(rows)
+    protocols = len({c[0] for c in configs})
+    dts = sorted({r["dt"] for r in rows})
     colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, max(len(dts), 1)))
-    fig, axes, strips, spare = plotting._grid(len(algos), strip=0, row=2.7)
+    fig, axes, strips, spare = plotting._grid(max(len(configs), 1), strip=0, row=2.7)
     seeds = 1
-    for ax, algo in zip(axes, algos, strict=True):
-        for dt, (t, med, lo, hi, n) in _curves(rows, env, algo, key).items():
+    for ax, config in zip(axes, configs, strict=False):
+        for dt, (t, mean, lo, hi, n) in _curves(rows, env, config, key).items():
             colour = colours[dts.index(dt)]
-            ax.plot(t, med, marker="o", ms=3, color=colour)
+            ax.plot(t, mean, marker="o", ms=3, color=colour)
             if n > 1:
                 ax.fill_between(t, lo, hi, color=colour, alpha=0.15, linewidth=0)
             seeds = max(seeds, n)
-        ax.set_title(LABELS[algo])
+        ax.set_title(_label(config, protocols))
         ax.set_xlabel("physical time of experience (s)")
         ax.grid(True, which="major", alpha=0.3)
         if env == "lqr":
@@ -439,7 +726,7 @@ def plot_curves(
         for i, dt in enumerate(dts)
     ]
     if seeds > 1:
-        text = f"line: median of {seeds} seeds; band: min to max"
+        text = f"line: mean of {seeds} seeds; band: min to max"
         handles.append(Patch(color="0.5", alpha=0.3, lw=0, label=text))
     else:
         handles.append(Line2D([], [], color="none", label="one seed: no spread to show"))
@@ -449,7 +736,7 @@ def plot_curves(
         spare.legend(handles=handles, loc="center", frameon=False)
     else:
         fig.legend(handles=handles, loc="outside lower center", ncols=3, frameon=False)
-    fig.suptitle(f"{'LQR-v0' if env == 'lqr' else 'Pendulum-v1 (TimeStep)'}: learning per second")
+    fig.suptitle(f"{ENV_LABELS.get(env, env)}: learning per second")
     return plotting._save(fig, path)
 
 
@@ -457,30 +744,49 @@ def _final(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """The last measurement of each run."""
     last: dict[tuple[Any, ...], dict[str, Any]] = {}
     for r in rows:
-        k = (r["env"], r["algorithm"], r["dt"], r["seed"])
+        k = (
+            r["env"],
+            r["dt"],
+            r["seed"],
+            *_config(r),
+            r.get("stage") or "eval",
+            r.get("learning_rate"),
+            r.get("ent_coef"),
+        )
         if k not in last or r["steps"] > last[k]["steps"]:
             last[k] = r
     return list(last.values())
 
 
+def failed(row: dict[str, Any]) -> bool:
+    """A final LQR measurement that failed: return over V* above :data:`FAIL_RETURN`, or the
+    gain off k1 by more than :data:`FAIL_GAIN` times k1."""
+    return bool(
+        row["return_ratio"] > FAIL_RETURN or abs(row["gain"] - row["k1"]) > FAIL_GAIN * row["k1"]
+    )
+
+
 def plot_final(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str] | None = None) -> Any:
-    """LQR: the final gain of every run (one point per seed) against dt, with k1."""
+    """LQR: the final gain of every reported run (one point per seed) against dt, with
+    k1."""
     from advantage_updating import plotting
 
-    final = [r for r in _final(rows) if r["env"] == "lqr"]
+    final = [r for r in _final(_reported(rows)) if r["env"] == "lqr"]
     fig, (ax,), _, _ = plotting._grid(1, strip=0, row=3.0)
-    markers = {"dau": "o", "ddpg": "s", "sac": "^"}
-    for i, algo in enumerate(ALGORITHMS):
-        pts = [r for r in final if r["algorithm"] == algo]
-        if pts:
-            shift = 1.0 + 0.06 * (i - 1)  # side by side on the log axis
-            ax.scatter(
-                [r["dt"] * shift for r in pts],
-                [r["gain"] for r in pts],
-                label=LABELS[algo],
-                s=22,
-                marker=markers.get(algo, "o"),
-            )
+    markers = {"dau": "o", "ddpg": "s", "sac": "^", "dqn": "v"}
+    configs = _configs_of(final)
+    protocols = len({c[0] for c in configs})
+    for i, config in enumerate(configs):
+        pts = [r for r in final if _config(r) == config]
+        shift = 1.0 + 0.05 * (i - (len(configs) - 1) / 2)  # side by side on the log axis
+        ax.scatter(
+            [r["dt"] * shift for r in pts],
+            [r["gain"] for r in pts],
+            label=_label(config, protocols),
+            s=22,
+            marker=markers.get(config[1], "o"),
+            facecolors="none" if config[0] == "defaults" and protocols > 1 else None,
+        )
     ks = sorted({(r["dt"], r["k1"]) for r in final})
     if ks:
         ax.plot([d for d, _ in ks], [k for _, k in ks], "k--", lw=1, label="k1 (optimal)")
@@ -507,7 +813,7 @@ def _plot_all(rows: Sequence[dict[str, Any]], out: str | os.PathLike[str]) -> li
 
     out = Path(out)
     written = []
-    envs = sorted({r["env"] for r in rows})
+    envs = sorted({r["env"] for r in _reported(rows)})
     for env in envs:
         plt.close(plot_curves(rows, env, out / f"deep_{env}.png"))
         written.append(out / f"deep_{env}.png")
@@ -525,83 +831,158 @@ def _range(values: Sequence[float], fmt: str) -> str:
     return format(lo, fmt) if lo == hi else f"{format(lo, fmt)} to {format(hi, fmt)}"
 
 
-def report(rows: Sequence[dict[str, Any]], seconds: float | None = None, notes: str = "") -> str:
-    """The markdown section: final results per algorithm and dt, and what they show."""
+def _stat(values: Sequence[float], fmt: str, centre: Callable[[Any], Any] = np.mean) -> str:
+    if len(values) == 1:
+        return format(values[0], fmt)
+    return f"{format(float(centre(values)), fmt)} ({_range(values, fmt)})"
+
+
+def protocol_text(preset: str | None = None) -> str:
+    """The protocol, in words, with its numbers (the report's first paragraph)."""
+    p = PRESETS.get(preset or "", {})
+    grid = p.get("grid", {})
+    lrs = ", ".join(f"{x:g}" for x in grid.get("learning_rate", LR_GRID))
+    ents = ", ".join(f"{x:g}" for x in grid.get("ent_coef", ENT_GRID))
+    return (
+        f"Every run: the same seconds of experience at every dt, {UPDATES_PER_SECOND:g} "
+        f"gradient steps per second of physical time for every algorithm, networks "
+        f"{NET_ARCH}, batch {BATCH_SIZE}, the discount per second of each env "
+        f"({', '.join(f'{ENV_LABELS[e]} {g:g}' for e, g in GAMMA.items())}; gamma**dt per "
+        "step), one second before learning, learning rates per second (each step's rate is "
+        "that times the seconds per update); DDPG explores with DAU's Ornstein-Uhlenbeck "
+        "noise in physical time. *tuned*: at each env's largest dt, a grid of learning "
+        f"rates per second ({lrs}; critic and actor alike) and, for SAC, of entropy "
+        f"coefficients per second ({ents}; ent_coef = c dt per step) is run over seeds of "
+        "its own (the seeds after the reported ones); the point with the best median "
+        "final score (LQR: return/V*; episodes: return) is held fixed at every dt, for "
+        "every algorithm, DAU included, all with ELU activations. *defaults*: every "
+        "algorithm at its package's defaults (DAU: 0.1 per second, actor 1/5; DDPG 1e-3 "
+        "and SAC 3e-4 per gradient step, SAC's automatic entropy; DQN 1e-4, "
+        "epsilon-greedy, target copied every second), each with its own activations. "
+        f"A run **fails** (LQR-v0) when its final return is more than {FAIL_RETURN:g} "
+        f"times V* or its final gain is off k1 by more than {FAIL_GAIN:.0%} of k1."
+    )
+
+
+def report(
+    rows: Sequence[dict[str, Any]],
+    seconds: float | None = None,
+    notes: str = "",
+    preset: str | None = None,
+) -> str:
+    """The markdown section: the protocol, the tuning's choices, final results per
+    algorithm and dt with the failed seeds, and a summary per configuration."""
     final = _final(rows)
-    lines = ["## Deep RL across time steps: DAU, DDPG and SAC", ""]
-    seeds = sorted({r["seed"] for r in final})
+    shown = _reported(final)
+    lines = ["## Deep RL across time steps: DAU, DDPG and SAC", "", protocol_text(preset), ""]
+    seeds = sorted({r["seed"] for r in shown})
     lines.append(
-        f"Seeds {', '.join(map(str, seeds))}; every run the same physical time of "
-        f"experience at every dt and {UPDATES_PER_SECOND:g} gradient steps per second, "
-        f"networks {NET_ARCH}, batch {BATCH_SIZE}."
+        f"Reported seeds {', '.join(map(str, seeds))}."
         + (f" Wall time {seconds:.0f} s." if seconds is not None else "")
         + (f" {notes}" if notes else "")
     )
-    lqr = [r for r in final if r["env"] == "lqr"]
-    if lqr:
-        budget = lqr[0]["budget"]
+    tune = [r for r in final if r.get("stage") == "tune"]
+    if tune:
+        chosen = choose(rows)
         lines += [
             "",
-            f"LQR-v0 (gamma = {GAMMA['lqr']}), {budget:g} s of experience per run; the final "
-            "gain (range over seeds) against k1, and the final return over V* (1 = optimal):",
+            "### The tuned protocol's grid",
             "",
-            "| dt | k1 | "
-            + " | ".join(f"{LABELS[a]} gain" for a in ALGORITHMS)
-            + " | "
-            + " | ".join(f"{LABELS[a]} return/V*" for a in ALGORITHMS)
-            + " |",
-            "|---:|---:|" + "---:|" * (2 * len(ALGORITHMS)),
+            "At each env's largest dt; median final score over the tuning seeds (LQR: "
+            "return/V*, smaller is better; episodes: return, larger is better), the chosen "
+            "point in bold:",
+            "",
+            "| env | dt | algorithm | learning rate (1/s) | SAC entropy (1/s) | score | seeds |",
+            "|---|---:|---|---:|---:|---:|---:|",
         ]
-        for dt in sorted({r["dt"] for r in lqr}, reverse=True):
-            at = [r for r in lqr if r["dt"] == dt]
-            cells = [f"{dt:g}", f"{at[0]['k1']:.3f}"]
-            for key, fmt in (("gain", ".3f"), ("return_ratio", ".3f")):
-                for a in ALGORITHMS:
-                    v = [r[key] for r in at if r["algorithm"] == a]
-                    cells.append(_range(v, fmt) if v else "")
-            lines.append("| " + " | ".join(cells) + " |")
-        lines += ["", _lqr_summary(lqr)]
-    pend = [r for r in final if r["env"] == "pendulum"]
-    if pend:
-        budget = pend[0]["budget"]
-        lines += [
-            "",
-            f"Pendulum-v1 re-timed by `TimeStep` (gamma = {GAMMA['pendulum']} per second), "
-            f"{budget:g} s of experience per run; final return over a 10 s episode:",
-            "",
-            "| dt | " + " | ".join(LABELS[a] for a in ALGORITHMS) + " |",
-            "|---:|" + "---:|" * len(ALGORITHMS),
-        ]
-        for dt in sorted({r["dt"] for r in pend}, reverse=True):
-            at = [r for r in pend if r["dt"] == dt]
-            cells = [f"{dt:g}"]
-            for a in ALGORITHMS:
-                v = [r["return"] for r in at if r["algorithm"] == a]
-                cells.append(_range(v, ".0f") if v else "")
-            lines.append("| " + " | ".join(cells) + " |")
+        points: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+        for r in tune:
+            k = (
+                r["env"],
+                r["algorithm"],
+                r.get("variant") or "plain",
+                r["learning_rate"],
+                r["ent_coef"],
+            )
+            points.setdefault(k, []).append(r)
+        for (env, algo, variant, lr, ent), rs in points.items():
+            metric = "return_ratio" if env == "lqr" else "return"
+            score = float(np.median([r[metric] for r in rs]))
+            bold = chosen.get((env, algo, variant)) == (lr, ent)
+            cell = f"**{score:.3g}**" if bold else f"{score:.3g}"
+            name = LABELS[algo] + ("" if variant == "plain" else f" {variant}")
+            lines.append(
+                f"| {ENV_LABELS[env]} | {rs[0]['dt']:g} | {name} | {lr:g} | "
+                f"{'' if ent is None else format(ent, 'g')} | {cell} | {len(rs)} |"
+            )
+    for protocol in PROTOCOLS:
+        at_p = [r for r in shown if (r.get("protocol") or "defaults") == protocol]
+        if not at_p:
+            continue
+        lines += ["", f"### Protocol: {protocol}"]
+        lqr = [r for r in at_p if r["env"] == "lqr"]
+        if lqr:
+            lines += [
+                "",
+                f"LQR-v0, {lqr[0]['budget']:g} s of experience per run: final gain (mean, "
+                "range over seeds) against k1, final return over V* (median, range; 1 = "
+                "optimal) and the failed seeds:",
+                "",
+                "| dt | k1 | algorithm | gain | return/V* | failed |",
+                "|---:|---:|---|---:|---:|---:|",
+            ]
+            for dt in sorted({r["dt"] for r in lqr}, reverse=True):
+                for config in _configs_of(lqr):
+                    at = [r for r in lqr if r["dt"] == dt and _config(r) == config]
+                    if not at:
+                        continue
+                    lines.append(
+                        f"| {dt:g} | {at[0]['k1']:.3f} | {_label(config)} | "
+                        f"{_stat([r['gain'] for r in at], '.3f')} | "
+                        f"{_stat([r['return_ratio'] for r in at], '.3f', np.median)} | "
+                        f"{sum(map(failed, at))}/{len(at)} |"
+                    )
+            lines += ["", _lqr_summary(lqr)]
+        for env in ("pendulum", "cartpole"):
+            ep = [r for r in at_p if r["env"] == env]
+            if not ep:
+                continue
+            lines += [
+                "",
+                f"{ENV_LABELS[env]} (gamma = {GAMMA[env]} per second), {ep[0]['budget']:g} s "
+                "of experience per run; final return over an episode (mean, range over "
+                "seeds):",
+                "",
+                "| dt | algorithm | return |",
+                "|---:|---|---:|",
+            ]
+            for dt in sorted({r["dt"] for r in ep}, reverse=True):
+                for config in _configs_of(ep):
+                    at = [r for r in ep if r["dt"] == dt and _config(r) == config]
+                    if at:
+                        lines.append(
+                            f"| {dt:g} | {_label(config)} | "
+                            f"{_stat([r['return'] for r in at], '.1f')} |"
+                        )
     return "\n".join(lines) + "\n"
 
 
 def _lqr_summary(lqr: Sequence[dict[str, Any]]) -> str:
-    """One sentence per algorithm: the worst relative gain error over dt and seeds, and
-    the spread of the final return ratio."""
+    """One sentence per configuration: the failed seeds, the dt at which every seed ends
+    within 10% of k1, the worst relative gain error."""
     parts = []
-    for a in ALGORITHMS:
-        at = [r for r in lqr if r["algorithm"] == a]
-        if not at:
-            continue
+    for config in _configs_of(lqr):
+        at = [r for r in lqr if _config(r) == config]
         errs = {
             dt: max(abs(r["gain"] - r["k1"]) / r["k1"] for r in at if r["dt"] == dt)
             for dt in sorted({r["dt"] for r in at})
         }
         ok = [dt for dt, e in errs.items() if e <= 0.1]
-        worst = max(errs.values())
         parts.append(
-            f"{LABELS[a]}: gain within 10% of k1 in every seed at "
+            f"{_label(config)}: {sum(map(failed, at))} of {len(at)} runs failed; gain within "
+            "10% of k1 in every seed at "
             + (", ".join(f"{d:g}" for d in sorted(ok, reverse=True)) if ok else "no dt")
-            + f" (worst error {worst:.0%}); return/V* "
-            + _range([r["return_ratio"] for r in at], ".2f")
-            + "."
+            + f" (worst error {max(errs.values()):.0%})."
         )
     return " ".join(parts)
 
@@ -614,9 +995,11 @@ def run_preset(
     seed: int = 0,
     progress: Callable[[list[dict[str, Any]]], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Runs a preset and writes :data:`OUTPUTS` (``deep_pendulum.png`` only for a preset
-    with Pendulum) into ``out``: checked writable before any computing, and the old files
-    replaced only once all new ones are written."""
+    """Runs a preset and writes :data:`OUTPUTS` (``deep_{env}.png`` for the envs it has)
+    into ``out``: checked writable before any computing, and the old files replaced only
+    once all new ones are written. A preset with the tuned protocol runs in two stages on
+    the same executor: the grid and the defaults' runs, then the tuned runs with the grid's
+    choices (:func:`choose`)."""
     specs = runs(preset, seed)
     check_jobs(jobs)
     if executor is None:
@@ -624,8 +1007,11 @@ def run_preset(
     with _results.staged(out, OUTPUTS, "deep") as staging:
         start = time.perf_counter()
         rows = sweep(specs, executor, jobs, progress)
+        rows += sweep(tuned_runs(preset, choose(rows), seed), executor, jobs, progress)
         seconds = time.perf_counter() - start
         write_csv(rows, staging / "deep.csv")
         _plot_all(rows, staging)
-        (staging / "deep.md").write_text(report(rows, seconds, notes=f"Preset {preset!r}."))
+        (staging / "deep.md").write_text(
+            report(rows, seconds, notes=f"Preset {preset!r}.", preset=preset)
+        )
     return rows
