@@ -317,8 +317,8 @@ def _add_deep(
 
     presets = _preset_options(
         deep,
-        "the authors' benchmarks too: Pendulum-v1 and CartPole-v1 re-timed (dt over 20x), "
-        "five seeds, both protocols",
+        "the authors' benchmarks: Pendulum-v1 and CartPole-v1 (DAU against DQN) re-timed, "
+        "dt over 20x, both protocols, 3 seeds, 300 s runs",
         "results-deep",
     )
     presets.add_argument(

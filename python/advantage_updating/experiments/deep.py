@@ -171,19 +171,17 @@ PRESETS: dict[str, dict[str, Any]] = {
         "grid": {"learning_rate": LR_GRID, "ent_coef": ENT_GRID},
         "tune_seeds": 2,
     },
-    # The authors' benchmarks: dt spanning 20x (they use 5e-4 to 5e-2).
+    # The authors' benchmarks (the LQR is the default preset's): dt spanning 20x (they use
+    # 5e-4 to 5e-2). Estimated from measured CPU seconds per physical second: ~1.3 h on two
+    # dedicated cores (150 s runs would fit in 60 minutes, but are short for Pendulum-v1).
     "full": {
-        "dts": {
-            "lqr": (0.1, 0.03, 0.01, 0.003),
-            "pendulum": (0.05, 0.01, 0.0025),
-            "cartpole": (0.02, 0.005, 0.001),
-        },
-        "seeds": 5,
-        "budget": {"lqr": 180.0, "pendulum": 300.0, "cartpole": 300.0},
-        "evals": 10,
+        "dts": {"pendulum": (0.05, 0.01, 0.0025), "cartpole": (0.02, 0.005, 0.001)},
+        "seeds": 3,
+        "budget": {"pendulum": 300.0, "cartpole": 300.0},
+        "evals": 6,
         "protocols": ("tuned", "defaults"),
         "grid": {"learning_rate": LR_GRID, "ent_coef": ENT_GRID},
-        "tune_seeds": 2,
+        "tune_seeds": 1,
     },
     # DAU's failure rate per variant: 20 seeds per dt, at its package defaults.
     "failures": {
