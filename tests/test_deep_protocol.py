@@ -128,6 +128,9 @@ def test_choose_takes_the_best_median_over_the_tuning_seeds() -> None:
         _row("dau", 0.5, 0, 1.0, stage="eval"),
     ]
     assert deep.choose(rows) == {("lqr", "dau", "plain"): (0.05, None)}
+    # A diverged run (a non-finite measurement) scores worst, not as NaN.
+    nan = [_row("ddpg", 0.05, 0, math.nan), _row("ddpg", 0.15, 0, 50.0)]
+    assert deep.choose(nan) == {("lqr", "ddpg", "plain"): (0.15, None)}
     chosen = deep.choose(rows)
     tuned = deep.tuned_runs(
         "tiny",

@@ -205,7 +205,8 @@ def _deep(args: argparse.Namespace) -> int:
     def progress(rows: list[dict[str, object]]) -> None:
         done[0] += 1
         r = rows[-1]
-        what = f"{r['env']} {r['algorithm']} dt={r['dt']} seed={r['seed']}"
+        variant = "" if r["variant"] == "plain" else f" {r['variant']}"
+        what = f"{r['env']} {r['algorithm']}{variant} dt={r['dt']} seed={r['seed']}"
         print(f"[{done[0]}/{total}] {what} {r['protocol']} {r['stage']}")
 
     start = time.perf_counter()

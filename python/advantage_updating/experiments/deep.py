@@ -299,8 +299,10 @@ def count(preset: str = "default") -> int:
 
 
 def _score(row: dict[str, Any]) -> float:
-    """Larger is better: minus the LQR's return ratio, or the episode's return."""
-    return -row["return_ratio"] if row["env"] == "lqr" else row["return"]
+    """Larger is better: minus the LQR's return ratio, or the episode's return; a run whose
+    measurement is not finite (a diverged network) scores worst."""
+    score = -row["return_ratio"] if row["env"] == "lqr" else row["return"]
+    return float(score) if math.isfinite(score) else -math.inf
 
 
 def choose(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, str, str], tuple[float, Any]]:
@@ -379,7 +381,7 @@ def _make_model(run: Run, env: Any) -> Any:
         net["activation_fn"] = torch.nn.ELU
     if run.algorithm == "dau":
         options = dict(VARIANTS[run.variant])
-        rates = (
+        rates: dict[str, Any] = (
             {}
             if run.learning_rate is None
             else {
