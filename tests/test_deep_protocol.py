@@ -16,7 +16,7 @@ pytest.importorskip("stable_baselines3")
 
 import torch
 
-from advantage_updating.dau import update_schedule
+from advantage_updating.dau import ACTOR_RATE_RATIO, update_schedule
 from advantage_updating.experiments import deep
 
 
@@ -58,6 +58,9 @@ def test_every_algorithm_gets_the_same_updates_and_rate_per_second(
     assert elus and not relus
     if algorithm == "sac":
         assert float(m.ent_coef_tensor) == pytest.approx(0.1 * dt)
+    # Each keeps its own actor-to-critic ratio: DAU's a fifth, SB3's one.
+    ratio = ACTOR_RATE_RATIO if algorithm == "dau" else 1.0
+    assert float(m.actor.optimizer.param_groups[0]["lr"]) == pytest.approx(ratio * step_lr(m))
 
 
 def test_the_defaults_protocol_is_each_packages_defaults() -> None:

@@ -19,7 +19,8 @@ protocols, each run and reported on its own:
 
 - ``"tuned"``: the same tuning effort for every algorithm, DAU included. At the largest dt
   of each environment, every point of a small grid (:data:`LR_GRID`, learning rates per
-  second, the same for critic and actor; for SAC also :data:`ENT_GRID`, its entropy
+  second, the critic's; each algorithm keeps its own actor-to-critic ratio, DAU's a
+  fifth, SB3's one; for SAC also :data:`ENT_GRID`, its entropy
   coefficient per second, ent_coef = c * dt per step) is run over ``tune_seeds`` seeds of
   their own (those after the reported seeds: the choice is not made on them); the point with the
   best median final score is then held fixed at every dt. All networks use ELU
@@ -381,13 +382,10 @@ def _make_model(run: Run, env: Any) -> Any:
         net["activation_fn"] = torch.nn.ELU
     if run.algorithm == "dau":
         options = dict(VARIANTS[run.variant])
+        # The grid sets the critic's rate; the actor keeps DAU's ratio (a fifth), as the SB3
+        # algorithms keep theirs (one rate for both).
         rates: dict[str, Any] = (
-            {}
-            if run.learning_rate is None
-            else {
-                "learning_rate": run.learning_rate,
-                "actor_learning_rate": run.learning_rate,
-            }
+            {} if run.learning_rate is None else {"learning_rate": run.learning_rate}
         )
         return DAU(
             "MlpPolicy",
@@ -851,7 +849,8 @@ def protocol_text(preset: str | None = None) -> str:
         "step), one second before learning, learning rates per second (each step's rate is "
         "that times the seconds per update); DDPG explores with DAU's Ornstein-Uhlenbeck "
         "noise in physical time. *tuned*: at each env's largest dt, a grid of learning "
-        f"rates per second ({lrs}; critic and actor alike) and, for SAC, of entropy "
+        f"rates per second ({lrs}; the critic's, each algorithm keeping its own actor "
+        "ratio: DAU's 1/5, SB3's 1) and, for SAC, of entropy "
         f"coefficients per second ({ents}; ent_coef = c dt per step) is run over seeds of "
         "its own (the seeds after the reported ones); the point with the best median "
         "final score (LQR: return/V*; episodes: return) is held fixed at every dt, for "
