@@ -6,7 +6,8 @@
 # in scripts/test.sh already and exercise no code the tests do not: they are not run twice.
 # Nor are the tests of pure-Python layers whose code is the same file in the wheel and in
 # the checkout, which scripts/test.sh ran against the same compiled core: the deep learners
-# (torch; test_sb3, test_dau and the port of SB3's suites over DAU, test_peer_conventions_dau),
+# (torch; test_sb3, test_dau, test_dau_saturation, test_deep_protocol and the port of SB3's
+# suites over DAU, test_peer_conventions_dau),
 # the experiments, the mean field and the reproduction (test_experiments, test_meanfield,
 # test_reproduce, test_lq_experiment, test_qlearning_protocol), the plots (test_plotting),
 # the documentation's code blocks (test_docs) and the NumPy benchmark's check
@@ -45,7 +46,7 @@ mkdir "$work"
 cp -r tests pyproject.toml README.md "$work/"
 cd "$work"
 "$venv/bin/python" -c "import advantage_updating, sys; print('testing', advantage_updating.__file__)"
-skip=(test_sb3 test_dau test_peer_conventions_dau test_experiments test_meanfield test_reproduce
+skip=(test_sb3 test_dau test_dau_saturation test_deep_protocol test_peer_conventions_dau test_experiments test_meanfield test_reproduce
   test_lq_experiment test_qlearning_protocol test_plotting test_docs test_bench_lq)
 ignore=()
 for t in "${skip[@]}"; do ignore+=(--ignore "tests/$t.py"); done
