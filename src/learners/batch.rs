@@ -72,6 +72,49 @@ pub struct Split<'a, const K: usize> {
     pub streams: &'a mut [[Generator; N_STREAMS]],
 }
 
+impl<'a, const K: usize> Split<'a, K> {
+    /// How many systems the parts hold.
+    pub fn n_systems(&self) -> usize {
+        self.diverged.len()
+    }
+
+    /// The parts of systems `..mid` and `mid..`, for threads that run disjoint systems.
+    /// Each weight vector is cut at its own multiple of `mid` (its weights per system).
+    pub fn split_at(self, mid: usize) -> (Split<'a, K>, Split<'a, K>) {
+        let n = self.n_systems();
+        let mut low: [&'a mut [f64]; K] = std::array::from_fn(|_| <&mut [f64]>::default());
+        let mut high: [&'a mut [f64]; K] = std::array::from_fn(|_| <&mut [f64]>::default());
+        for (j, w) in self.weights.into_iter().enumerate() {
+            let per = w.len().checked_div(n).unwrap_or(0);
+            let (a, b) = w.split_at_mut(mid * per);
+            (low[j], high[j]) = (a, b);
+        }
+        let (da, db) = self.diverged.split_at_mut(mid);
+        let (sa, sb) = self.streams.split_at_mut(mid);
+        (
+            Split {
+                weights: low,
+                diverged: da,
+                streams: sa,
+            },
+            Split {
+                weights: high,
+                diverged: db,
+                streams: sb,
+            },
+        )
+    }
+
+    /// The same parts, reborrowed (to lend out and use again).
+    pub fn reborrow(&mut self) -> Split<'_, K> {
+        Split {
+            weights: self.weights.each_mut().map(|w| &mut **w),
+            diverged: self.diverged,
+            streams: self.streams,
+        }
+    }
+}
+
 impl<const K: usize> Batch<K> {
     /// `n_systems` systems with the streams of `seed` (`streams::system_streams`) and
     /// initial weights uniform in [-INIT_RANGE, INIT_RANGE] from each system's stream 0:

@@ -17,6 +17,7 @@
 //! - [`streams`]: each system's random streams;
 //! - [`batch`]: a batch of systems (weights, diverged flags, streams, step count), its
 //!   initial draw and its saved state, the same contract for every learner;
+//! - [`threads`]: how one `learn` shares its systems among threads;
 //! - [`stopping`]: the shared driver of `learn`: why a run stops and the block driver;
 //! - [`linear_quadratic`]: the learners of any `LinearQuadratic` system (n states, m
 //!   actions), with a scalar kernel and a SIMD column kernel for small n and m;
@@ -30,11 +31,13 @@ pub mod paper;
 pub mod reading;
 pub mod stopping;
 pub mod streams;
+pub mod threads;
 
 pub use batch::{Batched, INIT_RANGE, SavedState};
 pub use paper::{AdvantageConfig, AdvantageUpdating, PaperLearner, QLearning, QLearningConfig};
 pub use reading::Reading;
 pub use stopping::Stop;
+pub use threads::Threads;
 
 /// `rng::lanes`' tests take their streams from here.
 #[cfg(test)]

@@ -340,4 +340,14 @@ pub(crate) mod args {
         k: real_arg("k") -> f64;
         explore: bool_arg("explore") -> bool;
     }
+
+    /// `threads` of `learn`: None (every core when the work gains) or 1 to MAX_THREADS.
+    pub(crate) fn threads(ob: &Bound<'_, PyAny>) -> PyResult<crate::learners::Threads> {
+        let t = if ob.is_none() {
+            None
+        } else {
+            Some(integer_arg("threads", ob)?)
+        };
+        crate::learners::Threads::from_arg(t).map_err(pyo3::exceptions::PyValueError::new_err)
+    }
 }

@@ -31,6 +31,7 @@ use super::{Algorithm, Learners, Method, Phi, STREAM_NOISE, STREAM_NORMALIZE, ST
 use crate::learners::Reading;
 use crate::learners::batch::Split;
 use crate::learners::stopping::Stop;
+use crate::learners::threads::{Threads, each_block, groups, lockstep, on_threads};
 use crate::rng::lanes::{self, BLOCK, Col, LANES, Words, frozen_mask};
 use crate::rng::{self, Generator};
 
@@ -440,6 +441,7 @@ pub(super) fn learn(
     l: &mut Learners,
     max_steps: u64,
     tol: Option<f64>,
+    threads: Threads,
 ) -> Option<(u64, Option<Stop>)> {
     let s = &l.config.system;
     macro_rules! sizes {
@@ -452,7 +454,7 @@ pub(super) fn learn(
                     { ($n + $m) * ($n + $m + 1) / 2 },
                     { $n * ($n + 1) / 2 },
                     { ($n + $m) * ($n + $m + 1) / 2 + $n * ($n + 1) / 2 },
-                >(l, max_steps, tol)),)*
+                >(l, max_steps, tol, threads)),)*
                 _ => None,
             }
         };
@@ -482,6 +484,7 @@ fn by_algorithm<
     l: &mut Learners,
     max_steps: u64,
     tol: Option<f64>,
+    threads: Threads,
 ) -> (u64, Option<Stop>) {
     use residual::{ADVANTAGE_LEARNING as AL, ADVANTAGE_UPDATING as AU, Q_LEARNING as Q};
     let algorithm = l.config.algorithm;
@@ -491,16 +494,28 @@ fn by_algorithm<
     // The direct kernels take no traces.
     macro_rules! direct {
         ($nv:expr, $au:literal, $box:literal) => {
-            learn_sized::<N, M, P, NA, $nv, 0>(l, max_steps, tol, $au, |lv, c, b, _, s, k, n, e| {
-                run::<N, M, P, NA, $nv, $au, $box>(lv, c, b, s, k, n, e)
-            })
+            learn_sized::<N, M, P, NA, $nv, 0>(
+                l,
+                max_steps,
+                tol,
+                threads,
+                $au,
+                |lv, c, b, _, s, k, n, e| run::<N, M, P, NA, $nv, $au, $box>(lv, c, b, s, k, n, e),
+            )
         };
     }
     macro_rules! residual {
         ($nv:expr, $t:expr, $alg:ident, $mix:literal, $box:literal) => {
-            learn_sized::<N, M, P, NA, $nv, $t>(l, max_steps, tol, au, |lv, c, b, t, s, k, n, e| {
-                residual::run::<N, M, P, NA, $nv, $t, $alg, $mix, $box>(lv, c, b, t, s, k, n, e)
-            })
+            learn_sized::<N, M, P, NA, $nv, $t>(
+                l,
+                max_steps,
+                tol,
+                threads,
+                au,
+                |lv, c, b, t, s, k, n, e| {
+                    residual::run::<N, M, P, NA, $nv, $t, $alg, $mix, $box>(lv, c, b, t, s, k, n, e)
+                },
+            )
         };
     }
     macro_rules! kernels {
@@ -535,16 +550,17 @@ trait Kernel<
     const NV: usize,
     const T: usize,
 >:
-    Fn(
-    lanes::Level,
-    &Consts<N, M, P>,
-    &mut Block<NA, NV>,
-    &mut residual::Traces<T>,
-    &mut [[Generator; super::N_STREAMS]],
-    u64,
-    f64,
-    Option<&mut [f64; BLOCK]>,
-)
+    Sync
+    + Fn(
+        lanes::Level,
+        &Consts<N, M, P>,
+        &mut Block<NA, NV>,
+        &mut residual::Traces<T>,
+        &mut [[Generator; super::N_STREAMS]],
+        u64,
+        f64,
+        Option<&mut [f64; BLOCK]>,
+    )
 {
 }
 
@@ -558,18 +574,23 @@ impl<
     const T: usize,
 > Kernel<N, M, P, NA, NV, T> for F
 where
-    F: Fn(
-        lanes::Level,
-        &Consts<N, M, P>,
-        &mut Block<NA, NV>,
-        &mut residual::Traces<T>,
-        &mut [[Generator; super::N_STREAMS]],
-        u64,
-        f64,
-        Option<&mut [f64; BLOCK]>,
-    ),
+    F: Sync
+        + Fn(
+            lanes::Level,
+            &Consts<N, M, P>,
+            &mut Block<NA, NV>,
+            &mut residual::Traces<T>,
+            &mut [[Generator; super::N_STREAMS]],
+            u64,
+            f64,
+            Option<&mut [f64; BLOCK]>,
+        ),
 {
 }
+
+/// A column kernel's system-update costs about this many of the 1-D kernel's (5e6 to 2e7
+/// updates per second against about 3e8), for [`Threads::count`].
+const UPDATE_COST: u64 = 32;
 
 fn learn_sized<
     const N: usize,
@@ -582,6 +603,7 @@ fn learn_sized<
     l: &mut Learners,
     max_steps: u64,
     tol: Option<f64>,
+    threads: Threads,
     au: bool,
     kernel: impl Kernel<N, M, P, NA, NV, T>,
 ) -> (u64, Option<Stop>) {
@@ -589,54 +611,81 @@ fn learn_sized<
     let n_systems = l.config.n_systems;
     let noise_std = l.config.reward_noise_std;
     let level = l.level;
-    let block = |i: usize| i * BLOCK..n_systems.min((i + 1) * BLOCK);
-    let n_blocks = n_systems.div_ceil(BLOCK);
+    let per_step = (n_systems as u64).saturating_mul(UPDATE_COST);
     let Some(t) = tol else {
         // Systems are independent: each block runs all its steps at once, in columns only
         // meanwhile (a batch's worth of columns would be a large allocation per call).
-        for i in 0..n_blocks {
-            let range = block(i);
-            let (mut b, mut tr) = load_block::<NA, NV, T>(l, range.clone());
-            let streams = &mut l.batch.streams_mut()[range.clone()];
-            kernel(
-                level, &c, &mut b, &mut tr, streams, max_steps, noise_std, None,
-            );
-            store_block(l, range.start, &b, &tr);
-        }
+        let threads = threads.count(n_systems, per_step.saturating_mul(max_steps));
+        on_threads(l.batch.split_mut(), threads, |_, part| {
+            each_block(part, |_, mut part| {
+                let (mut b, mut tr) = load_block::<NA, NV, T>(&part);
+                let streams = &mut *part.streams;
+                kernel(
+                    level, &c, &mut b, &mut tr, streams, max_steps, noise_std, None,
+                );
+                store_block(&mut part, &b, &tr);
+            })
+        });
         l.batch.add_steps(max_steps);
         return (max_steps, None);
     };
     // The criterion is over all systems after each step: every block stays in columns for
-    // the whole call and the blocks take turns, one step each.
-    let mut blocks: Vec<_> = (0..n_blocks)
-        .map(|i| load_block::<NA, NV, T>(l, block(i)))
+    // the whole call and the blocks take turns, one step each, the threads in lockstep
+    // (a step's work decides whether threads gain).
+    let threads = threads.count(n_systems, per_step);
+    let groups = groups(l.batch.split_mut(), threads)
+        .into_iter()
+        .map(|part| {
+            let mut blocks = Vec::with_capacity(part.n_systems().div_ceil(BLOCK));
+            let mut rest = part.n_systems();
+            let mut start = 0;
+            while rest > 0 {
+                let len = rest.min(BLOCK);
+                blocks.push(load_block_at::<NA, NV, T>(&part, start..start + len));
+                (start, rest) = (start + len, rest - len);
+            }
+            (part.n_systems(), (part, blocks))
+        })
         .collect();
     let mut result = (max_steps, None);
-    let mut errors = [0.0; BLOCK];
-    for step in 0..max_steps {
-        let (mut sum, mut count, mut any_diverged) = (0.0, 0usize, false);
-        for (i, (b, tr)) in blocks.iter_mut().enumerate() {
-            let streams = &mut l.batch.streams_mut()[block(i)];
-            kernel(level, &c, b, tr, streams, 1, noise_std, Some(&mut errors));
-            // Summed in system order, as the scalar kernel does.
-            for (j, &e) in errors[..b.len].iter().enumerate() {
-                if b.frozen[j] != 0 {
-                    any_diverged = true;
-                } else {
-                    sum += e;
-                    count += 1;
+    let (groups, run) = lockstep(
+        groups,
+        max_steps,
+        |(part, blocks), terms| {
+            let mut errors = [0.0; BLOCK];
+            for (i, (b, tr)) in blocks.iter_mut().enumerate() {
+                let streams = &mut part.streams[i * BLOCK..i * BLOCK + b.len];
+                kernel(level, &c, b, tr, streams, 1, noise_std, Some(&mut errors));
+                for (j, &e) in errors[..b.len].iter().enumerate() {
+                    terms.set(i * BLOCK + j, (b.frozen[j] == 0).then_some(e));
                 }
             }
-        }
-        l.batch.add_steps(1);
-        if let Some(why) = Stop::after_step(any_diverged, sum, count, t) {
-            result = (step + 1, Some(why));
-            break;
+        },
+        |step, terms| {
+            // Summed in system order, as the scalar kernel does, whichever thread ran them.
+            let (mut sum, mut count, mut any_diverged) = (0.0, 0usize, false);
+            for i in 0..n_systems {
+                match terms.get(i) {
+                    None => any_diverged = true,
+                    Some(e) => {
+                        sum += e;
+                        count += 1;
+                    }
+                }
+            }
+            let stop = Stop::after_step(any_diverged, sum, count, t);
+            if let Some(why) = stop {
+                result = (step + 1, Some(why));
+            }
+            stop.is_some()
+        },
+    );
+    for (mut part, blocks) in groups {
+        for (i, (b, tr)) in blocks.iter().enumerate() {
+            store_block_at(&mut part, i * BLOCK, b, tr);
         }
     }
-    for (i, (b, tr)) in blocks.iter().enumerate() {
-        store_block(l, block(i).start, b, tr);
-    }
+    l.batch.add_steps(run);
     result
 }
 
@@ -694,22 +743,29 @@ fn consts<const N: usize, const M: usize, const P: usize>(
     }
 }
 
-/// Systems `range` (at most BLOCK) into columns; the padding up to whole vectors copies the
-/// last system and is frozen.
+/// A part's systems (at most BLOCK) into columns ([`load_block_at`]).
 fn load_block<const NA: usize, const NV: usize, const T: usize>(
-    l: &Learners,
+    part: &Split<'_, 5>,
+) -> (Block<NA, NV>, residual::Traces<T>) {
+    load_block_at(part, 0..part.n_systems())
+}
+
+/// A part's systems `range` (at most BLOCK) into columns; the padding up to whole vectors
+/// copies the last system and is frozen.
+fn load_block_at<const NA: usize, const NV: usize, const T: usize>(
+    part: &Split<'_, 5>,
     range: std::ops::Range<usize>,
 ) -> (Block<NA, NV>, residual::Traces<T>) {
     let len = range.len();
     let lanes = len.div_ceil(LANES) * LANES;
-    let batch = &l.batch;
-    let (wa, wv, diverged) = (batch.weights(0), batch.weights(1), batch.diverged());
+    let (wa, wv, diverged) = (&*part.weights[0], &*part.weights[1], &*part.diverged);
+    let streams = &part.streams[range.clone()];
     let mut b = Block {
         wa: [Col::splat(0.0); NA],
         wv: [Col::splat(0.0); NV],
         frozen: Col::splat(frozen_mask(true)),
-        gp: Words::load(&batch.streams()[range.clone()], STREAM_PROTOCOL),
-        gn: Words::load(&batch.streams()[range.clone()], STREAM_NORMALIZE),
+        gp: Words::load(streams, STREAM_PROTOCOL),
+        gn: Words::load(streams, STREAM_NORMALIZE),
         noise: Col::splat(0.0),
         len,
         lanes,
@@ -727,13 +783,23 @@ fn load_block<const NA: usize, const NV: usize, const T: usize>(
         b.frozen[j] = frozen_mask(j >= len || diverged[i]);
     }
     let mut traces = residual::Traces::new();
-    let all = (batch.weights(2), batch.weights(3), batch.weights(4));
+    let all = (&*part.weights[2], &*part.weights[3], &*part.weights[4]);
     traces.load(all, range, lanes);
     (b, traces)
 }
 
+/// Stores back what [`load_block`] loaded.
 fn store_block<const NA: usize, const NV: usize, const T: usize>(
-    l: &mut Learners,
+    part: &mut Split<'_, 5>,
+    b: &Block<NA, NV>,
+    traces: &residual::Traces<T>,
+) {
+    store_block_at(part, 0, b, traces);
+}
+
+/// Stores back what [`load_block_at`] loaded from systems `start..`.
+fn store_block_at<const NA: usize, const NV: usize, const T: usize>(
+    part: &mut Split<'_, 5>,
     start: usize,
     b: &Block<NA, NV>,
     traces: &residual::Traces<T>,
@@ -742,7 +808,7 @@ fn store_block<const NA: usize, const NV: usize, const T: usize>(
         weights: [wa, wv, td, trg, phi],
         diverged,
         streams,
-    } = l.batch.split_mut();
+    } = part.reborrow();
     b.gp.store(&mut streams[start..start + b.len], STREAM_PROTOCOL);
     b.gn.store(&mut streams[start..start + b.len], STREAM_NORMALIZE);
     for j in 0..b.len {
@@ -817,7 +883,11 @@ mod tests {
                     .unwrap();
                     let what = format!("{n} {m} {algorithm:?} {method:?}");
                     assert_eq!(l.has_column_kernel(), supported(n, m), "{what}");
-                    assert_eq!(learn(&mut l, 1, None).is_some(), supported(n, m), "{what}");
+                    assert_eq!(
+                        learn(&mut l, 1, None, Threads::ONE).is_some(),
+                        supported(n, m),
+                        "{what}"
+                    );
                 }
             }
         }

@@ -78,6 +78,7 @@ use super::batch::{Batch, Batched, Layout, SavedState, Split};
 use super::checks::{check_explore_prob, check_n_systems, check_noise, check_rate, check_tol};
 use super::stopping::Stop;
 use super::streams::{N_STREAMS, STREAM_ACT, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL};
+use super::threads::Threads;
 use crate::error::ParamError;
 use crate::rng::{self, Generator};
 use crate::systems::{Interrupt, LinearQuadratic};
@@ -536,7 +537,7 @@ impl Learners {
         max_steps: u64,
         tol: Option<f64>,
     ) -> Result<(u64, Option<Stop>), ParamError> {
-        self.learn_interruptible(max_steps, tol, &|| false)
+        self.learn_interruptible(max_steps, tol, &|| false, Threads::ONE)
     }
 
     /// [`Self::learn`] with a cancellation hook for the scalar loop, whose time step costs
@@ -547,12 +548,15 @@ impl Learners {
     /// of what the step changed), so an interrupted run is, to the bit, a run of fewer
     /// steps. A journal that cannot be allocated only defers the stop to the step's end.
     /// The column kernel's steps are short (under 0.3 us per system): it calls no hook,
-    /// and its caller bounds the work per call by time.
+    /// and its caller bounds the work per call by time. The column kernel runs on
+    /// `threads` (the same bits for every count, `super::threads`); the scalar loop runs
+    /// on the calling thread.
     pub fn learn_interruptible(
         &mut self,
         max_steps: u64,
         tol: Option<f64>,
         interrupt: Interrupt<'_>,
+        threads: Threads,
     ) -> Result<(u64, Option<Stop>), ParamError> {
         if let Some(t) = tol {
             check_tol(t)?;
@@ -560,7 +564,7 @@ impl Learners {
         self.check_more_steps(max_steps, "max_steps")?;
         // The sizes with a column kernel (the same numbers, faster); the scalar loop below
         // runs the others.
-        if let Some(done) = columns::learn(self, max_steps, tol) {
+        if let Some(done) = columns::learn(self, max_steps, tol, threads) {
             return Ok(done);
         }
         Ok(self.learn_scalar(max_steps, tol, interrupt))
@@ -1759,7 +1763,9 @@ mod tests {
                     calls.set(calls.get() + 1);
                     calls.get() >= stop_at
                 };
-                let (done, why) = a.learn_interruptible(1000, tol, &hook).unwrap();
+                let (done, why) = a
+                    .learn_interruptible(1000, tol, &hook, Threads::ONE)
+                    .unwrap();
                 assert!(done < 1000 && why.is_none() && calls.get() == stop_at);
                 assert_eq!(a.steps_taken(), done);
                 let mut b = Learners::new(c).unwrap();

@@ -1,20 +1,19 @@
 //! Advantage updating (notes section 4): the learning updates 11 and 12 (or 14 and 12 in
 //! continuous time) and the normalizing update 13, for a batch of independent learners.
 
-use std::ops::Range;
-
 use super::{
     BlockState, Exploration, Maximizer, PaperLearner, drive_block, load_columns, quadratic,
     store_columns,
 };
 use crate::error::ParamError;
 use crate::learners::Reading;
+use crate::learners::Threads;
 use crate::learners::batch::{Batch, Batched, Layout, Split};
 use crate::learners::checks::{
     check_divergence_bound, check_explore_prob, check_n_systems, check_noise, check_rate,
     weight_bound, within,
 };
-use crate::learners::stopping::{self, Kernel, Stop, Watch};
+use crate::learners::stopping::{self, Kernel, RunBlock, Stop, Watch};
 use crate::learners::streams::{N_STREAMS, STREAM_NORMALIZE, STREAM_PROTOCOL};
 use crate::rng::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use crate::rng::{self, Generator};
@@ -328,9 +327,19 @@ impl AdvantageUpdating {
         self.batch.weights_mut(0)
     }
 
-    /// Runs up to `max_steps` protocol time steps (see [`stopping::run`]).
+    /// Runs up to `max_steps` protocol time steps on one thread (see [`stopping::run`]).
     pub fn learn(&mut self, max_steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
-        stopping::run(self, max_steps, tol)
+        self.learn_on(max_steps, tol, Threads::ONE)
+    }
+
+    /// [`Self::learn`] on `threads`: the same bits for every thread count.
+    pub fn learn_on(
+        &mut self,
+        max_steps: u64,
+        tol: Option<f64>,
+        threads: Threads,
+    ) -> (u64, Option<Stop>) {
+        stopping::run(self, max_steps, tol, threads)
     }
 
     /// One learning update (11 and 12, or 14 and 12 at dt = 0) for every system from the
@@ -420,17 +429,39 @@ impl PaperLearner<4> for AdvantageUpdating {
 }
 
 impl Kernel<4> for AdvantageUpdating {
-    fn run_block(&mut self, range: Range<usize>, steps: usize, watch: Option<&mut Watch>) {
+    type Blocks = Blocks;
+
+    fn blocks(&self) -> Blocks {
+        Blocks {
+            config: self.config,
+            consts: self.consts,
+            k1: self.solution.k1,
+            level: self.level,
+        }
+    }
+}
+
+/// What [`AdvantageUpdating`]'s blocks share while they run (see [`Kernel::blocks`]).
+pub(crate) struct Blocks {
+    config: AdvantageConfig,
+    consts: Consts,
+    k1: f64,
+    level: Level,
+}
+
+impl RunBlock<4> for Blocks {
+    fn run_block(&self, part: Split<'_, 4>, steps: usize, watch: Option<&mut Watch<'_>>) {
         let c = self.consts;
         let norms = self.config.normalizations_per_step;
-        let len = range.len();
+        let len = part.n_systems();
+        let range = 0..len;
         debug_assert!(len <= BLOCK);
         let lanes = len.next_multiple_of(LANES).min(BLOCK);
         let Split {
             weights,
             diverged,
             streams,
-        } = self.batch.split_mut();
+        } = part;
         let streams = &mut streams[range.clone()];
         let mut b = Box::new(Block {
             w: [Col::splat(0.0); 4],
@@ -457,7 +488,7 @@ impl Kernel<4> for AdvantageUpdating {
             len,
             lanes,
             noise_std: self.config.reward_noise_std,
-            k1: self.solution.k1,
+            k1: self.k1,
         };
         let noisy = p.noise_std > 0.0;
         let run = match self.config.maximizer {
@@ -476,7 +507,7 @@ impl Kernel<4> for AdvantageUpdating {
 
 /// The kernel for a block: [`run_steps`] for the given reading, normalizations and noise.
 type Runner =
-    fn(Level, &RunParams, &mut Block, &mut [[Generator; N_STREAMS]], usize, Option<&mut Watch>);
+    fn(Level, &RunParams, &mut Block, &mut [[Generator; N_STREAMS]], usize, Option<&mut Watch<'_>>);
 
 fn runner<const LINEAR: bool>(norms: u32, noisy: bool) -> Runner {
     match (norms, noisy) {
@@ -595,7 +626,7 @@ fn run_steps_body<const NORMS: u8, const NOISY: bool, const LINEAR: bool>(
     b: &mut Block,
     streams: &mut [[Generator; N_STREAMS]],
     steps: usize,
-    watch: Option<&mut Watch>,
+    watch: Option<&mut Watch<'_>>,
 ) {
     let (c, e) = (&p.c, &p.exploration);
     let (norms, lanes) = (p.norms, p.lanes);
@@ -653,7 +684,7 @@ lanes::multiversion!(
         b: &mut Block,
         streams: &mut [[Generator; N_STREAMS]],
         steps: usize,
-        watch: Option<&mut Watch>,
+        watch: Option<&mut Watch<'_>>,
     )
 );
 

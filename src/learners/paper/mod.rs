@@ -419,7 +419,7 @@ pub(crate) fn drive_block<B: BlockState, const NOISY: bool>(
     k1: f64,
     streams: &mut [[Generator; N_STREAMS]],
     steps: usize,
-    mut watch: Option<&mut Watch>,
+    mut watch: Option<&mut Watch<'_>>,
     mut step: impl FnMut(&mut B, bool),
 ) {
     for s in 0..steps {

@@ -1,20 +1,19 @@
 //! Q-learning (eq. 7 of the paper) for a batch of independent learners with the paper's
 //! quadratic Q(x, u) = w2 x^2 + w3 x u + w4 u^2.
 
-use std::ops::Range;
-
 use super::{
     BlockState, Exploration, Maximizer, PaperLearner, Transition, drive_block, load_columns,
     quadratic, store_columns,
 };
 use crate::error::ParamError;
 use crate::learners::Reading;
+use crate::learners::Threads;
 use crate::learners::batch::{Batch, Batched, Layout, Split};
 use crate::learners::checks::{
     check_divergence_bound, check_explore_prob, check_n_systems, check_noise, check_rate,
     weight_bound, within,
 };
-use crate::learners::stopping::{self, Kernel, Stop, Watch};
+use crate::learners::stopping::{self, Kernel, RunBlock, Stop, Watch};
 use crate::learners::streams::{N_STREAMS, STREAM_PROTOCOL};
 use crate::rng::lanes::{self, BLOCK, Col, LANES, Level, Words, frozen_mask};
 use crate::rng::{self, Generator};
@@ -163,8 +162,19 @@ impl QLearning {
         &self.config
     }
 
+    /// Runs up to `max_steps` protocol time steps on one thread (see [`stopping::run`]).
     pub fn learn(&mut self, max_steps: u64, tol: Option<f64>) -> (u64, Option<Stop>) {
-        stopping::run(self, max_steps, tol)
+        self.learn_on(max_steps, tol, Threads::ONE)
+    }
+
+    /// [`Self::learn`] on `threads`: the same bits for every thread count.
+    pub fn learn_on(
+        &mut self,
+        max_steps: u64,
+        tol: Option<f64>,
+        threads: Threads,
+    ) -> (u64, Option<Stop>) {
+        stopping::run(self, max_steps, tol, threads)
     }
 
     /// One Q-learning update (eq. 7) for every system from the given transitions; `r` is
@@ -230,16 +240,38 @@ impl PaperLearner<3> for QLearning {
 }
 
 impl Kernel<3> for QLearning {
-    fn run_block(&mut self, range: Range<usize>, steps: usize, watch: Option<&mut Watch>) {
+    type Blocks = Blocks;
+
+    fn blocks(&self) -> Blocks {
+        Blocks {
+            config: self.config,
+            consts: self.consts,
+            k1: self.solution.k1,
+            level: self.level,
+        }
+    }
+}
+
+/// What [`QLearning`]'s blocks share while they run (see [`Kernel::blocks`]).
+pub(crate) struct Blocks {
+    config: QLearningConfig,
+    consts: Consts,
+    k1: f64,
+    level: Level,
+}
+
+impl RunBlock<3> for Blocks {
+    fn run_block(&self, part: Split<'_, 3>, steps: usize, watch: Option<&mut Watch<'_>>) {
         let c = self.consts;
-        let len = range.len();
+        let len = part.n_systems();
+        let range = 0..len;
         debug_assert!(len <= BLOCK);
         let lanes = len.next_multiple_of(LANES).min(BLOCK);
         let Split {
             weights,
             diverged,
             streams,
-        } = self.batch.split_mut();
+        } = part;
         let streams = &mut streams[range.clone()];
         let mut gp = Words::load(streams, STREAM_PROTOCOL);
         let mut w = [Col::splat(0.0); 3];
@@ -271,7 +303,7 @@ impl Kernel<3> for QLearning {
             len,
             lanes,
             noise_std: self.config.reward_noise_std,
-            k1: self.solution.k1,
+            k1: self.k1,
         };
         let run = match (p.noise_std > 0.0, self.config.maximizer) {
             (true, Reading::Box) => run_steps::<true, false>,
@@ -345,7 +377,7 @@ fn run_steps_body<const NOISY: bool, const LINEAR: bool>(
     b: &mut Block,
     streams: &mut [[Generator; N_STREAMS]],
     steps: usize,
-    watch: Option<&mut Watch>,
+    watch: Option<&mut Watch<'_>>,
 ) {
     let (c, e, lanes) = (&p.c, &p.exploration, p.lanes);
     drive_block::<_, NOISY>(
@@ -397,7 +429,7 @@ lanes::multiversion!(
         b: &mut Block,
         streams: &mut [[Generator; N_STREAMS]],
         steps: usize,
-        watch: Option<&mut Watch>,
+        watch: Option<&mut Watch<'_>>,
     )
 );
 

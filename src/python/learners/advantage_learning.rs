@@ -12,6 +12,7 @@ use super::linear_quadratic as lq;
 use super::paper::opt_maximizer_arg;
 use crate::learners::Batched;
 use crate::learners::Reading;
+use crate::learners::Threads;
 use crate::learners::linear_quadratic::Learners;
 use crate::python::systems::linear_quadratic::PyLinearQuadratic;
 use crate::python::{Guarded, no_panic, value_error};
@@ -67,14 +68,15 @@ impl PyAdvantageLearning {
         Ok(Self(Guarded::new(NAME, l)))
     }
 
-    #[pyo3(signature = (max_steps, tol=None))]
+    #[pyo3(signature = (max_steps, tol=None, threads=Threads::Auto), text_signature = "($self, max_steps, tol=None, threads=None)")]
     fn learn(
         &self,
         py: Python<'_>,
         #[pyo3(from_py_with = crate::python::args::max_steps)] max_steps: i128,
         #[pyo3(from_py_with = crate::python::args::tol)] tol: Option<f64>,
+        #[pyo3(from_py_with = crate::python::args::threads)] threads: Threads,
     ) -> PyResult<PyLearnResult> {
-        lq::learn(py, &mut *self.0.lock()?, max_steps, tol)
+        lq::learn(py, &mut *self.0.lock()?, max_steps, tol, threads)
     }
 
     fn update(

@@ -18,6 +18,7 @@ use super::paper::{
 use crate::learners::linear_quadratic::{Learners, Method};
 use crate::learners::{
     AdvantageConfig, AdvantageUpdating, Batched, PaperLearner, QLearning, QLearningConfig, Reading,
+    Threads,
 };
 use crate::python::systems::linear_quadratic::PyLinearQuadratic;
 use crate::python::{Guarded, no_panic, value_error};
@@ -675,17 +676,18 @@ macro_rules! shared_learner_methods {
                 };
                 restored.map_err(|e| restore_error($name, e))
             }
-            #[pyo3(signature = (max_steps, tol=None))]
+            #[pyo3(signature = (max_steps, tol=None, threads=Threads::Auto), text_signature = "($self, max_steps, tol=None, threads=None)")]
             fn learn(
                 &self,
                 py: Python<'_>,
                 #[pyo3(from_py_with = crate::python::args::max_steps)] max_steps: i128,
                 #[pyo3(from_py_with = crate::python::args::tol)] tol: Option<f64>,
+                #[pyo3(from_py_with = crate::python::args::threads)] threads: Threads,
             ) -> PyResult<PyLearnResult> {
                 let mut guard = self.0.lock()?;
                 let l = match &mut *guard {
                     Core::Paper(l) => l,
-                    Core::LinearQuadratic(g) => return lq::learn(py, g, max_steps, tol),
+                    Core::LinearQuadratic(g) => return lq::learn(py, g, max_steps, tol, threads),
                 };
                 let max_steps = int_arg("max_steps", max_steps, 0, u64::MAX)?;
                 let tol = tol_arg(tol)?;
@@ -699,7 +701,7 @@ macro_rules! shared_learner_methods {
                     max_steps,
                     tol.is_some(),
                     None,
-                    |py, s| py.detach(|| no_panic(|| l.learn(s, tol))),
+                    |py, s| py.detach(|| no_panic(|| l.learn_on(s, tol, threads))),
                 )?;
                 Ok(result(steps, learned, l.policy_error(), l.diverged()))
             }

@@ -12,7 +12,7 @@ use pyo3::types::PyDict;
 
 use super::common::{PyLearnResult, array, learn_loop, matrices, matrices_arg, result};
 use crate::learners::linear_quadratic::{Algorithm, Config, Learners, Method, Phi};
-use crate::learners::{Batched, Reading};
+use crate::learners::{Batched, Reading, Threads};
 use crate::python::convert::{real_arg, real_shaped, real_vector};
 use crate::python::systems::linear_quadratic::PyLinearQuadratic;
 use crate::python::{interruptible, no_panic, value_error};
@@ -48,6 +48,7 @@ pub(super) fn learn(
     l: &mut Learners,
     max_steps: i128,
     tol: Option<f64>,
+    threads: Threads,
 ) -> PyResult<PyLearnResult> {
     let max_steps = u64::try_from(max_steps).map_err(|_| {
         PyValueError::new_err(format!(
@@ -64,7 +65,7 @@ pub(super) fn learn(
     // Unwatched: the kernels check `tol` at every step.
     let n = l.n_systems();
     let (done, learned) = learn_loop(py, updates, n, max_steps, false, seconds, |py, s| {
-        interruptible(py, |stop| l.learn_interruptible(s, tol, stop))
+        interruptible(py, |stop| l.learn_interruptible(s, tol, stop, threads))
     })?;
     Ok(result(done, learned, l.policy_error(), l.diverged()))
 }
