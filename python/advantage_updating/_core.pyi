@@ -361,7 +361,9 @@ class AdvantageUpdating:
         One sample gives an unbiased residual gradient here: the transition is deterministic
         given (x, u), so grad delta depends on (x, u, x') only, and the reward noise adds to
         delta with zero mean, independently of (x, u); no second next state is needed."""
-    def learn(self, max_steps: int, tol: float | None = None) -> LearnResult:
+    def learn(
+        self, max_steps: int, tol: float | None = None, threads: int | None = None
+    ) -> LearnResult:
         """Runs up to ``max_steps`` time steps of the protocol for every system.
 
         With ``tol``, stops right after the first time step after which mean |k_hat - k1| <
@@ -371,6 +373,12 @@ class AdvantageUpdating:
         holds the state after a whole number of time steps (``steps_taken``): a time step
         the interrupt fell into is undone. ValueError if
         ``max_steps`` more steps would overflow ``steps_taken``.
+
+        ``threads``: how many threads share the systems (contiguous blocks of 64 systems
+        each); None uses every core when the call's work is large enough to gain (about
+        1.3e5 system-updates of the 1-D kernel), 1 forces one. The result is the same bits
+        for every count. The n-dimensional scalar loop (n > 4 or m > 2) runs on one thread.
+        ValueError unless None or an integer in [1, 1024] (TypeError for a non-integer).
         """
     def update(
         self,
@@ -549,7 +557,9 @@ class QLearning:
         eq. 7's residual delta = R + g Q(x', u*(x')) - Q(x, u): the residual gradient is
         wa += alpha delta (phi(x, u) - g phi(x', u*(x'))), the mix
         wa += alpha delta (phi(x, u) - phi g phi(x', u*(x')))."""
-    def learn(self, max_steps: int, tol: float | None = None) -> LearnResult:
+    def learn(
+        self, max_steps: int, tol: float | None = None, threads: int | None = None
+    ) -> LearnResult:
         """Runs up to ``max_steps`` time steps of the protocol (see ``AdvantageUpdating``)."""
     def update(self, x: _ArrayLike, u: _ArrayLike, reward: _ArrayLike, x_next: _ArrayLike) -> None:
         """One Q-learning update (eq. 7) for every system; ``reward`` is R_dt."""
@@ -672,7 +682,9 @@ class AdvantageLearning:
         mu: float = 0.1,
         trace: float = 0.01,
     ) -> AdvantageLearning: ...
-    def learn(self, max_steps: int, tol: float | None = None) -> LearnResult:
+    def learn(
+        self, max_steps: int, tol: float | None = None, threads: int | None = None
+    ) -> LearnResult:
         """Runs up to ``max_steps`` time steps of the protocol (see ``AdvantageUpdating``)."""
     def update(self, x: _ArrayLike, u: _ArrayLike, reward: _ArrayLike, x_next: _ArrayLike) -> None:
         """One advantage-learning update for every system; ``reward`` is R_dt."""
