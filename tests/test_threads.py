@@ -193,3 +193,19 @@ def test_ctrl_c_stops_a_threaded_learn_and_leaves_a_shorter_run(make: str, tol: 
     # counting the twin's rerun.
     seconds = float(out.split()[-1]) - start
     assert seconds < 2.0, seconds
+
+
+def test_the_experiments_workers_share_the_cores() -> None:
+    import os
+
+    from advantage_updating.experiments import _pool
+
+    cores = os.cpu_count() or 1
+    # The parent (a single job runs in it) uses every core; jobs workers, a share each.
+    assert _pool.learn_threads() is None
+    for jobs in (1, 2, 3, cores, 4 * cores):
+        assert _pool.threads_per_worker(jobs) >= 1
+        assert jobs * _pool.threads_per_worker(jobs) <= max(cores, jobs)
+    with _pool._local_pool(2) as pool:
+        got = {pool.submit(_pool.learn_threads).result() for _ in range(4)}
+    assert got == {max(1, cores // 2)}

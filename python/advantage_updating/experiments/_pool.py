@@ -16,6 +16,21 @@ from contextlib import contextmanager
 #: it has cases, and more than the cores only share them.
 MAX_JOBS = 1024
 
+#: The ``threads`` of each ``learn`` in this process: None (every core that gains) in the
+#: parent, which runs a single job itself; in a pool's worker, its share of the cores, so
+#: that ``jobs`` workers times their threads never exceed the cores (set by the pool).
+_learn_threads: int | None = None
+
+
+def learn_threads() -> int | None:
+    """The ``threads`` argument for the experiments' ``learn`` calls in this process."""
+    return _learn_threads
+
+
+def threads_per_worker(jobs: int) -> int:
+    """Each of ``jobs`` workers' share of the cores, at least one thread."""
+    return max(1, (os.cpu_count() or 1) // jobs)
+
 
 def check_jobs(jobs: int | None) -> None:
     """``jobs``: None (all cores) or a whole number from 1 to :data:`MAX_JOBS`."""
@@ -31,7 +46,9 @@ def _local_pool(jobs: int) -> Iterator[ProcessPoolExecutor]:
     """A process pool of ``jobs`` workers that die with this process and, on Ctrl-C or a
     failure, are killed at once rather than waited for (they may be minutes into a case)."""
     executor = ProcessPoolExecutor(
-        max_workers=jobs, initializer=_init_worker, initargs=(os.getpid(),)
+        max_workers=jobs,
+        initializer=_init_worker,
+        initargs=(os.getpid(), threads_per_worker(jobs)),
     )
     try:
         yield executor
@@ -42,10 +59,12 @@ def _local_pool(jobs: int) -> Iterator[ProcessPoolExecutor]:
         executor.shutdown(wait=True, cancel_futures=True)
 
 
-def _init_worker(parent: int) -> None:
+def _init_worker(parent: int, threads: int = 1) -> None:
     """In a worker: Ctrl-C is the parent's to handle (it stops the workers itself), and on
     Linux the worker is killed when its parent dies, however it dies (SIGKILL, say), rather
-    than computing on as an orphan for minutes."""
+    than computing on as an orphan for minutes. Its ``learn`` calls use ``threads``."""
+    global _learn_threads
+    _learn_threads = threads
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         try:

@@ -8,6 +8,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from advantage_updating._core import AdvantageLearning, AdvantageUpdating, QLearning
+from advantage_updating.experiments._pool import learn_threads
 from advantage_updating.experiments.systems import lq_system
 
 __all__ = [
@@ -217,7 +218,7 @@ class _Setting:
             phi=self.phi,
             k=self.k,
         )
-        result = learner.learn(max_steps, tol=self.tol)
+        result = learner.learn(max_steps, tol=self.tol, threads=learn_threads())
         learned = int(result.steps) if result.learned else None
         return learned, int(result.n_diverged), int(result.steps)
 
