@@ -9,6 +9,10 @@ divergence check (weights still finite, the learners' default). Both readings of
 action are timed (``box``: the maximum over [-1, 1]; ``linear``: the linear policy's clipped
 action). Prints system-updates per second and the ratio, at 100 and 100,000 systems.
 
+``--threads`` instead times one ``learn`` of the Rust learners on 1, 2 and all the cores
+(``learn(..., threads=t)``, side by side, timed in turns) and prints each count's speed-up
+over one thread at 100 and 100,000 systems.
+
 Run: .venv/bin/python benches/bench_learners.py  (after a release build: scripts/setup.sh)
 """
 
@@ -109,11 +113,81 @@ def rates(runs, repeats):
     return [n * steps / b for (_, n, steps), b in zip(runs, best, strict=True)]
 
 
+def one_thread(learner):
+    return lambda steps: learner.learn(steps, threads=1)
+
+
+def thread_counts():
+    """1, 2 and all the cores (fewer when the machine has fewer)."""
+    return sorted({1, min(2, os.cpu_count() or 1), os.cpu_count() or 1})
+
+
+def threads_table(rows):
+    """Prints the threads sweep: rows of (learner, reading, systems, {threads: upd/s})."""
+    counts = thread_counts()
+    print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    print(
+        "| learner | reading | systems | "
+        + " | ".join(f"{t} thread{'s' if t > 1 else ''} (upd/s)" for t in counts)
+        + " | "
+        + " | ".join(f"speed-up at {t}" for t in counts[1:])
+        + " |"
+    )
+    print("|---|---|---:|" + "---:|" * (2 * len(counts) - 1))
+    for name, reading, n, measured in rows:
+        rate = measured()
+        cells = [f"{rate[t]:.3g}" for t in counts] + [
+            f"{rate[t] / rate[1]:.2f}x" for t in counts[1:]
+        ]
+        print(f"| {name} | {reading} | {n:,} | " + " | ".join(cells) + " |", flush=True)
+    print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+
+
+def sweep_threads(args):
+    """One learn of each Rust learner on 1, 2 and all threads, timed in turns."""
+
+    def measured(advantage, reading, n):
+        def run():
+            kw = {"explore_prob": P, "maximizer": reading}
+            runs = []
+            for t in thread_counts():
+                if advantage:
+                    learner = AdvantageUpdating(n, DT, GAMMA, RATE, RATE, RATE, **kw)
+                else:
+                    learner = QLearning(n, DT, GAMMA, RATE, **kw)
+                learner.learn(2)
+                runs.append(
+                    (
+                        lambda s, ln=learner, t=t: ln.learn(s, threads=t),
+                        n,
+                        max(2, int(args.updates // n)),
+                    )
+                )
+            return dict(zip(thread_counts(), rates(runs, args.repeats), strict=True))
+
+        return run
+
+    rows = [
+        (name, reading, n, measured(advantage, reading, n))
+        for name, advantage in (("advantage updating", True), ("Q-learning", False))
+        for reading in ("box", "linear")
+        for n in (100, 100_000)
+    ]
+    threads_table(rows)
+
+
 def main():
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--updates", type=float, default=2e7, help="Rust system-updates per run")
     parser.add_argument("--repeats", type=int, default=5, help="rounds of timing (best kept)")
+    parser.add_argument(
+        "--threads", action="store_true", help="time one learn on 1, 2 and all threads instead"
+    )
     args = parser.parse_args()
+    if args.threads:
+        print(f"CPU: {cpu_model()}, {os.cpu_count()} logical cores, threads {thread_counts()}")
+        sweep_threads(args)
+        return
     print(f"CPU: {cpu_model()}, {os.cpu_count()} logical cores, single thread")
     print(f"numpy {np.__version__}, Python {platform.python_version()}")
     print(f"dt = {DT}, gamma = {GAMMA}, rates = {RATE}, explore_prob = {P}\n")
@@ -137,7 +211,7 @@ def main():
                 learner.learn(2)
                 rust_steps = max(2, int(args.updates // n))
                 numpy_rate, rust_rate = rates(
-                    [(ref.learn, n, np_steps), (learner.learn, n, rust_steps)], args.repeats
+                    [(ref.learn, n, np_steps), (one_thread(learner), n, rust_steps)], args.repeats
                 )
                 print(
                     f"{name:<20}{reading:>8}{n:>9,}{numpy_rate:>16.3g}{rust_rate:>16.3g}"

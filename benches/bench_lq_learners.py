@@ -23,6 +23,10 @@ diverges on this system after ~250,000 steps, and the Rust kernel skips frozen s
 learner that kept learning across the rounds would get faster. The number of diverged
 systems after each run is printed.
 
+``--threads`` instead times one ``learn`` of each Rust learner on 1, 2 and all the cores
+(``learn(..., threads=t)``, fresh learners each run, timed in turns) and prints each count's
+speed-up over one thread at 100 and 100,000 systems.
+
 ``--check`` instead runs the correctness check: on the paper's 1-D system at dt = 0.1 the
 NumPy and the Rust learners of both algorithms (same rates as the benchmark) must learn to
 mean ||K_hat - K|| < 0.05 in a number of steps of the same order (ratio within [0.5, 2]).
@@ -443,6 +447,44 @@ def check(n=100, seeds=(0, 1, 2), tol=0.05, max_steps=20_000):
     return ok
 
 
+def thread_counts():
+    """1, 2 and all the cores (fewer when the machine has fewer)."""
+    return sorted({1, min(2, os.cpu_count() or 1), os.cpu_count() or 1})
+
+
+def sweep_threads(args, system, chosen):
+    """One learn of each chosen Rust learner on 1, 2 and all threads, timed in turns."""
+    counts = thread_counts()
+    print(f"CPU: {cpu_model()}, {os.cpu_count()} logical cores, threads {counts}")
+    print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    print(
+        "| learner | systems | "
+        + " | ".join(f"{t} thread{'s' if t > 1 else ''} (upd/s)" for t in counts)
+        + " | "
+        + " | ".join(f"speed-up at {t}" for t in counts[1:])
+        + " |"
+    )
+    print("|---|---:|" + "---:|" * (2 * len(counts) - 1))
+    for name, advantage, method, phi in LEARNERS:
+        if name not in chosen:
+            continue
+        for n in (100, 100_000):
+            runs = []
+            for t in counts:
+
+                def make(n=n, advantage=advantage, method=method, phi=phi, t=t):
+                    learner = rust_learner(system, n, advantage, method=method, phi=phi)
+                    learner.learn(2)
+                    return lambda s: learner.learn(s, threads=t), lambda: 0
+
+                runs.append((make, n, max(2, int(args.updates // n))))
+            rate = dict(zip(counts, rates(runs, args.repeats)[0], strict=True))
+            cells = [f"{rate[t]:.3g}" for t in counts]
+            cells += [f"{rate[t] / rate[1]:.2f}x" for t in counts[1:]]
+            print(f"| {name} | {n:,} | " + " | ".join(cells) + " |", flush=True)
+    print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--updates", type=float, default=2e7, help="Rust system-updates per run")
@@ -462,6 +504,9 @@ def main():
         "--check", action="store_true", help="run the correctness check instead of timing"
     )
     parser.add_argument(
+        "--threads", action="store_true", help="time one learn on 1, 2 and all threads instead"
+    )
+    parser.add_argument(
         "--learners",
         default="all",
         help="comma-separated learner names of LEARNERS (default all), e.g. "
@@ -476,6 +521,9 @@ def main():
     if args.check:
         sys.exit(0 if check() else 1)
     system = LinearQuadratic.preset("double_integrator", dt=DT, gamma=GAMMA)
+    if args.threads:
+        sweep_threads(args, system, chosen)
+        return
     print(f"CPU: {cpu_model()}, {os.cpu_count()} logical cores, single thread")
     print(f"numpy {np.__version__}, Python {platform.python_version()}")
     print(f"load average: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
@@ -511,7 +559,7 @@ def main():
             def make_rust(n=n, advantage=advantage, method=method, phi=phi):
                 learner = rust_learner(system, n, advantage, method=method, phi=phi)
                 learner.learn(2)
-                return learner.learn, lambda: int(learner.diverged.sum())
+                return lambda s: learner.learn(s, threads=1), lambda: int(learner.diverged.sum())
 
             (numpy_rate, rust_rate), (np_div, rust_div) = rates(
                 [(make_numpy, n, np_steps), (make_rust, n, rust_steps)], args.repeats

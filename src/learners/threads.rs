@@ -273,3 +273,157 @@ pub(crate) fn lockstep<S: Send>(
         .collect();
     (groups, run)
 }
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::learners::linear_quadratic::{Algorithm, Config, Learners, Method, Phi};
+    use crate::learners::{
+        AdvantageConfig, AdvantageUpdating, Batched, QLearning, QLearningConfig, Reading, Stop,
+    };
+    use crate::systems::Preset;
+
+    fn fixed(t: usize) -> Threads {
+        Threads::Fixed(NonZeroUsize::new(t).unwrap())
+    }
+
+    /// Two calls of `learn` (a run cut in two) and the saved state after them.
+    type Outcome = (
+        (u64, Option<Stop>),
+        (u64, Option<Stop>),
+        crate::learners::SavedState,
+    );
+
+    fn same_bits(mut run: impl FnMut(Threads) -> Outcome) {
+        let one = run(Threads::ONE);
+        for t in [2, 3, 7, 1000] {
+            assert_eq!(run(fixed(t)), one, "{t} threads");
+        }
+        assert_eq!(run(Threads::Auto), one, "auto");
+    }
+
+    #[test]
+    fn the_paper_learners_are_the_same_bits_on_every_thread_count() {
+        for (n, tol, alpha) in [
+            (500, None, 0.3),
+            (500, Some(1e-3), 0.3),
+            (1, Some(1e-3), 0.3),
+        ]
+        .into_iter()
+        .chain([(300, Some(1e-9), 40.0), (65, None, 0.3)])
+        {
+            same_bits(|t| {
+                let mut l = QLearning::new(QLearningConfig {
+                    n_systems: n,
+                    dt: 0.1,
+                    gamma: 0.9,
+                    alpha,
+                    reward_noise_std: 0.1,
+                    explore_prob: 0.5,
+                    seed: 4,
+                    maximizer: Reading::Box,
+                    divergence_bound: None,
+                })
+                .unwrap();
+                (
+                    l.learn_on(700, tol, t),
+                    l.learn_on(700, tol, t),
+                    l.save().unwrap(),
+                )
+            });
+            same_bits(|t| {
+                let mut l = AdvantageUpdating::new(AdvantageConfig {
+                    n_systems: n,
+                    dt: 0.1,
+                    gamma: 0.9,
+                    alpha,
+                    beta: alpha,
+                    omega: alpha,
+                    reward_noise_std: 0.0,
+                    explore_prob: 0.5,
+                    normalizations_per_step: 1,
+                    seed: 5,
+                    maximizer: Reading::Linear,
+                    divergence_bound: None,
+                })
+                .unwrap();
+                (
+                    l.learn_on(700, tol, t),
+                    l.learn_on(700, tol, t),
+                    l.save().unwrap(),
+                )
+            });
+        }
+    }
+
+    #[test]
+    fn the_column_kernels_are_the_same_bits_on_every_thread_count() {
+        let system = Arc::new(
+            Preset::Random {
+                n_states: 3,
+                n_actions: 2,
+                seed: 1,
+            }
+            .build(0.1, 0.9)
+            .unwrap(),
+        );
+        let methods = [
+            Method::Direct,
+            Method::Residual(Phi::Fixed(0.5)),
+            Method::Residual(Phi::Auto {
+                mu: 0.1,
+                trace: 0.01,
+            }),
+            Method::ResidualGradient,
+        ];
+        for algorithm in [
+            Algorithm::AdvantageUpdating,
+            Algorithm::QLearning,
+            Algorithm::AdvantageLearning,
+        ] {
+            for method in methods {
+                for (n, tol) in [(400, None), (400, Some(0.05)), (1, Some(0.05))] {
+                    same_bits(|t| {
+                        let mut l = Learners::new(Config {
+                            algorithm,
+                            n_systems: n,
+                            system: system.clone(),
+                            alpha: 0.2,
+                            beta: 0.2,
+                            omega: 0.2,
+                            reward_noise_std: 0.05,
+                            explore_prob: 0.5,
+                            normalizations_per_step: 1,
+                            seed: 0,
+                            maximizer: Reading::Linear,
+                            method,
+                            k: 1.0,
+                        })
+                        .unwrap();
+                        let mut go = || l.learn_interruptible(40, tol, &|| false, t).unwrap();
+                        let (a, b) = (go(), go());
+                        (a, b, l.save().unwrap())
+                    });
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn threads_are_checked_and_capped_by_the_blocks() {
+        assert_eq!(Threads::from_arg(None), Ok(Threads::Auto));
+        assert_eq!(Threads::from_arg(Some(3)), Ok(fixed(3)));
+        for bad in [0, -1, MAX_THREADS as i128 + 1] {
+            assert!(
+                Threads::from_arg(Some(bad))
+                    .unwrap_err()
+                    .contains("threads")
+            );
+        }
+        assert_eq!(fixed(7).count(100, u64::MAX), 2);
+        assert_eq!(fixed(7).count(0, u64::MAX), 1);
+        assert_eq!(Threads::Auto.count(1 << 20, BREAK_EVEN_UPDATES - 1), 1);
+    }
+}
