@@ -376,7 +376,7 @@ class AdvantageUpdating:
 
         ``threads``: how many threads share the systems (contiguous blocks of 64 systems
         each); None uses every core when the call's work is large enough to gain (about
-        1.3e5 system-updates of the 1-D kernel), 1 forces one. The result is the same bits
+        1e6 system-updates of the 1-D kernel), 1 forces one. The result is the same bits
         for every count. The n-dimensional scalar loop (n > 4 or m > 2) runs on one thread.
         ValueError unless None or an integer in [1, 1024] (TypeError for a non-integer).
         """

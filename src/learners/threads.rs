@@ -20,11 +20,15 @@ use crate::rng::lanes::BLOCK;
 /// cores; a larger number is a mistake rather than a wish).
 pub const MAX_THREADS: usize = 1024;
 
-/// Work per call, in system-updates of the paper's 1-D kernel (about 3 ns each here),
-/// below which [`Threads::Auto`] keeps to one thread: starting and joining a thread costs
-/// about 30 to 60 us, so a call shorter than about 0.3 ms gains little or loses (measured
-/// with `benches/bench_learners.py --threads`, see the benchmarks page).
-pub const BREAK_EVEN_UPDATES: u64 = 1 << 17;
+/// Work per call, in system-updates of the paper's 1-D kernel (about 3 ns each on one idle
+/// core), below which [`Threads::Auto`] keeps to one thread: 2^20 updates, about 3 ms of
+/// one core. Measured with `learn(steps, threads=2)` against `threads=1` on this 2-core
+/// machine shared with other jobs (load average 9): starting and joining a thread cost
+/// 0.2 to 0.7 ms per call there (14.8 us per call against 691 us at 128 systems and one
+/// step; 723 against 945 us at 10,000 systems and 13 steps), and on an idle machine it
+/// costs some 20 to 50 us; at 2^20 updates the start is then under 2% of the call, and
+/// smaller calls gain too little to be worth the risk of a loaded machine.
+pub const BREAK_EVEN_UPDATES: u64 = 1 << 20;
 
 /// How many threads a `learn` uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
