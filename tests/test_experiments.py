@@ -47,6 +47,32 @@ def test_search_finds_the_exhaustive_optimum(algorithm: str, digits: int) -> Non
     assert found.steps_run < ex.default_max_steps(algorithm, dt)
 
 
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"algorithm": "q", "dt": 0.1, "max_steps": 30_000},
+        {"algorithm": "au", "dt": 0.03, "max_steps": 5_000, "system": "paper_2x", "maximizer": "linear"},
+        {"algorithm": "al", "dt": 0.1, "system": "double_integrator_r20", "max_steps": 6_000,
+         "method": "residual", "phi": "auto", "maximizer": "linear"},
+    ],
+)
+def test_search_continuing_paused_candidates_is_rerunning_them(monkeypatch, kw) -> None:
+    # Oracle: the same search with nothing kept paused (every larger budget reruns its
+    # candidate from step 0).
+    from advantage_updating.experiments import rate_search
+
+    kept = ex.search_learning_rate(seed=3, **SMALL, **kw)
+    monkeypatch.setattr(rate_search, "PAUSED_SYSTEMS", 0)
+    rerun = ex.search_learning_rate(seed=3, **SMALL, **kw)
+    assert (kept.rate, kept.steps, kept.trials, kept.n_diverged) == (
+        rerun.rate,
+        rerun.steps,
+        rerun.trials,
+        rerun.n_diverged,
+    )
+    assert kept.steps_run <= rerun.steps_run
+
+
 def test_search_reports_failure_honestly() -> None:
     found = ex.search_learning_rate("q", 0.1, reward_noise_std=1.0, max_steps=2_000, **SMALL)
     assert found.rate is None and found.steps is None and found.trials

@@ -198,11 +198,17 @@ class _Setting:
 
     def run(self, rates: Rates, max_steps: int) -> tuple[int | None, int, int]:
         """(steps to learn or None, how many systems diverged, time steps run)."""
+        result = self.learner(rates).learn(max_steps, tol=self.tol)
+        learned = int(result.steps) if result.learned else None
+        return learned, int(result.n_diverged), int(result.steps)
+
+    def learner(self, rates: Rates) -> AdvantageUpdating | QLearning | AdvantageLearning:
+        """A fresh batch of learners of this setting with ``rates``."""
         if self.beta_ratio != 1.0 and self.algorithm == "advantage_updating":
             if isinstance(rates, Mapping):
                 raise ValueError("beta_ratio needs one rate, not a mapping of rates")
             rates = {"alpha": rates, "beta": rates * self.beta_ratio, "omega": rates}
-        learner = make_learner(
+        return make_learner(
             self.algorithm,
             self.dt,
             rates,
@@ -217,9 +223,6 @@ class _Setting:
             phi=self.phi,
             k=self.k,
         )
-        result = learner.learn(max_steps, tol=self.tol)
-        learned = int(result.steps) if result.learned else None
-        return learned, int(result.n_diverged), int(result.steps)
 
 
 def steps_to_learn(

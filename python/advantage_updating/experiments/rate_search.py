@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from advantage_updating.experiments.learners import _algorithm, _Setting, default_max_steps
 
@@ -73,6 +74,8 @@ COARSE_RATES = tuple(sorted(m * 10.0**k for k in range(-4, 2) for m in (1, 3)))
 AROUND_WINDOW = 1.15
 #: The first step budget of the coarse stage (see ``search_learning_rate``).
 FIRST_BUDGET = 1024
+#: The most systems a search keeps paused to continue (see ``search_learning_rate``).
+PAUSED_SYSTEMS = 4_000_000
 
 
 def search_learning_rate(
@@ -123,7 +126,9 @@ def search_learning_rate(
     one-function learner like Q-learning, gets Q-learning's two digits.
 
     Every candidate runs with the best step count so far as its budget: it cannot win once it
-    has run longer, so a losing candidate costs at most one winning run. Ties keep the rate
+    has run longer, so a losing candidate costs at most one winning run. A candidate given a
+    larger budget than it ran out of continues its paused learners rather than starting
+    over (the same numbers: a run cut into calls is one run). Ties keep the rate
     found first. The search is deterministic: every candidate uses the same ``seed``.
     """
     algorithm = _algorithm(algorithm)
@@ -152,19 +157,33 @@ def search_learning_rate(
     budget = default_max_steps(algorithm, dt) if max_steps is None else max_steps
     # rate -> (steps to learn or None, systems diverged, the step budget it ran with)
     seen: dict[float, tuple[int | None, int, int]] = {}
+    # rate -> its learners, paused after the budget it ran out of: a candidate given a
+    # larger budget continues from there (a run cut into calls gives the bits of one call),
+    # so the fourfold budgets cost the last budget, not their sum. Kept up to
+    # PAUSED_SYSTEMS systems in all; past that a candidate reruns from step 0, to the same
+    # numbers.
+    paused: dict[float, Any] = {}
     search = RateSearch(None, None)
 
     def evaluate(rate: float, sig: int, cap: int | None = None) -> int | None:
         rate = _round_sig(rate, sig)
         limit = min(budget, cap or budget, search.steps or budget)
+        done = 0
         if rate in seen:
-            steps, diverged, ran = seen[rate]
+            steps, diverged, done = seen[rate]
             # Rerun only a candidate that ran out of a smaller budget than this one.
-            if steps is not None or diverged or ran >= limit:
+            if steps is not None or diverged or done >= limit:
                 return steps
-        steps, diverged, ran = setting.run(rate, limit)
+        learner = paused.pop(rate, None)
+        if learner is None:
+            learner, done = setting.learner(rate), 0
+        result = learner.learn(limit - done, tol=setting.tol)
+        ran, diverged = int(result.steps), int(result.n_diverged)
+        steps = done + ran if result.learned else None
         search.steps_run += ran
         seen[rate] = (steps, diverged, limit)
+        if steps is None and not diverged and (len(paused) + 1) * n_systems <= PAUSED_SYSTEMS:
+            paused[rate] = learner
         if steps is not None and (search.steps is None or steps < search.steps):
             search.rate, search.steps = rate, steps
         return steps
