@@ -51,9 +51,22 @@ def test_search_finds_the_exhaustive_optimum(algorithm: str, digits: int) -> Non
     "kw",
     [
         {"algorithm": "q", "dt": 0.1, "max_steps": 30_000},
-        {"algorithm": "au", "dt": 0.03, "max_steps": 5_000, "system": "paper_2x", "maximizer": "linear"},
-        {"algorithm": "al", "dt": 0.1, "system": "double_integrator_r20", "max_steps": 6_000,
-         "method": "residual", "phi": "auto", "maximizer": "linear"},
+        {
+            "algorithm": "au",
+            "dt": 0.03,
+            "max_steps": 5_000,
+            "system": "paper_2x",
+            "maximizer": "linear",
+        },
+        {
+            "algorithm": "al",
+            "dt": 0.1,
+            "system": "double_integrator_r20",
+            "max_steps": 6_000,
+            "method": "residual",
+            "phi": "auto",
+            "maximizer": "linear",
+        },
     ],
 )
 def test_search_continuing_paused_candidates_is_rerunning_them(monkeypatch, kw) -> None:

@@ -71,6 +71,60 @@ def test_the_quadrature_is_exact(name: str, alg: str, method: str, phi: float | 
     np.testing.assert_array_equal(meanfield.expected_update(s, alg, w, **kw), five)
 
 
+def _full_grid_update(s: LinearQuadratic, alg: str, w: np.ndarray, nodes: int, **kw: Any):
+    """G on the full tensor grid, ``nodes`` nodes in every variable (explore half, greedy
+    half, normalizing points), as the module took it before it gave the actions and
+    Q-learning's and advantage learning's states 3 nodes."""
+    n, m = s.n_states, s.n_actions
+    ex, ex_w = meanfield._grid(n + m, nodes)
+    gr, gr_w = meanfield._grid(n, nodes)
+    pts = meanfield._Points(
+        np.concatenate([ex[:, :n], gr]),
+        np.concatenate([ex[:, n:], np.zeros((len(gr), m))]),
+        np.concatenate([np.zeros(len(ex), bool), np.ones(len(gr), bool)]),
+        np.concatenate([0.5 * ex_w, 0.5 * gr_w]),
+        ex,
+        ex_w,
+        "gauss",
+    )
+    spec = meanfield._method(s, alg, kw.get("method", "direct"), kw.get("phi"), kw.get("k"))
+    rates = meanfield._rates(spec.algorithm, None)
+    return meanfield._Problem(s, spec, pts).update(w, rates)
+
+
+@pytest.mark.parametrize("name", ["double_integrator_r20", "random_4x2_r5"])
+@pytest.mark.parametrize(("alg", "method", "phi"), CASES, ids=IDS)
+def test_three_nodes_in_the_actions_are_as_exact(name, alg, method, phi) -> None:
+    # The integrands' degree is <= 4 in each action (and in Q-learning's and advantage
+    # learning's states): the 3 nodes given them match 5 nodes in every variable.
+    s = lq_system(name, 0.1)
+    w = _near_optimum(s, alg, size=0.01)
+    kw = _kw(alg, method, phi)
+    full = _full_grid_update(s, alg, w, 5, **kw)
+    got = meanfield.expected_update(s, alg, w, quadrature="gauss", nodes=5, **kw)
+    assert np.abs(got - full).max() < 1e-12 * np.abs(full).max(), (got, full)
+
+
+@pytest.mark.parametrize(("alg", "method", "phi"), CASES, ids=IDS)
+def test_the_jacobian_at_any_rates_is_the_complex_step_of_g(alg, method, phi) -> None:
+    # Oracle: the complex step of G at the rates, column by column, against the Jacobian
+    # combined from the complex steps of the parts kept for w (reused across rates).
+    s = lq_system("double_integrator_r20", 0.1)
+    w = _near_optimum(s, alg)
+    opts = meanfield._Options(method, phi, 2.0 if alg == "advantage_learning" else None)
+    problem, w, _ = meanfield._setup(s, alg, None, w, opts)
+    names = [{"beta": 0.1}, {"beta": 0.7, "omega": 0.3}, None]
+    for rates in names if alg == "advantage_updating" else [None, {"alpha": 0.4}]:
+        r = meanfield._rates(problem.spec.algorithm, rates)
+        expect = np.empty((len(w), len(w)))
+        for j in range(len(w)):
+            h = 1e-30 * max(1.0, abs(w[j]))
+            e = w.astype(complex)
+            e[j] += 1j * h
+            expect[:, j] = problem.update(e, r).imag / h
+        np.testing.assert_array_equal(problem.jacobian(w, r), expect)
+
+
 def test_too_few_nodes_are_not_exact() -> None:
     # Update 12's integrand has degree 8 (delta * phi(z).phi(zg) * psi(x)): 3 nodes (exact
     # to degree 5) miss it, 4 (degree 7) too, 5 (degree 9) not.

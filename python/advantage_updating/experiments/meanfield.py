@@ -38,6 +38,10 @@ of K_hat; for Q-learning and advantage learning also at every next state x' = Ad
 the integrands are polynomials of degree <= 8 in (x, u), and tensor Gauss-Legendre
 quadrature with ``nodes`` >= 5 nodes per variable (exact to degree 2 nodes - 1) gives G
 exactly, to rounding; its Jacobian is then taken by the complex step (exact to rounding).
+The degree is 8 only in the states of advantage updating (update 12's delta
+(phi(z) . phi(z_greedy)) psi(x)); in each action it is at most 4 (delta times a feature
+vector, each quadratic), and for Q-learning and advantage learning in each state too, so
+those variables get min(``nodes``, 3) nodes, exact as well and up to 20 times fewer points.
 ``"auto"`` (the default) uses it where nothing clips at the evaluation point (for
 ``fixed_point`` and ``stability``: at the start, for the whole call) and the grid has at most
 2^21 points; else, and with ``"monte_carlo"``, G is an average over one fixed sample of the
@@ -189,8 +193,17 @@ def _cross_features(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return x[:, i] * y[:, j] + y[:, i] * x[:, j]
 
 
+def _mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b; for the complex step's complex arrays by real products (NumPy's complex
+    matrix product is many times slower than four real ones)."""
+    if not (np.iscomplexobj(a) or np.iscomplexobj(b)):
+        return a @ b
+    ar, ai, br, bi = a.real, np.imag(a), b.real, np.imag(b)
+    return (ar @ br - ai @ bi) + 1j * (ar @ bi + ai @ br)
+
+
 def _form(m: np.ndarray, z: np.ndarray) -> np.ndarray:
-    return ((z @ m) * z).sum(axis=1)
+    return (_mul(z, m) * z).sum(axis=1)
 
 
 @dataclass(frozen=True)
@@ -287,10 +300,10 @@ class _Points:
     kind: str
 
     def mean(self, values: np.ndarray) -> np.ndarray:
-        return values.mean(0) if self.weights is None else self.weights @ values
+        return values.mean(0) if self.weights is None else _mul(self.weights, values)
 
     def mean_n(self, values: np.ndarray) -> np.ndarray:
-        return values.mean(0) if self.zn_weights is None else self.zn_weights @ values
+        return values.mean(0) if self.zn_weights is None else _mul(self.zn_weights, values)
 
 
 def _monte_carlo(n: int, m: int, n_samples: int, seed: int, explore_prob: float) -> _Points:
@@ -310,9 +323,22 @@ def _grid(d: int, nodes: int) -> tuple[_F, _F]:
     return pts, wts.reshape(-1)
 
 
-def _gauss(n: int, m: int, nodes: int, explore_prob: float) -> _Points:
-    ex, ex_w = _grid(n + m, nodes)
-    gr, gr_w = _grid(n, nodes)
+def _grid2(n: int, m: int, nodes_x: int, nodes_u: int) -> tuple[_F, _F]:
+    """The tensor rule on [-1, 1]^(n + m) with ``nodes_x`` nodes per state variable and
+    ``nodes_u`` per action variable."""
+    x, x_w = _grid(n, nodes_x)
+    u, u_w = _grid(m, nodes_u)
+    pts = np.hstack([np.repeat(x, len(u), axis=0), np.tile(u, (len(x), 1))])
+    return pts, np.outer(x_w, u_w).reshape(-1)
+
+
+def _gauss(n: int, m: int, nodes: int, explore_prob: float, algorithm: str) -> _Points:
+    # Per variable the integrands' degree is <= 4 but in advantage updating's states (8,
+    # module docs): min(nodes, 3) nodes there are as exact as ``nodes``.
+    nodes_u = min(nodes, 3)
+    nodes_x = nodes if algorithm == "advantage_updating" else nodes_u
+    ex, ex_w = _grid2(n, m, nodes_x, nodes_u)
+    gr, gr_w = _grid(n, nodes_x)
     parts = []
     if explore_prob > 0:
         parts.append((ex[:, :n], ex[:, n:], np.zeros(len(ex), bool), explore_prob * ex_w))
@@ -341,6 +367,7 @@ class _Problem:
     def __init__(self, system: LinearQuadratic, spec: _Method, points: _Points) -> None:
         n, m = system.n_states, system.n_actions
         self.n, self.m, self.spec, self.pts = n, m, spec, points
+        self._steps: tuple[bytes, list[tuple[float, list[_F]]]] | None = None
         self.na, self.nv = (n + m) * (n + m + 1) // 2, n * (n + 1) // 2
         self.size = self.na + (self.nv if spec.algorithm == "advantage_updating" else 0)
         self.dt, self.g = system.dt, system.step_discount
@@ -360,7 +387,7 @@ class _Problem:
         n = self.n
         with np.errstate(all="ignore"):
             gain = np.linalg.solve(wa[n:, n:], wa[n:, :n])
-        return _clip(-x @ gain.T)
+        return _clip(-_mul(x, gain.T))
 
     def parts(self, w: np.ndarray) -> tuple[np.ndarray, ...]:
         """The mean step of each update, per unit rate, as full weight vectors: (A's main
@@ -374,7 +401,7 @@ class _Problem:
         z, zg = np.hstack([x, u]), np.hstack([x, ug])
         fz, fg = _features(z), _features(zg)
         if spec.algorithm != "advantage_updating":
-            xp = x @ self.ad.T + u @ self.bd.T
+            xp = x @ self.ad.T + _mul(u, self.bd.T)
             zp = np.hstack([xp, self.greedy(wa, xp)])
             reward = -_form(self.w_reward, z)
             if spec.algorithm == "q_learning":
@@ -390,8 +417,8 @@ class _Problem:
             step = fz if target_grad is None else fz - mix * target_grad
             return (pts.mean(delta[:, None] * step),)
         wv = _matrix(w[self.na :], n)
-        y = x @ self.a.T + u @ self.b.T
-        xw = x @ wv
+        y = x @ self.a.T + _mul(u, self.b.T)
+        xw = _mul(x, wv)
         td = (
             -_form(self.w_rate, z)
             - self.d * (xw * x).sum(1)
@@ -427,6 +454,19 @@ class _Problem:
             np.concatenate([g_n, zero_v]),
         )
 
+    def _complex_steps(self, w: _F) -> list[tuple[float, list[_F]]]:
+        """For each weight j: the step h and the imaginary parts of the parts at w + ih e_j."""
+        key = w.tobytes()
+        if self._steps is None or self._steps[0] != key:
+            steps = []
+            for j in range(len(w)):
+                h = 1e-30 * max(1.0, abs(w[j]))
+                e = w.astype(complex)
+                e[j] += 1j * h
+                steps.append((h, [g.imag for g in self.parts(e)]))
+            self._steps = (key, steps)
+        return self._steps[1]
+
     def update(self, w: np.ndarray, rates: tuple[float, ...]) -> np.ndarray:
         return sum(
             (r * g for r, g in zip(rates, self.parts(w), strict=True)),
@@ -440,11 +480,13 @@ class _Problem:
         k = len(w)
         jac = np.empty((k, k))
         if self.pts.kind == "gauss":
-            for j in range(k):
-                h = 1e-30 * max(1.0, abs(w[j]))
-                e = w.astype(complex)
-                e[j] += 1j * h
-                jac[:, j] = self.update(e, rates).imag / h
+            # G is linear in the rates: the complex steps of the parts, kept for the last w,
+            # give the Jacobian at any rates (to the bit the complex step of G, summed in
+            # the same order).
+            steps = self._complex_steps(w)
+            for j, (h, parts) in enumerate(steps):
+                col = sum((r * g for r, g in zip(rates, parts, strict=True)), start=np.zeros(k))
+                jac[:, j] = col / h
             return jac
         base = None if central else self.update(w, rates)
         for j in range(k):
@@ -541,7 +583,9 @@ def _setup(
         and grid_points <= _GAUSS_MAX_POINTS
         and _no_clipping(system, spec, w, p)
     )
-    points = _gauss(n, m, nodes, p) if gauss else _monte_carlo(n, m, n_samples, seed, p)
+    points = (
+        _gauss(n, m, nodes, p, spec.algorithm) if gauss else _monte_carlo(n, m, n_samples, seed, p)
+    )
     return _Problem(system, spec, points), w, r
 
 
@@ -773,14 +817,9 @@ def stability(
     )
 
 
-def _at_optimum(
-    system: LinearQuadratic,
-    algorithm: str,
-    rates: Mapping[str, float] | None,
-    opts: _Options,
-) -> tuple[float, float, str]:
-    """(max |G(w*)| / max(1, max |w*|), the largest real part at w*, the quadrature)."""
-    problem, w, r = _setup(system, algorithm, rates, None, opts)
+def _at_optimum(problem: _Problem, w: _F, r: tuple[float, ...]) -> tuple[float, float, str]:
+    """(max |G(w)| / max(1, max |w|), the largest real part at w, the quadrature), w the
+    problem's w*: one problem for every rate, so that its complex steps are taken once."""
     residual = float(np.abs(problem.update(w, r)).max()) / max(1.0, float(np.abs(w).max()))
     top = float(np.linalg.eigvals(problem.jacobian(w, r)).real.max())
     return residual, top, problem.pts.kind
@@ -823,11 +862,12 @@ def stability_table(
         au = algorithm == "advantage_updating"
         for method, phi in _methods(phis):
             each: Sequence[float | None] = ratios if au else (None,)
+            kk = k if algorithm == "advantage_learning" else None
+            opts = _Options(method, phi, kk, quadrature, nodes, n_samples, seed, explore_prob)
+            problem, w, _ = _setup(system, algorithm, None, None, opts)
             for ratio in each:
                 rates = None if ratio is None else {"beta": ratio, "omega": omega_ratio}
-                kk = k if algorithm == "advantage_learning" else None
-                opts = _Options(method, phi, kk, quadrature, nodes, n_samples, seed, explore_prob)
-                residual, top, kind = _at_optimum(system, algorithm, rates, opts)
+                residual, top, kind = _at_optimum(problem, w, _rates(algorithm, rates))
                 rows.append(
                     {
                         "algorithm": algorithm,
@@ -870,10 +910,11 @@ def beta_boundary(
     if not (math.isfinite(tol) and tol > 0):
         raise ValueError(f"xtol must be a finite number > 0, got {xtol!r}")
     opts = _Options(method, phi, None, quadrature, nodes, n_samples, seed, explore_prob)
+    problem, w, _ = _setup(system, "advantage_updating", None, None, opts)
 
     def top(ratio: float) -> float:
-        rates = {"beta": ratio, "omega": omega_ratio}
-        return _at_optimum(system, "advantage_updating", rates, opts)[1]
+        rates = _rates("advantage_updating", {"beta": ratio, "omega": omega_ratio})
+        return _at_optimum(problem, w, rates)[1]
 
     f_lo, f_hi = top(lo), top(hi)
     if (f_lo < 0) == (f_hi < 0):
