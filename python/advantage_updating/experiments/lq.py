@@ -146,12 +146,39 @@ class LQPreset:
     #: optimal action leaves the box, the optimum is a fixed point of no learner's expected
     #: update (the mean field shows it), so the other forms cost their whole budgets there.
     paper_only: tuple[str, ...] = ()
+    #: Systems that run fewer dts or seeds than :attr:`dts` and :attr:`seeds`, as
+    #: (system, values) pairs: where the run is costly (the 4 x 2 systems, whose
+    #: Q-learning and advantage learning budgets grow like 1/dt) and the rest answers.
+    dts_of_system: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    seeds_of_system: tuple[tuple[str, tuple[int, ...]], ...] = ()
 
     def learners_of(self, system: str) -> tuple[Learner, ...]:
         """The learners that run on ``system``."""
         if system in self.paper_only:
             return tuple(v for v in self.learners if v.label in PAPERS_LEARNERS)
         return self.learners
+
+    def dts_of(self, system: str) -> tuple[float, ...]:
+        """The dts > 0 that run on ``system``."""
+        return dict(self.dts_of_system).get(system, self.dts)
+
+    def seeds_of(self, system: str) -> tuple[int, ...]:
+        """The seeds that run on ``system``."""
+        return dict(self.seeds_of_system).get(system, self.seeds)
+
+    def reduced(self) -> list[str]:
+        """What this preset leaves out of its own dts and seeds, in words (for the report)."""
+        out = []
+        for name in self.systems:
+            dts, seeds = self.dts_of(name), self.seeds_of(name)
+            if dts != self.dts:
+                out.append(f"{name} at dt = {', '.join(f'{dt:g}' for dt in dts)} only")
+            if seeds != self.seeds:
+                out.append(
+                    f"{name} with seed{'s' if len(seeds) > 1 else ''} "
+                    f"{', '.join(map(str, seeds))} only"
+                )
+        return out
 
 
 #: The systems of the default and full runs: the paper's own (learned by the n-dimensional
@@ -195,6 +222,10 @@ PRESETS = {
         systems=SYSTEMS,
         dts=(0.1, 0.01, 0.001),
         paper_only=("double_integrator", "random_4x2"),
+        # dt = 0.001 on the 4 x 2 systems is 3/4 of the run's cost (Q-learning's and
+        # advantage learning's budgets of 220,000 steps on 13 coarse rates where they do not
+        # learn); --full runs it.
+        dts_of_system=(("random_4x2_r5", (0.1, 0.01)), ("random_4x2", (0.1, 0.01))),
         au_max_steps=10_000,
         q_max_steps=20_000,
         q_steps_per_second=200.0,
@@ -205,9 +236,15 @@ PRESETS = {
         systems=SYSTEMS,
         dts=(0.1, 0.03, 0.01, 0.003, 0.001),
         seeds=(0, 1, 2),
+        # As in the default run: where the box binds no learner's optimum is a fixed point
+        # of its expected update (the mean field), so the residual forms would spend their
+        # whole budgets there.
+        paper_only=("double_integrator", "random_4x2"),
+        # One seed on the 4 x 2 systems (three would take 3/4 of an hour on 2 cores).
+        seeds_of_system=(("random_4x2_r5", (0,)), ("random_4x2", (0,))),
         au_max_steps=20_000,
         stability_dts=(0.1, 0.01, 0.001),
-        stability_samples=100_000,
+        stability_samples=50_000,
     ),
 }
 
@@ -264,10 +301,10 @@ def figure2_cases(preset: LQPreset) -> list[list[Case]]:
     bracketed around the optimum at the dt before (``experiments.run_cases``)."""
     chains = []
     for name in preset.systems:
-        for seed in preset.seeds:
+        for seed in preset.seeds_of(name):
             for learner in preset.learners_of(name):
                 au = learner.algorithm == "advantage_updating"
-                dts = [*preset.dts, 0.0] if au and preset.continuous else list(preset.dts)
+                dts = [*preset.dts_of(name)] + ([0.0] if au and preset.continuous else [])
                 chain = []
                 for dt in dts:
                     budget = (
@@ -358,21 +395,29 @@ SWEEP_COLUMNS = (
 )
 
 
-def _sweep(system: str, dt: float, phis: tuple[float, ...], n: int) -> list[dict[str, Any]]:
+def _sweep(
+    system: str, dt: float, phis: tuple[float, ...], n: int, algorithm: str
+) -> list[dict[str, Any]]:
     s = lq_system(system, dt)
-    rows = meanfield.stability_table(s, ratios=BETA_RATIOS, phis=phis, n_samples=n)
-    boundary = meanfield.beta_boundary(s, n_samples=n)
+    rows = meanfield.stability_table(
+        s, algorithms=(algorithm,), ratios=BETA_RATIOS, phis=phis, n_samples=n
+    )
+    # The boundary is advantage updating's (the row of the table's other algorithms too).
+    boundary = (
+        meanfield.beta_boundary(s, n_samples=n) if algorithm == "advantage_updating" else None
+    )
     return [{"system": system, "dt": dt, **r, "beta_boundary": boundary} for r in rows]
 
 
-def sweep_rows(preset: LQPreset) -> list[tuple[str, float, tuple[float, ...], int]]:
-    """The jobs of the stability table over beta/alpha and phi: (system, dt, phis, samples),
-    one per system whose optimum is a fixed point."""
+def sweep_rows(preset: LQPreset) -> list[tuple[str, float, tuple[float, ...], int, str]]:
+    """The jobs of the stability table over beta/alpha and phi: (system, dt, phis, samples,
+    algorithm), one per system whose optimum is a fixed point and algorithm."""
     phis = tuple(p for p in PHIS if isinstance(p, float))
     return [
-        (name, preset.stability_dts[0], phis, preset.stability_samples)
+        (name, preset.stability_dts[0], phis, preset.stability_samples, alg)
         for name in preset.systems
         if name in UNCLIPPED
+        for alg in experiments.ALGORITHMS
     ]
 
 
@@ -408,6 +453,7 @@ def run_preset(
     check_jobs(jobs)
     with _results.staged(out, OUTPUTS, "lq") as staging:
         start = time.perf_counter()
+        cpu_start = _children_cpu()
         chains = figure2_cases(spec)
         stab_jobs = stability_rows(spec)
         sweep_jobs = sweep_rows(spec)
@@ -435,10 +481,20 @@ def run_preset(
                 else:
                     sweep += f.result()
         seconds = time.perf_counter() - start
+        # The workers' CPU time (the pool has joined them): the run's cost whatever else
+        # shares the machine, where the wall time is not.
+        cpu = _children_cpu() - cpu_start
         order = {name: i for i, name in enumerate(spec.systems)}
         labels = [v.label for v in spec.learners]
         rows.sort(key=lambda r: (order[r["system"]], r["seed"], labels.index(_label(r)), -r["dt"]))
         stab.sort(key=lambda r: (order[r["system"]], labels.index(r["variant"]), -r["dt"]))
+        # The sweep's jobs in the order of their systems and algorithms (stable: each job's
+        # rows keep theirs), each row with its system's beta/alpha boundary.
+        algs = experiments.ALGORITHMS
+        sweep.sort(key=lambda r: (order[r["system"]], algs.index(r["algorithm"])))
+        bounds = {r["system"]: r["beta_boundary"] for r in sweep if r["algorithm"] == algs[0]}
+        for r in sweep:
+            r["beta_boundary"] = bounds.get(r["system"])
         experiments.write_csv(rows, staging / "lq_figure2.csv", LQ_COLUMNS)
         _write(stab, STABILITY_COLUMNS, staging / "lq_stability.csv")
         _write(sweep, SWEEP_COLUMNS, staging / "lq_stability_sweep.csv")
@@ -449,10 +505,31 @@ def run_preset(
         plt.close(plot_lq_figure2(rows, staging / "lq_figure2.png"))
         header = (
             f"Preset {preset!r}: {len(rows)} rate searches and {len(stab) + len(sweep)} "
-            f"mean-field analyses in {seconds:.0f} s wall on {n} processes ({cpu_model()})."
+            f"mean-field analyses in {seconds:.0f} s wall on {n} processes ({cpu_model()}), "
+            f"{cpu:.0f} s of CPU time in them"
+            + (f" (load average {_load()})" if _load() else "")
+            + "."
         )
         (staging / "lq.md").write_text(report(rows, stab, spec, header, sweep))
     return rows, stab
+
+
+def _children_cpu() -> float:
+    """User + system CPU seconds of this process's joined children (0 where unknown)."""
+    try:
+        import resource
+    except ImportError:  # Windows
+        return 0.0
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return float(usage.ru_utime + usage.ru_stime)
+
+
+def _load() -> str:
+    """The 1-minute load average at the end of the run, where the platform has one."""
+    try:
+        return f"{os.getloadavg()[0]:.1f}"
+    except (AttributeError, OSError):
+        return ""
 
 
 # -- the report ------------------------------------------------------------------------------
@@ -689,7 +766,9 @@ def report(
         "of its own; step budgets "
         f"{preset.au_max_steps:,} for advantage updating and {preset.q_max_steps:,} + "
         f"{preset.q_steps_per_second:g}/dt for Q-learning and advantage learning (whose "
-        f"counts grow like 1/dt where they learn); seeds {', '.join(map(str, preset.seeds))}.",
+        f"counts grow like 1/dt where they learn); seeds {', '.join(map(str, preset.seeds))}"
+        + (f" ({'; '.join(preset.reduced())})" if preset.reduced() else "")
+        + ".",
         "",
         "## Answer",
         "",
@@ -756,7 +835,7 @@ def report(
             "|---|---:|" + "---:|" * len(dts),
         ]
         for v in preset.learners_of(name):
-            for seed in preset.seeds:
+            for seed in preset.seeds_of(name):
                 these = [r for r in _of(mine, name, v.label) if r["seed"] == seed]
                 if not these:
                     continue
