@@ -109,6 +109,36 @@ def test_an_lq_table_round_trips_through_csv(tmp_path: Path) -> None:
     assert "system" not in one_d.read_text().splitlines()[0].split(",")
 
 
+def test_a_1d_table_refuses_advantage_learning(tmp_path: Path) -> None:
+    # The 1-D figures run the paper's two algorithms (PAPER_ALGORITHMS); an n-dimensional
+    # table (LQ_COLUMNS) takes advantage learning.
+    case = Case("2", "q_learning", 0.1, tol=0.05, n_systems=10, max_steps=2_000, rate=0.5)
+    rows = experiments.run_cases([case], jobs=1)
+    good = experiments.write_csv(rows, tmp_path / "good.csv")
+    assert experiments.read_csv(good)[0]["algorithm"] == "q_learning"
+    text = good.read_text().replace(",q_learning,", ",advantage_learning,")
+    (tmp_path / "al.csv").write_text(text)
+    with pytest.raises(ValueError, match=r"line 2, column 'algorithm': must be one of the paper"):
+        experiments.read_csv(tmp_path / "al.csv")
+    with pytest.raises(ValueError, match="algorithm must be one of the paper's algorithms"):
+        experiments.write_csv([{**rows[0], "algorithm": "advantage_learning"}], tmp_path / "w.csv")
+    lq_rows = [
+        {
+            **rows[0],
+            "system": "paper",
+            "algorithm": "advantage_learning",
+            "beta_ratio": 1.0,
+            "method": "direct",
+            "phi": None,
+            "k": 1.0,
+        }
+    ]
+    back = experiments.read_csv(
+        experiments.write_csv(lq_rows, tmp_path / "lq.csv", LQ_COLUMNS), LQ_COLUMNS
+    )
+    assert back[0]["algorithm"] == "advantage_learning"
+
+
 # -- mean field ------------------------------------------------------------------------------
 
 

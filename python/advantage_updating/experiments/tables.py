@@ -10,7 +10,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from advantage_updating.experiments.learners import ALGORITHMS, MAXIMIZERS, METHODS
+from advantage_updating.experiments.learners import (
+    ALGORITHMS,
+    MAXIMIZERS,
+    METHODS,
+    PAPER_ALGORITHMS,
+)
 from advantage_updating.experiments.systems import LQ_SYSTEMS
 
 __all__ = ["COLUMNS", "LQ_COLUMNS", "format_trials", "parse_trials", "read_csv", "write_csv"]
@@ -80,6 +85,14 @@ def write_csv(
 ) -> Path:
     """Writes a results table with ``columns`` (:data:`COLUMNS`, or :data:`LQ_COLUMNS` for
     n-dimensional systems); empty cells stand for None (not learned)."""
+    if "system" not in columns:
+        for row in rows:
+            if row.get("algorithm") not in (None, *PAPER_ALGORITHMS):
+                raise ValueError(
+                    f"algorithm must be one of the paper's algorithms {PAPER_ALGORITHMS} in "
+                    f"a 1-D table (the columns COLUMNS), got {row['algorithm']!r}: write "
+                    "advantage learning's rows with the columns LQ_COLUMNS"
+                )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as f:
@@ -131,8 +144,16 @@ _CHOICES: dict[str, tuple[str, ...]] = {
 }
 
 
-def _cell(column: str, text: str) -> Any:
-    """One cell of a results table as its value; ValueError says what is wrong with it."""
+def _cell(column: str, text: str, paper: bool = False) -> Any:
+    """One cell of a results table as its value; ValueError says what is wrong with it.
+    ``paper``: a table of the paper's 1-D system (:data:`COLUMNS`), whose figures run the
+    paper's two algorithms only."""
+    if paper and column == "algorithm" and text in ALGORITHMS and text not in PAPER_ALGORITHMS:
+        raise ValueError(
+            f"must be one of the paper's algorithms {PAPER_ALGORITHMS} in a 1-D table, got "
+            f"{text!r} (advantage learning runs on the n-dimensional systems: a table with "
+            "the columns LQ_COLUMNS)"
+        )
     if text == "":
         if column in _OPTIONAL_COLUMNS:
             return None
@@ -176,6 +197,7 @@ def read_csv(
     the file, the line and the column). A leading byte-order mark is allowed.
     """
     columns = tuple(columns)
+    paper = "system" not in columns
     path = Path(path)
     rows = []
     with path.open(newline="", encoding="utf-8-sig") as f:
@@ -204,7 +226,7 @@ def read_csv(
                 row: dict[str, Any] = {}
                 for column, text in zip(columns, fields, strict=True):
                     try:
-                        row[column] = _cell(column, text)
+                        row[column] = _cell(column, text, paper)
                     except ValueError as e:
                         raise ValueError(f"{path}, line {line}, column {column!r}: {e}") from None
                 rows.append(row)
