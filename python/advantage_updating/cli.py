@@ -281,16 +281,19 @@ def _add_lq(
     cmd = sub.add_parser(
         "lq",
         help="Figure 2 for n-dimensional systems (the double integrator, random 4x2 systems)",
-        description="Steps to learn against dt for both algorithms, with the paper's rate "
-        "search, on two decoupled copies of the paper's system, the double integrator and a "
-        "random 4-state, 2-input system (each also in a variant whose optimal action stays "
-        "in the box), under the linear reading; and the mean-field stability of each "
-        "learner's fixed point. Writes lq_figure2.csv, "
-        "lq_stability.csv, lq_figure2.png and lq.md (a report section).",
+        description="Steps to learn against dt for the paper's two algorithms, in its direct "
+        "form and Baird's (1995) residual forms, and for advantage learning, with the paper's "
+        "rate search, on the paper's system, two decoupled copies of it, the double "
+        "integrator and a random 4-state, 2-input system (the last two also in a variant "
+        "whose optimal action stays in the box), under the linear reading; and the "
+        "mean-field stability of each learner's fixed point, over beta/alpha and phi. Writes "
+        "lq_figure2.csv, lq_stability.csv, lq_stability_sweep.csv, lq_figure2.png and lq.md "
+        "(a report section).",
     )
     _preset_options(
         cmd,
-        "three seeds, dt down to 3e-4, ten times advantage updating's step budget",
+        "five dt from 0.1 to 0.001 (to 0.003 on the 4 x 2 systems), three seeds on paper, "
+        "double_integrator_r20 and double_integrator, twice advantage updating's step budget",
         "results-lq",
     )
     cmd.set_defaults(run=_lq)

@@ -240,11 +240,21 @@ PRESETS = {
         # of its expected update (the mean field), so the residual forms would spend their
         # whole budgets there.
         paper_only=("double_integrator", "random_4x2"),
-        # One seed on the 4 x 2 systems (three would take 3/4 of an hour on 2 cores).
-        seeds_of_system=(("random_4x2_r5", (0,)), ("random_4x2", (0,))),
+        # Three seeds where the question is (the double integrator, Q-learning's seeds 0
+        # and 1 of the issue) and on the paper's system, one elsewhere; dt down to 0.003 on
+        # the 4 x 2 systems (dt = 0.001 there is Q-learning's and advantage learning's
+        # 220,000-step budgets on 13 rates where they do not learn, most of a run): the
+        # whole of it would take over an hour on 2 cores.
+        seeds_of_system=(("paper_2x", (0,)), ("random_4x2_r5", (0,)), ("random_4x2", (0,))),
+        dts_of_system=(
+            ("random_4x2_r5", (0.1, 0.03, 0.01, 0.003)),
+            ("random_4x2", (0.1, 0.03, 0.01, 0.003)),
+        ),
         au_max_steps=20_000,
         stability_dts=(0.1, 0.01, 0.001),
-        stability_samples=50_000,
+        # The Monte Carlo sample of the systems where the box binds (elsewhere the
+        # quadrature is exact): Newton's method on it is the run's slowest mean field.
+        stability_samples=20_000,
     ),
 }
 
