@@ -62,7 +62,7 @@ import math
 import numbers
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypedDict, Unpack
 
 import numpy as np
 import numpy.typing as npt
@@ -75,6 +75,7 @@ __all__ = [
     "METHODS",
     "QUADRATURES",
     "TABLE_COLUMNS",
+    "Options",
     "Stability",
     "beta_boundary",
     "expected_update",
@@ -524,9 +525,27 @@ def _no_clipping(system: LinearQuadratic, spec: _Method, w: _F, explore_prob: fl
     return bool(max(float(b.max()) for b in bounds) <= 1.0)
 
 
+class Options(TypedDict, total=False):
+    """The keyword arguments :func:`expected_update`, :func:`jacobian`,
+    :func:`max_real_part`, :func:`fixed_point` and :func:`stability` share: ``method``
+    (:data:`METHODS`, default "direct"), ``phi`` (the residual method's, a float in [0, 1]),
+    ``k`` (advantage learning's, default 1), ``quadrature`` (:data:`QUADRATURES`, default
+    "auto"), ``nodes`` (per variable, default 5), ``n_samples`` (default 100,000), ``seed``
+    (default 0) and ``explore_prob`` (default 0.5); see the module documentation."""
+
+    method: str
+    phi: float | None
+    k: float | None
+    quadrature: str
+    nodes: int
+    n_samples: int
+    seed: int
+    explore_prob: float
+
+
 @dataclass(frozen=True)
 class _Options:
-    """The keyword arguments every public function shares (see :func:`expected_update`)."""
+    """:class:`Options` with their defaults."""
 
     method: str = "direct"
     phi: float | None = None
@@ -536,6 +555,17 @@ class _Options:
     n_samples: int = 100_000
     seed: int = 0
     explore_prob: float = 0.5
+
+
+def _options(options: Options) -> _Options:
+    """The keyword arguments of a public call; TypeError names one it does not take."""
+    unknown = sorted(set(options) - set(Options.__annotations__))
+    if unknown:
+        raise TypeError(
+            f"unexpected keyword argument {unknown[0]!r}; the options are "
+            f"{tuple(Options.__annotations__)} (meanfield.Options)"
+        )
+    return _Options(**options)
 
 
 def _setup(
@@ -597,15 +627,7 @@ def expected_update(
     algorithm: str,
     weights: npt.ArrayLike,
     rates: Mapping[str, float] | None = None,
-    *,
-    method: str = "direct",
-    phi: float | None = None,
-    k: float | None = None,
-    quadrature: str = "auto",
-    nodes: int = 5,
-    n_samples: int = 100_000,
-    seed: int = 0,
-    explore_prob: float = 0.5,
+    **options: Unpack[Options],
 ) -> _F:
     """G(w): the mean of one time step's updates at ``weights``, with ``rates`` (default all
     1; e.g. ``{"beta": 0.1}`` for a value rate a tenth of alpha).
@@ -619,7 +641,7 @@ def expected_update(
         algorithm,
         rates,
         weights,
-        _Options(method, phi, k, quadrature, nodes, n_samples, seed, explore_prob),
+        _options(options),
     )
     return problem.update(w, r)
 
@@ -629,15 +651,7 @@ def jacobian(
     algorithm: str,
     weights: npt.ArrayLike,
     rates: Mapping[str, float] | None = None,
-    *,
-    method: str = "direct",
-    phi: float | None = None,
-    k: float | None = None,
-    quadrature: str = "auto",
-    nodes: int = 5,
-    n_samples: int = 100_000,
-    seed: int = 0,
-    explore_prob: float = 0.5,
+    **options: Unpack[Options],
 ) -> _F:
     """dG/dw at ``weights``: by the complex step on the exact quadrature, by central
     differences on a Monte Carlo sample (arguments as :func:`expected_update`)."""
@@ -646,7 +660,7 @@ def jacobian(
         algorithm,
         rates,
         weights,
-        _Options(method, phi, k, quadrature, nodes, n_samples, seed, explore_prob),
+        _options(options),
     )
     return problem.jacobian(w, r, central=True)
 
@@ -657,14 +671,7 @@ def max_real_part(
     rates: Mapping[str, float] | None = None,
     *,
     weights: npt.ArrayLike | None = None,
-    method: str = "direct",
-    phi: float | None = None,
-    k: float | None = None,
-    quadrature: str = "auto",
-    nodes: int = 5,
-    n_samples: int = 100_000,
-    seed: int = 0,
-    explore_prob: float = 0.5,
+    **options: Unpack[Options],
 ) -> float:
     """The largest real part of the eigenvalues of dG/dw at ``weights`` (default w*), per
     unit rate: > 0 means the learners leave that point at any small rate."""
@@ -673,7 +680,7 @@ def max_real_part(
         algorithm,
         rates,
         weights,
-        _Options(method, phi, k, quadrature, nodes, n_samples, seed, explore_prob),
+        _options(options),
     )
     return float(np.linalg.eigvals(problem.jacobian(w, r)).real.max())
 
@@ -711,15 +718,8 @@ def fixed_point(
     rates: Mapping[str, float] | None = None,
     start: npt.ArrayLike | None = None,
     *,
-    method: str = "direct",
-    phi: float | None = None,
-    k: float | None = None,
-    quadrature: str = "auto",
-    nodes: int = 5,
-    n_samples: int = 100_000,
-    seed: int = 0,
-    explore_prob: float = 0.5,
     iterations: int = 30,
+    **options: Unpack[Options],
 ) -> tuple[_F, float]:
     """A zero of G by Newton's method from ``start`` (default w*): (weights, max |G| there).
     ``quadrature="auto"`` decides at ``start``, for the whole search."""
@@ -729,7 +729,7 @@ def fixed_point(
         algorithm,
         rates,
         start,
-        _Options(method, phi, k, quadrature, nodes, n_samples, seed, explore_prob),
+        _options(options),
     )
     return _newton(problem, w, r, iterations)
 
@@ -770,30 +770,19 @@ def stability(
     system: LinearQuadratic,
     algorithm: str,
     rates: Mapping[str, float] | None = None,
-    *,
-    method: str = "direct",
-    phi: float | None = None,
-    k: float | None = None,
-    quadrature: str = "auto",
-    nodes: int = 5,
-    n_samples: int = 100_000,
-    seed: int = 0,
-    explore_prob: float = 0.5,
+    **options: Unpack[Options],
 ) -> Stability:
     """The optimum's and the learners' fixed point's stability under the mean-field ODE
     (arguments as :func:`expected_update`; ``"auto"`` decides at w*)."""
-    problem, w_star, r = _setup(
-        system,
-        algorithm,
-        rates,
-        None,
-        _Options(method, phi, k, quadrature, nodes, n_samples, seed, explore_prob),
-    )
+    opts = _options(options)
+    problem, w_star, r = _setup(system, algorithm, rates, None, opts)
     scale = max(1.0, float(np.abs(w_star).max()))
     if problem.pts.kind == "monte_carlo":
         states = problem.pts.x
     else:
-        states = np.random.default_rng(seed).uniform(-1.0, 1.0, (n_samples, system.n_states))
+        states = np.random.default_rng(opts.seed).uniform(
+            -1.0, 1.0, (opts.n_samples, system.n_states)
+        )
     clipped = float(np.mean(np.abs(states @ system.K.T).max(axis=1) > 1.0))
     residual = float(np.abs(problem.update(w_star, r)).max()) / scale
     eig_star = np.linalg.eigvals(problem.jacobian(w_star, r))
