@@ -152,5 +152,6 @@ nav:
       - Default reproduction: results/report.md
       - Full reproduction: results-full/report.md
       - n-dimensional systems: results-lq/lq.md
+      - n-dimensional systems, full: results-lq-full/lq.md
       - Deep dt sweep: results-deep/deep.md
   - Changelog: changelog.md
