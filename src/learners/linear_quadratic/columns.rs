@@ -274,18 +274,7 @@ fn run_body<
     };
     let lanes = b.lanes.min(BLOCK);
     for _ in 0..steps {
-        if noise_std > 0.0 {
-            for (j, g) in streams[..b.len].iter_mut().enumerate() {
-                if b.frozen[j] == 0 {
-                    let noise = noise_std * rng::normal(&mut g[STREAM_NOISE]);
-                    b.noise[j] = if AU && c.dt > 0.0 {
-                        noise / c.dt
-                    } else {
-                        noise
-                    };
-                }
-            }
-        }
+        draw_noise(b, streams, noise_std, AU, c.dt);
         // (1) The protocol's draws, the greedy action and the learning update (11 or 7).
         for j in 0..lanes {
             let frozen = b.frozen[j] != 0;
@@ -399,9 +388,46 @@ fn run_body<
             b.frozen[j] = frozen_mask(keep);
         }
     }
+    write_errors(c, b, errors);
+}
+
+/// The step's reward noise of the block's unfrozen systems, each from its noise stream, as
+/// the scalar kernel adds it: to advantage updating's temporal difference at dt > 0 divided
+/// by dt (`au`), else as drawn. Nothing without noise (0.0 stays).
+#[inline(always)]
+fn draw_noise<const NA: usize, const NV: usize>(
+    b: &mut Block<NA, NV>,
+    streams: &mut [[Generator; super::N_STREAMS]],
+    noise_std: f64,
+    au: bool,
+    dt: f64,
+) {
+    if noise_std > 0.0 {
+        for (j, g) in streams[..b.len].iter_mut().enumerate() {
+            if b.frozen[j] == 0 {
+                let noise = noise_std * rng::normal(&mut g[STREAM_NOISE]);
+                b.noise[j] = if au && dt > 0.0 { noise / dt } else { noise };
+            }
+        }
+    }
+}
+
+/// With `errors`, each system's ||K_hat - K|| of the block's weights into it.
+#[inline(always)]
+fn write_errors<
+    const N: usize,
+    const M: usize,
+    const P: usize,
+    const NA: usize,
+    const NV: usize,
+>(
+    c: &Consts<N, M, P>,
+    b: &Block<NA, NV>,
+    errors: Option<&mut [f64; BLOCK]>,
+) {
     if let Some(e) = errors {
-        for j in 0..lanes {
-            e[j] = gain_error::<N, M, NA>(&load(&b.wa, j), &c.k);
+        for (j, v) in e.iter_mut().enumerate().take(b.lanes.min(BLOCK)) {
+            *v = gain_error::<N, M, NA>(&load(&b.wa, j), &c.k);
         }
     }
 }

@@ -1503,12 +1503,25 @@ fn learn_q(
     g: f64,
     alpha: f64,
 ) {
+    let delta = q_delta(gr, wa, z, zg, x_next, r, g);
+    add_gradient(wa, z, alpha * delta);
+}
+
+/// Eq. 7's residual r + g Q(x', u*(x')) - Q(z), every form's: `zg` gets (x', u*(x')).
+#[inline(always)]
+fn q_delta(
+    gr: &mut Greedy,
+    wa: &[f64],
+    z: &[f64],
+    zg: &mut [f64],
+    x_next: &[f64],
+    r: f64,
+    g: f64,
+) -> f64 {
     let n = gr.n;
     zg[..n].copy_from_slice(x_next);
     gr.action(wa, zg);
-    let target = r + g * quadratic(wa, zg);
-    let delta = target - quadratic(wa, z);
-    add_gradient(wa, z, alpha * delta);
+    r + g * quadratic(wa, zg) - quadratic(wa, z)
 }
 
 /// z'Mz for a full matrix M stored row by row.

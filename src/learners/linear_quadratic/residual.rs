@@ -313,10 +313,7 @@ impl Step {
         g: f64,
         alpha: f64,
     ) {
-        let n = gr.n;
-        zg[..n].copy_from_slice(x_next);
-        gr.action(wa, zg);
-        let delta = r + g * quadratic(wa, zg) - quadratic(wa, z);
+        let delta = super::q_delta(gr, wa, z, zg, x_next, r, g);
         features(z, &mut self.fz);
         features(zg, &mut self.fg);
         for v in self.fg.iter_mut() {

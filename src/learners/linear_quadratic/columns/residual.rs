@@ -19,8 +19,8 @@
 use super::{
     Block, Consts, Generator, draw, frozen_mask, greedy, join, lanes, load, quadratic, store,
 };
-use crate::learners::linear_quadratic::{N_STREAMS, STREAM_NOISE};
-use crate::rng::{self, lanes::BLOCK, lanes::Col};
+use crate::learners::linear_quadratic::N_STREAMS;
+use crate::rng::{lanes::BLOCK, lanes::Col};
 
 /// Which update a residual kernel makes.
 pub(super) const ADVANTAGE_UPDATING: u8 = 0;
@@ -218,18 +218,7 @@ pub(super) fn run_body<
     // The traces' rates, as `residual::Step::traces` computes them.
     let (keep, take) = (1.0 - c.trace, c.trace);
     for _ in 0..steps {
-        if noise_std > 0.0 {
-            for (j, g) in streams[..b.len].iter_mut().enumerate() {
-                if b.frozen[j] == 0 {
-                    let noise = noise_std * rng::normal(&mut g[STREAM_NOISE]);
-                    b.noise[j] = if au && c.dt > 0.0 {
-                        noise / c.dt
-                    } else {
-                        noise
-                    };
-                }
-            }
-        }
+        super::draw_noise(b, streams, noise_std, au, c.dt);
         // (0) The step's phi_mix, from the traces so far.
         if auto {
             for j in 0..lanes {
@@ -427,11 +416,7 @@ pub(super) fn run_body<
             b.frozen[j] = frozen_mask(kept);
         }
     }
-    if let Some(e) = errors {
-        for j in 0..lanes {
-            e[j] = super::gain_error::<N, M, NA>(&load(&b.wa, j), &c.k);
-        }
-    }
+    super::write_errors(c, b, errors);
 }
 
 lanes::multiversion!(
