@@ -660,7 +660,7 @@ def test_bad_weights_are_refused_and_leave_the_learner_unchanged():
 def test_bad_state_is_refused_and_changes_nothing(cls):
     learner = cls(4, seed=3)
     learner.learn(10)
-    weights_, flags, streams, steps = learner.__getstate__()
+    weights_, flags, streams, steps, layout = learner.__getstate__()
     before = learner.__getstate__()
     n_weights = 4 if cls is AdvantageUpdating else 3
     nan = bytearray(weights_)
@@ -671,20 +671,20 @@ def test_bad_state_is_refused_and_changes_nothing(cls):
     zero[32:64] = bytes(32)
     for state, match in [
         (cls(5).__getstate__(), "n_systems = 4"),
-        ((bytes(nan), flags, streams, steps), "non-finite"),
-        ((weights_, b"\x00\xff\x00\x00", streams, steps), "flag"),
-        ((weights_, flags, bytes(zero), steps), "all-zero generator"),
-        ((weights_[:-1], flags, streams, steps), "does not fit"),
+        ((bytes(nan), flags, streams, steps, layout), "non-finite"),
+        ((weights_, b"\x00\xff\x00\x00", streams, steps, layout), "flag"),
+        ((weights_, flags, bytes(zero), steps, layout), "all-zero generator"),
+        ((weights_[:-1], flags, streams, steps, layout), "does not fit"),
     ]:
         with pytest.raises(ValueError, match=match):
             learner.__setstate__(state)
         assert learner.__getstate__() == before
     bounded = cls(4, divergence_bound=1.0)
     with pytest.raises(ValueError, match="divergence_bound"):
-        bounded.__setstate__((bytes(big), flags, streams, steps))
+        bounded.__setstate__((bytes(big), flags, streams, steps, layout))
     assert len(weights_) == 8 * 4 * n_weights
     # A step count that more steps would wrap is refused before running.
-    learner.__setstate__((weights_, flags, streams, 2**64 - 5))
+    learner.__setstate__((weights_, flags, streams, 2**64 - 5, layout))
     with pytest.raises(ValueError, match="overflow"):
         learner.learn(10)
     learner.learn(4)

@@ -299,7 +299,11 @@ def set_random_weights(learner: Any, rng: np.random.Generator, count: int) -> No
 
 def state_bits(learner: Any) -> bytes:
     return b"".join(
-        part if isinstance(part, bytes) else int(part).to_bytes(8, "little")
+        part
+        if isinstance(part, bytes)
+        else part.encode()
+        if isinstance(part, str)
+        else int(part).to_bytes(8, "little")
         for part in learner.__getstate__()
     )
 
@@ -589,7 +593,7 @@ def test_bad_states_are_refused_and_change_nothing(cls: type) -> None:
     s = SYSTEMS["double_integrator"](0.1)
     learner = cls(4, system=s, seed=3)
     learner.learn(10)
-    weights, flags, streams, steps = learner.__getstate__()
+    weights, flags, streams, steps, layout = learner.__getstate__()
     before = learner.__getstate__()
     per_system = 6 + (3 if cls is AdvantageUpdating else 0)
     assert len(weights) == 8 * 4 * per_system and len(streams) == 4 * 5 * 32
@@ -604,36 +608,38 @@ def test_bad_states_are_refused_and_change_nothing(cls: type) -> None:
         (cls(5, system=s).__getstate__(), "n_systems = 4"),
         (other(4, system=s).__getstate__(), "does not fit"),
         (cls(4, system=SYSTEMS["random_3x2"](0.1)).__getstate__(), "does not fit"),
-        ((bytes(nan), flags, streams, steps), "non-finite"),
-        ((bytes(inf), flags, streams, steps), "non-finite"),
-        ((weights, b"\x00\x02\x00\x00", streams, steps), "flag"),
-        ((weights, flags, bytes(zero), steps), "all-zero generator"),
-        ((weights[:-1], flags, streams, steps), "does not fit"),
-        ((weights, flags, streams[:-32], steps), "does not fit"),
+        ((bytes(nan), flags, streams, steps, layout), "non-finite"),
+        ((bytes(inf), flags, streams, steps, layout), "non-finite"),
+        ((weights, b"\x00\x02\x00\x00", streams, steps, layout), "flag"),
+        ((weights, flags, bytes(zero), steps, layout), "all-zero generator"),
+        ((weights[:-1], flags, streams, steps, layout), "does not fit"),
+        ((weights, flags, streams[:-32], steps, layout), "does not fit"),
     ]:
         with pytest.raises(ValueError, match=f"^{cls.__name__}: .*{match}"):
             learner.__setstate__(state)
         assert learner.__getstate__() == before
     for state, err in [
-        ((weights, flags, streams), TypeError),
+        ((weights, flags, streams, steps), TypeError),
+        ((weights, flags, streams, steps, layout, 0), TypeError),
         ((weights, flags, streams, steps, 0), TypeError),
-        ((weights, flags, "streams", steps), TypeError),
-        ((weights, flags, streams, 1.5), TypeError),
-        ((weights, flags, streams, True), TypeError),
-        ([weights, flags, streams, steps], TypeError),
+        ((weights, flags, streams, steps, layout.encode()), TypeError),
+        ((weights, flags, "streams", steps, layout), TypeError),
+        ((weights, flags, streams, 1.5, layout), TypeError),
+        ((weights, flags, streams, True, layout), TypeError),
+        ([weights, flags, streams, steps, layout], TypeError),
         ("state", TypeError),
         (None, TypeError),
-        ((weights, flags, streams, -1), ValueError),
-        ((weights, flags, streams, 2**64), ValueError),
+        ((weights, flags, streams, -1, layout), ValueError),
+        ((weights, flags, streams, 2**64, layout), ValueError),
     ]:
         with pytest.raises(err, match=f"^{cls.__name__}: .*state"):
             learner.__setstate__(state)
         assert learner.__getstate__() == before
     # bytearrays are bytes.
-    learner.__setstate__((bytearray(weights), bytearray(flags), bytearray(streams), steps))
+    learner.__setstate__((bytearray(weights), bytearray(flags), bytearray(streams), steps, layout))
     assert learner.__getstate__() == before
     # A step count that more steps would wrap is refused before anything runs.
-    learner.__setstate__((weights, flags, streams, 2**64 - 5))
+    learner.__setstate__((weights, flags, streams, 2**64 - 5, layout))
     with pytest.raises(ValueError, match=r"max_steps: .* overflow"):
         learner.learn(10)
     assert learner.__getstate__()[3] == 2**64 - 5

@@ -429,14 +429,14 @@ def test_same_seed_same_bits_and_pickling_continues(algorithm: str, method: str,
 def test_a_corrupt_auto_state_is_refused_and_changes_nothing() -> None:
     lr = AdvantageUpdating(3, system=double_integrator(0.1), method="residual")
     lr.learn(5)
-    weights_b, flags, gens, steps = lr.__getstate__()
+    weights_b, flags, gens, steps, layout = lr.__getstate__()
     before = lr.__getstate__()
     bad_phi = weights_b[:-8] + np.float64(1.5).tobytes()
     with pytest.raises(ValueError, match="phi_mix"):
-        lr.__setstate__((bad_phi, flags, gens, steps))
+        lr.__setstate__((bad_phi, flags, gens, steps, layout))
     nan = weights_b[:-32] + np.float64(np.nan).tobytes() + weights_b[-24:]  # a trace
     with pytest.raises(ValueError, match="non-finite"):
-        lr.__setstate__((nan, flags, gens, steps))
+        lr.__setstate__((nan, flags, gens, steps, layout))
     # A direct learner's state does not fit a learner with traces.
     direct = AdvantageUpdating(3, system=double_integrator(0.1))
     with pytest.raises(ValueError, match="does not fit"):

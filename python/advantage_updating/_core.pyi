@@ -495,18 +495,20 @@ class AdvantageUpdating:
         system [[w2, w3/2], [w3/2, w4]]; settable as ``value_matrices``."""
     @advantage_matrices.setter
     def advantage_matrices(self, value: _ArrayLike) -> None: ...
-    def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int]]:
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int, str]]:
         """Pickling (every protocol) by the constructor's arguments (keywords, ``system``
         included, for a ``LinearQuadratic`` system) and ``__getstate__``."""
-    def __getstate__(self) -> tuple[bytes, bytes, bytes, int]:
-        """(weights, diverged flags, generator states, steps): the weights as little-endian
-        float64 (w1, w2, w3, w4, each for every system; with ``system``, Wa's then Wv's
-        upper-triangle weights, system after system); one byte per flag; 32 bytes per
-        generator, 5 per system."""
-    def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None:
+    def __getstate__(self) -> tuple[bytes, bytes, bytes, int, str]:
+        """(weights, diverged flags, generator states, steps, layout): the weights as
+        little-endian float64 (w1, w2, w3, w4, each for every system; with ``system``, Wa's
+        then Wv's upper-triangle weights, system after system); one byte per flag; 32 bytes
+        per generator, 5 per system; the layout names the learner, its system's n and m and
+        its method, which a restore must match."""
+    def __setstate__(self, state: tuple[bytes, bytes, bytes, int, str]) -> None:
         """Restores a pickled state, all or nothing, with the checks the constructor and the
-        weight setters make (finite weights within any divergence bound, flags 0 or 1, no
-        all-zero generator state); ValueError naming what is wrong otherwise."""
+        weight setters make (this learner's layout, finite weights within any divergence
+        bound, flags 0 or 1, no all-zero generator state); ValueError naming what is wrong
+        otherwise."""
 
 @final
 class QLearning:
@@ -626,9 +628,9 @@ class QLearning:
         system [[w2, w3/2], [w3/2, w4]]; settable as ``AdvantageUpdating.value_matrices``."""
     @q_matrices.setter
     def q_matrices(self, value: _ArrayLike) -> None: ...
-    def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int]]: ...
-    def __getstate__(self) -> tuple[bytes, bytes, bytes, int]: ...
-    def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int, str]]: ...
+    def __getstate__(self) -> tuple[bytes, bytes, bytes, int, str]: ...
+    def __setstate__(self, state: tuple[bytes, bytes, bytes, int, str]) -> None: ...
 
 @final
 class AdvantageLearning:
@@ -734,9 +736,9 @@ class AdvantageLearning:
     def phi_auto(self) -> _F64Array | None:
         """With ``phi="auto"``: each system's phi of its last step (0.0 before the
         first), (n_systems,); else None. The traces are part of the pickled state."""
-    def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int]]: ...
-    def __getstate__(self) -> tuple[bytes, bytes, bytes, int]: ...
-    def __setstate__(self, state: tuple[bytes, bytes, bytes, int]) -> None: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...], tuple[bytes, bytes, bytes, int, str]]: ...
+    def __getstate__(self) -> tuple[bytes, bytes, bytes, int, str]: ...
+    def __setstate__(self, state: tuple[bytes, bytes, bytes, int, str]) -> None: ...
 
 _F32Array = npt.NDArray[np.float32]
 _BoolArray = npt.NDArray[np.bool_]

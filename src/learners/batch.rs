@@ -30,14 +30,20 @@ pub const INIT_RANGE: f64 = 1e-4;
 
 /// A batch of learners' mutable state as bytes, for pickling (each learner's `save` and
 /// `restore`): its weights one after another as little-endian f64, its diverged flags one
-/// byte each, its generators (`streams::streams_to_bytes`) and its step count. Made and checked by
-/// [`Batch::save`] and [`Batch::restore`].
+/// byte each, its generators (`streams::streams_to_bytes`), its step count, and the layout
+/// of the learner that saved it ([`Batched::layout`]). Made and checked by [`Batch::save`]
+/// and [`Batch::restore`].
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SavedState {
     pub weights: Vec<u8>,
     pub diverged: Vec<u8>,
     pub streams: Vec<u8>,
     pub steps_taken: u64,
+    /// What the weights mean: the learner's kind, system size and update form. Lengths
+    /// alone do not tell: the paper's 1-D advantage updating and advantage updating of an
+    /// n = m = 1 `LinearQuadratic` both hold four weights per system, in other orders, and
+    /// (n = 1, m = 4) and (n = 3, m = 1) both hold 15 A weights and 1 V weight.
+    pub layout: String,
 }
 
 /// How a batch's weights are laid out and drawn (see [`Batch::new`]).
@@ -192,9 +198,9 @@ impl<const K: usize> Batch<K> {
 
     /// The mutable state as bytes, for pickling: the weight vectors one after another as
     /// little-endian f64 (in storage order), the diverged flags one byte each, the
-    /// generators (`streams::streams_to_bytes`) and the step count.
+    /// generators (`streams::streams_to_bytes`), the step count and `layout`.
     /// An error naming n_systems when the bytes cannot be allocated.
-    pub fn save(&self) -> Result<SavedState, ParamError> {
+    pub fn save(&self, layout: String) -> Result<SavedState, ParamError> {
         let n = self.n_systems();
         let total: usize = self.weights.iter().map(Vec::len).sum();
         let mut weights = memory::try_buffer("n_systems", n, total.saturating_mul(8))?;
@@ -209,16 +215,31 @@ impl<const K: usize> Batch<K> {
             diverged,
             streams: streams_to_bytes(&self.streams)?,
             steps_taken: self.steps,
+            layout,
         })
     }
 
+    /// Whether `saved` was saved by a learner of `layout` (an error saying whose it is if
+    /// not), the first check of every restore.
+    pub fn check_layout(saved: &SavedState, layout: &str) -> Result<(), String> {
+        if saved.layout == layout {
+            Ok(())
+        } else {
+            Err(format!(
+                "the state does not fit this learner: it was saved by {}, this is {layout}",
+                saved.layout
+            ))
+        }
+    }
+
     /// Restores what [`Self::save`] gave, all or nothing, with the checks construction and
-    /// the weight setters make: its lengths fit this batch's systems and weight vectors,
+    /// the weight setters make: it was saved by a learner of `layout`, its lengths fit this batch's systems and weight vectors,
     /// every weight is finite and within the bound, every diverged flag is 0 or 1, and no
     /// generator state is all zeros (a Xoshiro256++ state that is never reached, and that
     /// `from_seed` would silently replace). On error, nothing is changed and the message
     /// says what is wrong.
-    pub fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
+    pub fn restore(&mut self, saved: &SavedState, layout: &str) -> Result<(), String> {
+        Self::check_layout(saved, layout)?;
         let n = self.n_systems();
         let total: usize = self.weights.iter().map(|w| w.len()).sum();
         let (want_w, want_s) = (total * 8, n * N_STREAMS * 32);
@@ -234,17 +255,15 @@ impl<const K: usize> Batch<K> {
                 saved.streams.len()
             ));
         }
-        let values: Vec<f64> = saved
-            .weights
-            .chunks_exact(8)
-            .map(|c| {
-                let mut b = [0u8; 8];
-                b.copy_from_slice(c);
-                f64::from_le_bytes(b)
-            })
-            .collect();
+        // Checked and copied straight from the bytes: a restore allocates nothing.
+        let values = || {
+            saved
+                .weights
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+        };
         let bound = self.bound;
-        if let Some(v) = values.iter().find(|&&v| !within(bound, &[v])) {
+        if let Some(v) = values().find(|&v| !within(bound, &[v])) {
             return Err(if v.is_finite() {
                 format!("the state holds a weight {v:e} beyond divergence_bound = {bound:e}")
             } else {
@@ -263,19 +282,16 @@ impl<const K: usize> Batch<K> {
                 "the state holds an all-zero generator state, which no stream reaches".into(),
             );
         }
-        let Some(restored) = streams_from_bytes(&saved.streams, n) else {
-            return Err("the state's generators do not fit".into());
-        };
-        let mut rest = &values[..];
+        let mut rest = values();
         for w in self.weights.iter_mut() {
-            let (head, tail) = rest.split_at(w.len());
-            w.copy_from_slice(head);
-            rest = tail;
+            for (dst, v) in w.iter_mut().zip(rest.by_ref()) {
+                *dst = v;
+            }
         }
         for (d, &b) in self.diverged.iter_mut().zip(&saved.diverged) {
             *d = b != 0;
         }
-        self.streams = restored;
+        streams_from_bytes(&mut self.streams, &saved.streams);
         self.steps = saved.steps_taken;
         Ok(())
     }
@@ -288,6 +304,11 @@ pub trait Batched<const K: usize> {
     fn batch(&self) -> &Batch<K>;
 
     fn batch_mut(&mut self) -> &mut Batch<K>;
+
+    /// What the saved weights mean, carried by the saved state and checked on restore: the
+    /// learner's kind, its system's size and its update form, in words (the restore's
+    /// error quotes it).
+    fn layout(&self) -> String;
 
     fn n_systems(&self) -> usize {
         self.batch().n_systems()
@@ -316,12 +337,13 @@ pub trait Batched<const K: usize> {
     /// The mutable state (weights, diverged flags, generators, step count), for pickling
     /// ([`Batch::save`]; an error naming n_systems when it cannot be allocated).
     fn save(&self) -> Result<SavedState, ParamError> {
-        self.batch().save()
+        self.batch().save(self.layout())
     }
 
     /// Restores what [`Self::save`] gave, all or nothing (see [`Batch::restore`]).
     fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
-        self.batch_mut().restore(saved)
+        let layout = self.layout();
+        self.batch_mut().restore(saved, &layout)
     }
 }
 

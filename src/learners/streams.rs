@@ -52,23 +52,20 @@ pub(crate) fn streams_to_bytes(streams: &[[Generator; N_STREAMS]]) -> Result<Vec
     Ok(out)
 }
 
-/// Generators restored from [`streams_to_bytes`]; None unless the length fits `n` systems.
-pub(crate) fn streams_from_bytes(bytes: &[u8], n: usize) -> Option<Vec<[Generator; N_STREAMS]>> {
-    if bytes.len() != n * N_STREAMS * 32 {
-        return None;
+/// Sets `streams` from [`streams_to_bytes`]' bytes of as many systems, in place (a
+/// restore allocates nothing), or returns false, changing nothing, if the length differs.
+pub(crate) fn streams_from_bytes(streams: &mut [[Generator; N_STREAMS]], bytes: &[u8]) -> bool {
+    if Some(bytes.len()) != streams.len().checked_mul(N_STREAMS * 32) {
+        return false;
     }
-    Some(
-        bytes
-            .chunks_exact(N_STREAMS * 32)
-            .map(|sys| {
-                std::array::from_fn(|k| {
-                    let mut st = [0u8; 32];
-                    st.copy_from_slice(&sys[k * 32..(k + 1) * 32]);
-                    rng::from_state(st)
-                })
-            })
-            .collect(),
-    )
+    for (s, sys) in streams.iter_mut().zip(bytes.chunks_exact(N_STREAMS * 32)) {
+        *s = std::array::from_fn(|k| {
+            let mut st = [0u8; 32];
+            st.copy_from_slice(&sys[k * 32..(k + 1) * 32]);
+            rng::from_state(st)
+        });
+    }
+    true
 }
 
 #[cfg(test)]

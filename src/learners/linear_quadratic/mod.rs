@@ -1129,8 +1129,33 @@ impl Batched<5> for Learners {
         &mut self.batch
     }
 
+    /// The algorithm, the system's n and m, and the update's form: the weights' meaning
+    /// (Wa's and Wv's sizes, and with phi = "auto" the traces after them).
+    fn layout(&self) -> String {
+        let c = &self.config;
+        let algorithm = match c.algorithm {
+            Algorithm::AdvantageUpdating => "AdvantageUpdating",
+            Algorithm::QLearning => "QLearning",
+            Algorithm::AdvantageLearning => "AdvantageLearning",
+        };
+        let auto = if c.method.is_auto() {
+            ", phi='auto'"
+        } else {
+            ""
+        };
+        format!(
+            "{algorithm} of a LinearQuadratic system (n_states = {}, n_actions = {}, \
+             method='{}'{auto})",
+            c.system.n_states(),
+            c.system.n_actions(),
+            c.method.name()
+        )
+    }
+
     /// [`Batch::restore`], and with phi = "auto" each system's last phi_mix in [0, 1].
     fn restore(&mut self, saved: &SavedState) -> Result<(), String> {
+        let layout = self.layout();
+        Batch::<5>::check_layout(saved, &layout)?;
         let total: usize = (0..5).map(|j| self.batch.weights(j).len()).sum();
         let n_phi = self.phi_auto().len();
         if saved.weights.len() == total * 8 {
@@ -1142,7 +1167,7 @@ impl Batched<5> for Learners {
                 }
             }
         }
-        self.batch.restore(saved)
+        self.batch.restore(saved, &layout)
     }
 }
 

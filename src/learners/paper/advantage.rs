@@ -397,6 +397,10 @@ impl Batched<4> for AdvantageUpdating {
     fn batch_mut(&mut self) -> &mut Batch<4> {
         &mut self.batch
     }
+
+    fn layout(&self) -> String {
+        "AdvantageUpdating of the paper's 1-D system (w1, w2, w3, w4)".into()
+    }
 }
 
 impl PaperLearner<4> for AdvantageUpdating {

@@ -207,6 +207,10 @@ impl Batched<3> for QLearning {
     fn batch_mut(&mut self) -> &mut Batch<3> {
         &mut self.batch
     }
+
+    fn layout(&self) -> String {
+        "QLearning of the paper's 1-D system (w2, w3, w4)".into()
+    }
 }
 
 impl PaperLearner<3> for QLearning {

@@ -6,7 +6,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray3};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
-use pyo3::types::{PyByteArray, PyBytes, PyTuple};
+use pyo3::types::{PyByteArray, PyBytes, PyString, PyTuple};
 
 use crate::learners::linear_quadratic::{matrix_of, n_weights};
 use crate::learners::{SavedState, Stop};
@@ -18,7 +18,7 @@ pub(crate) fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f6
     v.into_pyarray(py)
 }
 
-/// `__getstate__` of every learner: (weights, diverged, generators, steps).
+/// `__getstate__` of every learner: (weights, diverged, generators, steps, layout).
 pub(crate) fn state_tuple<'py>(py: Python<'py>, s: &SavedState) -> PyResult<Bound<'py, PyTuple>> {
     // `new_with` reports a failed allocation as MemoryError (`new` would panic).
     let bytes = |b: &[u8]| {
@@ -32,6 +32,7 @@ pub(crate) fn state_tuple<'py>(py: Python<'py>, s: &SavedState) -> PyResult<Boun
         bytes(&s.diverged)?,
         bytes(&s.streams)?,
         s.steps_taken,
+        &s.layout,
     )
         .into_pyobject(py)
 }
@@ -232,26 +233,35 @@ pub(crate) fn newobj_ex(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
         .map(|f| f.bind(py).clone())
 }
 
-/// A state from `__getstate__`: (weights, diverged, generators, steps), the first three
-/// bytes (or bytearray), the last an integer in [0, 2**64); TypeError or ValueError naming
-/// what is wrong otherwise. Its content is checked by `Learners::restore`.
+/// A state from `__getstate__`: (weights, diverged, generators, steps, layout), the first
+/// three bytes (or bytearray), the fourth an integer in [0, 2**64), the last a str; TypeError
+/// or ValueError naming what is wrong otherwise. Its content (the layout first) is checked by
+/// the learner's `restore`.
 pub(crate) fn state_arg(class: &str, state: &Bound<'_, PyAny>) -> PyResult<SavedState> {
     let shape = || {
         PyTypeError::new_err(format!(
             "{class}: state must be a tuple (weights: bytes, diverged: bytes, generators: \
-             bytes, steps: int), as __getstate__ returns"
+             bytes, steps: int, layout: str), as __getstate__ returns"
         ))
     };
     let t = state.cast::<PyTuple>().map_err(|_| shape())?;
-    if t.len() != 4 {
+    if t.len() != 5 {
         return Err(shape());
     }
+    // Copies of caller-sized bytes: a MemoryError when they do not fit, not an abort.
     let bytes = |i: usize| -> PyResult<Vec<u8>> {
         let item = t.get_item(i)?;
+        let copy = |b: &[u8]| {
+            let mut v =
+                crate::memory::try_buffer("state", b.len(), b.len()).map_err(value_error)?;
+            v.extend_from_slice(b);
+            Ok(v)
+        };
         if let Ok(b) = item.cast::<PyBytes>() {
-            Ok(b.as_bytes().to_vec())
+            copy(b.as_bytes())
         } else if let Ok(b) = item.cast::<PyByteArray>() {
-            Ok(b.to_vec())
+            // SAFETY: nothing runs Python code (which could resize it) while it is copied.
+            copy(unsafe { b.as_bytes() })
         } else {
             Err(shape())
         }
@@ -271,10 +281,17 @@ pub(crate) fn state_arg(class: &str, state: &Bound<'_, PyAny>) -> PyResult<Saved
             "{class}: the state's step count must be in [0, 2**64), got {steps}"
         ))
     })?;
+    let layout = t.get_item(4)?;
+    let layout = layout
+        .cast::<PyString>()
+        .map_err(|_| shape())?
+        .to_str()?
+        .to_owned();
     Ok(SavedState {
         weights,
         diverged,
         streams,
         steps_taken,
+        layout,
     })
 }
