@@ -45,7 +45,16 @@ pub trait EpisodeSystem: Clone + fmt::Debug {
         init_max: f64,
         time_steps: Option<u64>,
     ) -> Result<f64, ParamError>;
+
+    /// The largest |x_i| one step can reach from a state in [-x_bound, x_bound]^n under
+    /// actions in [-1, 1]^m (an upper bound, widened for rounding): where a terminated
+    /// episode can be, and so the bound of a state a restore accepts.
+    fn one_step_reach(&self, x_bound: f64) -> f64;
 }
+
+/// A relative widening of a bound computed in floating point, for the rounding of the
+/// step it bounds (as `x_bound`'s default is widened).
+pub(crate) const REACH_MARGIN: f64 = 1e-9;
 
 /// Steps in an episode of physical length `episode_time`: ceil(T / dt), with T / dt rounded
 /// to the nearest integer first when it is within 1e-9 of one, so that 1.0 / 0.01 gives 100
@@ -243,7 +252,15 @@ impl<S: EpisodeSystem> Episode<S> {
                 ),
             ));
         }
-        check_saved_state(x, steps, config.max_episode_steps, &rng_state)?;
+        let reach = config.system.one_step_reach(config.x_bound);
+        check_saved_state(
+            x,
+            steps,
+            config.x_bound,
+            reach,
+            config.max_episode_steps,
+            &rng_state,
+        )?;
         self.restore_unchecked(x, steps, rng_state);
         Ok(())
     }
@@ -351,12 +368,27 @@ impl<S: EpisodeSystem> Env<S> {
 pub(crate) fn check_saved_state(
     x: &[f64],
     steps: u64,
+    x_bound: f64,
+    reach: f64,
     max_episode_steps: Option<u64>,
     rng_state: &[u8; 32],
 ) -> Result<(), ParamError> {
     let bad = |m: String| Err(ParamError::new("state", m));
     if let Some(v) = x.iter().find(|v| !v.is_finite()) {
         return bad(format!("saved state: x must be finite, got {v}"));
+    }
+    // Inside the bound, or one step beyond it (an episode that has just terminated): a
+    // state farther out is none that construction, reset and step can reach.
+    if let Some(v) = x.iter().find(|v| v.abs() > reach) {
+        return bad(format!(
+            "saved state: |x| must be <= {reach:e}, the farthest one step reaches from \
+             [-x_bound, x_bound] (x_bound = {x_bound:e}), got x = {v:e}"
+        ));
+    }
+    if let Some(v) = x.iter().find(|v| v.abs() > x_bound).filter(|_| steps == 0) {
+        return bad(format!(
+            "saved state: before any step |x| <= x_bound = {x_bound:e}, got x = {v:e}"
+        ));
     }
     if let Some(limit) = max_episode_steps.filter(|&n| steps > n) {
         return bad(format!(

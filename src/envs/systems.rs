@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use super::episode::{EpisodeConfig, EpisodeSystem};
+use super::episode::{EpisodeConfig, EpisodeSystem, REACH_MARGIN};
 use crate::error::ParamError;
 use crate::systems::{LinearQuadratic, PaperSystem};
 
@@ -31,6 +31,11 @@ impl EpisodeSystem for PaperSystem {
         let (x, reward) = self.step(x[0], u[0]);
         next[0] = x;
         reward
+    }
+
+    /// x' = x + dt u (eq. 16 discretized).
+    fn one_step_reach(&self, x_bound: f64) -> f64 {
+        (x_bound + PaperSystem::dt(self)) * (1.0 + REACH_MARGIN)
     }
 
     /// Defaults to the largest |x| reachable within an episode, so that a time-limited
@@ -195,6 +200,16 @@ impl EpisodeSystem for Arc<LinearQuadratic> {
         let reward = self.reward(x, u);
         self.next_state(x, u, next);
         reward
+    }
+
+    /// x' = Ad x + Bd u: ||Ad||_inf x_bound + ||Bd||_inf.
+    fn one_step_reach(&self, x_bound: f64) -> f64 {
+        let inf_norm = |m: &nalgebra::DMatrix<f64>| {
+            m.row_iter()
+                .map(|r| r.iter().map(|v| v.abs()).sum::<f64>())
+                .fold(0.0, f64::max)
+        };
+        (inf_norm(self.ad()) * x_bound + inf_norm(self.bd())) * (1.0 + REACH_MARGIN)
     }
 
     /// Defaults to the largest state reachable within an episode ([`reachable_bound`]),

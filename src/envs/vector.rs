@@ -338,14 +338,17 @@ pub(crate) struct SavedEnv {
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct SavedLimits {
     pub x_bound: f64,
+    /// [`EpisodeSystem::one_step_reach`] of `x_bound`: where a finished episode can be.
+    pub reach: f64,
     pub max_steps: Option<u64>,
     pub mode: AutoresetMode,
 }
 
-impl<S> From<(&EpisodeConfig<S>, AutoresetMode)> for SavedLimits {
+impl<S: EpisodeSystem> From<(&EpisodeConfig<S>, AutoresetMode)> for SavedLimits {
     fn from((config, mode): (&EpisodeConfig<S>, AutoresetMode)) -> Self {
         Self {
             x_bound: config.x_bound,
+            reach: config.system.one_step_reach(config.x_bound),
             max_steps: config.max_episode_steps,
             mode,
         }
@@ -451,6 +454,7 @@ pub(crate) fn check_saved_env(
 ) -> Result<Status, ParamError> {
     let SavedLimits {
         x_bound: bound,
+        reach,
         max_steps,
         mode,
     } = limits;
@@ -465,6 +469,12 @@ pub(crate) fn check_saved_env(
         return Err(bad(format!("x must be finite, got {v}")));
     }
     let outside = x.iter().find(|v| v.abs() > bound);
+    // Never reset: the zeros of construction, inside the bound.
+    if let (Status::NeedsReset, Some(v)) = (s, outside) {
+        return Err(bad(format!(
+            "never reset, so |x| <= x_bound = {bound:e}, got x = {v:e}"
+        )));
+    }
     match s {
         Status::NeedsReset if steps != 0 => {
             return Err(bad(format!("never reset, so steps must be 0, got {steps}")));
@@ -503,6 +513,13 @@ pub(crate) fn check_saved_env(
             )));
         }
         _ => {}
+    }
+    // A finished episode is one step beyond the bound at most.
+    if let Some(v) = x.iter().find(|v| v.abs() > reach) {
+        return Err(bad(format!(
+            "a finished episode has |x| <= {reach:e}, the farthest one step reaches from \
+             [-x_bound, x_bound] (x_bound = {bound:e}), got x = {v:e}"
+        )));
     }
     if rng_state.iter().all(|&b| b == 0) {
         return Err(bad(
