@@ -191,7 +191,7 @@ fn output(shape: &[usize]) -> PyResult<Vec<f64>> {
 
 /// A result that overflowed float64 from finite input is refused rather than returned as
 /// inf: `what` names the quantity, `at` describes the first input that overflows.
-fn check_result(what: &str, out: &[f64], at: impl Fn(usize) -> String) -> PyResult<()> {
+pub(crate) fn check_result(what: &str, out: &[f64], at: impl Fn(usize) -> String) -> PyResult<()> {
     match out.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(i) => Err(PyValueError::new_err(format!(

@@ -104,7 +104,7 @@ impl PyAdvantageLearning {
         x: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        lq::advantage(py, &*self.0.lock()?, x, u)
+        lq::advantage(py, super::classes::A, &*self.0.lock()?, x, u)
     }
 
     /// V(x) = A_max(x) = A(x, u*(x)), at the learner's greedy action.
@@ -113,7 +113,7 @@ impl PyAdvantageLearning {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        lq::advantage_ref(py, &*self.0.lock()?, x)
+        lq::advantage_ref(py, "the value V(x) = max_u A(x, u)", &*self.0.lock()?, x)
     }
 
     #[getter]

@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
 use super::common::{PyLearnResult, array, learn_loop, newobj_ex, restore_error, result};
+use super::common::{row_of, values};
 use super::common::{state_arg, state_tuple};
 use super::linear_quadratic as lq;
 use super::paper::{
@@ -21,6 +22,18 @@ use crate::learners::{
 };
 use crate::python::systems::linear_quadratic::PyLinearQuadratic;
 use crate::python::{Guarded, no_panic, value_error};
+
+/// The quantities the learners' value methods return, as their overflow errors name them.
+pub(super) const V: &str = "the value V(x)";
+pub(super) const A: &str = "the advantage A(x, u)";
+pub(super) const A_REF: &str = "the advantage A(x, u*(x)) at the greedy action";
+const Q: &str = "the Q value Q(x, u)";
+const Q_MAX: &str = "the Q value max_u Q(x, u)";
+
+/// System i's (x, u), for the value methods' errors.
+fn x_u(x: &[f64], u: &[f64], i: usize) -> String {
+    format!("{}, {}", row_of("x", x, 1, i), row_of("u", u, 1, i))
+}
 
 /// What a learner class holds: the paper's 1-D system with its own kernels (the default),
 /// or the n-dimensional learners of a `LinearQuadratic` system (`system=`). One class for
@@ -245,7 +258,10 @@ impl PyAdvantageUpdating {
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         match &*self.0.lock()? {
-            Core::Paper(l) => Ok(array(py, l.value(&array_arg("x", x, l.n_systems())?))),
+            Core::Paper(l) => {
+                let x = array_arg("x", x, l.n_systems())?;
+                values(py, V, l.value(&x), |i| row_of("x", &x, 1, i))
+            }
             Core::LinearQuadratic(g) => lq::value(py, g, x),
         }
     }
@@ -260,9 +276,9 @@ impl PyAdvantageUpdating {
             Core::Paper(l) => {
                 let n = l.n_systems();
                 let (x, u) = (array_arg("x", x, n)?, array_arg("u", u, n)?);
-                Ok(array(py, l.advantage(&x, &u)))
+                values(py, A, l.advantage(&x, &u), |i| x_u(&x, &u, i))
             }
-            Core::LinearQuadratic(g) => lq::advantage(py, g, x, u),
+            Core::LinearQuadratic(g) => lq::advantage(py, A, g, x, u),
         }
     }
 
@@ -272,11 +288,11 @@ impl PyAdvantageUpdating {
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         match &*self.0.lock()? {
-            Core::Paper(l) => Ok(array(
-                py,
-                l.advantage_ref(&array_arg("x", x, l.n_systems())?),
-            )),
-            Core::LinearQuadratic(g) => lq::advantage_ref(py, g, x),
+            Core::Paper(l) => {
+                let x = array_arg("x", x, l.n_systems())?;
+                values(py, A_REF, l.advantage_ref(&x), |i| row_of("x", &x, 1, i))
+            }
+            Core::LinearQuadratic(g) => lq::advantage_ref(py, A_REF, g, x),
         }
     }
 
@@ -538,9 +554,9 @@ impl PyQLearning {
             Core::Paper(l) => {
                 let n = l.n_systems();
                 let (x, u) = (array_arg("x", x, n)?, array_arg("u", u, n)?);
-                Ok(array(py, l.q_value(&x, &u)))
+                values(py, Q, l.q_value(&x, &u), |i| x_u(&x, &u, i))
             }
-            Core::LinearQuadratic(g) => lq::advantage(py, g, x, u),
+            Core::LinearQuadratic(g) => lq::advantage(py, Q, g, x, u),
         }
     }
 
@@ -550,8 +566,11 @@ impl PyQLearning {
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         match &*self.0.lock()? {
-            Core::Paper(l) => Ok(array(py, l.max_q_value(&array_arg("x", x, l.n_systems())?))),
-            Core::LinearQuadratic(g) => lq::advantage_ref(py, g, x),
+            Core::Paper(l) => {
+                let x = array_arg("x", x, l.n_systems())?;
+                values(py, Q_MAX, l.max_q_value(&x), |i| row_of("x", &x, 1, i))
+            }
+            Core::LinearQuadratic(g) => lq::advantage_ref(py, Q_MAX, g, x),
         }
     }
 

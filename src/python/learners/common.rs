@@ -18,6 +18,31 @@ pub(crate) fn array<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f6
     v.into_pyarray(py)
 }
 
+/// A learner's value of every system (`what` names it), refused as `LQRSolution` refuses
+/// when one overflows float64: the weights are finite, so a non-finite value comes from an
+/// input too large in magnitude; `at(i)` describes system i's input.
+pub(crate) fn values<'py>(
+    py: Python<'py>,
+    what: &str,
+    v: Vec<f64>,
+    at: impl Fn(usize) -> String,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    crate::python::check_result(what, &v, |i| format!("system {i}, {}", at(i)))?;
+    Ok(array(py, v))
+}
+
+/// System i's row of `per` values of `v`, for [`values`]' errors: `name = [..]` (a number
+/// when `per` is 1).
+pub(crate) fn row_of(name: &str, v: &[f64], per: usize, i: usize) -> String {
+    match &v[i * per..(i + 1) * per] {
+        [a] => format!("{name} = {a:e}"),
+        row => {
+            let entries: Vec<String> = row.iter().map(|a| format!("{a:e}")).collect();
+            format!("{name} = [{}]", entries.join(", "))
+        }
+    }
+}
+
 /// `__getstate__` of every learner: (weights, diverged, generators, steps, layout).
 pub(crate) fn state_tuple<'py>(py: Python<'py>, s: &SavedState) -> PyResult<Bound<'py, PyTuple>> {
     // `new_with` reports a failed allocation as MemoryError (`new` would panic).

@@ -10,7 +10,9 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::common::{PyLearnResult, array, learn_loop, matrices, matrices_arg, result};
+use super::common::{
+    PyLearnResult, array, learn_loop, matrices, matrices_arg, result, row_of, values,
+};
 use crate::learners::linear_quadratic::{Algorithm, Config, Learners, Method, Phi};
 use crate::learners::{Batched, Reading};
 use crate::python::convert::{real_arg, real_shaped, real_vector};
@@ -323,30 +325,37 @@ pub(super) fn value<'py>(
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let x = states_arg("x", x, l)?;
     let v = no_panic(|| l.value(&x))?.map_err(value_error)?;
-    Ok(array(py, v))
+    let n = dims(l).1;
+    values(py, "the value V(x)", v, |i| row_of("x", &x, n, i))
 }
 
-/// A(x, u) (or Q(x, u)) for every system, (n_systems,).
+/// A(x, u) (or Q(x, u)) for every system, (n_systems,): `what` names it.
 pub(super) fn advantage<'py>(
     py: Python<'py>,
+    what: &str,
     l: &Learners,
     x: &Bound<'py, PyAny>,
     u: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (x, u) = (states_arg("x", x, l)?, actions_arg("u", u, l)?);
     let v = no_panic(|| l.advantage(&x, &u))?.map_err(value_error)?;
-    Ok(array(py, v))
+    let (_, n, m) = dims(l);
+    values(py, what, v, |i| {
+        format!("{}, {}", row_of("x", &x, n, i), row_of("u", &u, m, i))
+    })
 }
 
-/// A (or Q) at the greedy action for every system, (n_systems,).
+/// A (or Q) at the greedy action for every system, (n_systems,): `what` names it.
 pub(super) fn advantage_ref<'py>(
     py: Python<'py>,
+    what: &str,
     l: &Learners,
     x: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let x = states_arg("x", x, l)?;
     let v = no_panic(|| l.advantage_ref(&x))?.map_err(value_error)?;
-    Ok(array(py, v))
+    let n = dims(l).1;
+    values(py, what, v, |i| row_of("x", &x, n, i))
 }
 
 /// K_hat = Wa_uu^-1 Wa_ux of every system, (n_systems, m, n).
