@@ -30,6 +30,11 @@ CASES = {
     "__getstate__": (BIG_LEARNER + "learners.__getstate__()", "n_systems = 100000"),
     "pickle.dumps": (BIG_LEARNER + "pickle.dumps(learners)", "n_systems = 100000"),
     "LinearQuadraticVectorEnv": ("au.LinearQuadraticVectorEnv(2 * 10**7)", "num_envs = 20000000"),
+    # A state's bytes are copied before they are checked: 2.3 GB, and a copy, do not fit.
+    "__setstate__": (
+        "au.AdvantageUpdating(2).__setstate__((bytes(2_300_000_000), b'', b'', 0, ''))",
+        "state = 2300000000",
+    ),
 }
 
 

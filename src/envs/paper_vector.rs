@@ -635,8 +635,9 @@ fn first_pass<A: Copy + Into<f64>>(
 
 impl PaperVectorEnv {
     /// Everything that changes as the batch runs, for pickling ([`VectorEnvState`]).
-    pub fn save(&self) -> VectorEnvState {
+    pub fn save(&self) -> Result<VectorEnvState, ParamError> {
         VectorEnvState::new(
+            1,
             self.x.iter().copied(),
             self.steps.iter().copied(),
             &self.status,
@@ -1015,10 +1016,10 @@ mod tests {
             for t in 0..5 {
                 step(&mut a, &actions(t, n));
             }
-            let saved = a.save();
+            let saved = a.save().unwrap();
             let mut b = PaperVectorEnv::new(config(), n, mode, 999).unwrap();
             b.restore(&saved).unwrap();
-            assert_eq!(b.save(), saved);
+            assert_eq!(b.save().unwrap(), saved);
             for t in 5..30 {
                 if mode == AutoresetMode::Disabled {
                     let done: Vec<bool> = a.status().iter().map(|&s| s == Status::Done).collect();
@@ -1048,7 +1049,7 @@ mod tests {
         let mut x = vec![0.0; n];
         v.reset(None, None, &mut x).unwrap();
         step(&mut v, &[0.1, 0.2, 0.3]);
-        let good = v.save();
+        let good = v.save().unwrap();
         let bytes_x = |xs: [f64; 3]| xs.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
         let bytes_steps = |s: [u64; 3]| s.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
         let mut cases: Vec<(VectorEnvState, &str)> = vec![];
@@ -1094,7 +1095,7 @@ mod tests {
         cases.push((c, "num_threads must be >= 1"));
         for (bad, want) in cases {
             let mut w = PaperVectorEnv::new(config(), n, AutoresetMode::NextStep, 77).unwrap();
-            let before = w.save();
+            let before = w.save().unwrap();
             let err = w.restore(&bad).unwrap_err();
             assert!(
                 err.message.contains(want),
@@ -1102,7 +1103,11 @@ mod tests {
                 err.message
             );
             assert_eq!(err.name, "state");
-            assert_eq!(w.save(), before, "a refused restore must change nothing");
+            assert_eq!(
+                w.save().unwrap(),
+                before,
+                "a refused restore must change nothing"
+            );
         }
         // A finished episode cannot be restored in SameStep mode, where none persists.
         let mut done = good.clone();
@@ -1163,9 +1168,9 @@ mod tests {
                 let rb = run(&mut |u, o| b.step(u, o).unwrap(), t);
                 assert_eq!(ra, rb, "{mode:?} t={t}");
             }
-            assert_eq!(a.save().x, b.save().x);
-            assert_eq!(a.save().rng, b.save().rng);
-            assert_eq!(a.save().status, b.save().status);
+            assert_eq!(a.save().unwrap().x, b.save().unwrap().x);
+            assert_eq!(a.save().unwrap().rng, b.save().unwrap().rng);
+            assert_eq!(a.save().unwrap().status, b.save().unwrap().status);
         }
     }
 }

@@ -11,6 +11,7 @@ use std::fmt;
 
 use super::episode::{Episode, EpisodeConfig, EpisodeSystem};
 use crate::error::ParamError;
+use crate::memory;
 
 /// gymnasium's `AutoresetMode`, named by its values ("NextStep", "SameStep", "Disabled").
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -368,21 +369,29 @@ fn le_words<const N: usize>(bytes: &[u8]) -> impl Iterator<Item = [u8; N]> + '_ 
 }
 
 impl VectorEnvState {
-    /// The state of sub-environments given one after another.
+    /// The state of sub-environments given one after another, `n` coordinates each, or an
+    /// error naming num_envs when its bytes cannot be allocated.
     pub(crate) fn new(
+        n: usize,
         x: impl Iterator<Item = f64>,
         steps: impl Iterator<Item = u64>,
         status: &[Status],
         rng: impl Iterator<Item = [u8; 32]>,
         num_threads: usize,
-    ) -> Self {
-        Self {
-            x: x.flat_map(f64::to_le_bytes).collect(),
-            steps: steps.flat_map(u64::to_le_bytes).collect(),
-            status: status.iter().map(|&s| s as u8).collect(),
-            rng: rng.flatten().collect(),
+    ) -> Result<Self, ParamError> {
+        let num = status.len();
+        let bytes = |per: usize| memory::try_buffer("num_envs", num, num.saturating_mul(per));
+        let (mut xs, mut ss, mut rs) = (bytes(8 * n)?, bytes(8)?, bytes(32)?);
+        xs.extend(x.flat_map(f64::to_le_bytes));
+        ss.extend(steps.flat_map(u64::to_le_bytes));
+        rs.extend(rng.flatten());
+        Ok(Self {
+            x: xs,
+            steps: ss,
+            status: memory::try_collect("num_envs", num, status.iter().map(|&s| s as u8))?,
+            rng: rs,
             num_threads,
-        }
+        })
     }
 
     /// The first check of a restore into `num` sub-environments of `n` coordinates: every
@@ -615,8 +624,9 @@ impl<S: EpisodeSystem> VectorEnv<S> {
 
     /// Everything needed to continue exactly where the batch is ([`VectorEnvState`];
     /// `num_threads` is 1: it steps on one).
-    pub fn save(&self) -> VectorEnvState {
+    pub fn save(&self) -> Result<VectorEnvState, ParamError> {
         VectorEnvState::new(
+            self.config.system.zero_state().as_ref().len(),
             self.envs.iter().flat_map(|e| e.x().iter().copied()),
             self.envs.iter().map(Episode::steps),
             &self.status,

@@ -79,6 +79,7 @@ use super::checks::{check_explore_prob, check_n_systems, check_noise, check_rate
 use super::stopping::Stop;
 use super::streams::{N_STREAMS, STREAM_ACT, STREAM_NOISE, STREAM_NORMALIZE, STREAM_PROTOCOL};
 use crate::error::ParamError;
+use crate::memory;
 use crate::rng::{self, Generator};
 use crate::systems::{Interrupt, LinearQuadratic};
 use residual::{Step, Traces};
@@ -1025,7 +1026,7 @@ impl Learners {
         let mut greedy = self.greedy();
         let p = self.config.explore_prob;
         let mut zg = vec![0.0; n + m];
-        let mut out = Vec::with_capacity(self.n_systems() * m);
+        let mut out = memory::try_buffer("n_systems", self.n_systems(), self.n_systems() * m)?;
         let Split {
             weights: [wa, ..],
             streams,
@@ -1055,9 +1056,12 @@ impl Learners {
         let n = self.dims().0;
         self.check_rows("x", x, n, "state")?;
         let nv = n_weights(n);
-        Ok((0..self.n_systems())
-            .map(|i| quadratic(&self.wv()[i * nv..(i + 1) * nv], &x[i * n..(i + 1) * n]))
-            .collect())
+        let ns = self.n_systems();
+        memory::try_collect(
+            "n_systems",
+            ns,
+            (0..ns).map(|i| quadratic(&self.wv()[i * nv..(i + 1) * nv], &x[i * n..(i + 1) * n])),
+        )
     }
 
     /// A(x, u) = z'Wa z for every system (Q(x, u) for Q-learning).
@@ -1067,13 +1071,13 @@ impl Learners {
         self.check_rows("u", u, m, "action")?;
         let na = n_weights(n + m);
         let mut z = vec![0.0; n + m];
-        Ok((0..self.n_systems())
-            .map(|i| {
-                z[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
-                z[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
-                quadratic(&self.wa()[i * na..(i + 1) * na], &z)
-            })
-            .collect())
+        let ns = self.n_systems();
+        let values = (0..ns).map(|i| {
+            z[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
+            z[n..].copy_from_slice(&u[i * m..(i + 1) * m]);
+            quadratic(&self.wa()[i * na..(i + 1) * na], &z)
+        });
+        memory::try_collect("n_systems", ns, values)
     }
 
     /// A_ref(x) (eq. 10) for every system: A at the greedy action of the learner's reading
@@ -1084,14 +1088,14 @@ impl Learners {
         let na = n_weights(n + m);
         let mut greedy = self.greedy();
         let mut zg = vec![0.0; n + m];
-        Ok((0..self.n_systems())
-            .map(|i| {
-                let wa = &self.wa()[i * na..(i + 1) * na];
-                zg[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
-                greedy.action(wa, &mut zg);
-                quadratic(wa, &zg)
-            })
-            .collect())
+        let ns = self.n_systems();
+        let values = (0..ns).map(|i| {
+            let wa = &self.wa()[i * na..(i + 1) * na];
+            zg[..n].copy_from_slice(&x[i * n..(i + 1) * n]);
+            greedy.action(wa, &mut zg);
+            quadratic(wa, &zg)
+        });
+        memory::try_collect("n_systems", ns, values)
     }
 
     /// Sets A's (or Q's) weights from symmetric matrices, n_systems x (n+m) x (n+m) row by

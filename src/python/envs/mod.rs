@@ -269,7 +269,7 @@ macro_rules! batch_methods {
                 /// (x, steps, status, generators, threads), x with n coordinates per
                 /// sub-environment.
                 fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-                    super::state_tuple(py, &self.env.lock()?.save())
+                    super::state_tuple(py, &self.env.lock()?.save().map_err(super::super::value_error)?)
                 }
                 /// Restores a `__getstate__`, all or nothing, with the checks of constructed
                 /// state.
