@@ -79,16 +79,17 @@ def check(x, u):
 
 def test_broadcast_batches_that_do_not_fit_raise_memory_error_not_abort() -> None:
     # Under a 4 GiB address-space limit: the issue's case (10**10 rows, 160 GB), sizes
-    # beyond the address space (2**80 rows), and valid sizes just too big (3e8 rows, a
-    # 4.5 GiB copy of x), all from views that cost nothing.
+    # beyond the address space (2**80 rows), and valid sizes just too big (6e8 rows, a
+    # 4.5 GiB result; the rows are read from the views, never copied), all from views that
+    # cost nothing.
     code = (
         BATCH_CALLS
         + """
 check(np.zeros((10**5, 1, 2)), np.zeros((10**5, 1)))
 check(np.broadcast_to(0.0, (2**40, 1, 2)), np.broadcast_to(0.0, (2**40, 1)))
-check(np.broadcast_to(0.0, (3 * 10**8, 2)), np.broadcast_to(0.0, (3 * 10**8, 1)))
+check(np.broadcast_to(0.0, (6 * 10**8, 2)), np.broadcast_to(0.0, (6 * 10**8, 1)))
 check(np.broadcast_to(0.0, (2**45, 2)), None)
-check(np.broadcast_to(0.0, (3 * 10**8, 2)), None)
+check(np.broadcast_to(0.0, (6 * 10**8, 2)), None)
 print("done", flush=True)
 """
     )
@@ -99,7 +100,9 @@ print("done", flush=True)
     assert len(lines) == 17 and all("MemoryError" in line for line in lines[:-1]), p.stdout
 
 
-def test_memory_error_names_the_argument() -> None:
+def test_memory_error_names_the_result() -> None:
+    # The result (10**10 values) is the one buffer: the rows of x and u are read from the
+    # arguments as they are, never copied broadcast.
     code = (
         BATCH_CALLS
         + """
@@ -111,8 +114,7 @@ except MemoryError as e:
     )
     p = run_python(code)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.startswith("x (as rows broadcast against the other argument), a float64 ")
-    assert "shape (100000, 100000, 2)" in p.stdout
+    assert p.stdout.startswith("the result, a float64 array of shape (100000, 100000), needs")
 
 
 def test_batches_that_fit_are_unchanged() -> None:

@@ -1,7 +1,7 @@
 //! Bindings of the n-dimensional linear quadratic problem (`crate::systems::linear_quadratic`).
 
 use nalgebra::DMatrix;
-use ndarray::{ArrayD, ArrayViewD, IxDyn};
+use ndarray::{ArrayD, IxDyn};
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArrayDyn};
 use pyo3::exceptions::{PyMemoryError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -73,13 +73,6 @@ pub(crate) fn to_numpy<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyA
     out
 }
 
-/// States (and actions) as rows: the broadcast leading shape and the contiguous rows.
-struct Rows {
-    lead: Vec<usize>,
-    x: Vec<f64>,
-    u: Vec<f64>,
-}
-
 fn lead_shape(name: &str, shape: &[usize], width: usize, what: &str) -> PyResult<Vec<usize>> {
     match shape.split_last() {
         Some((&w, lead)) if w == width => Ok(lead.to_vec()),
@@ -116,24 +109,18 @@ fn full_shape(lead: &[usize], width: Option<usize>) -> Vec<usize> {
     shape
 }
 
-/// Room for a float64 array of `shape` (the copy of argument `name`, or the result), or
-/// the MemoryError numpy raises for an array that does not fit: the size is computed with
-/// checked arithmetic and allocated fallibly, since a broadcast can be far larger than its
-/// inputs.
-fn buffer(name: &'static str, shape: &[usize]) -> PyResult<Vec<f64>> {
+/// Room for a float64 result of `shape`, or the MemoryError numpy raises for an array that
+/// does not fit: the size is computed with checked arithmetic and allocated fallibly, since
+/// a broadcast result can be far larger than its inputs.
+fn buffer(shape: &[usize]) -> PyResult<Vec<f64>> {
     let fail = |bytes: Option<usize>| {
         let size = match bytes {
             Some(b) => format!("{:.3} GiB", b as f64 / (1u64 << 30) as f64),
             None => "more than the address space".to_string(),
         };
-        let what = if name == "result" {
-            "the result".to_string()
-        } else {
-            format!("{name} (as rows broadcast against the other argument)")
-        };
         PyMemoryError::new_err(format!(
-            "{what}, a float64 array of shape {}, needs more memory than can be allocated \
-             ({size})",
+            "the result, a float64 array of shape {}, needs more memory than can be \
+             allocated ({size})",
             shape_str(shape)
         ))
     };
@@ -141,57 +128,41 @@ fn buffer(name: &'static str, shape: &[usize]) -> PyResult<Vec<f64>> {
     let Some(len) = len else {
         return Err(fail(None));
     };
-    crate::memory::try_with_capacity::<f64>(name, len)
+    crate::memory::try_with_capacity::<f64>("result", len)
         .map_err(|_| fail(len.checked_mul(size_of::<f64>())))
 }
 
-/// Fills `out` (allocated by [`buffer`]) with the rows of `a` broadcast to `lead` x
-/// `width`, in row-major order.
-fn fill(out: &mut Vec<f64>, a: &ArrayViewD<'_, f64>, lead: &[usize], width: usize) {
-    let shape = full_shape(lead, Some(width));
-    out.extend(
-        a.broadcast(IxDyn(&shape))
-            .expect("the shape is a broadcast")
-            .iter()
-            .copied(),
-    );
+/// The rows of a broadcast view in row-major order: slices of it when it is contiguous
+/// (an array as given), else its lanes (a broadcast, e.g. `np.broadcast_to`'s zero strides).
+enum RowIter<'a> {
+    Slices(std::slice::ChunksExact<'a, f64>),
+    Lanes(ndarray::iter::LanesIter<'a, f64, IxDyn>),
 }
 
-/// The rows of x (and u) broadcast together, and room for the result (`width` values per
-/// row, or one): every buffer is allocated before anything is read, so that a batch too
-/// large to allocate is refused at once, however cheap its views.
-fn rows(
-    sys: &LinearQuadratic,
-    x: &Bound<'_, PyAny>,
-    u: Option<&Bound<'_, PyAny>>,
-    width: Option<usize>,
-) -> PyResult<(Rows, Vec<f64>)> {
-    let (n, m) = (sys.n_states(), sys.n_actions());
-    let x = batch_arg("x", x)?;
-    let xv = x.as_array();
-    let xl = lead_shape("x", xv.shape(), n, "state")?;
-    let u = u.map(|u| batch_arg("u", u)).transpose()?;
-    let uv = u.as_ref().map(|u| u.as_array());
-    let lead = match &uv {
-        None => xl,
-        Some(uv) => {
-            let ul = lead_shape("u", uv.shape(), m, "action")?;
-            broadcast(&xl, &ul)?
+impl<'a> RowIter<'a> {
+    fn new(a: &'a ndarray::ArrayViewD<'a, f64>, width: usize) -> Self {
+        match a.as_slice() {
+            Some(s) => RowIter::Slices(s.chunks_exact(width)),
+            None => RowIter::Lanes(a.rows().into_iter()),
         }
-    };
-    let mut xs = buffer("x", &full_shape(&lead, Some(n)))?;
-    let mut us = match uv {
-        Some(_) => buffer("u", &full_shape(&lead, Some(m)))?,
-        None => Vec::new(),
-    };
-    let out = buffer("result", &full_shape(&lead, width))?;
-    check_finite("x", &xv)?;
-    fill(&mut xs, &xv, &lead, n);
-    if let Some(uv) = &uv {
-        check_finite("u", uv)?;
-        fill(&mut us, uv, &lead, m);
     }
-    Ok((Rows { lead, x: xs, u: us }, out))
+
+    /// Copies the next row into `dst` (the caller reads exactly as many rows as there are).
+    fn next_into(&mut self, dst: &mut [f64]) {
+        match self {
+            RowIter::Slices(rows) => dst.copy_from_slice(rows.next().expect("a row per row")),
+            RowIter::Lanes(rows) => {
+                let row = rows.next().expect("a row per row");
+                dst.iter_mut().zip(row).for_each(|(d, &v)| *d = v);
+            }
+        }
+    }
+}
+
+/// Rows of a batch method per chunk: about 2^20 multiply-adds (a millisecond or so) at
+/// any n and m, so that a long batch, however cheap its input views, stops on Ctrl-C.
+fn chunk_rows(n: usize, m: usize) -> usize {
+    ((1usize << 20) / (n * (n + m)).max(1)).max(1)
 }
 
 fn run<T: Send>(py: Python<'_>, len: usize, f: impl FnOnce() -> T + Send) -> T {
@@ -244,28 +215,73 @@ impl PyLinearQuadratic {
         f: impl Fn(&LinearQuadratic, &[f64], &[f64], &mut [f64]) + Send + Sync,
     ) -> PyResult<Bound<'py, PyAny>> {
         let s = &self.0;
-        let (r, mut out) = rows(s, x, u, width)?;
         let (n, m) = (s.n_states(), s.n_actions());
-        let len = r.x.len() / n;
-        let w = width.unwrap_or(1);
-        out.resize(len * w, 0.0);
-        let out = run(py, len, || {
-            for i in 0..len {
-                let ui = if r.u.is_empty() {
-                    &[][..]
-                } else {
-                    &r.u[i * m..(i + 1) * m]
-                };
-                f(
-                    s,
-                    &r.x[i * n..(i + 1) * n],
-                    ui,
-                    &mut out[i * w..(i + 1) * w],
-                );
+        let x = batch_arg("x", x)?;
+        let xv = x.as_array();
+        let xl = lead_shape("x", xv.shape(), n, "state")?;
+        let u = u.map(|u| batch_arg("u", u)).transpose()?;
+        let uv = u.as_ref().map(|u| u.as_array());
+        let lead = match &uv {
+            None => xl,
+            Some(uv) => {
+                let ul = lead_shape("u", uv.shape(), m, "action")?;
+                broadcast(&xl, &ul)?
             }
-            out
+        };
+        // The result is the one buffer (allocated before anything is read, so that a
+        // batch too large is refused at once): the rows are read from the broadcast views
+        // one at a time, as the 1-D classes read their elements, never copied whole.
+        let mut out = buffer(&full_shape(&lead, width))?;
+        let xb = xv
+            .broadcast(IxDyn(&full_shape(&lead, Some(n))))
+            .expect("the shape is a broadcast");
+        let ub = uv.as_ref().map(|uv| {
+            uv.broadcast(IxDyn(&full_shape(&lead, Some(m))))
+                .expect("the shape is a broadcast")
         });
-        into_py(py, shaped(&r.lead, width, out))
+        let mut x_rows = RowIter::new(&xb, n);
+        let mut u_rows = ub.as_ref().map(|ub| RowIter::new(ub, m));
+        let len: usize = lead.iter().product();
+        let w = width.unwrap_or(1);
+        let (mut xi, mut ui, mut oi) = (vec![0.0; n], vec![0.0; m], vec![0.0; w]);
+        let chunk = chunk_rows(n, m);
+        let mut done = 0;
+        while done < len {
+            let k = chunk.min(len - done);
+            // Each row is checked as it is read (a pass of its own over a broadcast view
+            // cost seconds that Ctrl-C could not stop).
+            let non_finite = run(py, len, || {
+                for _ in 0..k {
+                    x_rows.next_into(&mut xi);
+                    if !xi.iter().all(|v| v.is_finite()) {
+                        return Some("x");
+                    }
+                    let ur = match u_rows.as_mut() {
+                        Some(rows) => {
+                            rows.next_into(&mut ui);
+                            if !ui.iter().all(|v| v.is_finite()) {
+                                return Some("u");
+                            }
+                            &ui[..]
+                        }
+                        None => &[][..],
+                    };
+                    f(s, &xi, ur, &mut oi);
+                    out.extend_from_slice(&oi);
+                }
+                None
+            });
+            if let Some(name) = non_finite {
+                return Err(PyValueError::new_err(format!(
+                    "{name} must be finite, but it contains NaN or inf"
+                )));
+            }
+            done += k;
+            if done < len {
+                py.check_signals()?;
+            }
+        }
+        into_py(py, shaped(&lead, width, out))
     }
 }
 
