@@ -28,6 +28,9 @@ from gymnasium.wrappers import TimeLimit
 
 __all__ = ["TimeStep"]
 
+# The most steps a re-timed episode may take (a TimeLimit's count, an int64 elsewhere).
+_MAX_STEPS = 2.0**63
+
 
 class TimeStep(gymnasium.Wrapper[Any, Any, Any, Any], gymnasium.utils.RecordConstructorArgs):
     """Run ``env`` with a time step of ``dt`` seconds (see the module docstring).
@@ -58,21 +61,36 @@ class TimeStep(gymnasium.Wrapper[Any, Any, Any, Any], gymnasium.utils.RecordCons
         dt = float(dt)
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+        if not isinstance(attr, str):
+            raise TypeError(f"attr must be a str (an attribute name), got {type(attr).__name__}")
         base = env.unwrapped
         native = getattr(base, attr, None)
-        if isinstance(native, bool) or not isinstance(native, numbers.Real) or native <= 0:
+        if (
+            isinstance(native, bool)
+            or not isinstance(native, numbers.Real)
+            or not (0 < native < math.inf)
+        ):
             raise ValueError(
                 f"{type(base).__name__} has no positive time step attribute {attr!r}: "
                 "TimeStep needs an environment that integrates with a fixed step (pass attr= "
                 "to name it)"
             )
+        limit = _find_time_limit(env)
+        if limit is not None:
+            # The re-timed episode's step count must be a count: a dt so small that the
+            # same physical time takes more than 2**63 steps would never end.
+            time = limit._max_episode_steps * float(native)
+            if not time / dt < _MAX_STEPS:
+                raise ValueError(
+                    f"dt must be >= {time / _MAX_STEPS:.6g} for this environment: an episode "
+                    f"of {time:g} s would take more than 2**63 steps at dt = {dt!r}"
+                )
         self._attr = attr
         self._native_dt = float(native)
         self._dt = dt
         self._reward_scale = dt / self._native_dt
         setattr(base, attr, dt)
         self._episode_time: float | None = None
-        limit = _find_time_limit(env)
         if limit is not None:
             native_steps = limit._max_episode_steps
             self._episode_time = native_steps * self._native_dt
