@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Mapping
 from typing import Any, ClassVar, Literal, TypeVar
 
 import numpy as np
@@ -62,6 +63,30 @@ def _dt(value: object) -> float:
     if not low <= dt <= high:
         raise ValueError(f"dt must be in [{low:g}, {high:g}] seconds, got {dt:g}")
     return dt
+
+
+def _rate(name: str, value: object) -> None:
+    """A learning rate: a schedule (a callable of the progress remaining), or a real number
+    finite and > 0 (in 1/second: DAU scales it by dt)."""
+    if not callable(value):
+        _positive(name, value)
+
+
+def _check_args(seed: object, action_noise: object, policy_kwargs: object) -> None:
+    """The arguments SB3 passes on unchecked, refused here naming them: otherwise a bad one
+    fails later as NumPy's or torch's error, or not at all."""
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+            raise TypeError(f"seed must be an integer or None, got {type(seed).__name__}")
+        if not 0 <= int(seed) < 2**32:
+            raise ValueError(f"seed must be in [0, 2**32), got {seed!r}")
+    if action_noise is not None and not isinstance(action_noise, ActionNoise):
+        raise TypeError(
+            f"action_noise must be an stable_baselines3 ActionNoise or None, got "
+            f"{type(action_noise).__name__}"
+        )
+    if policy_kwargs is not None and not isinstance(policy_kwargs, Mapping):
+        raise TypeError(f"policy_kwargs must be a dict or None, got {type(policy_kwargs).__name__}")
 
 
 def _count(name: str, value: object, low: int, default_ok: bool = False) -> int | None:
@@ -229,6 +254,10 @@ class DAU(OffPolicyAlgorithm):
         _count("batch_size", batch_size, 1)
         _count("buffer_size", buffer_size, 1)
         n_steps = _count("n_steps", n_steps, 1)
+        _rate("learning_rate", learning_rate)
+        if actor_learning_rate is not None:
+            _rate("actor_learning_rate", actor_learning_rate)
+        _check_args(seed, action_noise, policy_kwargs)
         super().__init__(
             policy,
             env,
