@@ -59,3 +59,12 @@ def test_large_but_representable_values_are_returned() -> None:
     assert np.all(np.isfinite(au.AdvantageUpdating(2, seed=1).value(np.full(2, 1e150))))
     # act saturates at the action bound instead of overflowing.
     assert np.all(np.abs(learner.act(np.full((2, 2), BIG))) <= 1.0)
+
+
+def test_advantage_learning_act_names_explore_as_the_other_learners_do() -> None:
+    di = au.LinearQuadratic.preset("double_integrator", dt=0.1)
+    x = np.zeros((2, 2))
+    for learner in (au.AdvantageLearning(2, system=di), au.QLearning(2, system=di)):
+        for bad in (0.0, 1, "yes", None):
+            with pytest.raises(TypeError, match=r"^explore must be a bool \(True or False\)"):
+                learner.act(x, explore=bad)

@@ -92,7 +92,7 @@ impl PyAdvantageLearning {
         &self,
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
-        explore: bool,
+        #[pyo3(from_py_with = crate::python::args::explore)] explore: bool,
     ) -> PyResult<Bound<'py, PyAny>> {
         lq::act(py, &mut *self.0.lock()?, x, explore)
     }
