@@ -11,6 +11,7 @@ use std::fmt;
 
 use super::episode::{Episode, EpisodeConfig, EpisodeSystem};
 use crate::error::ParamError;
+use crate::memory;
 
 /// gymnasium's `AutoresetMode`, named by its values ("NextStep", "SameStep", "Disabled").
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -338,14 +339,17 @@ pub(crate) struct SavedEnv {
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct SavedLimits {
     pub x_bound: f64,
+    /// [`EpisodeSystem::one_step_reach`] of `x_bound`: where a finished episode can be.
+    pub reach: f64,
     pub max_steps: Option<u64>,
     pub mode: AutoresetMode,
 }
 
-impl<S> From<(&EpisodeConfig<S>, AutoresetMode)> for SavedLimits {
+impl<S: EpisodeSystem> From<(&EpisodeConfig<S>, AutoresetMode)> for SavedLimits {
     fn from((config, mode): (&EpisodeConfig<S>, AutoresetMode)) -> Self {
         Self {
             x_bound: config.x_bound,
+            reach: config.system.one_step_reach(config.x_bound),
             max_steps: config.max_episode_steps,
             mode,
         }
@@ -365,21 +369,29 @@ fn le_words<const N: usize>(bytes: &[u8]) -> impl Iterator<Item = [u8; N]> + '_ 
 }
 
 impl VectorEnvState {
-    /// The state of sub-environments given one after another.
+    /// The state of sub-environments given one after another, `n` coordinates each, or an
+    /// error naming num_envs when its bytes cannot be allocated.
     pub(crate) fn new(
+        n: usize,
         x: impl Iterator<Item = f64>,
         steps: impl Iterator<Item = u64>,
         status: &[Status],
         rng: impl Iterator<Item = [u8; 32]>,
         num_threads: usize,
-    ) -> Self {
-        Self {
-            x: x.flat_map(f64::to_le_bytes).collect(),
-            steps: steps.flat_map(u64::to_le_bytes).collect(),
-            status: status.iter().map(|&s| s as u8).collect(),
-            rng: rng.flatten().collect(),
+    ) -> Result<Self, ParamError> {
+        let num = status.len();
+        let bytes = |per: usize| memory::try_buffer("num_envs", num, num.saturating_mul(per));
+        let (mut xs, mut ss, mut rs) = (bytes(8 * n)?, bytes(8)?, bytes(32)?);
+        xs.extend(x.flat_map(f64::to_le_bytes));
+        ss.extend(steps.flat_map(u64::to_le_bytes));
+        rs.extend(rng.flatten());
+        Ok(Self {
+            x: xs,
+            steps: ss,
+            status: memory::try_collect("num_envs", num, status.iter().map(|&s| s as u8))?,
+            rng: rs,
             num_threads,
-        }
+        })
     }
 
     /// The first check of a restore into `num` sub-environments of `n` coordinates: every
@@ -451,6 +463,7 @@ pub(crate) fn check_saved_env(
 ) -> Result<Status, ParamError> {
     let SavedLimits {
         x_bound: bound,
+        reach,
         max_steps,
         mode,
     } = limits;
@@ -465,6 +478,12 @@ pub(crate) fn check_saved_env(
         return Err(bad(format!("x must be finite, got {v}")));
     }
     let outside = x.iter().find(|v| v.abs() > bound);
+    // Never reset: the zeros of construction, inside the bound.
+    if let (Status::NeedsReset, Some(v)) = (s, outside) {
+        return Err(bad(format!(
+            "never reset, so |x| <= x_bound = {bound:e}, got x = {v:e}"
+        )));
+    }
     match s {
         Status::NeedsReset if steps != 0 => {
             return Err(bad(format!("never reset, so steps must be 0, got {steps}")));
@@ -503,6 +522,13 @@ pub(crate) fn check_saved_env(
             )));
         }
         _ => {}
+    }
+    // A finished episode is one step beyond the bound at most.
+    if let Some(v) = x.iter().find(|v| v.abs() > reach) {
+        return Err(bad(format!(
+            "a finished episode has |x| <= {reach:e}, the farthest one step reaches from \
+             [-x_bound, x_bound] (x_bound = {bound:e}), got x = {v:e}"
+        )));
     }
     if rng_state.iter().all(|&b| b == 0) {
         return Err(bad(
@@ -598,8 +624,9 @@ impl<S: EpisodeSystem> VectorEnv<S> {
 
     /// Everything needed to continue exactly where the batch is ([`VectorEnvState`];
     /// `num_threads` is 1: it steps on one).
-    pub fn save(&self) -> VectorEnvState {
+    pub fn save(&self) -> Result<VectorEnvState, ParamError> {
         VectorEnvState::new(
+            self.config.system.zero_state().as_ref().len(),
             self.envs.iter().flat_map(|e| e.x().iter().copied()),
             self.envs.iter().map(Episode::steps),
             &self.status,

@@ -94,7 +94,7 @@ impl PyAdvantageLearning {
         &self,
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
-        explore: bool,
+        #[pyo3(from_py_with = crate::python::args::explore)] explore: bool,
     ) -> PyResult<Bound<'py, PyAny>> {
         lq::act(py, &mut *self.0.lock()?, x, explore)
     }
@@ -106,7 +106,7 @@ impl PyAdvantageLearning {
         x: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        lq::advantage(py, &*self.0.lock()?, x, u)
+        lq::advantage(py, super::classes::A, &*self.0.lock()?, x, u)
     }
 
     /// V(x) = A_max(x) = A(x, u*(x)), at the learner's greedy action.
@@ -115,7 +115,7 @@ impl PyAdvantageLearning {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        lq::advantage_ref(py, &*self.0.lock()?, x)
+        lq::advantage_ref(py, "the value V(x) = max_u A(x, u)", &*self.0.lock()?, x)
     }
 
     #[getter]
