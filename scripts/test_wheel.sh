@@ -6,14 +6,15 @@
 # in scripts/test.sh already and exercise no code the tests do not: they are not run twice.
 # Nor are the tests of pure-Python layers whose code is the same file in the wheel and in
 # the checkout, which scripts/test.sh ran against the same compiled core: the deep learners
-# (torch; test_sb3, test_dau, test_dau_saturation, test_deep_protocol and the port of SB3's
-# suites over DAU, test_peer_conventions_dau),
-# the experiments, the mean field and the reproduction (test_experiments, test_meanfield,
-# test_reproduce, test_lq_experiment, test_qlearning_protocol), the plots (test_plotting),
-# the documentation's code blocks (test_docs) and the NumPy benchmark's check
-# (test_bench_lq). What runs here is every test of the compiled core and of what the wheel itself must get right:
-# its stubs (stubtest), the README's wheel commands, the environments, learners, hardening,
-# fuzzing and Ctrl-C.
+# and TimeStep (torch; test_sb3, test_dau, test_dau_saturation, test_deep_protocol,
+# test_hardening_dau, test_hardening_timestep and the port of SB3's suites over DAU,
+# test_peer_conventions_dau), the experiments, the mean field and the reproduction
+# (test_experiments, test_meanfield, test_reproduce, test_lq_experiment,
+# test_qlearning_protocol), the plots (test_plotting), the documentation's code blocks
+# (test_docs) and the NumPy benchmark's check (test_bench_lq). What runs here is every test
+# of the compiled core and of what the wheel itself must get right: its stubs (stubtest), the
+# README's wheel commands, the environments, learners, threads, hardening, fuzzing and Ctrl-C,
+# on every core except the tests that time a signal's handling, which run alone afterwards.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
@@ -46,7 +47,8 @@ mkdir "$work"
 cp -r tests pyproject.toml README.md "$work/"
 cd "$work"
 "$venv/bin/python" -c "import advantage_updating, sys; print('testing', advantage_updating.__file__)"
-skip=(test_sb3 test_dau test_dau_saturation test_deep_protocol test_peer_conventions_dau test_experiments test_meanfield test_reproduce
+skip=(test_sb3 test_dau test_dau_saturation test_deep_protocol test_hardening_dau
+  test_hardening_timestep test_peer_conventions_dau test_experiments test_meanfield test_reproduce
   test_lq_experiment test_qlearning_protocol test_plotting test_docs test_bench_lq)
 ignore=()
 for t in "${skip[@]}"; do ignore+=(--ignore "tests/$t.py"); done

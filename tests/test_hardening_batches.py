@@ -20,6 +20,7 @@ CALLS = {
 }
 
 
+@pytest.mark.serial
 @pytest.mark.parametrize("call", list(CALLS))
 def test_ctrl_c_stops_a_batch_of_broadcast_rows(call: str) -> None:
     body = f"""

@@ -155,6 +155,7 @@ except KeyboardInterrupt:
 """
 
 
+@pytest.mark.serial
 @pytest.mark.parametrize(
     ("make", "tol"),
     [
