@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Iterator
 
 import pytest
 
@@ -25,3 +26,15 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if "ci" in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.fixture
+def torch_one_thread() -> Iterator[None]:
+    """torch on one thread for the test: each test of the deep learners is small, and the
+    tests run on every core already (pytest-xdist); torch's own threads would contend."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

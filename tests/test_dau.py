@@ -34,12 +34,7 @@ from advantage_updating.wrappers import TimeStep
 EPISODE_TIME = 3.0
 
 
-@pytest.fixture(autouse=True)
-def one_thread() -> Any:
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 def small(**kw: Any) -> dict[str, Any]:

@@ -31,12 +31,7 @@ from advantage_updating.sb3 import DAU
 X = np.linspace(-0.9, 0.9, 7, dtype=np.float32)[:, None]
 
 
-@pytest.fixture(autouse=True)
-def one_thread() -> Any:
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 def env(dt: float = 0.1) -> LQREnv:

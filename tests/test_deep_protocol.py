@@ -19,13 +19,7 @@ import torch
 from advantage_updating.dau import ACTOR_RATE_RATIO, update_schedule
 from advantage_updating.experiments import deep
 
-
-@pytest.fixture(autouse=True)
-def one_thread() -> Any:
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 def model(**kw: Any) -> Any:

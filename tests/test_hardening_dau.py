@@ -31,12 +31,12 @@ CASES: list[tuple[str, Any, type, str]] = [
     ("reward", "nope", ValueError, "reward must be 'integral' or 'rate'"),
     ("reward", True, ValueError, "reward must be 'integral' or 'rate'"),
     *[
-        ("learning_rate", v, ValueError, "learning_rate must be finite and > 0")
-        for v in (NAN, INF, -1.0, 0)
+        ("learning_rate", v, ValueError, "learning_rate must be finite and >= 0")
+        for v in (NAN, INF, -1.0)
     ],
     ("learning_rate", True, TypeError, "learning_rate must be a real number"),
     ("learning_rate", "0.1", TypeError, "learning_rate must be a real number"),
-    ("actor_learning_rate", NAN, ValueError, "actor_learning_rate must be finite and > 0"),
+    ("actor_learning_rate", NAN, ValueError, "actor_learning_rate must be finite and >= 0"),
     ("actor_learning_rate", False, TypeError, "actor_learning_rate must be a real number"),
     *[
         ("optimizer_time", v, ValueError, "optimizer_time must be finite and > 0")

@@ -88,9 +88,12 @@ def default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def run_and_interrupt(body: str, delay: float = 0.3) -> tuple[float, int, str]:
+def interrupt(
+    body: str, delay: float = 0.3, timeout: float = 10.0
+) -> tuple[float, float, int, str, str]:
     """Starts ``body`` in a fresh interpreter, sends SIGINT ``delay`` seconds after it is in
-    its loop, and returns (seconds from the signal to the exit, exit code, stderr)."""
+    its loop (where it prints READY), and returns (the signal's time, the exit's time, both
+    of `time.monotonic`, which is the machine's clock; exit code, stdout, stderr)."""
     code = SETUP + textwrap.dedent(body).replace("READY", "print('ready', flush=True)")
     p = subprocess.Popen(
         [sys.executable, "-c", code],
@@ -104,12 +107,18 @@ def run_and_interrupt(body: str, delay: float = 0.3) -> tuple[float, int, str]:
         time.sleep(delay)
         start = time.monotonic()
         p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=10)
-        return time.monotonic() - start, p.returncode, err
+        out, err = p.communicate(timeout=timeout)
+        return start, time.monotonic(), p.returncode, out, err
     finally:
         if p.poll() is None:
             p.kill()
             p.communicate()
+
+
+def run_and_interrupt(body: str, delay: float = 0.3) -> tuple[float, int, str]:
+    """:func:`interrupt`'s (seconds from the signal to the exit, exit code, stderr)."""
+    start, end, code, _, err = interrupt(body, delay)
+    return end - start, code, err
 
 
 @pytest.mark.parametrize("case", list(LOOPS))

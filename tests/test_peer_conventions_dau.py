@@ -62,12 +62,7 @@ from advantage_updating.sb3 import DAU
 DAU_DT = 0.05
 
 
-@pytest.fixture(autouse=True)
-def _one_thread() -> Any:
-    before = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 def _has_dt(env: Any) -> bool:

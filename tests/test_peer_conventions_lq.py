@@ -362,12 +362,7 @@ def test_seeding(make: Callable[..., Any]) -> None:
 # -- stable-baselines3's algorithm suites, DAU beside TD3 and SAC ---------------------------
 
 
-@pytest.fixture(autouse=True)
-def _one_thread() -> Any:
-    before = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 TINY = dict(net_arch=[8])

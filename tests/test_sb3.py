@@ -19,7 +19,6 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-import torch
 from gymnasium.vector import AutoresetMode
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -215,14 +214,6 @@ def returns_against_optimal(model: BaseAlgorithm) -> np.ndarray:
     return np.array(ratios)
 
 
-@pytest.fixture
-def one_thread() -> Any:
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def check_learned(model: BaseAlgorithm) -> None:
     k1 = LQREnv(dt=DT).solution.k1
     k, residual = learned_gain(model)
@@ -238,7 +229,7 @@ def check_learned(model: BaseAlgorithm) -> None:
     assert ratios.mean() < 1.1, ratios
 
 
-@pytest.mark.usefixtures("one_thread")
+@pytest.mark.usefixtures("torch_one_thread")
 def test_sac_learns_the_optimal_controller_on_lqr_env() -> None:
     env = LQREnv(dt=DT, episode_time=EPISODE_TIME)
     model = SAC(
@@ -254,7 +245,7 @@ def test_sac_learns_the_optimal_controller_on_lqr_env() -> None:
     check_learned(model)
 
 
-@pytest.mark.usefixtures("one_thread")
+@pytest.mark.usefixtures("torch_one_thread")
 def test_ppo_learns_the_optimal_controller_on_the_vector_adapter() -> None:
     venv = make_vec_env(16, seed=0, dt=DT, episode_time=EPISODE_TIME)
     model = PPO(

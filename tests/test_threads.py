@@ -5,15 +5,11 @@ a threaded learn promptly and leaves the learner as a shorter run."""
 
 from __future__ import annotations
 
-import signal
-import subprocess
-import sys
-import textwrap
-import time
 from collections.abc import Callable
 from typing import Any
 
 import pytest
+from test_interrupt import interrupt
 
 import advantage_updating as au
 
@@ -132,16 +128,11 @@ def test_threads_1024_is_accepted() -> None:
     assert learner.learn(5, threads=1024).steps == 5
 
 
-def default_sigint() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 INTERRUPTED = """
 import time
-import advantage_updating as au
 make = lambda: {make}
 learner = make()
-print("ready", flush=True)
+READY
 try:
     learner.learn(10**9, {tol}threads=2)
 except KeyboardInterrupt:
@@ -169,27 +160,10 @@ except KeyboardInterrupt:
     ],
 )
 def test_ctrl_c_stops_a_threaded_learn_and_leaves_a_shorter_run(make: str, tol: str) -> None:
-    code = textwrap.dedent(INTERRUPTED.format(make=make, tol=tol))
-    p = subprocess.Popen(
-        [sys.executable, "-c", code],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        preexec_fn=default_sigint,
-    )
-    try:
-        assert p.stdout is not None and p.stdout.readline() == "ready\n"
-        time.sleep(0.5)
-        start = time.monotonic()
-        p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=120)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.communicate()
+    start, _, code, out, err = interrupt(INTERRUPTED.format(make=make, tol=tol), 0.5, 120)
     assert err.strip().splitlines()[-1].startswith("KeyboardInterrupt"), err
     assert out.startswith("shorter run"), (out, err)
-    assert p.returncode != 0
+    assert code != 0
     # From the signal to the KeyboardInterrupt (CLOCK_MONOTONIC is the machine's), not
     # counting the twin's rerun.
     seconds = float(out.split()[-1]) - start

@@ -67,9 +67,10 @@ def _dt(value: object) -> float:
 
 def _rate(name: str, value: object) -> None:
     """A learning rate: a schedule (a callable of the progress remaining), or a real number
-    finite and > 0 (in 1/second: DAU scales it by dt)."""
+    finite and >= 0 (in 1/second: DAU scales it by dt; 0 freezes that network, as SB3
+    allows)."""
     if not callable(value):
-        _positive(name, value)
+        _positive(name, value, allow_zero=True)
 
 
 def _check_args(seed: object, action_noise: object, policy_kwargs: object) -> None:
