@@ -167,14 +167,19 @@ def test_a_signal_during_the_commit_waits_until_every_file_is_in_place(
     def stop(*_: object) -> None:
         raise KeyboardInterrupt
 
-    old = signal.signal(signal.SIGTERM, stop)  # as the command line turns SIGTERM into a stop
+    # As the command line does: SIGTERM into a stop, SIGINT Python's own handler (a shell
+    # without job control, or a pytest-xdist worker, may have started the tests with SIGINT
+    # ignored).
+    old_term = signal.signal(signal.SIGTERM, stop)
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         monkeypatch.setattr(_results.os, "replace", replace_then_signal)
         with pytest.raises(KeyboardInterrupt), _results.staged(out, names) as staging:
             for name in names:
                 (staging / name).write_text("new")
     finally:
-        signal.signal(signal.SIGTERM, old)
+        signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
     assert sorted(p.name for p in out.iterdir()) == sorted(names)
     assert all((out / n).read_text() == "new" for n in names)
 
