@@ -54,7 +54,7 @@ import csv
 import math
 import os
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Executor
 from dataclasses import asdict, dataclass
 from functools import partial
@@ -658,6 +658,18 @@ def _configs_of(rows: Sequence[dict[str, Any]]) -> list[Config]:
     return sorted(order, key=order.__getitem__)
 
 
+def _by_dt_and_config(
+    rows: Sequence[dict[str, Any]],
+) -> Iterator[tuple[float, Config, list[dict[str, Any]]]]:
+    """(dt, configuration, its rows) for every dt, largest first, and every configuration
+    run there, in :func:`_configs_of`'s order."""
+    for dt in sorted({r["dt"] for r in rows}, reverse=True):
+        for config in _configs_of(rows):
+            at = [r for r in rows if r["dt"] == dt and _config(r) == config]
+            if at:
+                yield dt, config, at
+
+
 def _label(config: Config, protocols: int = 1) -> str:
     protocol, algo, variant = config
     text = LABELS[algo] + ("" if variant == "plain" else f" {variant}")
@@ -930,17 +942,13 @@ def report(
                 "| dt | k1 | algorithm | gain | return/V* | failed |",
                 "|---:|---:|---|---:|---:|---:|",
             ]
-            for dt in sorted({r["dt"] for r in lqr}, reverse=True):
-                for config in _configs_of(lqr):
-                    at = [r for r in lqr if r["dt"] == dt and _config(r) == config]
-                    if not at:
-                        continue
-                    lines.append(
-                        f"| {dt:g} | {at[0]['k1']:.3f} | {_label(config)} | "
-                        f"{_stat([r['gain'] for r in at], '.3f')} | "
-                        f"{_stat([r['return_ratio'] for r in at], '.3f', np.median)} | "
-                        f"{sum(map(failed, at))}/{len(at)} |"
-                    )
+            for dt, config, at in _by_dt_and_config(lqr):
+                lines.append(
+                    f"| {dt:g} | {at[0]['k1']:.3f} | {_label(config)} | "
+                    f"{_stat([r['gain'] for r in at], '.3f')} | "
+                    f"{_stat([r['return_ratio'] for r in at], '.3f', np.median)} | "
+                    f"{sum(map(failed, at))}/{len(at)} |"
+                )
             lines += ["", _lqr_summary(lqr)]
         for env in ("pendulum", "cartpole"):
             ep = [r for r in at_p if r["env"] == env]
@@ -955,14 +963,10 @@ def report(
                 "| dt | algorithm | return |",
                 "|---:|---|---:|",
             ]
-            for dt in sorted({r["dt"] for r in ep}, reverse=True):
-                for config in _configs_of(ep):
-                    at = [r for r in ep if r["dt"] == dt and _config(r) == config]
-                    if at:
-                        lines.append(
-                            f"| {dt:g} | {_label(config)} | "
-                            f"{_stat([r['return'] for r in at], '.1f')} |"
-                        )
+            for dt, config, at in _by_dt_and_config(ep):
+                lines.append(
+                    f"| {dt:g} | {_label(config)} | {_stat([r['return'] for r in at], '.1f')} |"
+                )
     return "\n".join(lines) + "\n"
 
 
